@@ -1,0 +1,294 @@
+"""A planar tree of rigid links described by absolute angles: the Lagrange machinery.
+
+Every point p of the biped (joints, heel, toe, link centres of mass) is
+
+    p = b + Σ_j R(a_j) r_pj,        R(a) = [[cos a, −sin a], [sin a, cos a]],
+
+with b the base point (the hip for the general model, the stance ankle in
+single support, the stance heel in double support), a_j the seven absolute
+angles and r_pj constant lever vectors in the frame of link j. This linear
+structure makes every quantity of the Lagrange model closed form and
+vectorisable over samples:
+
+* Jacobian column j of point p: ``R(a_j) S r_pj`` (S the 90° rotation), base columns identity.
+* Kinetic energy (3.3)–(3.4) and the inertia matrix (3.25):
+  ``A_ij = Σ_k m_k r_kiᵀ R(a_j − a_i) r_kj + δ_ij I_i``,
+  i.e. ``P_ij cos(a_j − a_i) + Q_ij sin(a_j − a_i)`` with constant P, Q.
+* Christoffel symbols (3.30): because ``A_ij`` depends on ``a_j − a_i`` only,
+  ``C_ij = ∂A_ij/∂a_j · ȧ_j`` (the other symbols vanish); ``Ȧ − 2C`` is skew.
+* Gravity (3.31): ``G = ∂U/∂q`` with ``U = Σ m_k g y_k`` (3.5).
+* Inverse dynamics ``A q̈ + C q̇ + G`` computed without forming A, as the
+  projection of the link forces ``F_k = m_k (p̈_k + g ŷ)`` on the Jacobians:
+  a handful of ``(n, 7) @ (7, 7)`` products per call (the hot path).
+
+Arrays: ``a, da, dda`` are ``(n, 7)`` absolute angles in the order
+``[q_p1, q_p2, q1, q2, q3, q4, q5]``; reduced coordinates select columns.
+All kernels accept real or complex arrays (complex step derivatives in tests).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+N_ANGLES = 7
+
+
+@dataclass(frozen=True)
+class PlanarChain:
+    """One contact situation of the biped as a planar absolute-angle tree.
+
+    Attributes:
+        point_names: names of the described points, rows of ``lever_x``/``lever_y``.
+        lever_x, lever_y: ``(P, 7)`` lever components r_pj (m) in link frames.
+        base_position: ``(2,)`` world position of the base point when it is fixed.
+        floating_base: True when the base position (x_b, y_b) is a coordinate
+            (general model), appended after the free angles.
+        free_angles: indices of the angles that are coordinates, in coordinate order.
+        fixed_angles: ``(7,)`` values used for the angles that are not coordinates.
+        body_points: index (into ``point_names``) of each body's centre of mass;
+            body k rotates with angle k.
+        masses, inertias: ``(7,)`` body masses (kg) and inertias about the CoM (kg·m²).
+        g: gravitational acceleration (m/s²), along −y.
+    """
+
+    point_names: tuple[str, ...]
+    lever_x: np.ndarray
+    lever_y: np.ndarray
+    base_position: np.ndarray
+    floating_base: bool
+    free_angles: tuple[int, ...]
+    fixed_angles: np.ndarray
+    body_points: tuple[int, ...]
+    masses: np.ndarray
+    inertias: np.ndarray
+    g: float
+
+    def __post_init__(self) -> None:
+        bx = self.lever_x[list(self.body_points)]
+        by = self.lever_y[list(self.body_points)]
+        m = self.masses
+        object.__setattr__(self, "_body_x", bx)
+        object.__setattr__(self, "_body_y", by)
+        # Constant parts of the inertia matrix (see module docstring).
+        p = np.einsum("k,ki,kj->ij", m, bx, bx) + np.einsum("k,ki,kj->ij", m, by, by)
+        q = np.einsum("k,ki,kj->ij", m, by, bx) - np.einsum("k,ki,kj->ij", m, bx, by)
+        object.__setattr__(self, "_P", p)
+        object.__setattr__(self, "_Q", q)
+        object.__setattr__(self, "_mX", m @ bx)  # Σ_k m_k X_kj
+        object.__setattr__(self, "_mY", m @ by)
+        object.__setattr__(self, "_index", {name: i for i, name in enumerate(self.point_names)})
+        free = np.asarray(self.free_angles, dtype=int)
+        object.__setattr__(self, "_free", free)
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def n_coordinates(self) -> int:
+        """Number of generalised coordinates of this chain."""
+        return len(self.free_angles) + (2 if self.floating_base else 0)
+
+    @property
+    def total_mass(self) -> float:
+        return float(np.sum(self.masses))
+
+    def point_index(self, name: str) -> int:
+        try:
+            return self._index[name]
+        except KeyError:
+            raise ValueError(f"unknown point {name!r}; known points: {', '.join(self.point_names)}") from None
+
+    # ------------------------------------------------------- coordinate maps
+    def split(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Full angles ``(n, 7)`` and base position ``(n, 2)`` from coordinates ``(n, ndof)``."""
+        n = q.shape[0]
+        a = np.empty((n, N_ANGLES), dtype=np.result_type(q, float))
+        a[:] = self.fixed_angles
+        k = len(self.free_angles)
+        a[:, self._free] = q[:, :k]
+        base = q[:, k : k + 2] if self.floating_base else np.broadcast_to(self.base_position, (n, 2))
+        return a, base
+
+    def split_rate(self, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Angle rates ``(n, 7)`` (zero for fixed angles) and base rate ``(n, 2)``."""
+        n = dq.shape[0]
+        da = np.zeros((n, N_ANGLES), dtype=dq.dtype)
+        k = len(self.free_angles)
+        da[:, self._free] = dq[:, :k]
+        base = dq[:, k : k + 2] if self.floating_base else np.zeros((n, 2), dtype=dq.dtype)
+        return da, base
+
+    def reduce(self, full_angle_vector: np.ndarray, base_vector: np.ndarray) -> np.ndarray:
+        """Coordinates from a generalised force on the full angles ``(n, 7)`` and base ``(n, 2)``."""
+        parts = [full_angle_vector[:, self._free]]
+        if self.floating_base:
+            parts.append(base_vector)
+        return np.concatenate(parts, axis=1)
+
+    # ------------------------------------------------------------ kinematics
+    def positions(self, q: np.ndarray, points: list[int] | None = None) -> np.ndarray:
+        """World positions ``(n, P, 2)`` of the points (all, or the given indices)."""
+        a, base = self.split(q)
+        lx = self.lever_x if points is None else self.lever_x[points]
+        ly = self.lever_y if points is None else self.lever_y[points]
+        c, s = np.cos(a), np.sin(a)
+        px = c @ lx.T - s @ ly.T + base[:, :1]
+        py = s @ lx.T + c @ ly.T + base[:, 1:2]
+        return np.stack([px, py], axis=-1)
+
+    def jacobians(self, q: np.ndarray, points: list[int] | None = None) -> np.ndarray:
+        """Point Jacobians ``(n, P, 2, ndof)`` in this chain's coordinates."""
+        a, _ = self.split(q)
+        lx = self.lever_x if points is None else self.lever_x[points]
+        ly = self.lever_y if points is None else self.lever_y[points]
+        c, s = np.cos(a)[:, None, :], np.sin(a)[:, None, :]
+        jx = -s * lx - c * ly  # ∂p_x/∂a_j, (n, P, 7)
+        jy = c * lx - s * ly
+        jac = np.stack([jx, jy], axis=2)[..., self._free]
+        if self.floating_base:
+            n, npts = jac.shape[:2]
+            eye = np.broadcast_to(np.eye(2), (n, npts, 2, 2))
+            jac = np.concatenate([jac, eye], axis=-1)
+        return jac
+
+    def accelerations(
+        self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, points: list[int] | None = None
+    ) -> np.ndarray:
+        """Point accelerations ``(n, P, 2)``: J q̈ + J̇ q̇."""
+        a, _ = self.split(q)
+        da, _ = self.split_rate(dq)
+        dda, base_dd = self.split_rate(ddq)
+        lx = self.lever_x if points is None else self.lever_x[points]
+        ly = self.lever_y if points is None else self.lever_y[points]
+        cdd, sdd = _second_derivatives(a, da, dda)
+        ax = cdd @ lx.T - sdd @ ly.T + base_dd[:, :1]
+        ay = sdd @ lx.T + cdd @ ly.T + base_dd[:, 1:2]
+        return np.stack([ax, ay], axis=-1)
+
+    def velocities(self, q: np.ndarray, dq: np.ndarray, points: list[int] | None = None) -> np.ndarray:
+        """Point velocities ``(n, P, 2)``: J q̇."""
+        return np.einsum("npij,nj->npi", self.jacobians(q, points), dq)
+
+    # --------------------------------------------------------------- dynamics
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Inertia matrix A(q) ``(n, ndof, ndof)``, (3.25)."""
+        a, _ = self.split(q)
+        c, s = np.cos(a), np.sin(a)
+        cos_d = c[:, :, None] * c[:, None, :] + s[:, :, None] * s[:, None, :]  # cos(a_j − a_i)
+        sin_d = c[:, :, None] * s[:, None, :] - s[:, :, None] * c[:, None, :]  # sin(a_j − a_i)
+        m_aa = self._P * cos_d + self._Q * sin_d + np.diag(self.inertias)
+        free = self._free
+        m_aa = m_aa[:, free][:, :, free]
+        if not self.floating_base:
+            return m_aa
+        # Base–angle block: Σ_k m_k ∂p_k/∂a_j.
+        mbx = (-s * self._mX - c * self._mY)[:, free]
+        mby = (c * self._mX - s * self._mY)[:, free]
+        n, k = m_aa.shape[0], len(free)
+        out = np.zeros((n, k + 2, k + 2), dtype=m_aa.dtype)
+        out[:, :k, :k] = m_aa
+        out[:, k, :k] = out[:, :k, k] = mbx
+        out[:, k + 1, :k] = out[:, :k, k + 1] = mby
+        out[:, k, k] = out[:, k + 1, k + 1] = self.total_mass
+        return out
+
+    def coriolis_matrix(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """C(q, q̇) ``(n, ndof, ndof)`` from the Christoffel symbols (3.30): C_ij = ∂A_ij/∂q_j q̇_j."""
+        a, _ = self.split(q)
+        da, _ = self.split_rate(dq)
+        c, s = np.cos(a), np.sin(a)
+        cos_d = c[:, :, None] * c[:, None, :] + s[:, :, None] * s[:, None, :]
+        sin_d = c[:, :, None] * s[:, None, :] - s[:, :, None] * c[:, None, :]
+        c_aa = (-self._P * sin_d + self._Q * cos_d) * da[:, None, :]
+        free = self._free
+        c_aa = c_aa[:, free][:, :, free]
+        if not self.floating_base:
+            return c_aa
+        cbx = ((-c * self._mX + s * self._mY) * da)[:, free]
+        cby = ((-s * self._mX - c * self._mY) * da)[:, free]
+        n, k = c_aa.shape[0], len(free)
+        out = np.zeros((n, k + 2, k + 2), dtype=c_aa.dtype)
+        out[:, :k, :k] = c_aa
+        out[:, k, :k] = cbx
+        out[:, k + 1, :k] = cby
+        return out
+
+    def gravity_vector(self, q: np.ndarray) -> np.ndarray:
+        """G(q) = ∂U/∂q ``(n, ndof)``, (3.31)."""
+        a, _ = self.split(q)
+        c, s = np.cos(a), np.sin(a)
+        g_angles = self.g * (c * self._mX - s * self._mY)
+        n = q.shape[0]
+        g_base = np.zeros((n, 2), dtype=g_angles.dtype)
+        g_base[:, 1] = self.total_mass * self.g
+        return self.reduce(g_angles, g_base)
+
+    def coriolis_vector(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """C(q, q̇) q̇ ``(n, ndof)``."""
+        zero = np.zeros_like(dq)
+        return self.generalized_forces(q, dq, zero, gravity=False)
+
+    def generalized_forces(
+        self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, gravity: bool = True
+    ) -> tuple[np.ndarray, np.ndarray] | np.ndarray:
+        """A q̈ + C q̇ + G ``(n, ndof)`` without forming A (the hot path).
+
+        Projects the link forces F_k = m_k (p̈_k + g ŷ) and torques I_k ä_k on
+        the Jacobians; equal to (3.9)'s left-hand side.
+        """
+        return self.link_forces(q, dq, ddq, gravity=gravity)[0]
+
+    def link_forces(
+        self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, gravity: bool = True
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Generalised forces ``(n, ndof)`` and the summed link forces Σ F_k, ``(n,)`` x and y.
+
+        Σ_k F_k = Σ_k m_k (p̈_k + g ŷ) is the ground reaction of the whole robot (3.11).
+        """
+        a, _ = self.split(q)
+        da, _ = self.split_rate(dq)
+        dda, base_dd = self.split_rate(ddq)
+        c, s = np.cos(a), np.sin(a)
+        cdd = -s * dda - c * da * da
+        sdd = c * dda - s * da * da
+        bx, by = self._body_x, self._body_y
+        fx = (cdd @ bx.T - sdd @ by.T + base_dd[:, :1]) * self.masses
+        fy = sdd @ bx.T + cdd @ by.T + base_dd[:, 1:2]
+        if gravity:
+            fy = fy + self.g
+        fy = fy * self.masses
+        tau = c * (fy @ bx - fx @ by) - s * (fx @ bx + fy @ by) + self.inertias * dda
+        fx_sum, fy_sum = fx.sum(axis=1), fy.sum(axis=1)
+        base = np.stack([fx_sum, fy_sum], axis=1)
+        return self.reduce(tau, base), fx_sum, fy_sum
+
+    # ---------------------------------------------------------------- energy
+    def kinetic_energy(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """½ q̇ᵀ A q̇ ``(n,)``, (3.3)."""
+        return 0.5 * np.einsum("ni,nij,nj->n", dq, self.mass_matrix(q), dq)
+
+    def potential_energy(self, q: np.ndarray) -> np.ndarray:
+        """U = Σ m_k g y_k ``(n,)`` with y measured in the chain's world frame, (3.5)."""
+        com = self.positions(q, list(self.body_points))
+        return self.g * (com[..., 1] @ self.masses)
+
+    def centre_of_mass(self, q: np.ndarray) -> np.ndarray:
+        """Centre of gravity ``(n, 2)``, (E.2)."""
+        com = self.positions(q, list(self.body_points))
+        return np.einsum("npi,p->ni", com, self.masses) / self.total_mass
+
+    def angular_momentum(self, q: np.ndarray, dq: np.ndarray, about: np.ndarray) -> np.ndarray:
+        """Angular momentum ``(n,)`` about the world points ``about`` ``(n, 2)``."""
+        pts = list(self.body_points)
+        p = self.positions(q, pts)
+        v = self.velocities(q, dq, pts)
+        da, _ = self.split_rate(dq)
+        r = p - about[:, None, :]
+        orbital = (r[..., 0] * v[..., 1] - r[..., 1] * v[..., 0]) @ self.masses
+        return orbital + da @ self.inertias
+
+
+def _second_derivatives(a: np.ndarray, da: np.ndarray, dda: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """d²(cos a)/dt² and d²(sin a)/dt²."""
+    c, s = np.cos(a), np.sin(a)
+    return -s * dda - c * da * da, c * dda - s * da * da

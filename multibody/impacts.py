@@ -1,0 +1,135 @@
+"""Passive, inelastic, instantaneous impacts without slip, §3.6, in general coordinates.
+
+Every impact map solves the same system (3.35), (3.39), (3.42), (3.45), (3.46):
+
+    [ A   −Jᵀ ] [ q̇⁺ ]   [ A q̇⁻ ]
+    [ J    0  ] [ I  ] = [  0   ]
+
+A the general inertia matrix (9×9), J the stacked Jacobians of what is held
+after the impact, I the impulses. q̇⁺ is the kinetic-metric projection of q̇⁻
+on {J q̇ = 0}, so the held points end at rest and kinetic energy never grows.
+
+Kinds (foot 1 / foot 2 as labelled at the instant of the impact):
+
+========================  ======================================================  ===========
+kind                      held after the impact                                   equation
+========================  ======================================================  ===========
+``"flat"``                foot 2 flat (sole point below ankle 2 and q_p2)          (3.35)
+``"heel"``                heel of foot 1 (front) and toe of foot 2 (rear)          (3.39)
+``"toe"``                 foot 1 flat (the front foot's toe lands)                 (3.42)
+``"flat_knee_locked"``    foot 2 flat and knee 2 locked (new stance knee)          (3.45)
+``"toe_knee_locked"``     foot 1 flat and knee 1 locked                            (3.46)
+========================  ======================================================  ===========
+
+For gait 3 the state at the end of single support is relabelled with the leg
+exchange E *before* the heel impact, as (4.12) does, so that foot 1 is the
+front foot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .chain import PlanarChain
+
+IMPACT_KINDS: tuple[str, ...] = ("flat", "heel", "toe", "flat_knee_locked", "toe_knee_locked")
+
+#: Knee Jacobians (C.4)–(C.5): rows of d(θ)/dq for the relative knee angles.
+#: Knee 1: θ2 = q2 − q1; knee 2: θ5 = q4 − q3.
+KNEE_JACOBIAN = {
+    1: np.array([0, 0, -1, 1, 0, 0, 0, 0, 0], dtype=float),
+    2: np.array([0, 0, 0, 0, -1, 1, 0, 0, 0], dtype=float),
+}
+
+
+@dataclass(frozen=True)
+class ImpactResult:
+    """Outcome of an impact map.
+
+    Attributes:
+        dq_plus: post-impact general velocity ``(9,)`` or ``(n, 9)``.
+        impulse: impulses ``(m,)`` or ``(n, m)`` in the order of ``labels`` (N·s, N·m·s).
+        labels: component names, e.g. ``("I2x", "I2y", "M2")`` for a flat foot 2.
+        kinetic_energy_before, kinetic_energy_after: ``()`` or ``(n,)`` (J).
+    """
+
+    dq_plus: np.ndarray
+    impulse: np.ndarray
+    labels: tuple[str, ...]
+    kinetic_energy_before: np.ndarray
+    kinetic_energy_after: np.ndarray
+
+    def component(self, label: str) -> np.ndarray:
+        """One impulse component by name."""
+        if label not in self.labels:
+            raise ValueError(f"unknown impulse component {label!r}; this impact has {', '.join(self.labels)}")
+        return self.impulse[..., self.labels.index(label)]
+
+
+def flat_foot_jacobian(chain: PlanarChain, q: np.ndarray, foot: int) -> np.ndarray:
+    """Jacobian ``(n, 3, 9)`` of the flat foot: the sole point below the ankle and the foot angle, (C.3), (C.13)."""
+    sole = chain.point_index(f"sole{foot}")
+    jac = chain.jacobians(q, [sole])[:, 0]
+    rot = np.zeros((q.shape[0], 1, chain.n_coordinates))
+    rot[:, 0, foot - 1] = 1.0  # q_p1 or q_p2 column
+    return np.concatenate([jac, rot], axis=1)
+
+
+def point_jacobian(chain: PlanarChain, q: np.ndarray, point: str) -> np.ndarray:
+    """Jacobian ``(n, 2, ndof)`` of a named point, e.g. heel (C.10) or toe (C.11)."""
+    return chain.jacobians(q, [chain.point_index(point)])[:, 0]
+
+
+def contact_jacobian(chain: PlanarChain, q: np.ndarray, kind: str) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Stacked Jacobian of what an impact of ``kind`` holds, and the impulse labels."""
+    n = q.shape[0]
+
+    def knee(leg: int) -> np.ndarray:
+        return np.broadcast_to(KNEE_JACOBIAN[leg], (n, 1, 9))
+
+    if kind == "flat":
+        return flat_foot_jacobian(chain, q, 2), ("I2x", "I2y", "M2")
+    if kind == "heel":
+        jac = np.concatenate([point_jacobian(chain, q, "heel1"), point_jacobian(chain, q, "toe2")], axis=1)
+        return jac, ("I1x_heel", "I1y_heel", "I2x_toe", "I2y_toe")
+    if kind == "toe":
+        return flat_foot_jacobian(chain, q, 1), ("I1x", "I1y", "M1")
+    if kind == "flat_knee_locked":
+        jac = np.concatenate([flat_foot_jacobian(chain, q, 2), knee(2)], axis=1)
+        return jac, ("I2x", "I2y", "M2", "Ik2")
+    if kind == "toe_knee_locked":
+        jac = np.concatenate([flat_foot_jacobian(chain, q, 1), knee(1)], axis=1)
+        return jac, ("I1x", "I1y", "M1", "Ik1")
+    raise ValueError(f"kind must be one of {', '.join(map(repr, IMPACT_KINDS))}; got {kind!r}")
+
+
+def solve_impact(mass: np.ndarray, jac: np.ndarray, dq_minus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Solve the impact system above for ``(q̇⁺, I)``; ``mass (n, k, k)``, ``jac (n, m, k)``, ``dq_minus (n, k)``."""
+    n, k, _ = mass.shape
+    m = jac.shape[1]
+    system = np.zeros((n, k + m, k + m))
+    system[:, :k, :k] = mass
+    system[:, :k, k:] = -np.swapaxes(jac, 1, 2)
+    system[:, k:, :k] = jac
+    rhs = np.zeros((n, k + m))
+    rhs[:, :k] = np.einsum("nij,nj->ni", mass, dq_minus)
+    sol = np.linalg.solve(system, rhs)
+    return sol[:, :k], sol[:, k:]
+
+
+def impact(chain: PlanarChain, kind: str, q: np.ndarray, dq: np.ndarray) -> ImpactResult:
+    """Impact map of ``kind`` on general coordinates ``q, dq (n, 9)``."""
+    jac, labels = contact_jacobian(chain, q, kind)
+    mass = chain.mass_matrix(q)
+    dq_plus, impulses = solve_impact(mass, jac, dq)
+    ke = 0.5 * np.einsum("ni,nij,nj->n", dq, mass, dq)
+    ke_plus = 0.5 * np.einsum("ni,nij,nj->n", dq_plus, mass, dq_plus)
+    return ImpactResult(
+        dq_plus=dq_plus,
+        impulse=impulses,
+        labels=labels,
+        kinetic_energy_before=ke,
+        kinetic_energy_after=ke_plus,
+    )

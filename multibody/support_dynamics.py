@@ -1,0 +1,224 @@
+"""Inverse dynamics in single and double support, ground reactions and ZMP, (3.9)–(3.20), annex D.
+
+All functions are vectorised over samples: ``q, dq, ddq`` are ``(n, k)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .chain import PlanarChain
+from .kinematics import B_DS, B_SS, joint_angles
+from .parameters import BipedParameters
+from .springs import Springs
+
+_B_SS_INV = np.linalg.inv(B_SS)
+
+#: |b| below which a contact row a + b R2x ≥ 0 is taken as independent of R2x.
+#: With heel 1 and toe 2 both on the ground line, R2x has no moment about
+#: heel 1, so N_y (dimensionless) is 0 in exact arithmetic and ~1e-16 in floats;
+#: dividing by it would give meaningless bounds of 1e16 N.
+_ZERO_COEFFICIENT = 1e-9
+
+
+@dataclass(frozen=True)
+class SingleSupportDynamics:
+    """Inverse dynamics of single support (stance foot 1 flat).
+
+    Attributes:
+        torque: ``(n, 6)`` actuator torques Γ_1..Γ_6 (N·m); with springs, what the actuators still provide.
+        joint_torque: ``(n, 6)`` total joint torques (actuator + spring), the springless Γ of (3.9).
+        spring_torque: ``(n, 6)`` K (θ − θ_0), the part the springs provide.
+        grf: ``(n, 2)`` stance-foot reaction (R1x, R1y) (N), (3.11).
+        zmp: ``(n,)`` x of the ZMP relative to the stance ankle (m), (3.14); meaningless where R1y ≤ 0.
+    """
+
+    torque: np.ndarray
+    joint_torque: np.ndarray
+    spring_torque: np.ndarray
+    grf: np.ndarray
+    zmp: np.ndarray
+
+
+@dataclass(frozen=True)
+class DoubleSupportDynamics:
+    """Inverse dynamics of double support (heel of foot 1 pivoting, toe of foot 2 held), (3.15)–(3.20).
+
+    Attributes:
+        torque, joint_torque, spring_torque: as :class:`SingleSupportDynamics`.
+        R1: ``(n, 2)`` reaction on the heel of the front foot 1 (N), (3.19).
+        R2: ``(n, 2)`` reaction on the toe of the rear foot 2 (N); R2x as given or from annex D.
+        zmp: ``(n,)`` ZMP x in the double-support frame (origin at heel 1), (3.20).
+        r2x_clamp_feasible: ``(n,)`` True where annex D's interval of R2x satisfying no take-off and
+            no slip on both feet was non-empty (always True when R2x is given).
+    """
+
+    torque: np.ndarray
+    joint_torque: np.ndarray
+    spring_torque: np.ndarray
+    R1: np.ndarray
+    R2: np.ndarray
+    zmp: np.ndarray
+    r2x_clamp_feasible: np.ndarray
+
+
+def _spring_torque(springs: Springs | None, angles: np.ndarray) -> np.ndarray:
+    theta = joint_angles(angles)
+    if springs is None:
+        return np.zeros_like(theta)
+    return springs.torque(theta)
+
+
+def single_support(
+    chain: PlanarChain,
+    params: BipedParameters,
+    q: np.ndarray,
+    dq: np.ndarray,
+    ddq: np.ndarray,
+    springs: Springs | None = None,
+) -> SingleSupportDynamics:
+    """Γ from (3.9), R1 from the centre-of-mass balance (3.11), ZMP (3.14).
+
+    Γ_joint = B_ss⁻¹ (A q̈ + C q̇ + G); the springs (3.21) spare K (θ − θ_0).
+    The ZMP uses the total ankle torque, which is what the foot feels.
+    """
+    tau, r_x, r_y = chain.link_forces(q, dq, ddq)
+    joint_torque = tau @ _B_SS_INV.T
+    angles, _ = chain.split(q)
+    spring = _spring_torque(springs, angles)
+    p = params
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zmp = (joint_torque[:, 0] + p.S_px * p.m_p * p.g - p.h_p * r_x) / r_y
+    return SingleSupportDynamics(
+        torque=joint_torque + spring,
+        joint_torque=joint_torque,
+        spring_torque=spring,
+        grf=np.stack([r_x, r_y], axis=1),
+        zmp=zmp,
+    )
+
+
+def _double_support_terms(
+    chain: PlanarChain, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Γ = E + F R2x, R2y = M2y + N_y R2x (D.7)–(D.9), (D.15); plus Σ F_k and the toe position."""
+    tau, f_x, f_y = chain.link_forces(q, dq, ddq)
+    toe = chain.point_index("toe2")
+    jac = chain.jacobians(q, [toe])[:, 0]  # (n, 2, 7), (C.7)
+    n = q.shape[0]
+    system = np.empty((n, 7, 7))
+    system[:, :, :6] = B_DS
+    system[:, :, 6] = jac[:, 1]
+    rhs = np.stack([tau, -jac[:, 0]], axis=2)  # solve for the R2x-free part and the R2x coefficient
+    sol = np.linalg.solve(system, rhs)
+    e_gamma, f_gamma = sol[:, :6, 0], sol[:, :6, 1]
+    m2y, n_y = sol[:, 6, 0], sol[:, 6, 1]
+    toe_x = chain.positions(q, [toe])[:, 0, 0]
+    return e_gamma, f_gamma, m2y, n_y, np.stack([f_x, f_y], axis=1), toe_x
+
+
+def optimal_r2x(
+    e_gamma: np.ndarray,
+    f_gamma: np.ndarray,
+    m2y: np.ndarray,
+    n_y: np.ndarray,
+    m1x: np.ndarray,
+    m1y_total: np.ndarray,
+    mu: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """R2x minimising ΓᵀΓ, clamped to no take-off and no slip on both feet (annex D).
+
+    With Γ = E + F R2x (D.9) the unconstrained optimum is R2x* = −FᵀE / FᵀF (D.11).
+    Every contact condition is linear in R2x, a + b R2x ≥ 0:
+
+        R2y = M2y + N_y R2x ≥ 0,           R1y = Σ_y − M2y − N_y R2x ≥ 0      (no take-off)
+        μ R2y ∓ R2x ≥ 0,                  μ R1y ∓ R1x ≥ 0, R1x = Σ_x − R2x   (no slip, (4.19))
+
+    Their intersection is an interval; R2x* is clamped into it (D.13). Where it
+    is empty, the no-take-off interval alone is used (the thesis checks take-off
+    first, D.1.1.1), and where that is empty too, R2x* itself (D.14); those
+    samples are flagged infeasible so the optimiser sees the violation.
+
+    Args:
+        e_gamma, f_gamma: ``(n, 6)``; m2y, n_y: ``(n,)``; m1x, m1y_total: Σ_k F_k along x and y ``(n,)``
+            (R1x = m1x − R2x, R1y = m1y_total − R2y).
+
+    Returns:
+        R2x ``(n,)`` and a feasibility flag ``(n,)``.
+    """
+    ff = np.einsum("ni,ni->n", f_gamma, f_gamma)
+    fe = np.einsum("ni,ni->n", f_gamma, e_gamma)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r_opt = np.where(ff > 0, -fe / ff, 0.0)
+    m1y = m1y_total - m2y
+    # Rows: (a, b) of a + b R ≥ 0.
+    takeoff = [(m2y, n_y), (m1y, -n_y)]
+    slip = [
+        (mu * m2y, mu * n_y - 1.0),
+        (mu * m2y, mu * n_y + 1.0),
+        (mu * m1y - m1x, -mu * n_y + 1.0),
+        (mu * m1y + m1x, -mu * n_y - 1.0),
+    ]
+
+    def interval(rows: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        lo = np.full_like(r_opt, -np.inf)
+        hi = np.full_like(r_opt, np.inf)
+        ok = np.ones(r_opt.shape, dtype=bool)
+        for a, b_raw in rows:
+            b = np.where(np.abs(b_raw) < _ZERO_COEFFICIENT, 0.0, b_raw)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                bound = -a / b
+            lo = np.where(b > 0, np.maximum(lo, bound), lo)
+            hi = np.where(b < 0, np.minimum(hi, bound), hi)
+            ok &= (b != 0) | (a >= 0)
+        return lo, hi, ok & (lo <= hi)
+
+    lo_all, hi_all, ok_all = interval(takeoff + slip)
+    lo_to, hi_to, ok_to = interval(takeoff)
+    r2x = np.where(
+        ok_all,
+        np.clip(r_opt, lo_all, hi_all),
+        np.where(ok_to, np.clip(r_opt, lo_to, hi_to), r_opt),
+    )
+    return r2x, ok_all
+
+
+def double_support(
+    chain: PlanarChain,
+    params: BipedParameters,
+    q: np.ndarray,
+    dq: np.ndarray,
+    ddq: np.ndarray,
+    r2x: np.ndarray | None = None,
+    springs: Springs | None = None,
+) -> DoubleSupportDynamics:
+    """Γ and R2y from (3.18) for a given R2x, R1 from (3.19), ZMP from (3.20).
+
+    With ``r2x=None`` R2x is chosen by :func:`optimal_r2x` (annex D) on the
+    actuator torques (springs included).
+    """
+    e_joint, f_gamma, m2y, n_y, sum_f, toe_x = _double_support_terms(chain, q, dq, ddq)
+    angles, _ = chain.split(q)
+    spring = _spring_torque(springs, angles)
+    if r2x is None:
+        r2x, feasible = optimal_r2x(e_joint + spring, f_gamma, m2y, n_y, sum_f[:, 0], sum_f[:, 1], params.mu)
+    else:
+        feasible = np.ones(q.shape[0], dtype=bool)
+    joint_torque = e_joint + f_gamma * r2x[:, None]
+    r2y = m2y + n_y * r2x
+    r1 = np.stack([sum_f[:, 0] - r2x, sum_f[:, 1] - r2y], axis=1)
+    r2 = np.stack([r2x, r2y], axis=1)
+    heel_x = 0.0  # the double-support frame's origin is heel 1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zmp = (heel_x * r1[:, 1] + toe_x * r2y) / (r1[:, 1] + r2y)
+    return DoubleSupportDynamics(
+        torque=joint_torque + spring,
+        joint_torque=joint_torque,
+        spring_torque=spring,
+        R1=r1,
+        R2=r2,
+        zmp=zmp,
+        r2x_clamp_feasible=feasible,
+    )
