@@ -11,8 +11,10 @@ Two things are done, in this order:
    ``pinocchio.rnea`` must give the torques Γ1..Γ6 of
    ``Biped().single_support(...).torque`` to 1e-9 N·m. The stance-foot
    reaction (R1x, R1y) and the ZMP are cross-checked too, from the spatial
-   force Pinocchio transmits through the stance ankle. The script exits with
-   status 1 if any of them disagrees.
+   force Pinocchio transmits through the stance ankle. HYDROID's legs have
+   l1 = l2 and s1 = s2, which would hide a shin/thigh mix-up, so the check is
+   repeated on a variant with every parameter scaled by a different factor.
+   The script exits with status 1 if anything disagrees.
 
 2. **Throughput** in samples/s: our vectorised ``Biped.single_support``
    (torques, reactions and ZMP in one call on ``(n, 6)`` arrays) against
@@ -29,6 +31,8 @@ Run::
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import os
 import platform
 import statistics
 import sys
@@ -52,6 +56,17 @@ CHECK_SAMPLES = 2000
 SIZES: tuple[int, ...] = (100, 10_000)
 #: Goals of the issue: minimum ratio ours / Pinocchio at each n.
 GOALS: dict[int, float] = {100: 1.0, 10_000: 10.0}
+
+
+def _cpu() -> str:
+    """CPU model name (from /proc/cpuinfo where available) and the number of logical cores."""
+    name = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as cpuinfo:
+            name = next((line.split(":", 1)[1].strip() for line in cpuinfo if line.startswith("model name")), name)
+    except OSError:
+        pass
+    return f"{name}, {os.cpu_count()} logical cores"
 
 
 def _inertia(mass: float, com: tuple[float, float], izz: float) -> pin.Inertia:
@@ -139,14 +154,27 @@ def pinocchio_single_support(
     foot_weight_moment = p.S_px * p.m_p * p.g  # minus the moment of the foot's weight about the origin
     for i in range(n):
         torque[i] = pin.rnea(model, data, th[i], dth[i], ddth[i])
-        f_world = data.oMi[1].act(data.f[1])  # about the world origin, world axes
+        # rnea updates liMi but not oMi; joint 1's parent is the universe, so liMi[1] is its world placement.
+        f_world = data.liMi[1].act(data.f[1])  # about the world origin, world axes
         grf[i] = f_world.linear[0], f_world.linear[1] + p.m_p * p.g
         moment[i] = f_world.angular[2] + foot_weight_moment
     return torque, grf, moment / grf[:, 1]
 
 
-def check(biped: Biped, model: pin.Model, seed: int) -> bool:
-    """Compare torques, reactions and ZMP of both models on random states; print and return agreement."""
+def distinct_variant(p: BipedParameters = HYDROID) -> BipedParameters:
+    """``p`` with its k-th numeric field scaled by 1 + 0.03 (k + 1): no two lengths (or masses) coincide.
+
+    HYDROID's shin and thigh have the same length and CoM offset, so swapping
+    them in either model would go unnoticed; on this variant it would not.
+    """
+    numeric = [f.name for f in dataclasses.fields(p) if isinstance(getattr(p, f.name), float)]
+    return dataclasses.replace(p, **{name: getattr(p, name) * (1.0 + 0.03 * (k + 1)) for k, name in enumerate(numeric)})
+
+
+def check(params: BipedParameters, label: str, seed: int) -> bool:
+    """Compare torques, reactions and ZMP of both models of ``params`` on random states; print, return agreement."""
+    biped = Biped(params)
+    model = build_pinocchio_model(params)
     rng = np.random.default_rng(seed)
     q, dq, ddq = random_states(rng, CHECK_SAMPLES)
     ours = biped.single_support(q, dq, ddq)
@@ -160,18 +188,18 @@ def check(biped: Biped, model: pin.Model, seed: int) -> bool:
         ("reaction R1x, R1y", "N", np.abs(ours.grf - grf), FORCE_TOLERANCE, np.abs(grf).max()),
         ("ZMP x (|R1y| > 0.1 mg)", "m", np.abs(ours.zmp - zmp)[loaded], ZMP_TOLERANCE, np.abs(zmp[loaded]).max()),
     )
-    print(f"Correctness: {CHECK_SAMPLES} random single-support states (seed {seed}), Pinocchio RNEA vs Biped")
+    print(f"Correctness, {label}: {CHECK_SAMPLES} random single-support states (seed {seed}), Pinocchio RNEA vs Biped")
     ok = True
-    for label, unit, diff, tol, scale in rows:
+    for quantity, unit, diff, tol, scale in rows:
         worst = float(diff.max())
         good = worst <= tol
         ok &= good
         verdict = "ok" if good else "DISAGREES"
-        print(f"  {label:<24} max |diff| = {worst:.3e} {unit:<3} (tolerance {tol:.0e}, max |value| {scale:.3g})  {verdict}")
-    if ok:
-        # Both Γ and (θ, θ̇, θ̈) are conjugate pairs: the same state must give the same torque at every joint.
-        worst_joint = int(np.argmax(np.abs(ours.torque - torque).max(axis=0)))
-        print(f"  largest torque difference at joint {worst_joint + 1}")
+        stats = f"max |diff| = {worst:.3e} {unit:<3} (tolerance {tol:.0e}, max |value| {scale:.3g})"
+        print(f"  {quantity:<24} {stats}  {verdict}")
+    if not ok:
+        worst = np.abs(ours.torque - torque).max(axis=0)
+        print("  max |Γ difference| per joint (N·m): " + ", ".join(f"Γ{i + 1} {d:.3e}" for i, d in enumerate(worst)))
     return ok
 
 
@@ -225,7 +253,8 @@ def benchmark(biped: Biped, model: pin.Model, seed: int, repeats: int, batch_sec
         f"Throughput: best of {repeats} batches of ~{batch_seconds:g} s each (samples/s); "
         "'median' is the ratio of the median rates"
     )
-    header = f"  {'n':>7}  {'ours [samples/s]':>17}  {'pinocchio [samples/s]':>22}  {'ratio':>7}  {'median':>7}  goal"
+    columns = f"{'n':>7}  {'ours [samples/s]':>17}  {'pinocchio [samples/s]':>22}  {'ratio':>7}  {'median':>7}"
+    header = f"  {columns}  goal (ratio)"
     print(header)
     print("  " + "-" * (len(header) - 2))
     verdicts = []
@@ -261,20 +290,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.batch_seconds <= 0:
         parser.error("--batch-seconds must be positive")
 
-    print(
-        f"Python {platform.python_version()}, numpy {np.__version__}, pinocchio {pin.__version__}, "
-        f"{platform.machine()}, {platform.processor() or 'unknown CPU'}"
-    )
-    biped = Biped(HYDROID)
-    model = build_pinocchio_model(HYDROID)
-    if not check(biped, model, args.seed):
+    print(f"Python {platform.python_version()}, numpy {np.__version__}, pinocchio {pin.__version__}; {_cpu()}")
+    agree = check(HYDROID, "HYDROID", args.seed)
+    agree &= check(distinct_variant(HYDROID), "distinct-parameter variant", args.seed)
+    if not agree:
         print(
             "ERROR: Pinocchio's RNEA and multibody.Biped.single_support disagree (see above); "
             "no benchmark run. One of the two models is wrong.",
             file=sys.stderr,
         )
         return 1
-    benchmark(biped, model, args.seed, args.repeats, args.batch_seconds)
+    benchmark(Biped(HYDROID), build_pinocchio_model(HYDROID), args.seed, args.repeats, args.batch_seconds)
     return 0
 
 

@@ -68,7 +68,7 @@ class Biped:
         return getattr(self, choice("support", support, SUPPORTS))
 
     def _q(self, name: str, value: object, support: str) -> tuple[np.ndarray, bool]:
-        return as_samples(name, value, _WIDTH[support])
+        return as_samples(name, value, _WIDTH[choice("support", support, SUPPORTS)])
 
     def _state(self, support: str, **arrays: object) -> tuple[list[np.ndarray], bool]:
         checked = {k: self._q(k, v, support) for k, v in arrays.items()}
@@ -245,16 +245,37 @@ class Biped:
 
     # ------------------------------------------------------ inverse geometry
     def flat_feet_configuration(
-        self, x_h: object, y_h: object, q5: object, d: object, elbow_stance: int = 1, elbow_swing: int = 1
+        self,
+        x_h: object,
+        y_h: object,
+        q5: object,
+        d: object,
+        elbow_stance: int = 1,
+        elbow_swing: int = 1,
+        unreachable: str = "raise",
     ) -> np.ndarray:
-        """``q_ss (n, 6)`` with both feet flat, hip at (x_h, y_h) from the stance ankle, step d (annex B.1)."""
-        return _igm.flat_feet(self.params, x_h, y_h, q5, d, elbow_stance, elbow_swing)
+        """``q_ss (n, 6)`` with both feet flat, hip at (x_h, y_h) from the stance ankle, step d (annex B.1).
+
+        See :func:`multibody.inverse_geometry.flat_feet`.
+        """
+        return _igm.flat_feet(self.params, x_h, y_h, q5, d, elbow_stance, elbow_swing, unreachable)
 
     def heel_toe_configuration(
-        self, q_p1: object, q_p2: object, q1: object, q2: object, q5: object, d: object, elbow: int = 1
+        self,
+        q_p1: object,
+        q_p2: object,
+        q1: object,
+        q2: object,
+        q5: object,
+        d: object,
+        elbow: int = 1,
+        unreachable: str = "raise",
     ) -> np.ndarray:
-        """``q_ds (n, 7)`` with heel 1 and toe 2 on the ground, d apart (annex B.2)."""
-        return _igm.heel_toe(self.params, q_p1, q_p2, q1, q2, q5, d, elbow)
+        """``q_ds (n, 7)`` with heel 1 and toe 2 on the ground, d apart (annex B.2).
+
+        See :func:`multibody.inverse_geometry.heel_toe`.
+        """
+        return _igm.heel_toe(self.params, q_p1, q_p2, q1, q2, q5, d, elbow, unreachable)
 
     def summary(self) -> str:
         """A short text description of the robot."""

@@ -115,7 +115,7 @@ def solve_impact(mass: np.ndarray, jac: np.ndarray, dq_minus: np.ndarray) -> tup
     system[:, k:, :k] = jac
     rhs = np.zeros((n, k + m))
     rhs[:, :k] = np.einsum("nij,nj->ni", mass, dq_minus)
-    sol = np.linalg.solve(system, rhs)
+    sol = np.linalg.solve(system, rhs[..., None])[..., 0]
     return sol[:, :k], sol[:, k:]
 
 

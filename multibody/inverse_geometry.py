@@ -7,7 +7,9 @@ sign ``elbow`` selects one of the two solutions (the ε = ±1 of (B.4)):
   angle (θ2 = q2 − q1 ≥ 0 on leg 1, θ5 = q4 − q3 ≤ 0 on leg 2);
 * ``elbow = −1``: the mirrored, backward-bending solution.
 
-Inputs broadcast against each other; outputs are ``(n, k)`` arrays.
+Inputs broadcast against each other; outputs are ``(n, k)`` arrays. A
+configuration out of the legs' reach raises a ``ValueError``, or, with
+``unreachable="nan"``, gives NaN rows (for vectorised searches that filter them).
 """
 
 from __future__ import annotations
@@ -20,6 +22,12 @@ from .parameters import BipedParameters
 _REACH_ROUNDING = 1e-12
 
 
+def _unreachable(value: str) -> str:
+    if value not in ("raise", "nan"):
+        raise ValueError(f"unreachable must be 'raise' or 'nan', got {value!r}")
+    return value
+
+
 def _elbow(name: str, value: int) -> int:
     if value not in (1, -1):
         raise ValueError(f"{name} must be +1 (knee forward) or -1 (knee backward), got {value!r}")
@@ -27,7 +35,13 @@ def _elbow(name: str, value: int) -> int:
 
 
 def two_link(
-    dx: np.ndarray, dy: np.ndarray, l_thigh: float, l_shin: float, elbow: int, what: str
+    dx: np.ndarray,
+    dy: np.ndarray,
+    l_thigh: float,
+    l_shin: float,
+    elbow: int,
+    what: str,
+    unreachable: str = "raise",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Absolute thigh and shin angles putting the ankle at (dx, dy) from the hip.
 
@@ -35,11 +49,14 @@ def two_link(
     the systems of type 7 / type 3 of (B.2)–(B.8).
 
     Raises:
-        ValueError: naming ``what`` when the ankle is out of the leg's reach.
+        ValueError: naming ``what`` when the ankle is out of the leg's reach and ``unreachable="raise"``.
     """
     dist2 = dx * dx + dy * dy
     cos_k = (dist2 - l_thigh**2 - l_shin**2) / (2.0 * l_thigh * l_shin)
-    if np.any(np.abs(cos_k) > 1.0 + _REACH_ROUNDING):
+    out_of_reach = np.abs(cos_k) > 1.0 + _REACH_ROUNDING
+    if unreachable == "nan":
+        cos_k = np.where(out_of_reach, np.nan, cos_k)
+    elif np.any(out_of_reach):
         i = int(np.argmax(np.abs(cos_k)))
         dist = float(np.sqrt(np.ravel(dist2)[i]))
         raise ValueError(
@@ -61,6 +78,7 @@ def flat_feet(
     d: np.ndarray | float,
     elbow_stance: int = 1,
     elbow_swing: int = 1,
+    unreachable: str = "raise",
 ) -> np.ndarray:
     """Both feet flat on the ground, swing ankle a step d ahead, annex B.1.
 
@@ -74,10 +92,11 @@ def flat_feet(
         ``q_ss`` ``(n, 6)`` = [q_p2 = 0, q1, q2, q3, q4, q5].
     """
     e1, e2 = _elbow("elbow_stance", elbow_stance), _elbow("elbow_swing", elbow_swing)
+    mode = _unreachable(unreachable)
     x_h, y_h, q5, d = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (x_h, y_h, q5, d))
     x_h, y_h, q5, d = np.broadcast_arrays(x_h, y_h, q5, d)
-    q2, q1 = two_link(-x_h, -y_h, params.l2, params.l1, e1, "stance leg (flat feet)")
-    q3, q4 = two_link(d - x_h, -y_h, params.l3, params.l4, e2, "swing leg (flat feet)")
+    q2, q1 = two_link(-x_h, -y_h, params.l2, params.l1, e1, "stance leg (flat feet)", mode)
+    q3, q4 = two_link(d - x_h, -y_h, params.l3, params.l4, e2, "swing leg (flat feet)", mode)
     return np.stack([np.zeros_like(q1), q1, q2, q3, q4, q5], axis=1)
 
 
@@ -90,6 +109,7 @@ def heel_toe(
     q5: np.ndarray | float,
     d: np.ndarray | float,
     elbow: int = 1,
+    unreachable: str = "raise",
 ) -> np.ndarray:
     """Gait 3 double support: heel of front foot 1 and toe of rear foot 2 on the ground, annex B.2.
 
@@ -104,6 +124,7 @@ def heel_toe(
         ``q_ds`` ``(n, 7)`` = [q_p1, q_p2, q1, q2, q3, q4, q5], in the frame with heel 1 at the origin.
     """
     e = _elbow("elbow", elbow)
+    mode = _unreachable(unreachable)
     arrays = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (q_p1, q_p2, q1, q2, q5, d))
     q_p1, q_p2, q1, q2, q5, d = np.broadcast_arrays(*arrays)
     p = params
@@ -115,5 +136,5 @@ def heel_toe(
     toe = p.toe_length
     ankle2_x = -d - (toe * np.cos(q_p2) + p.h_p * np.sin(q_p2))
     ankle2_y = -(toe * np.sin(q_p2) - p.h_p * np.cos(q_p2))
-    q3, q4 = two_link(ankle2_x - hip_x, ankle2_y - hip_y, p.l3, p.l4, e, "rear leg (heel-toe double support)")
+    q3, q4 = two_link(ankle2_x - hip_x, ankle2_y - hip_y, p.l3, p.l4, e, "rear leg (heel-toe double support)", mode)
     return np.stack([q_p1, q_p2, q1, q2, q3, q4, q5], axis=1)

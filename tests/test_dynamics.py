@@ -48,7 +48,7 @@ def test_coriolis_matrix_equals_christoffel_symbols(biped: Biped, rng: np.random
     ch = biped.chain(support)
     k = WIDTH[support]
     q, dq, _ = random_states(rng, 20, k)
-    d_a = np.stack([_complex_step(ch.mass_matrix, q, np.eye(k)[l]) for l in range(k)], axis=-1)  # ∂A_ij/∂q_l
+    d_a = np.stack([_complex_step(ch.mass_matrix, q, np.eye(k)[col]) for col in range(k)], axis=-1)  # ∂A_ij/∂q_l
     christoffel = 0.5 * (d_a + np.swapaxes(d_a, 2, 3) - np.transpose(d_a, (0, 3, 2, 1)))
     c_ref = np.einsum("nijl,nl->nij", christoffel, dq)
     assert np.max(np.abs(c_ref - ch.coriolis_matrix(q, dq))) < TIGHT
@@ -98,9 +98,7 @@ def _general_with_foot1_held(biped: Biped, q: np.ndarray, dq: np.ndarray, ddq: n
     return np.linalg.solve(system, lhs[..., None])[..., 0]
 
 
-def test_single_support_equals_general_model_held_by_constraint_forces(
-    biped: Biped, rng: np.random.Generator
-) -> None:
+def test_single_support_equals_general_model_held_by_constraint_forces(biped: Biped, rng: np.random.Generator) -> None:
     q, dq, ddq = random_states(rng, 400, 6)
     ss = biped.single_support(q, dq, ddq)
     sol = _general_with_foot1_held(biped, q, dq, ddq)
@@ -112,6 +110,7 @@ def test_grf_is_centre_of_mass_balance(biped: Biped, rng: np.random.Generator) -
     """R1 = m (G̈ + g ŷ), (3.11), with G̈ from the second complex-step derivative along the motion."""
     q, dq, ddq = random_states(rng, 50, 6)
     h = 1e-4
+
     # G(q(t)) along q(t) = q + dq t + ½ ddq t², by a fourth-order central difference in t.
     def com_at(t: float) -> np.ndarray:
         return biped.single.centre_of_mass(q + dq * t + 0.5 * ddq * t * t)
@@ -123,9 +122,7 @@ def test_grf_is_centre_of_mass_balance(biped: Biped, rng: np.random.Generator) -
     assert np.max(np.abs(biped.single_support(q, dq, ddq).grf - expected)) < 1e-5
 
 
-def test_zmp_equals_centre_of_pressure_from_whole_robot_moment_balance(
-    biped: Biped, rng: np.random.Generator
-) -> None:
+def test_zmp_equals_centre_of_pressure_from_whole_robot_moment_balance(biped: Biped, rng: np.random.Generator) -> None:
     """Moment balance of all links about a ground point P: (Z − P) × R = Σ (p_k − P) × m_k (p̈_k + g ŷ) + I_k ä_k."""
     q, dq, ddq = random_states(rng, 400, 6, spread=0.4)
     ch = biped.single
