@@ -18,12 +18,13 @@ vectorisable over samples:
   ``C_ij = ∂A_ij/∂a_j · ȧ_j`` (the other symbols vanish); ``Ȧ − 2C`` is skew.
 * Gravity (3.31): ``G = ∂U/∂q`` with ``U = Σ m_k g y_k`` (3.5).
 * Inverse dynamics ``A q̈ + C q̇ + G`` computed without forming A, as the
-  projection of the link forces ``F_k = m_k (p̈_k + g ŷ)`` on the Jacobians:
-  a handful of ``(n, 7) @ (7, 7)`` products per call (the hot path).
+  projection of the link forces ``F_k = m_k (p̈_k + g ŷ)`` on the Jacobians,
+  in one compiled pass over the samples (the hot path, :mod:`multibody._kernels`).
 
 Arrays: ``a, da, dda`` are ``(n, 7)`` absolute angles in the order
 ``[q_p1, q_p2, q1, q2, q3, q4, q5]``; reduced coordinates select columns.
-All kernels accept real or complex arrays (complex step derivatives in tests).
+The numpy methods accept real or complex arrays (complex-step derivatives in
+tests); the compiled inverse dynamics takes real arrays.
 """
 
 from __future__ import annotations
@@ -31,6 +32,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from . import _kernels
+from ._kernels import cos_sin
 
 N_ANGLES = 7
 
@@ -81,6 +85,10 @@ class PlanarChain:
         object.__setattr__(self, "_index", {name: i for i, name in enumerate(self.point_names)})
         free = np.asarray(self.free_angles, dtype=int)
         object.__setattr__(self, "_free", free)
+        # Hot-path copies restricted to the free angles (see link_forces).
+        object.__setattr__(self, "_sparse_levers", _kernels.sparse_levers(bx[:, free], by[:, free]))
+        object.__setattr__(self, "_identity", np.eye(self.n_coordinates))
+        object.__setattr__(self, "_inertias_free", np.ascontiguousarray(self.inertias[free], dtype=float))
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -131,7 +139,7 @@ class PlanarChain:
         a, base = self.split(q)
         lx = self.lever_x if points is None else self.lever_x[points]
         ly = self.lever_y if points is None else self.lever_y[points]
-        c, s = np.cos(a), np.sin(a)
+        c, s = cos_sin(a)
         px = c @ lx.T - s @ ly.T + base[:, :1]
         py = s @ lx.T + c @ ly.T + base[:, 1:2]
         return np.stack([px, py], axis=-1)
@@ -141,7 +149,8 @@ class PlanarChain:
         a, _ = self.split(q)
         lx = self.lever_x if points is None else self.lever_x[points]
         ly = self.lever_y if points is None else self.lever_y[points]
-        c, s = np.cos(a)[:, None, :], np.sin(a)[:, None, :]
+        c, s = cos_sin(a)
+        c, s = c[:, None, :], s[:, None, :]
         jx = -s * lx - c * ly  # ∂p_x/∂a_j, (n, P, 7)
         jy = c * lx - s * ly
         jac = np.stack([jx, jy], axis=2)[..., self._free]
@@ -173,7 +182,7 @@ class PlanarChain:
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Inertia matrix A(q) ``(n, ndof, ndof)``, (3.25)."""
         a, _ = self.split(q)
-        c, s = np.cos(a), np.sin(a)
+        c, s = cos_sin(a)
         cos_d = c[:, :, None] * c[:, None, :] + s[:, :, None] * s[:, None, :]  # cos(a_j − a_i)
         sin_d = c[:, :, None] * s[:, None, :] - s[:, :, None] * c[:, None, :]  # sin(a_j − a_i)
         m_aa = self._P * cos_d + self._Q * sin_d + np.diag(self.inertias)
@@ -196,7 +205,7 @@ class PlanarChain:
         """C(q, q̇) ``(n, ndof, ndof)`` from the Christoffel symbols (3.30): C_ij = ∂A_ij/∂q_j q̇_j."""
         a, _ = self.split(q)
         da, _ = self.split_rate(dq)
-        c, s = np.cos(a), np.sin(a)
+        c, s = cos_sin(a)
         cos_d = c[:, :, None] * c[:, None, :] + s[:, :, None] * s[:, None, :]
         sin_d = c[:, :, None] * s[:, None, :] - s[:, :, None] * c[:, None, :]
         c_aa = (-self._P * sin_d + self._Q * cos_d) * da[:, None, :]
@@ -216,7 +225,7 @@ class PlanarChain:
     def gravity_vector(self, q: np.ndarray) -> np.ndarray:
         """G(q) = ∂U/∂q ``(n, ndof)``, (3.31)."""
         a, _ = self.split(q)
-        c, s = np.cos(a), np.sin(a)
+        c, s = cos_sin(a)
         g_angles = self.g * (c * self._mX - s * self._mY)
         n = q.shape[0]
         g_base = np.zeros((n, 2), dtype=g_angles.dtype)
@@ -228,39 +237,42 @@ class PlanarChain:
         zero = np.zeros_like(dq)
         return self.generalized_forces(q, dq, zero, gravity=False)
 
-    def generalized_forces(
-        self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, gravity: bool = True
-    ) -> tuple[np.ndarray, np.ndarray] | np.ndarray:
-        """A q̈ + C q̇ + G ``(n, ndof)`` without forming A (the hot path).
-
-        Projects the link forces F_k = m_k (p̈_k + g ŷ) and torques I_k ä_k on
-        the Jacobians; equal to (3.9)'s left-hand side.
-        """
+    def generalized_forces(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, gravity: bool = True) -> np.ndarray:
+        """A q̈ + C q̇ + G ``(n, ndof)`` without forming A (the hot path), (3.9)'s left-hand side."""
         return self.link_forces(q, dq, ddq, gravity=gravity)[0]
 
     def link_forces(
-        self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, gravity: bool = True
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Generalised forces ``(n, ndof)`` and the summed link forces Σ F_k, ``(n,)`` x and y.
+        self,
+        q: np.ndarray,
+        dq: np.ndarray,
+        ddq: np.ndarray,
+        gravity: bool = True,
+        transform: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Generalised forces and the summed link forces.
 
-        Σ_k F_k = Σ_k m_k (p̈_k + g ŷ) is the ground reaction of the whole robot (3.11).
+        Returns:
+            ``transform @ (A q̈ + C q̇ + G)`` per sample, ``(n, m)`` (the forces
+            themselves when ``transform`` is None), and Σ_k F_k = Σ_k m_k (p̈_k + g ŷ)
+            ``(n, 2)``, the ground reaction of the whole robot (3.11).
+
+        Only the free angles enter: a fixed angle has ȧ = ä = 0, so it adds
+        nothing to any acceleration, and its generalised force is not a
+        coordinate. Compiled (:mod:`multibody._kernels`); real inputs only.
         """
-        a, _ = self.split(q)
-        da, _ = self.split_rate(dq)
-        dda, base_dd = self.split_rate(ddq)
-        c, s = np.cos(a), np.sin(a)
-        cdd = -s * dda - c * da * da
-        sdd = c * dda - s * da * da
-        bx, by = self._body_x, self._body_y
-        fx = (cdd @ bx.T - sdd @ by.T + base_dd[:, :1]) * self.masses
-        fy = sdd @ bx.T + cdd @ by.T + base_dd[:, 1:2]
-        if gravity:
-            fy = fy + self.g
-        fy = fy * self.masses
-        tau = c * (fy @ bx - fx @ by) - s * (fx @ bx + fy @ by) + self.inertias * dda
-        fx_sum, fy_sum = fx.sum(axis=1), fy.sum(axis=1)
-        base = np.stack([fx_sum, fy_sum], axis=1)
-        return self.reduce(tau, base), fx_sum, fy_sum
+        if np.iscomplexobj(q) or np.iscomplexobj(dq) or np.iscomplexobj(ddq):
+            raise ValueError("link_forces is compiled for real inputs; use the matrix form for complex steps")
+        return _kernels.link_forces(
+            q,
+            dq,
+            ddq,
+            self._sparse_levers,
+            self.masses,
+            self._inertias_free,
+            self.g if gravity else 0.0,
+            self.floating_base,
+            self._identity if transform is None else transform,
+        )
 
     # ---------------------------------------------------------------- energy
     def kinetic_energy(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
@@ -290,5 +302,5 @@ class PlanarChain:
 
 def _second_derivatives(a: np.ndarray, da: np.ndarray, dda: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """d²(cos a)/dt² and d²(sin a)/dt²."""
-    c, s = np.cos(a), np.sin(a)
+    c, s = cos_sin(a)
     return -s * dda - c * da * da, c * dda - s * da * da

@@ -64,11 +64,11 @@ class DoubleSupportDynamics:
     r2x_clamp_feasible: np.ndarray
 
 
-def _spring_torque(springs: Springs | None, angles: np.ndarray) -> np.ndarray:
-    theta = joint_angles(angles)
+def _spring_torque(springs: Springs | None, chain: PlanarChain, q: np.ndarray) -> np.ndarray:
     if springs is None:
-        return np.zeros_like(theta)
-    return springs.torque(theta)
+        return np.zeros((q.shape[0], 6))
+    angles, _ = chain.split(q)
+    return springs.torque(joint_angles(angles))
 
 
 def single_support(
@@ -84,18 +84,17 @@ def single_support(
     Γ_joint = B_ss⁻¹ (A q̈ + C q̇ + G); the springs (3.21) spare K (θ − θ_0).
     The ZMP uses the total ankle torque, which is what the foot feels.
     """
-    tau, r_x, r_y = chain.link_forces(q, dq, ddq)
-    joint_torque = tau @ _B_SS_INV.T
-    angles, _ = chain.split(q)
-    spring = _spring_torque(springs, angles)
+    joint_torque, reaction = chain.link_forces(q, dq, ddq, transform=_B_SS_INV)
+    r_x, r_y = reaction[:, 0], reaction[:, 1]
+    spring = _spring_torque(springs, chain, q)
     p = params
     with np.errstate(divide="ignore", invalid="ignore"):
         zmp = (joint_torque[:, 0] + p.S_px * p.m_p * p.g - p.h_p * r_x) / r_y
     return SingleSupportDynamics(
-        torque=joint_torque + spring,
+        torque=joint_torque + spring if springs is not None else joint_torque,
         joint_torque=joint_torque,
         spring_torque=spring,
-        grf=np.stack([r_x, r_y], axis=1),
+        grf=reaction,
         zmp=zmp,
     )
 
@@ -104,7 +103,7 @@ def _double_support_terms(
     chain: PlanarChain, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Γ = E + F R2x, R2y = M2y + N_y R2x (D.7)–(D.9), (D.15); plus Σ F_k and the toe position."""
-    tau, f_x, f_y = chain.link_forces(q, dq, ddq)
+    tau, sum_f = chain.link_forces(q, dq, ddq)
     toe = chain.point_index("toe2")
     jac = chain.jacobians(q, [toe])[:, 0]  # (n, 2, 7), (C.7)
     n = q.shape[0]
@@ -116,7 +115,7 @@ def _double_support_terms(
     e_gamma, f_gamma = sol[:, :6, 0], sol[:, :6, 1]
     m2y, n_y = sol[:, 6, 0], sol[:, 6, 1]
     toe_x = chain.positions(q, [toe])[:, 0, 0]
-    return e_gamma, f_gamma, m2y, n_y, np.stack([f_x, f_y], axis=1), toe_x
+    return e_gamma, f_gamma, m2y, n_y, sum_f, toe_x
 
 
 def optimal_r2x(
@@ -200,8 +199,7 @@ def double_support(
     actuator torques (springs included).
     """
     e_joint, f_gamma, m2y, n_y, sum_f, toe_x = _double_support_terms(chain, q, dq, ddq)
-    angles, _ = chain.split(q)
-    spring = _spring_torque(springs, angles)
+    spring = _spring_torque(springs, chain, q)
     if r2x is None:
         r2x, feasible = optimal_r2x(e_joint + spring, f_gamma, m2y, n_y, sum_f[:, 0], sum_f[:, 1], params.mu)
     else:

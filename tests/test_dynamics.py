@@ -185,3 +185,17 @@ def test_forward_dynamics_inverts_inverse_dynamics(biped: Biped, rng: np.random.
         theta = biped.joint_angles(q, "general")
         expected = (torque - springs.torque(theta)) @ biped.actuation_matrix("general").T
         assert np.max(np.abs(lhs - expected)) < AGREE
+
+
+def test_parallel_kernel_equals_matrix_form(biped: Biped, rng: np.random.Generator) -> None:
+    """Large batches take the multi-threaded compiled loop; it must agree with the matrix form too."""
+    from multibody._kernels import PARALLEL_MIN_SAMPLES
+
+    ch = biped.general
+    q, dq, ddq = random_states(rng, PARALLEL_MIN_SAMPLES + 123, 9)
+    matrix_form = (
+        np.einsum("nij,nj->ni", ch.mass_matrix(q), ddq)
+        + np.einsum("nij,nj->ni", ch.coriolis_matrix(q, dq), dq)
+        + ch.gravity_vector(q)
+    )
+    assert np.max(np.abs(ch.generalized_forces(q, dq, ddq) - matrix_form)) < TIGHT
