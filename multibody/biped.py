@@ -201,9 +201,12 @@ class Biped:
         (qa, dqa, ddqa), single = self._state("double", q=q, dq=dq, ddq=ddq)
         r2x = None
         if R2x is not None:
-            r2x = np.broadcast_to(np.asarray(R2x, dtype=float).reshape(-1), (qa.shape[0],))
+            r2x = np.asarray(R2x, dtype=float).reshape(-1)
+            if r2x.size not in (1, qa.shape[0]):
+                raise ValueError(f"R2x: expected a scalar or {qa.shape[0]} values (one per sample), got {r2x.size}")
             if not np.all(np.isfinite(r2x)):
                 raise ValueError("R2x: non-finite value")
+            r2x = np.broadcast_to(r2x, (qa.shape[0],))
         out = double_support(self.double, self.params, qa, dqa, ddqa, r2x, self._springs(springs))
         return _squeeze(out, single)
 

@@ -28,6 +28,26 @@ def _unreachable(value: str) -> str:
     return value
 
 
+def _inputs(**values: object) -> list[np.ndarray]:
+    """The named inputs as broadcast 1-D float arrays, or a ValueError naming a bad one."""
+    arrays = []
+    for name, value in values.items():
+        try:
+            arr = np.atleast_1d(np.asarray(value, dtype=float))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name}: expected a number or an array of numbers, got {value!r}") from exc
+        if arr.ndim != 1:
+            raise ValueError(f"{name}: expected a scalar or a 1-D array, got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name}: non-finite value")
+        arrays.append(arr)
+    try:
+        return list(np.broadcast_arrays(*arrays))
+    except ValueError:
+        shapes = ", ".join(f"{k} {a.shape}" for k, a in zip(values, arrays, strict=True))
+        raise ValueError(f"inputs of different lengths: {shapes}") from None
+
+
 def _elbow(name: str, value: int) -> int:
     if value not in (1, -1):
         raise ValueError(f"{name} must be +1 (knee forward) or -1 (knee backward), got {value!r}")
@@ -93,8 +113,7 @@ def flat_feet(
     """
     e1, e2 = _elbow("elbow_stance", elbow_stance), _elbow("elbow_swing", elbow_swing)
     mode = _unreachable(unreachable)
-    x_h, y_h, q5, d = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (x_h, y_h, q5, d))
-    x_h, y_h, q5, d = np.broadcast_arrays(x_h, y_h, q5, d)
+    x_h, y_h, q5, d = _inputs(x_h=x_h, y_h=y_h, q5=q5, d=d)
     q2, q1 = two_link(-x_h, -y_h, params.l2, params.l1, e1, "stance leg (flat feet)", mode)
     q3, q4 = two_link(d - x_h, -y_h, params.l3, params.l4, e2, "swing leg (flat feet)", mode)
     return np.stack([np.zeros_like(q1), q1, q2, q3, q4, q5], axis=1)
@@ -125,8 +144,7 @@ def heel_toe(
     """
     e = _elbow("elbow", elbow)
     mode = _unreachable(unreachable)
-    arrays = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (q_p1, q_p2, q1, q2, q5, d))
-    q_p1, q_p2, q1, q2, q5, d = np.broadcast_arrays(*arrays)
+    q_p1, q_p2, q1, q2, q5, d = _inputs(q_p1=q_p1, q_p2=q_p2, q1=q1, q2=q2, q5=q5, d=d)
     p = params
     # Hip relative to heel 1: minus the heel's lever from the hip, (B.19) A.
     heel_x = p.l2 * np.sin(q2) + p.l1 * np.sin(q1) - p.l_p * np.cos(q_p1) + p.h_p * np.sin(q_p1)

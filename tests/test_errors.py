@@ -30,6 +30,10 @@ from multibody import HYDROID, Biped
         (lambda b: b.knee_jacobian(0), "leg must be 1 or 2"),
         (lambda b: b.positions(np.zeros(9), points=("nose",)), "unknown point 'nose'"),
         (lambda b: b.to_general(np.zeros(6), support="general"), "support must be one of 'single', 'double'"),
+        (lambda b: b.double_support(np.zeros((3, 7)), np.zeros((3, 7)), np.zeros((3, 7)), R2x=[1, 2]), "R2x: expected"),
+        (lambda b: b.flat_feet_configuration(np.nan, 0.7, 0.0, 0.3), "x_h: non-finite"),
+        (lambda b: b.flat_feet_configuration([0.1, 0.2], 0.7, 0.0, [0.3, 0.3, 0.3]), "inputs of different lengths"),
+        (lambda b: b.heel_toe_configuration(0, 0, 0, 0, 0, "far"), "d: expected a number"),
     ],
 )
 def test_bad_input_is_named(biped: Biped, call, match: str) -> None:
