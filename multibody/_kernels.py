@@ -16,22 +16,6 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-
-def cos_sin(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """cos a and sin a from t = tan(a/2): cos = (1 − t²)/(1 + t²), sin = 2t/(1 + t²).
-
-    Same values to a few ulp, about 3× faster than ``np.cos`` + ``np.sin`` on
-    float64 here, because numpy's ``tan`` is SIMD-vectorised and its ``sin``/``cos``
-    are not (measured on this machine's AVX-512 numpy build).
-    """
-    t = np.tan(0.5 * a)
-    t2 = t * t
-    inv = 1.0 / (1.0 + t2)
-    c = (1.0 - t2) * inv
-    s = (2.0 * inv) * t
-    return c, s
-
-
 #: Below this many samples the serial kernel is used (thread start-up costs more than it saves).
 PARALLEL_MIN_SAMPLES = 2000
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels
-from ._kernels import cos_sin
+from ._arrays import Array, array_namespace, cos_sin
 
 N_ANGLES = 7
 
@@ -85,6 +85,9 @@ class PlanarChain:
         object.__setattr__(self, "_index", {name: i for i, name in enumerate(self.point_names)})
         free = np.asarray(self.free_angles, dtype=int)
         object.__setattr__(self, "_free", free)
+        select = np.zeros((len(free), N_ANGLES))
+        select[np.arange(len(free)), free] = 1.0
+        object.__setattr__(self, "_select", select)  # coordinates → full angles
         # Hot-path copies restricted to the free angles (see link_forces).
         object.__setattr__(self, "_sparse_levers", _kernels.sparse_levers(bx[:, free], by[:, free]))
         object.__setattr__(self, "_identity", np.eye(self.n_coordinates))
@@ -107,82 +110,98 @@ class PlanarChain:
             raise ValueError(f"unknown point {name!r}; known points: {', '.join(self.point_names)}") from None
 
     # ------------------------------------------------------- coordinate maps
-    def split(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def split(self, q: Array) -> tuple[Array, Array]:
         """Full angles ``(n, 7)`` and base position ``(n, 2)`` from coordinates ``(n, ndof)``."""
-        n = q.shape[0]
-        a = np.empty((n, N_ANGLES), dtype=np.result_type(q, float))
-        a[:] = self.fixed_angles
+        xp = array_namespace(q)
         k = len(self.free_angles)
-        a[:, self._free] = q[:, :k]
-        base = q[:, k : k + 2] if self.floating_base else np.broadcast_to(self.base_position, (n, 2))
+        a = self.fixed_angles + q[:, :k] @ self._select
+        n = q.shape[0]
+        base = q[:, k : k + 2] if self.floating_base else xp.broadcast_to(xp.asarray(self.base_position), (n, 2))
         return a, base
 
-    def split_rate(self, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def split_rate(self, dq: Array) -> tuple[Array, Array]:
         """Angle rates ``(n, 7)`` (zero for fixed angles) and base rate ``(n, 2)``."""
-        n = dq.shape[0]
-        da = np.zeros((n, N_ANGLES), dtype=dq.dtype)
+        xp = array_namespace(dq)
         k = len(self.free_angles)
-        da[:, self._free] = dq[:, :k]
-        base = dq[:, k : k + 2] if self.floating_base else np.zeros((n, 2), dtype=dq.dtype)
+        da = dq[:, :k] @ self._select
+        base = dq[:, k : k + 2] if self.floating_base else xp.zeros((dq.shape[0], 2), dtype=dq.dtype)
         return da, base
 
-    def reduce(self, full_angle_vector: np.ndarray, base_vector: np.ndarray) -> np.ndarray:
+    def reduce(self, full_angle_vector: Array, base_vector: Array) -> Array:
         """Coordinates from a generalised force on the full angles ``(n, 7)`` and base ``(n, 2)``."""
+        xp = array_namespace(full_angle_vector)
         parts = [full_angle_vector[:, self._free]]
         if self.floating_base:
             parts.append(base_vector)
-        return np.concatenate(parts, axis=1)
+        return xp.concatenate(parts, axis=1)
 
     # ------------------------------------------------------------ kinematics
-    def positions(self, q: np.ndarray, points: list[int] | None = None) -> np.ndarray:
+    def _levers(self, points: list[int] | None) -> tuple[np.ndarray, np.ndarray]:
+        if points is None:
+            return self.lever_x, self.lever_y
+        return self.lever_x[points], self.lever_y[points]
+
+    def positions(self, q: Array, points: list[int] | None = None) -> Array:
         """World positions ``(n, P, 2)`` of the points (all, or the given indices)."""
+        xp = array_namespace(q)
         a, base = self.split(q)
-        lx = self.lever_x if points is None else self.lever_x[points]
-        ly = self.lever_y if points is None else self.lever_y[points]
-        c, s = cos_sin(a)
+        lx, ly = self._levers(points)
+        c, s = cos_sin(a, xp)
         px = c @ lx.T - s @ ly.T + base[:, :1]
         py = s @ lx.T + c @ ly.T + base[:, 1:2]
-        return np.stack([px, py], axis=-1)
+        return xp.stack([px, py], axis=-1)
 
-    def jacobians(self, q: np.ndarray, points: list[int] | None = None) -> np.ndarray:
+    def jacobians(self, q: Array, points: list[int] | None = None) -> Array:
         """Point Jacobians ``(n, P, 2, ndof)`` in this chain's coordinates."""
+        xp = array_namespace(q)
         a, _ = self.split(q)
-        lx = self.lever_x if points is None else self.lever_x[points]
-        ly = self.lever_y if points is None else self.lever_y[points]
-        c, s = cos_sin(a)
+        lx, ly = self._levers(points)
+        c, s = cos_sin(a, xp)
         c, s = c[:, None, :], s[:, None, :]
         jx = -s * lx - c * ly  # ∂p_x/∂a_j, (n, P, 7)
         jy = c * lx - s * ly
-        jac = np.stack([jx, jy], axis=2)[..., self._free]
+        jac = xp.stack([jx, jy], axis=2)[..., self._free]
         if self.floating_base:
             n, npts = jac.shape[:2]
-            eye = np.broadcast_to(np.eye(2), (n, npts, 2, 2))
-            jac = np.concatenate([jac, eye], axis=-1)
+            eye = xp.broadcast_to(xp.eye(2, dtype=jac.dtype), (n, npts, 2, 2))
+            jac = xp.concatenate([jac, eye], axis=-1)
         return jac
 
-    def accelerations(
-        self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, points: list[int] | None = None
-    ) -> np.ndarray:
+    def accelerations(self, q: Array, dq: Array, ddq: Array, points: list[int] | None = None) -> Array:
         """Point accelerations ``(n, P, 2)``: J q̈ + J̇ q̇."""
+        xp = array_namespace(q, dq, ddq)
         a, _ = self.split(q)
         da, _ = self.split_rate(dq)
         dda, base_dd = self.split_rate(ddq)
-        lx = self.lever_x if points is None else self.lever_x[points]
-        ly = self.lever_y if points is None else self.lever_y[points]
-        cdd, sdd = _second_derivatives(a, da, dda)
+        lx, ly = self._levers(points)
+        c, s = cos_sin(a, xp)
+        cdd = -s * dda - c * da * da  # d²(cos a)/dt²
+        sdd = c * dda - s * da * da  # d²(sin a)/dt²
         ax = cdd @ lx.T - sdd @ ly.T + base_dd[:, :1]
         ay = sdd @ lx.T + cdd @ ly.T + base_dd[:, 1:2]
-        return np.stack([ax, ay], axis=-1)
+        return xp.stack([ax, ay], axis=-1)
 
-    def velocities(self, q: np.ndarray, dq: np.ndarray, points: list[int] | None = None) -> np.ndarray:
+    def velocities(self, q: Array, dq: Array, points: list[int] | None = None) -> Array:
         """Point velocities ``(n, P, 2)``: J q̇."""
-        return np.einsum("npij,nj->npi", self.jacobians(q, points), dq)
+        xp = array_namespace(q, dq)
+        return xp.einsum("npij,nj->npi", self.jacobians(q, points), dq)
 
     # --------------------------------------------------------------- dynamics
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+    def _with_base_block(self, m_aa: Array, row_x: Array, row_y: Array, corner: float, symmetric: bool) -> Array:
+        """[[m_aa, Rᵀ or 0], [R, corner I₂]] with base rows R = [row_x; row_y]: A is symmetric, C is not."""
+        xp = array_namespace(m_aa)
+        n = m_aa.shape[0]
+        corner_block = xp.broadcast_to(xp.eye(2, dtype=m_aa.dtype) * corner, (n, 2, 2))
+        columns = xp.stack([row_x, row_y], axis=2)
+        top = xp.concatenate([m_aa, columns if symmetric else 0.0 * columns], axis=2)
+        bottom = xp.concatenate([xp.stack([row_x, row_y], axis=1), corner_block], axis=2)
+        return xp.concatenate([top, bottom], axis=1)
+
+    def mass_matrix(self, q: Array) -> Array:
         """Inertia matrix A(q) ``(n, ndof, ndof)``, (3.25)."""
+        xp = array_namespace(q)
         a, _ = self.split(q)
-        c, s = cos_sin(a)
+        c, s = cos_sin(a, xp)
         cos_d = c[:, :, None] * c[:, None, :] + s[:, :, None] * s[:, None, :]  # cos(a_j − a_i)
         sin_d = c[:, :, None] * s[:, None, :] - s[:, :, None] * c[:, None, :]  # sin(a_j − a_i)
         m_aa = self._P * cos_d + self._Q * sin_d + np.diag(self.inertias)
@@ -193,19 +212,14 @@ class PlanarChain:
         # Base–angle block: Σ_k m_k ∂p_k/∂a_j.
         mbx = (-s * self._mX - c * self._mY)[:, free]
         mby = (c * self._mX - s * self._mY)[:, free]
-        n, k = m_aa.shape[0], len(free)
-        out = np.zeros((n, k + 2, k + 2), dtype=m_aa.dtype)
-        out[:, :k, :k] = m_aa
-        out[:, k, :k] = out[:, :k, k] = mbx
-        out[:, k + 1, :k] = out[:, :k, k + 1] = mby
-        out[:, k, k] = out[:, k + 1, k + 1] = self.total_mass
-        return out
+        return self._with_base_block(m_aa, mbx, mby, self.total_mass, symmetric=True)
 
-    def coriolis_matrix(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    def coriolis_matrix(self, q: Array, dq: Array) -> Array:
         """C(q, q̇) ``(n, ndof, ndof)`` from the Christoffel symbols (3.30): C_ij = ∂A_ij/∂q_j q̇_j."""
+        xp = array_namespace(q, dq)
         a, _ = self.split(q)
         da, _ = self.split_rate(dq)
-        c, s = cos_sin(a)
+        c, s = cos_sin(a, xp)
         cos_d = c[:, :, None] * c[:, None, :] + s[:, :, None] * s[:, None, :]
         sin_d = c[:, :, None] * s[:, None, :] - s[:, :, None] * c[:, None, :]
         c_aa = (-self._P * sin_d + self._Q * cos_d) * da[:, None, :]
@@ -213,24 +227,36 @@ class PlanarChain:
         c_aa = c_aa[:, free][:, :, free]
         if not self.floating_base:
             return c_aa
+        # Base rows ∂A_bj/∂a_j q̇_j; base columns are zero (A_ib does not depend on the base).
         cbx = ((-c * self._mX + s * self._mY) * da)[:, free]
         cby = ((-s * self._mX - c * self._mY) * da)[:, free]
-        n, k = c_aa.shape[0], len(free)
-        out = np.zeros((n, k + 2, k + 2), dtype=c_aa.dtype)
-        out[:, :k, :k] = c_aa
-        out[:, k, :k] = cbx
-        out[:, k + 1, :k] = cby
-        return out
+        return self._with_base_block(c_aa, cbx, cby, 0.0, symmetric=False)
 
-    def gravity_vector(self, q: np.ndarray) -> np.ndarray:
+    def gravity_vector(self, q: Array) -> Array:
         """G(q) = ∂U/∂q ``(n, ndof)``, (3.31)."""
+        xp = array_namespace(q)
         a, _ = self.split(q)
-        c, s = cos_sin(a)
+        c, s = cos_sin(a, xp)
         g_angles = self.g * (c * self._mX - s * self._mY)
-        n = q.shape[0]
-        g_base = np.zeros((n, 2), dtype=g_angles.dtype)
-        g_base[:, 1] = self.total_mass * self.g
+        ones = xp.ones((q.shape[0], 1), dtype=g_angles.dtype)
+        g_base = xp.concatenate([0.0 * ones, self.total_mass * self.g * ones], axis=1)
         return self.reduce(g_angles, g_base)
+
+    def _link_forces_generic(
+        self, q: Array, dq: Array, ddq: Array, gravity: bool, transform: np.ndarray | None
+    ) -> tuple[Array, Array]:
+        """τ = Σ_k J_kᵀ F_k + I ä with F_k = m_k (p̈_k + g ŷ): the kernel's formula for any array namespace."""
+        xp = array_namespace(q, dq, ddq)
+        bodies = list(self.body_points)
+        acc = self.accelerations(q, dq, ddq, bodies)
+        g = self.g if gravity else 0.0
+        force = (acc + xp.asarray([0.0, g])) * self.masses[:, None]  # (n, bodies, 2)
+        tau = xp.einsum("npij,npi->nj", self.jacobians(q, bodies), force)
+        dda, _ = self.split_rate(ddq)
+        tau = tau + self.reduce(dda * self.inertias, 0.0 * dda[:, :2])
+        if transform is not None:
+            tau = tau @ transform.T
+        return tau, xp.sum(force, axis=1)
 
     def coriolis_vector(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """C(q, q̇) q̇ ``(n, ndof)``."""
@@ -258,10 +284,14 @@ class PlanarChain:
 
         Only the free angles enter: a fixed angle has ȧ = ä = 0, so it adds
         nothing to any acceleration, and its generalised force is not a
-        coordinate. Compiled (:mod:`multibody._kernels`); real inputs only.
+        coordinate. Real numpy inputs take the compiled kernel
+        (:mod:`multibody._kernels`); complex (complex-step) and JAX (automatic
+        differentiation) inputs take :meth:`_link_forces_generic`, the same
+        projection written with this class's Jacobians and accelerations.
         """
-        if np.iscomplexobj(q) or np.iscomplexobj(dq) or np.iscomplexobj(ddq):
-            raise ValueError("link_forces is compiled for real inputs; use the matrix form for complex steps")
+        xp = array_namespace(q, dq, ddq)
+        if xp is not np or np.iscomplexobj(q) or np.iscomplexobj(dq) or np.iscomplexobj(ddq):
+            return self._link_forces_generic(q, dq, ddq, gravity, transform)
         return _kernels.link_forces(
             q,
             dq,
@@ -275,19 +305,21 @@ class PlanarChain:
         )
 
     # ---------------------------------------------------------------- energy
-    def kinetic_energy(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    def kinetic_energy(self, q: Array, dq: Array) -> Array:
         """½ q̇ᵀ A q̇ ``(n,)``, (3.3)."""
-        return 0.5 * np.einsum("ni,nij,nj->n", dq, self.mass_matrix(q), dq)
+        xp = array_namespace(q, dq)
+        return 0.5 * xp.einsum("ni,nij,nj->n", dq, self.mass_matrix(q), dq)
 
     def potential_energy(self, q: np.ndarray) -> np.ndarray:
         """U = Σ m_k g y_k ``(n,)`` with y measured in the chain's world frame, (3.5)."""
         com = self.positions(q, list(self.body_points))
         return self.g * (com[..., 1] @ self.masses)
 
-    def centre_of_mass(self, q: np.ndarray) -> np.ndarray:
+    def centre_of_mass(self, q: Array) -> Array:
         """Centre of gravity ``(n, 2)``, (E.2)."""
+        xp = array_namespace(q)
         com = self.positions(q, list(self.body_points))
-        return np.einsum("npi,p->ni", com, self.masses) / self.total_mass
+        return xp.einsum("npi,p->ni", com, self.masses) / self.total_mass
 
     def angular_momentum(self, q: np.ndarray, dq: np.ndarray, about: np.ndarray) -> np.ndarray:
         """Angular momentum ``(n,)`` about the world points ``about`` ``(n, 2)``."""
@@ -298,9 +330,3 @@ class PlanarChain:
         r = p - about[:, None, :]
         orbital = (r[..., 0] * v[..., 1] - r[..., 1] * v[..., 0]) @ self.masses
         return orbital + da @ self.inertias
-
-
-def _second_derivatives(a: np.ndarray, da: np.ndarray, dda: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """d²(cos a)/dt² and d²(sin a)/dt²."""
-    c, s = cos_sin(a)
-    return -s * dda - c * da * da, c * dda - s * da * da

@@ -199,3 +199,14 @@ def test_parallel_kernel_equals_matrix_form(biped: Biped, rng: np.random.Generat
         + ch.gravity_vector(q)
     )
     assert np.max(np.abs(ch.generalized_forces(q, dq, ddq) - matrix_form)) < TIGHT
+
+
+@pytest.mark.parametrize("support", SUPPORTS)
+def test_generic_link_forces_equal_the_compiled_kernel(biped: Biped, rng: np.random.Generator, support: str) -> None:
+    """The array-generic path (used for complex steps and JAX) and the numba kernel compute the same forces."""
+    ch = biped.chain(support)
+    q, dq, ddq = random_states(rng, 100, WIDTH[support])
+    compiled, reaction = ch.link_forces(q, dq, ddq)
+    generic, generic_reaction = ch.link_forces(q + 0j, dq + 0j, ddq + 0j)
+    assert np.max(np.abs(generic - compiled)) < TIGHT
+    assert np.max(np.abs(generic_reaction - reaction)) < TIGHT
