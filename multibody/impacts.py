@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._arrays import Array, array_namespace
 from .chain import PlanarChain
 
 IMPACT_KINDS: tuple[str, ...] = ("flat", "heel", "toe", "flat_knee_locked", "toe_knee_locked")
@@ -68,13 +69,15 @@ class ImpactResult:
         return self.impulse[..., self.labels.index(label)]
 
 
-def flat_foot_jacobian(chain: PlanarChain, q: np.ndarray, foot: int) -> np.ndarray:
+def flat_foot_jacobian(chain: PlanarChain, q: Array, foot: int) -> Array:
     """Jacobian ``(n, 3, 9)`` of the flat foot: the sole point below the ankle and the foot angle, (C.3), (C.13)."""
+    xp = array_namespace(q)
     sole = chain.point_index(f"sole{foot}")
     jac = chain.jacobians(q, [sole])[:, 0]
-    rot = np.zeros((q.shape[0], 1, chain.n_coordinates))
-    rot[:, 0, foot - 1] = 1.0  # q_p1 or q_p2 column
-    return np.concatenate([jac, rot], axis=1)
+    row = np.zeros((1, 1, chain.n_coordinates))
+    row[0, 0, foot - 1] = 1.0  # q_p1 or q_p2 column
+    rot = xp.broadcast_to(xp.asarray(row, dtype=jac.dtype), (q.shape[0], 1, chain.n_coordinates))
+    return xp.concatenate([jac, rot], axis=1)
 
 
 def point_jacobian(chain: PlanarChain, q: np.ndarray, point: str) -> np.ndarray:
@@ -82,40 +85,40 @@ def point_jacobian(chain: PlanarChain, q: np.ndarray, point: str) -> np.ndarray:
     return chain.jacobians(q, [chain.point_index(point)])[:, 0]
 
 
-def contact_jacobian(chain: PlanarChain, q: np.ndarray, kind: str) -> tuple[np.ndarray, tuple[str, ...]]:
+def contact_jacobian(chain: PlanarChain, q: Array, kind: str) -> tuple[Array, tuple[str, ...]]:
     """Stacked Jacobian of what an impact of ``kind`` holds, and the impulse labels."""
+    xp = array_namespace(q)
     n = q.shape[0]
 
-    def knee(leg: int) -> np.ndarray:
-        return np.broadcast_to(KNEE_JACOBIAN[leg], (n, 1, 9))
+    def knee(leg: int) -> Array:
+        return xp.broadcast_to(xp.asarray(KNEE_JACOBIAN[leg], dtype=q.dtype), (n, 1, 9))
 
     if kind == "flat":
         return flat_foot_jacobian(chain, q, 2), ("I2x", "I2y", "M2")
     if kind == "heel":
-        jac = np.concatenate([point_jacobian(chain, q, "heel1"), point_jacobian(chain, q, "toe2")], axis=1)
+        jac = xp.concatenate([point_jacobian(chain, q, "heel1"), point_jacobian(chain, q, "toe2")], axis=1)
         return jac, ("I1x_heel", "I1y_heel", "I2x_toe", "I2y_toe")
     if kind == "toe":
         return flat_foot_jacobian(chain, q, 1), ("I1x", "I1y", "M1")
     if kind == "flat_knee_locked":
-        jac = np.concatenate([flat_foot_jacobian(chain, q, 2), knee(2)], axis=1)
+        jac = xp.concatenate([flat_foot_jacobian(chain, q, 2), knee(2)], axis=1)
         return jac, ("I2x", "I2y", "M2", "Ik2")
     if kind == "toe_knee_locked":
-        jac = np.concatenate([flat_foot_jacobian(chain, q, 1), knee(1)], axis=1)
+        jac = xp.concatenate([flat_foot_jacobian(chain, q, 1), knee(1)], axis=1)
         return jac, ("I1x", "I1y", "M1", "Ik1")
     raise ValueError(f"kind must be one of {', '.join(map(repr, IMPACT_KINDS))}; got {kind!r}")
 
 
-def solve_impact(mass: np.ndarray, jac: np.ndarray, dq_minus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def solve_impact(mass: Array, jac: Array, dq_minus: Array) -> tuple[Array, Array]:
     """Solve the impact system above for ``(q̇⁺, I)``; ``mass (n, k, k)``, ``jac (n, m, k)``, ``dq_minus (n, k)``."""
+    xp = array_namespace(mass, jac, dq_minus)
     n, k, _ = mass.shape
     m = jac.shape[1]
-    system = np.zeros((n, k + m, k + m))
-    system[:, :k, :k] = mass
-    system[:, :k, k:] = -np.swapaxes(jac, 1, 2)
-    system[:, k:, :k] = jac
-    rhs = np.zeros((n, k + m))
-    rhs[:, :k] = np.einsum("nij,nj->ni", mass, dq_minus)
-    sol = np.linalg.solve(system, rhs[..., None])[..., 0]
+    top = xp.concatenate([mass, -xp.swapaxes(jac, 1, 2)], axis=2)
+    bottom = xp.concatenate([jac, xp.zeros((n, m, m), dtype=jac.dtype)], axis=2)
+    system = xp.concatenate([top, bottom], axis=1)
+    rhs = xp.concatenate([xp.einsum("nij,nj->ni", mass, dq_minus), xp.zeros((n, m), dtype=mass.dtype)], axis=1)
+    sol = xp.linalg.solve(system, rhs[..., None])[..., 0]
     return sol[:, :k], sol[:, k:]
 
 

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._arrays import Array
 from .chain import PlanarChain
 from .kinematics import B_DS, B_SS, joint_angles
 from .parameters import BipedParameters
@@ -71,6 +72,16 @@ def _spring_torque(springs: Springs | None, chain: PlanarChain, q: np.ndarray) -
     return springs.torque(joint_angles(angles))
 
 
+def zmp_moment(params: BipedParameters, ankle_torque: Array, r_x: Array) -> Array:
+    """Numerator of the flat-foot ZMP (3.14): ZMP · R1y = Γ1 + S_px m_p g − h_p R1x (ZMP from the ankle).
+
+    Γ1 is the whole joint torque on the stance ankle (actuator plus spring).
+    Constraints use ``−l_p R1y ≤ zmp_moment ≤ (L_p − l_p) R1y``, smooth where R1y → 0.
+    """
+    p = params
+    return ankle_torque + p.S_px * p.m_p * p.g - p.h_p * r_x
+
+
 def single_support(
     chain: PlanarChain,
     params: BipedParameters,
@@ -87,9 +98,8 @@ def single_support(
     joint_torque, reaction = chain.link_forces(q, dq, ddq, transform=_B_SS_INV)
     r_x, r_y = reaction[:, 0], reaction[:, 1]
     spring = _spring_torque(springs, chain, q)
-    p = params
     with np.errstate(divide="ignore", invalid="ignore"):
-        zmp = (joint_torque[:, 0] + p.S_px * p.m_p * p.g - p.h_p * r_x) / r_y
+        zmp = zmp_moment(params, joint_torque[:, 0], r_x) / r_y
     return SingleSupportDynamics(
         torque=joint_torque + spring if springs is not None else joint_torque,
         joint_torque=joint_torque,
