@@ -1,0 +1,1 @@
+"""Gait optimisation: spline trajectories, phases, constraints, criteria and the multi-start optimiser."""

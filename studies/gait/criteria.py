@@ -1,0 +1,120 @@
+"""Energy criteria of a walking step, (4.14), (4.15), (6.17)–(6.20), model.md §6.
+
+Pure functions of recorded time series (numpy), so that they can be re-checked
+from a saved trajectory. Conventions: ``t (n,)`` samples of one step of
+duration T = t[-1] − t[0]; ``torque (n, 6)`` actuator torques Γ (a locked
+joint's is 0), ``joint_rate (n, 6)`` θ̇; ``d`` the step length. Integrals use
+the trapezoidal rule on the samples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+#: Joint-role pairs that are one physical joint on alternate steps: ankles, knees, hips (model.md §6).
+PHYSICAL_PAIRS: tuple[tuple[int, int], ...] = ((0, 5), (1, 4), (2, 3))
+KNEE_PAIR = (1, 4)
+
+
+def trapezoid(values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """∫ values dt along axis 0 by the trapezoidal rule."""
+    dt = np.diff(t)
+    return np.tensordot(dt, 0.5 * (values[1:] + values[:-1]), axes=(0, 0))
+
+
+def storage_power(power: np.ndarray, t: np.ndarray, storing_time: float) -> float:
+    """The smallest constant motor power P with P·T_is = ∫ max(0, |p(t)| − P) dt, (6.20).
+
+    With no storing time (T_is = 0) this is the peak max |p|. f(P) = P·T_is − ∫ max(0, |p| − P) dt
+    increases strictly with P, so bisection finds the root to rounding.
+    """
+    demand = np.abs(np.asarray(power, dtype=float))
+    peak = float(demand.max(initial=0.0))
+    if storing_time <= 0.0 or peak == 0.0:
+        return peak
+    lo, hi = 0.0, peak
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid * storing_time - float(trapezoid(np.maximum(demand - mid, 0.0), t)) < 0.0:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-15 * peak:
+            break
+    return 0.5 * (lo + hi)
+
+
+@dataclass(frozen=True)
+class Criteria:
+    """All criteria of one step (per metre walked).
+
+    Attributes:
+        torque: C_Γ = (1/d) ∫ ΓᵀΓ dt, N²·m·s (4.14).
+        energy: C_E = (1/d) ∫ Σ |Γ_i θ̇_i| dt, J/m (4.15), (6.17).
+        hydraulic: C_hex = (1/d) Σ_i T max_t |Γ_i θ̇_i|, J/m (6.18), per joint role.
+        storage: C_s = (1/d) Σ_i P_i T, J/m (6.19)–(6.20), per role except the locked knee, which
+            uses the physical-knee bookkeeping of model.md §6 and is counted for both knees.
+        hydraulic_physical, storage_physical: every physical joint sized once for both of its roles
+            and counted twice (model.md §6); what the co-simulation measures.
+        cost_of_transport: C_E / (m g), dimensionless (Table 2.1's specific cost of transport).
+    """
+
+    torque: float
+    energy: float
+    hydraulic: float
+    storage: float
+    hydraulic_physical: float
+    storage_physical: float
+    cost_of_transport: float
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def compute_criteria(
+    t: np.ndarray,
+    torque: np.ndarray,
+    joint_rate: np.ndarray,
+    step_length: float,
+    weight: float,
+    stance_knee_locked: bool,
+) -> Criteria:
+    """Every criterion of one step from its time series (see the module docstring for shapes)."""
+    if step_length <= 0:
+        raise ValueError(f"step_length must be positive, got {step_length}")
+    duration = float(t[-1] - t[0])
+    power = torque * joint_rate
+    d = step_length
+    c_torque = float(trapezoid(np.sum(torque * torque, axis=1), t)) / d
+    c_energy = float(trapezoid(np.sum(np.abs(power), axis=1), t)) / d
+    peaks = np.max(np.abs(power), axis=0)
+    c_hex = duration * float(np.sum(peaks)) / d
+
+    # Per role, except the locked knee (physical bookkeeping): it stores through its stance step
+    # (T_is = T, no demand) and spends through its swing step (role 5), sized once, counted twice.
+    role_power = [float(peaks[i]) for i in range(6)]
+    if stance_knee_locked:
+        knee = storage_power(power[:, KNEE_PAIR[1]], t, duration)
+        role_power[KNEE_PAIR[0]] = role_power[KNEE_PAIR[1]] = knee
+    c_storage = duration * sum(role_power) / d
+
+    # Fully physical: one motor per physical joint for both roles, counted for both joints of the pair.
+    hex_phys = 0.0
+    storage_phys = 0.0
+    for stance, swing in PHYSICAL_PAIRS:
+        hex_phys += 2.0 * max(peaks[stance], peaks[swing])
+        cycle_t = np.concatenate([t, t[1:] + duration])
+        cycle_power = np.concatenate([power[:, stance], power[1:, swing]])
+        storing = duration if (stance_knee_locked and (stance, swing) == KNEE_PAIR) else 0.0
+        storage_phys += 2.0 * storage_power(cycle_power, cycle_t, storing)
+    return Criteria(
+        torque=c_torque,
+        energy=c_energy,
+        hydraulic=c_hex,
+        storage=c_storage,
+        hydraulic_physical=duration * hex_phys / d,
+        storage_physical=duration * storage_phys / d,
+        cost_of_transport=c_energy / weight,
+    )

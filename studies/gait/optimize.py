@@ -1,0 +1,412 @@
+"""Multi-start constrained optimisation of a gait with exact derivatives (JAX) and SciPy's SLSQP.
+
+The objective and every constraint are one JAX function of the parameter
+vector; its Jacobian comes from forward-mode automatic differentiation
+(``jax.jacfwd``), compiled once per problem structure. No finite differences.
+
+A start's outcome is accepted as a gait only if SLSQP reports success *and*
+every constraint holds, re-checked on a grid ``check_refinement`` times finer
+than the optimisation grid, within ``feasibility_tolerance`` (scaled units:
+fractions of a limit, of the weight, decimetres, m/s). Otherwise the result is
+``infeasible`` or ``not_converged``, naming the violated constraints.
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+import subprocess
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+from scipy.optimize import minimize
+
+from multibody import HYDROID, Biped
+
+from .cases import CaseOptions
+from .criteria import compute_criteria
+from .result import COORDINATES, GaitResult
+from .single_support_gait import SingleSupportGait
+from .spline import SplineBasis, uniform_grid
+
+jax.config.update("jax_enable_x64", True)
+
+
+@dataclass(frozen=True)
+class OptimizerSettings:
+    """Options of :func:`optimize_gait`.
+
+    Attributes:
+        n_grid: samples of the optimisation grid over one step (constraints are imposed there).
+        check_refinement: the fine re-check grid has ``check_refinement × (n_grid − 1) + 1`` samples.
+        starts: number of seeded starts (the first is the documented default guess).
+        seed: seed of the start perturbations.
+        max_iterations: SLSQP iteration cap per start.
+        ftol: SLSQP's objective tolerance.
+        feasibility_tolerance: largest accepted violation on the fine grid, in scaled units.
+        margin: constraints are imposed as g ≥ margin on the optimisation grid, so that they still
+            hold between its samples.
+    """
+
+    n_grid: int = 41
+    check_refinement: int = 4
+    starts: int = 4
+    seed: int = 0
+    max_iterations: int = 400
+    ftol: float = 1e-9
+    feasibility_tolerance: float = 1e-5
+    margin: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if self.n_grid < 5:
+            raise ValueError(f"n_grid must be ≥ 5, got {self.n_grid}")
+        if self.check_refinement < 1:
+            raise ValueError(f"check_refinement must be ≥ 1, got {self.check_refinement}")
+        if self.starts < 1:
+            raise ValueError(f"starts must be ≥ 1, got {self.starts}")
+        if self.max_iterations < 1:
+            raise ValueError(f"max_iterations must be ≥ 1, got {self.max_iterations}")
+        if not (self.feasibility_tolerance > 0 and self.margin >= 0):
+            raise ValueError("feasibility_tolerance must be > 0 and margin ≥ 0")
+
+
+class CompiledProblem:
+    """Objective, constraints and their exact Jacobians of one problem, compiled with JAX."""
+
+    def __init__(self, problem: SingleSupportGait, settings: OptimizerSettings) -> None:
+        self.problem = problem
+        self.settings = settings
+        self.basis = SplineBasis.with_via_point(uniform_grid(settings.n_grid))
+        fine_n = settings.check_refinement * (settings.n_grid - 1) + 1
+        self.fine_basis = SplineBasis.with_via_point(uniform_grid(fine_n))
+        x0 = default_guess(problem)
+        eq, ineq = self.groups(x0, self.basis, np)
+        self.n_eq = sum(a.size for _, a in eq)
+        self.n_ineq = sum(a.size for _, a in ineq)
+
+        def stacked(x: jax.Array) -> jax.Array:
+            step = problem.step(x, self.basis, jnp)
+            e, i = problem.constraint_groups(x, step, jnp)
+            obj = problem.objective_value(x, step, jnp)
+            return jnp.concatenate([jnp.reshape(obj, (1,)), *[a for _, a in e], *[a for _, a in i]])
+
+        self._values = jax.jit(stacked)
+        self._both = jax.jit(lambda x: (stacked(x), jax.jacfwd(stacked)(x)))
+        self._cache_x: np.ndarray | None = None
+        self._cache: tuple[np.ndarray, np.ndarray] | None = None
+        self.evaluations = 0
+
+    def groups(self, x: np.ndarray, basis: SplineBasis, xp: object) -> tuple[list, list]:
+        step = self.problem.step(x, basis, xp)
+        return self.problem.constraint_groups(x, step, xp)
+
+    def _eval(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self._cache_x is None or not np.array_equal(x, self._cache_x):
+            values, jac = self._both(jnp.asarray(x))
+            self._cache = (np.asarray(values), np.asarray(jac))
+            self._cache_x = np.array(x, copy=True)
+            self.evaluations += 1
+        return self._cache
+
+    def values(self, x: np.ndarray) -> np.ndarray:
+        """[objective, equalities…, inequalities…] without derivatives."""
+        return np.asarray(self._values(jnp.asarray(x)))
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        return self._eval(x)[1]
+
+    def scipy_functions(self) -> tuple:
+        n_eq, margin = self.n_eq, self.settings.margin
+
+        def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
+            v, j = self._eval(x)
+            return float(v[0]), j[0]
+
+        cons = [
+            {
+                "type": "eq",
+                "fun": lambda x: self._eval(x)[0][1 : 1 + n_eq],
+                "jac": lambda x: self._eval(x)[1][1 : 1 + n_eq],
+            },
+            {
+                "type": "ineq",
+                "fun": lambda x: self._eval(x)[0][1 + n_eq :] - margin,
+                "jac": lambda x: self._eval(x)[1][1 + n_eq :],
+            },
+        ]
+        return fun, cons
+
+    def violations(self, x: np.ndarray, basis: SplineBasis) -> tuple[float, str, list[str]]:
+        """Largest violation on ``basis``'s grid, the worst constraint's name and every violated group."""
+        eq, ineq = self.groups(np.asarray(x, dtype=float), basis, np)
+        worst, worst_name, violated = 0.0, "none", []
+        tol = self.settings.feasibility_tolerance
+        for name, arr in eq:
+            v = float(np.max(np.abs(arr))) if arr.size else 0.0
+            if v > worst:
+                worst, worst_name = v, name
+            if v > tol:
+                violated.append(f"{name} ({v:.2e})")
+        for name, arr in ineq:
+            v = float(np.max(-arr, initial=0.0))
+            if not math.isfinite(v):
+                v = math.inf
+            if v > worst:
+                worst, worst_name = v, name
+            if v > tol:
+                violated.append(f"{name} ({v:.2e})")
+        return worst, worst_name, violated
+
+
+def _leg_length(biped: Biped, knee: float) -> float:
+    p = biped.params
+    return math.sqrt(p.l1**2 + p.l2**2 + 2 * p.l1 * p.l2 * math.cos(knee))
+
+
+def default_guess(problem: SingleSupportGait, step_length: float | None = None, crouch: float = 0.97) -> np.ndarray:
+    """The documented initial guess: a symmetric step from the inverse geometric model.
+
+    * end configuration: both feet flat (annex B.1), the hip midway between the ankles at
+      ``crouch`` × the height a straight leg would reach (knees slightly bent), torso upright;
+      with the knee locked, both knees at β (β₀ = 0.15 rad when optimised), the hip at the height
+      the locked legs reach;
+    * step length d₀ = clip(0.25 + 0.25 v, 0.2, 0.55) m;
+    * end velocities: the legs rotate forward at −v / (l1 + l2) (model.md §9), torso and foot still;
+    * via-point: stance leg upright under the hip, swing thigh forward 0.1 rad, swing knee bent 0.5 rad;
+    * springs: K₀ = 5% of k_max; peak-power variables just above the guess' own peaks.
+    """
+    biped, case, layout = problem.biped, problem.case, problem.layout
+    v = problem.speed
+    d = step_length if step_length is not None else float(np.clip(0.25 + 0.25 * v, 0.2, 0.55))
+    rate = -v / (biped.params.l1 + biped.params.l2)
+    values: dict[str, np.ndarray] = {}
+    if case.knee_locked:
+        beta = case.knee_angle if case.knee_angle is not None else 0.15
+        height = math.sqrt(max(_leg_length(biped, beta) ** 2 - (d / 2) ** 2, 0.01))
+        q = biped.flat_feet_configuration(d / 2, height, 0.0, d)[0]
+        end = [q[1], q[4], q[5]] + ([beta] if case.optimise_knee_angle else [])
+    else:
+        beta = 0.0
+        height = crouch * math.sqrt(max(_leg_length(biped, 0.0) ** 2 - (d / 2) ** 2, 0.01))
+        q = biped.flat_feet_configuration(d / 2, height, 0.0, d)[0]
+        end = list(q[1:])
+    values["end"] = np.array(end)
+    if problem.gait == 2:
+        full = {"q_p2": 0.0, "q1": rate, "q2": rate, "q3": rate, "q4": rate, "q5": 0.0}
+        keys = ["q_p2", "q1", "q3", "q4", "q5"] if case.knee_locked else list(full)
+    else:
+        full = {"q1": rate, "q2": rate, "q5": 0.0}
+        keys = ["q1", "q5"] if case.knee_locked else list(full)
+    values["velocity"] = np.array([full[k] for k in keys])
+    via = {"q_p2": 0.0, "q1": -beta / 2, "q2": beta / 2, "q3": 0.1, "q4": -0.4, "q5": 0.0}
+    keys = ["q_p2", "q1", "q3", "q4", "q5"] if case.knee_locked else list(via)
+    values["via"] = np.array([via[k] for k in keys])
+    if layout.has("stiffness"):
+        values["stiffness"] = np.array([0.05 * case.k_max])
+    if layout.has("peak_power"):
+        n_peak = len(layout.get(np.zeros(layout.size), "peak_power"))
+        values["peak_power"] = np.zeros(n_peak)
+        x = layout.pack(values)
+        basis = SplineBasis.with_via_point(uniform_grid(21))
+        power = np.abs(problem.step(x, basis, np)["power"])
+        peaks = power.max(axis=0)
+        if n_peak == 5:
+            peaks = np.array([peaks[0], peaks[2], peaks[3], peaks[5], peaks[4]])
+        values["peak_power"] = 1.1 * peaks + 1.0
+    return np.clip(layout.pack(values), layout.lower, layout.upper)
+
+
+def starting_points(problem: SingleSupportGait, settings: OptimizerSettings) -> list[np.ndarray]:
+    """The default guess, then seeded variations: other step lengths and a Gaussian spread per block."""
+    rng = np.random.default_rng(settings.seed)
+    layout = problem.layout
+    x0 = default_guess(problem)
+    points = [x0]
+    d0 = float(np.clip(0.25 + 0.25 * problem.speed, 0.2, 0.55))
+    for k in range(1, settings.starts):
+        d = d0 * (1.0 + 0.25 * rng.uniform(-1.0, 1.0))
+        base = default_guess(problem, step_length=d, crouch=rng.uniform(0.94, 0.99))
+        x = base + 0.5 * layout.spread * rng.standard_normal(layout.size)
+        points.append(np.clip(x, layout.lower, layout.upper))
+        del k
+    return points
+
+
+def _provenance(settings: OptimizerSettings) -> dict:
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=False
+        ).stdout.strip()
+    except OSError:
+        commit = ""
+    import scipy
+
+    return {
+        "git_commit": commit or "unknown",
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "jax": jax.__version__,
+        "settings": asdict(settings),
+    }
+
+
+def _trajectory(problem: SingleSupportGait, step: dict) -> pd.DataFrame:
+    biped = problem.biped
+    cols: dict[str, np.ndarray] = {"t": step["t"]}
+    for prefix, key in (("", "q"), ("dq_", "dq"), ("ddq_", "ddq")):
+        for j, c in enumerate(COORDINATES):
+            cols[f"{prefix}{c}"] = step[key][:, j]
+    for i in range(6):
+        cols[f"theta_{i + 1}"] = step["theta"][:, i]
+    for i in range(6):
+        cols[f"dtheta_{i + 1}"] = step["theta_rate"][:, i]
+    for i in range(6):
+        cols[f"torque_{i + 1}"] = step["torque"][:, i]
+    for i in range(6):
+        cols[f"spring_torque_{i + 1}"] = step["spring_torque"][:, i]
+    cols["knee_lock_torque"] = step["knee_lock_torque"]
+    r = step["reaction"]
+    cols["R1x"], cols["R1y"] = r[:, 0], r[:, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cols["zmp"] = step["zmp_moment"] / r[:, 1]
+    cog = biped.single.centre_of_mass(step["q"])
+    cols["cog_x"], cols["cog_y"] = cog[:, 0], cog[:, 1]
+    cols["heel2_y"], cols["toe2_y"] = step["heel2_y"], step["toe2_y"]
+    return pd.DataFrame(cols)
+
+
+def optimize_gait(
+    gait: int,
+    speed: float,
+    case: CaseOptions | None = None,
+    objective: str = "torque",
+    settings: OptimizerSettings | None = None,
+    biped: Biped | None = None,
+    progress: object | None = None,
+) -> GaitResult:
+    """Find the optimal cyclic step of gait 1 or 2 at ``speed`` for ``case`` and ``objective``.
+
+    Args:
+        gait: 1 or 2 (gait 3 is a later issue).
+        speed: walking speed (m/s), > 0.
+        case: the study case, :class:`CaseOptions` (case A by default).
+        objective: ``"torque"``, ``"energy"``, ``"hydraulic"`` or ``"storage"``.
+        settings: :class:`OptimizerSettings`.
+        biped: the robot (HYDROID by default).
+        progress: optional callable ``progress(start_index, n_starts, message)``.
+
+    Returns:
+        A :class:`GaitResult`; check ``.status`` (only ``"optimal"`` is a gait).
+    """
+    case = case or CaseOptions()
+    settings = settings or OptimizerSettings()
+    biped = biped or Biped(HYDROID)
+    problem = SingleSupportGait(gait, speed, case, objective, biped)
+    t0 = time.perf_counter()
+    compiled = CompiledProblem(problem, settings)
+    fun, cons = compiled.scipy_functions()
+    bounds = list(zip(problem.layout.lower, problem.layout.upper, strict=True))
+    outcomes = []
+    for k, x0 in enumerate(starting_points(problem, settings)):
+        with np.errstate(all="ignore"):
+            res = minimize(
+                fun,
+                x0,
+                jac=True,
+                method="SLSQP",
+                bounds=bounds,
+                constraints=cons,
+                options={"maxiter": settings.max_iterations, "ftol": settings.ftol},
+            )
+        x = np.clip(res.x, problem.layout.lower, problem.layout.upper)
+        finite = bool(np.all(np.isfinite(compiled.values(x))))
+        worst, worst_name, violated = (
+            compiled.violations(x, compiled.fine_basis) if finite else (math.inf, "non-finite model", ["non-finite"])
+        )
+        objective_value = float(compiled.values(x)[0]) if finite else math.inf
+        outcomes.append((res, x, worst, worst_name, violated, objective_value))
+        if progress is not None:
+            progress(k + 1, settings.starts, f"start {k + 1}: {res.message} (violation {worst:.1e})")
+    wall = time.perf_counter() - t0
+
+    feasible = [o for o in outcomes if o[0].success and not o[4]]
+    if feasible:
+        best = min(feasible, key=lambda o: o[5])
+        status, message = "optimal", "converged; every constraint holds on the fine grid"
+    else:
+        best = min(outcomes, key=lambda o: (o[2], o[5]))
+        if best[4]:
+            status = "infeasible"
+            message = "no start reached a feasible point; violated: " + "; ".join(best[4])
+        else:
+            status = "not_converged"
+            message = f"the optimiser stopped without converging: {best[0].message}"
+    res, x, worst, worst_name, _violated, _ = best
+    return _package(problem, compiled, settings, x, res, status, message, worst, worst_name, wall)
+
+
+def _package(
+    problem: SingleSupportGait,
+    compiled: CompiledProblem,
+    settings: OptimizerSettings,
+    x: np.ndarray,
+    res: object,
+    status: str,
+    message: str,
+    worst: float,
+    worst_name: str,
+    wall: float,
+) -> GaitResult:
+    step = problem.step(x, compiled.fine_basis, np)
+    finite = bool(np.all(np.isfinite(step["torque"]))) and float(step["d"]) > 0
+    trajectory = _trajectory(problem, step) if finite else pd.DataFrame()
+    criteria = (
+        compute_criteria(
+            step["t"],
+            step["torque"],
+            step["theta_rate"],
+            float(step["d"]),
+            problem.biped.params.weight,
+            problem.case.knee_locked,
+        ).as_dict()
+        if finite
+        else {}
+    )
+    impact = {}
+    if problem.impact_kind is not None and finite:
+        impact = {lab: float(v) for lab, v in zip(step["impulse_labels"], step["impulse"], strict=True)}
+    beta = None
+    if problem.case.knee_locked:
+        beta = float(problem._beta(x))
+    return GaitResult(
+        status=status,
+        message=message,
+        gait=problem.gait,
+        case=problem.case.case,
+        speed=problem.speed,
+        objective=problem.objective,
+        case_options=asdict(problem.case),
+        parameters=problem.layout.named(x),
+        criteria=criteria,
+        step_length=float(step["d"]),
+        step_time=float(step["T"]),
+        knee_lock_angle=beta,
+        springs=[float(k) for k in np.asarray(problem.stiffness(x, np))],
+        converged=bool(res.success),
+        iterations=int(res.nit),
+        starts=settings.starts,
+        seed=settings.seed,
+        max_violation=float(worst),
+        worst_constraint=worst_name,
+        wall_time_s=wall,
+        impact=impact,
+        provenance=_provenance(settings),
+        trajectory=trajectory,
+    )

@@ -1,0 +1,159 @@
+"""The outcome of a gait optimisation: ``GaitResult``, saved as ``result.json`` + ``trajectory.csv``."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+RESULT_FILE = "result.json"
+TRAJECTORY_FILE = "trajectory.csv"
+COORDINATES = ("q_p2", "q1", "q2", "q3", "q4", "q5")
+
+#: Status values: only ``"optimal"`` is a gait; the others say why not.
+STATUSES = ("optimal", "infeasible", "not_converged")
+
+
+@dataclass
+class GaitResult:
+    """One optimised (or failed) step, with everything needed to check it.
+
+    Attributes:
+        status: ``"optimal"`` (converged and every constraint holds on the fine grid),
+            ``"infeasible"`` (no start reached a feasible point) or ``"not_converged"``.
+        message: the reason, naming the violated constraints when infeasible.
+        gait, case, speed, objective: the request.
+        case_options: the case's options (springs, knee lock) as a dict.
+        parameters: the optimisation vector by name.
+        criteria: every criterion of the step (:class:`studies.gait.criteria.Criteria`), exact, from ``trajectory``.
+        step_length, step_time: d (m) and T = d / v (s).
+        knee_lock_angle: β (rad) when the knee is locked, else None.
+        springs: per-role stiffness K_1..K_6 (N·m/rad).
+        converged: the optimiser's own success flag for the chosen start.
+        iterations: its iteration count; starts: how many starts were run; seed: their seed.
+        max_violation: the largest constraint violation (scaled units, see the CLI's summary) re-checked
+            on a grid ``check_refinement`` × finer than the optimisation grid; worst_constraint: its name.
+        wall_time_s: wall time of the whole multi-start optimisation.
+        impact: impulses of the end-of-step impact by label (gait 2, knee-locked gait 1).
+        provenance: git commit, package versions, settings.
+        trajectory: one row per time sample (see :data:`TRAJECTORY_COLUMNS` for the required columns).
+    """
+
+    status: str
+    message: str
+    gait: int
+    case: str
+    speed: float
+    objective: str
+    case_options: dict
+    parameters: dict[str, float]
+    criteria: dict[str, float]
+    step_length: float
+    step_time: float
+    knee_lock_angle: float | None
+    springs: list[float]
+    converged: bool
+    iterations: int
+    starts: int
+    seed: int
+    max_violation: float
+    worst_constraint: str
+    wall_time_s: float
+    impact: dict[str, float] = field(default_factory=dict)
+    provenance: dict = field(default_factory=dict)
+    trajectory: pd.DataFrame = field(default_factory=pd.DataFrame, repr=False)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "optimal"
+
+    def summary(self) -> str:
+        """A short human summary."""
+        head = f"gait {self.gait}, case {self.case}, v = {self.speed:g} m/s, objective {self.objective}: {self.status}"
+        if not self.ok:
+            return f"{head}\n  {self.message}"
+        c = self.criteria
+        lines = [
+            head,
+            f"  step length d = {self.step_length:.4f} m, step time T = {self.step_time:.4f} s",
+            f"  C_Γ = {c['torque']:.2f} N²·m·s   C_E = {c['energy']:.3f} J/m   C_hex = {c['hydraulic']:.3f} J/m   "
+            f"C_s = {c['storage']:.3f} J/m   CoT = {c['cost_of_transport']:.4f}",
+            f"  converged in {self.iterations} iterations (best of {self.starts} starts, seed {self.seed}), "
+            f"{self.wall_time_s:.2f} s; max violation on the fine grid {self.max_violation:.2e} "
+            f"({self.worst_constraint})",
+        ]
+        if self.knee_lock_angle is not None:
+            lines.append(f"  knee locked at β = {self.knee_lock_angle:.4f} rad")
+        if any(self.springs):
+            lines.append("  springs K = [" + ", ".join(f"{k:.2f}" for k in self.springs) + "] N·m/rad")
+        return "\n".join(lines)
+
+    def to_json_dict(self) -> dict:
+        data = asdict(self)
+        data.pop("trajectory")
+        data["step_length"] = self.step_length
+        data["step_time"] = self.step_time
+        return _finite_json(data)
+
+    def save(self, directory: str | Path) -> Path:
+        """Write ``result.json`` and ``trajectory.csv`` (full float precision) into ``directory``."""
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = out / (RESULT_FILE + ".tmp")
+        tmp.write_text(json.dumps(self.to_json_dict(), indent=2, allow_nan=False))
+        self.trajectory.to_csv(out / TRAJECTORY_FILE, index=False, float_format="%.17g")
+        tmp.replace(out / RESULT_FILE)
+        return out
+
+    @classmethod
+    def load(cls, directory: str | Path) -> GaitResult:
+        """Read a result saved by :meth:`save`."""
+        src = Path(directory)
+        path = src / RESULT_FILE
+        if not path.is_file():
+            raise ValueError(f"no {RESULT_FILE} in {src}")
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path} is not valid JSON: {exc}") from exc
+        csv = src / TRAJECTORY_FILE
+        data["trajectory"] = pd.read_csv(csv) if csv.is_file() else pd.DataFrame()
+        known = {f for f in cls.__dataclass_fields__}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"{path}: unknown keys {sorted(unknown)}")
+        return cls(**data)
+
+
+def _finite_json(value: object) -> object:
+    """Replace non-finite floats by None so that the JSON is standard."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_json(v) for v in value]
+    return value
+
+
+TRAJECTORY_COLUMNS: tuple[str, ...] = (
+    "t",
+    *COORDINATES,
+    *(f"dq_{c}" for c in COORDINATES),
+    *(f"ddq_{c}" for c in COORDINATES),
+    *(f"theta_{i}" for i in range(1, 7)),
+    *(f"dtheta_{i}" for i in range(1, 7)),
+    *(f"torque_{i}" for i in range(1, 7)),
+    *(f"spring_torque_{i}" for i in range(1, 7)),
+    "knee_lock_torque",
+    "R1x",
+    "R1y",
+    "zmp",
+    "cog_x",
+    "cog_y",
+    "heel2_y",
+    "toe2_y",
+)

@@ -1,0 +1,406 @@
+"""Gaits 1 and 2: one single-support phase per step, closed by a leg exchange (chapter 4, §4.4–§4.5).
+
+The optimisation vector (:class:`~studies.gait.layout.ParameterLayout`) is made of blocks:
+
+* ``end``: the configuration at the end of the step, both feet flat. Following
+  model.md §9 these are the joint angles (q1, q2, q3, q4, q5), not the thesis'
+  (x_h, y_h, q5, d) of the inverse geometric model, whose elbow solution is
+  singular at the straight knees optima favour. One equality constraint keeps
+  the swing foot on the ground; the step length d follows from the forward
+  kinematics. The free dimension is the thesis' 4. With the knee locked the
+  block is (q1, q4, q5[, β]), q2 = q1 + β, q3 = q4 + β (both knees at β at the
+  transition), the thesis' 3.
+* ``velocity``: the end velocities: all six (gait 2) or torso and stance leg
+  (gait 1, the swing leg from a still swing foot (4.6)–(4.9)); with the knee
+  locked q̇2 = q̇1.
+* ``via``: the configuration at mid-step (six, five with the knee locked).
+* ``stiffness``: the spring K when optimised.
+* ``peak_power``: auxiliary epigraph variables for the peak-power criteria
+  (6.18)–(6.20), so that their max becomes smooth constraints.
+
+The initial state of the step follows from the end state: positions by the
+leg exchange E (4.3), velocities by E alone (gait 1, (4.4)) or by the impact
+(3.35)/(3.45) then E (gait 2, (4.10)). Cyclicity therefore holds by
+construction. Every array expression runs with numpy (results) and JAX
+(exact derivatives for the optimiser).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import ModuleType
+
+import numpy as np
+
+from multibody import Biped, leg_exchange_matrix
+from multibody.impacts import contact_jacobian, solve_impact
+from multibody.kinematics import B_DS, B_SS
+from multibody.support_dynamics import zmp_moment
+
+from .cases import CaseOptions
+from .layout import Block, ParameterLayout
+from .spline import SplineBasis
+
+OBJECTIVES: tuple[str, ...] = ("torque", "energy", "hydraulic", "storage")
+_B_SS_INV = np.linalg.inv(B_SS)
+_E_SS = leg_exchange_matrix("single")
+_E_GENERAL = leg_exchange_matrix("general")
+_SPRING_ROLES = {"ankle": (0, 5), "knee": (1, 4), "hip": (2, 3)}
+
+
+@dataclass(frozen=True)
+class Scales:
+    """Scales that make constraints and objectives O(1) for the optimiser (model.md §9)."""
+
+    length: float = 0.1  # m: heights and distances in decimetres
+    speed: float = 1.0  # m/s: post-impact point velocities
+    power: float = 100.0  # W: peak-power epigraph variables
+    objective: dict | None = None
+
+    def objective_scale(self, objective: str) -> float:
+        return {"torque": 1.0e3, "energy": 1.0e2, "hydraulic": 1.0e2, "storage": 1.0e2}[objective]
+
+
+@dataclass(frozen=True)
+class GaitTuning:
+    """Numerical choices of the gait-1/2 formulation, each documented.
+
+    Attributes:
+        min_step_length: d ≥ this (m), keeps T = d / v away from 0.
+        knee_gap: gait 1 needs q3 ≠ q4 at landing (4.9); we ask q3 − q4 ≥ knee_gap (rad), a forward-bent knee.
+        power_smoothing: δ (W) of the smooth |p| ≈ √(p² + δ²) − δ in the energy objective (4.15); the
+            reported criteria are exact.
+        storage_smoothing: width (W) of the softplus standing for max(0, ·) in the storage constraint (6.20).
+    """
+
+    min_step_length: float = 0.05
+    knee_gap: float = 0.02
+    power_smoothing: float = 0.5
+    storage_smoothing: float = 0.5
+
+
+def trapezoid_weights(tau: np.ndarray) -> np.ndarray:
+    """Weights w with ∫₀¹ f dτ ≈ w·f on the grid (the trapezoidal rule); ∫ f dt = T w·f."""
+    w = np.zeros_like(tau)
+    dt = np.diff(tau)
+    w[:-1] += 0.5 * dt
+    w[1:] += 0.5 * dt
+    return w
+
+
+class SingleSupportGait:
+    """The optimisation problem of one gait-1 or gait-2 step at a given speed.
+
+    Args:
+        gait: 1 (impactless) or 2 (flat-foot impact).
+        speed: walking speed v (m/s), > 0.
+        case: the study case (springs, knee lock).
+        objective: the criterion minimised, one of :data:`OBJECTIVES`.
+        biped: the robot model.
+        tuning: numerical choices.
+    """
+
+    def __init__(
+        self,
+        gait: int,
+        speed: float,
+        case: CaseOptions,
+        objective: str,
+        biped: Biped,
+        tuning: GaitTuning | None = None,
+    ) -> None:
+        if gait not in (1, 2):
+            raise ValueError(f"gait must be 1 or 2 for a single-support gait, got {gait!r}")
+        if not (isinstance(speed, (int, float)) and np.isfinite(speed) and speed > 0):
+            raise ValueError(f"speed must be a positive number of m/s, got {speed!r}")
+        if objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}; got {objective!r}")
+        self.gait = gait
+        self.speed = float(speed)
+        self.case = case
+        self.objective = objective
+        self.biped = biped
+        self.tuning = tuning or GaitTuning()
+        self.scales = Scales()
+        self.layout = self._build_layout()
+        ch = biped.single
+        self._ankle2 = [ch.point_index("ankle2")]
+        self._sole2 = [ch.point_index("sole2")]
+        self._swing_foot = [ch.point_index("heel2"), ch.point_index("toe2")]
+        self._hip = [ch.point_index("hip")]
+        self._liftoff = [biped.general.point_index("heel1"), biped.general.point_index("toe1")]
+        self.impact_kind = None
+        if gait == 2 or case.knee_locked:
+            self.impact_kind = "flat_knee_locked" if case.knee_locked else "flat"
+
+    # ------------------------------------------------------------------ layout
+    def _build_layout(self) -> ParameterLayout:
+        locked = self.case.knee_locked
+        ang, vel = 1.5, 8.0  # rad and rad/s: generous bounds, the joint limits are constraints
+        blocks = []
+        if locked:
+            names = ["q1", "q4", "q5"] + (["beta"] if self.case.optimise_knee_angle else [])
+        else:
+            names = ["q1", "q2", "q3", "q4", "q5"]
+        lower = [-ang] * len(names)
+        upper = [ang] * len(names)
+        if "beta" in names:
+            lower[-1], upper[-1] = 0.0, 1.2
+        blocks.append(Block("end", tuple(f"end_{n}" for n in names), tuple(lower), tuple(upper), 0.05))
+        if self.gait == 2:
+            v_names = ["q_p2", "q1", "q3", "q4", "q5"] if locked else ["q_p2", "q1", "q2", "q3", "q4", "q5"]
+        else:
+            v_names = ["q1", "q5"] if locked else ["q1", "q2", "q5"]
+        blocks.append(
+            Block("velocity", tuple(f"end_d{n}" for n in v_names), (-vel,) * len(v_names), (vel,) * len(v_names), 0.2)
+        )
+        m_names = ["q_p2", "q1", "q3", "q4", "q5"] if locked else ["q_p2", "q1", "q2", "q3", "q4", "q5"]
+        blocks.append(
+            Block("via", tuple(f"via_{n}" for n in m_names), (-ang,) * len(m_names), (ang,) * len(m_names), 0.05)
+        )
+        if self.case.optimise_stiffness:
+            blocks.append(Block("stiffness", ("K",), (0.0,), (self.case.k_max,), 20.0))
+        if self.objective in ("hydraulic", "storage"):
+            n_peak = 5 if (self.objective == "storage" and locked) else 6
+            blocks.append(
+                Block("peak_power", tuple(f"P{i}" for i in range(n_peak)), (0.0,) * n_peak, (5.0e3,) * n_peak, 10.0)
+            )
+        return ParameterLayout(tuple(blocks))
+
+    # ------------------------------------------------------------ unpacking
+    def _beta(self, x: object) -> object:
+        if self.case.optimise_knee_angle:
+            return self.layout.get(x, "end")[-1]
+        return self.case.knee_angle
+
+    def end_configuration(self, x: object, xp: ModuleType) -> object:
+        """q_ss at the end of the step ``(6,)``: swing foot flat, q_p2 = 0."""
+        e = self.layout.get(x, "end")
+        zero = 0.0 * e[0]
+        if self.case.knee_locked:
+            beta = self._beta(x)
+            q1, q4, q5 = e[0], e[1], e[2]
+            return xp.stack([zero, q1, q1 + beta, q4 + beta, q4, q5])
+        return xp.concatenate([xp.stack([zero]), e])
+
+    def via_configuration(self, x: object, xp: ModuleType) -> object:
+        m = self.layout.get(x, "via")
+        if self.case.knee_locked:
+            return xp.stack([m[0], m[1], m[1] + self._beta(x), m[2], m[3], m[4]])
+        return m
+
+    def end_velocity(self, x: object, q_end: object, xp: ModuleType) -> object:
+        """q̇_ss at the end of the step ``(6,)``; gait 1 closes the swing leg on a still foot (4.6)–(4.9)."""
+        v = self.layout.get(x, "velocity")
+        locked = self.case.knee_locked
+        if self.gait == 2:
+            if locked:
+                return xp.stack([v[0], v[1], v[1], v[2], v[3], v[4]])
+            return v
+        dq1, dq2, dq5 = (v[0], v[0], v[1]) if locked else (v[0], v[1], v[2])
+        jac = self.biped.single.jacobians(q_end[None], self._ankle2)[0, 0]  # (2, 6) of the swing ankle
+        rhs = -(jac[:, 1] * dq1 + jac[:, 2] * dq2 + jac[:, 5] * dq5)
+        dq34 = xp.linalg.solve(jac[:, 3:5], rhs)  # (4.9): the swing ankle, and so the flat foot, at rest
+        zero = 0.0 * dq1
+        return xp.stack([zero, dq1, dq2, dq34[0], dq34[1], dq5])
+
+    def stiffness(self, x: object, xp: ModuleType) -> object:
+        """Per-role spring stiffness ``(6,)`` (N·m/rad)."""
+        k = np.zeros(6)
+        if not self.case.has_springs:
+            return xp.asarray(k)
+        roles = _SPRING_ROLES[self.case.spring_joint]
+        chosen = roles[:1] if self.case.spring_legs == "stance" else roles
+        mask = np.zeros(6)
+        mask[list(chosen)] = 1.0
+        value = self.layout.get(x, "stiffness")[0] if self.case.optimise_stiffness else self.case.stiffness
+        return xp.asarray(mask) * value
+
+    # -------------------------------------------------------------- one step
+    def step(self, x: object, basis: SplineBasis, xp: ModuleType) -> dict:
+        """Everything about the step of parameters ``x`` on the grid of ``basis``."""
+        biped, p = self.biped, self.biped.params
+        ch = biped.single
+        q_end = self.end_configuration(x, xp)
+        dq_end = self.end_velocity(x, q_end, xp)
+        q_via = self.via_configuration(x, xp)
+        ankle2 = ch.positions(q_end[None], self._ankle2)[0, 0]
+        d = ankle2[0]  # the stance ankle is at x = 0
+        duration = d / self.speed
+        q0 = _E_SS @ q_end
+        out: dict = {
+            "d": d,
+            "T": duration,
+            "landing_height": ankle2[1] - p.h_p,
+            "weights": trapezoid_weights(basis.tau),
+        }
+
+        if self.impact_kind is None:
+            dq0 = _E_SS @ dq_end
+        else:
+            hip = ch.positions(q_end[None], self._hip)[0, 0]
+            hip_v = ch.velocities(q_end[None], dq_end[None], self._hip)[0, 0]
+            zero = 0.0 * q_end[:1]
+            q_gen = xp.concatenate([zero, q_end, hip])[None]
+            dq_gen = xp.concatenate([zero, dq_end, hip_v])[None]
+            jac, labels = contact_jacobian(biped.general, q_gen, self.impact_kind)
+            dq_plus, impulse = solve_impact(biped.general.mass_matrix(q_gen), jac, dq_gen)
+            liftoff = biped.general.velocities(q_gen, dq_plus, self._liftoff)[0, :, 1]
+            dq0 = (dq_plus @ _E_GENERAL.T)[0, 1:7]
+            out.update(
+                impulse=impulse[0],
+                impulse_labels=labels,
+                liftoff_velocity=liftoff,
+                pre_impact_sole_velocity=ch.velocities(q_end[None], dq_end[None], self._sole2)[0, 0, 1],
+                dq_plus_general=dq_plus[0],
+                dq_minus_general=dq_gen[0],
+            )
+
+        boundary = xp.stack([q0, duration * dq0, q_via, q_end, duration * dq_end])
+        q, dq, ddq = basis.evaluate(boundary, duration)
+        joint_torque, reaction = ch.link_forces(q, dq, ddq, transform=_B_SS_INV)
+        angles, _ = ch.split(q)
+        rates, _ = ch.split_rate(dq)
+        theta, theta_rate = angles @ B_DS, rates @ B_DS
+        spring = theta * self.stiffness(x, xp)
+        torque = joint_torque + spring
+        if self.case.knee_locked:
+            # The lock, not the actuator, carries the stance knee (model.md §3).
+            torque = torque * xp.asarray([1.0, 0.0, 1.0, 1.0, 1.0, 1.0])
+        feet = ch.positions(q, self._swing_foot)[..., 1]
+        out.update(
+            t=basis.tau * duration,
+            q=q,
+            dq=dq,
+            ddq=ddq,
+            q0=q0,
+            dq0=dq0,
+            q_end=q_end,
+            dq_end=dq_end,
+            theta=theta,
+            theta_rate=theta_rate,
+            joint_torque=joint_torque,
+            spring_torque=spring,
+            torque=torque,
+            knee_lock_torque=(joint_torque + spring)[:, 1] if self.case.knee_locked else 0.0 * reaction[:, 0],
+            power=torque * theta_rate,
+            reaction=reaction,
+            zmp_moment=zmp_moment(p, joint_torque[:, 0], reaction[:, 0]),
+            heel2_y=feet[:, 0],
+            toe2_y=feet[:, 1],
+        )
+        return out
+
+    # -------------------------------------------------- constraints, objective
+    def constraint_groups(self, x: object, step: dict, xp: ModuleType) -> tuple[list, list]:
+        """Named equality (= 0) and inequality (≥ 0) constraints, each a scaled 1-D array (§4.9)."""
+        p, lim, sc = self.biped.params, self.biped.params.limits, self.scales
+        weight = p.weight
+        torque_max = np.asarray(lim.torque_max)
+        rate_max = np.asarray(lim.dtheta_max)
+        lo, hi = np.asarray(lim.theta_min), np.asarray(lim.theta_max)
+        span = hi - lo
+        r_x, r_y = step["reaction"][:, 0], step["reaction"][:, 1]
+        eq = [("swing foot on the ground at landing", xp.reshape(step["landing_height"] / sc.length, (1,)))]
+        ineq = [
+            (
+                "torque limit (4.26)",
+                xp.concatenate(
+                    [
+                        ((torque_max - step["torque"]) / torque_max).ravel(),
+                        ((torque_max + step["torque"]) / torque_max).ravel(),
+                    ]
+                ),
+            ),
+            (
+                "velocity limit (4.26)",
+                xp.concatenate(
+                    [
+                        ((rate_max - step["theta_rate"]) / rate_max).ravel(),
+                        ((rate_max + step["theta_rate"]) / rate_max).ravel(),
+                    ]
+                ),
+            ),
+            (
+                "position limit (4.27)",
+                xp.concatenate([((step["theta"] - lo) / span).ravel(), ((hi - step["theta"]) / span).ravel()]),
+            ),
+            ("no take-off (4.17)", r_y / weight),
+            ("no slip (4.19)", xp.concatenate([(p.mu * r_y - r_x) / weight, (p.mu * r_y + r_x) / weight])),
+            (
+                "ZMP in the foot (4.18)",
+                xp.concatenate(
+                    [
+                        (step["zmp_moment"] + p.l_p * r_y) / (weight * p.L_p),
+                        (p.toe_length * r_y - step["zmp_moment"]) / (weight * p.L_p),
+                    ]
+                ),
+            ),
+            (
+                "swing heel and toe above the ground (4.20)",
+                xp.concatenate([step["heel2_y"][1:-1], step["toe2_y"][1:-1]]) / sc.length,
+            ),
+            ("step length", xp.reshape((step["d"] - self.tuning.min_step_length) / sc.length, (1,))),
+        ]
+        if self.gait == 1:
+            q_end = step["q_end"]
+            ineq.append(("q3 ≠ q4 at landing (4.9)", xp.reshape(q_end[3] - q_end[4] - self.tuning.knee_gap, (1,))))
+        if self.impact_kind is not None:
+            imp = step["impulse"]
+            scale = p.total_mass * sc.speed
+            i_x, i_y, m_2 = imp[0], imp[1], imp[2]
+            ineq += [
+                ("impact: impulse pushes up (4.21)", xp.reshape(i_y / scale, (1,))),
+                (
+                    "impact: impulse in the friction cone (4.21)",
+                    xp.stack([(p.mu * i_y - i_x) / scale, (p.mu * i_y + i_x) / scale]),
+                ),
+                (
+                    "impact: impulse ZMP under the foot (4.22)",
+                    xp.stack([(m_2 + p.l_p * i_y) / (scale * p.L_p), (p.toe_length * i_y - m_2) / (scale * p.L_p)]),
+                ),
+                ("impact: old stance heel and toe lift off (4.23)", step["liftoff_velocity"] / sc.speed),
+                ("impact: swing foot moves down before impact", xp.reshape(-step["pre_impact_sole_velocity"], (1,))),
+            ]
+        if self.layout.has("peak_power"):
+            ineq.append(("peak power epigraph", self._peak_constraints(x, step, xp)))
+        return eq, ineq
+
+    def _peak_variables(self, x: object) -> object:
+        return self.layout.get(x, "peak_power")
+
+    def _peak_constraints(self, x: object, step: dict, xp: ModuleType) -> object:
+        """P_i ≥ |p_i(t)| on the grid; for storage with the knee locked, (6.20) on the physical knee."""
+        sc = self.scales
+        peak = self._peak_variables(x)
+        power = step["power"]
+        if self.objective == "storage" and self.case.knee_locked:
+            roles = [0, 2, 3, 5]
+            p_roles = xp.stack([peak[0], peak[1], peak[2], peak[3]])
+            rows = [((p_roles - power[:, roles]) / sc.power).ravel(), ((p_roles + power[:, roles]) / sc.power).ravel()]
+            knee = peak[4]
+            width = self.tuning.storage_smoothing
+            demand = xp.sqrt(power[:, 4] ** 2 + width**2)
+            excess = width * xp.logaddexp(0.0, (demand - knee) / width)  # softplus ≈ max(0, |p| − P)
+            stored = knee * step["T"] - step["T"] * (step["weights"] @ excess)
+            rows.append(xp.reshape(stored / (sc.power * step["T"]), (1,)))
+            return xp.concatenate(rows)
+        return xp.concatenate([((peak - power) / sc.power).ravel(), ((peak + power) / sc.power).ravel()])
+
+    def objective_value(self, x: object, step: dict, xp: ModuleType) -> object:
+        """The optimised criterion (smooth surrogate where needed), divided by its scale."""
+        d, duration = step["d"], step["T"]
+        w = step["weights"]
+        if self.objective == "torque":
+            value = duration * (w @ xp.sum(step["torque"] ** 2, axis=1)) / d
+        elif self.objective == "energy":
+            delta = self.tuning.power_smoothing
+            smooth_abs = xp.sqrt(step["power"] ** 2 + delta**2) - delta
+            value = duration * (w @ xp.sum(smooth_abs, axis=1)) / d
+        else:
+            peak = self._peak_variables(x)
+            if self.objective == "storage" and self.case.knee_locked:
+                value = duration * (xp.sum(peak[:4]) + 2.0 * peak[4]) / d
+            else:
+                value = duration * xp.sum(peak) / d
+        return value / self.scales.objective_scale(self.objective)
