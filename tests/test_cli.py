@@ -23,3 +23,79 @@ def test_unknown_command_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
         main(["fly"])
     assert exc.value.code == 2
     assert "invalid choice" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["optimize", "--gait", "2", "--speed", "-1", "--out", "x"], "--speed must be positive"),
+        (["optimize", "--gait", "2", "--speed", "0.5", "--out", "x", "--case", "Z"], "argument --case: invalid choice"),
+        (["optimize", "--gait", "3", "--speed", "0.5", "--out", "x"], "argument --gait: invalid choice"),
+        (["optimize", "--gait", "2", "--speed", "0.5", "--out", "x", "--joint", "knee"], "does not apply"),
+        (["optimize", "--gait", "2", "--speed", "0.5", "--out", "x", "--case", "B1"], "needs joint"),
+        (
+            [
+                "optimize",
+                "--gait",
+                "2",
+                "--speed",
+                "0.5",
+                "--out",
+                "x",
+                "--case",
+                "B1",
+                "--joint",
+                "hip",
+                "--k",
+                "900",
+                "--k-max",
+                "100",
+            ],
+            "bounds contradict",
+        ),
+        (["optimize", "--gait", "2", "--speed", "0.5", "--out", "x", "--starts", "0"], "starts must be"),
+    ],
+)
+def test_bad_optimize_arguments_get_one_line_errors(
+    args: list[str], needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    try:
+        code = main(args)
+    except SystemExit as exc:
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1
+
+
+def test_optimize_writes_a_result_and_prints_json(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    out = tmp_path / "run"
+    code = main(["optimize", "--gait", "2", "--speed", "0.5", "--out", str(out), "--starts", "1", "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0 and data["status"] == "optimal"
+    for key in (
+        "gait",
+        "case",
+        "speed",
+        "objective",
+        "criteria",
+        "step_length",
+        "step_time",
+        "converged",
+        "max_violation",
+        "knee_lock_angle",
+        "springs",
+        "wall_time_s",
+    ):
+        assert key in data
+    assert set(data["criteria"]) >= {"torque", "energy", "hydraulic", "storage", "cost_of_transport"}
+    assert (out / "result.json").is_file() and (out / "trajectory.csv").is_file()
+
+
+def test_infeasible_request_exits_non_zero_with_the_reason(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["optimize", "--gait", "2", "--speed", "6", "--out", str(tmp_path), "--starts", "1", "--grid", "21"])
+    captured = capsys.readouterr()
+    assert code == 1
+    assert "infeasible" in captured.err or "not_converged" in captured.err
