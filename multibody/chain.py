@@ -245,18 +245,27 @@ class PlanarChain:
     def _link_forces_generic(
         self, q: Array, dq: Array, ddq: Array, gravity: bool, transform: np.ndarray | None
     ) -> tuple[Array, Array]:
-        """τ = Σ_k J_kᵀ F_k + I ä with F_k = m_k (p̈_k + g ŷ): the kernel's formula for any array namespace."""
+        """τ = Σ_k J_kᵀ F_k + I ä with F_k = m_k (p̈_k + g ŷ): the kernel's formula for any array namespace.
+
+        With ∂p_k/∂a_j = R(a_j) S r_kj the projection is, per angle j,
+        τ_j = cos a_j Σ_k (X_kj F_ky − Y_kj F_kx) − sin a_j Σ_k (X_kj F_kx + Y_kj F_ky) + I_j ä_j,
+        four ``(n, bodies) @ (bodies, 7)`` products.
+        """
         xp = array_namespace(q, dq, ddq)
-        bodies = list(self.body_points)
-        acc = self.accelerations(q, dq, ddq, bodies)
+        a, _ = self.split(q)
+        acc = self.accelerations(q, dq, ddq, list(self.body_points))
         g = self.g if gravity else 0.0
-        force = (acc + xp.asarray([0.0, g])) * self.masses[:, None]  # (n, bodies, 2)
-        tau = xp.einsum("npij,npi->nj", self.jacobians(q, bodies), force)
+        fx = acc[..., 0] * self.masses
+        fy = (acc[..., 1] + g) * self.masses
+        bx, by = self._body_x, self._body_y
+        c, s = cos_sin(a, xp)
         dda, _ = self.split_rate(ddq)
-        tau = tau + self.reduce(dda * self.inertias, 0.0 * dda[:, :2])
+        tau_angles = c * (fy @ bx - fx @ by) - s * (fx @ bx + fy @ by) + dda * self.inertias
+        total = xp.stack([xp.sum(fx, axis=1), xp.sum(fy, axis=1)], axis=1)
+        tau = self.reduce(tau_angles, total)
         if transform is not None:
             tau = tau @ transform.T
-        return tau, xp.sum(force, axis=1)
+        return tau, total
 
     def coriolis_vector(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """C(q, q̇) q̇ ``(n, ndof)``."""

@@ -302,40 +302,17 @@ class SingleSupportGait:
         span = hi - lo
         r_x, r_y = step["reaction"][:, 0], step["reaction"][:, 1]
         eq = [("swing foot on the ground at landing", xp.reshape(step["landing_height"] / sc.length, (1,)))]
+        # Two-sided bounds as one smooth row each (half the rows SLSQP has to carry):
+        # |u| ≤ 1 ⇔ 1 − u² ≥ 0; lo ≤ θ ≤ hi ⇔ (θ − lo)(hi − θ) ≥ 0; |R_x| ≤ μ R_y ⇔ μ²R_y² − R_x² ≥ 0 given
+        # R_y ≥ 0; likewise for the ZMP, whose two factors cannot both be negative while R_y ≥ 0.
+        zm = step["zmp_moment"]
         ineq = [
-            (
-                "torque limit (4.26)",
-                xp.concatenate(
-                    [
-                        ((torque_max - step["torque"]) / torque_max).ravel(),
-                        ((torque_max + step["torque"]) / torque_max).ravel(),
-                    ]
-                ),
-            ),
-            (
-                "velocity limit (4.26)",
-                xp.concatenate(
-                    [
-                        ((rate_max - step["theta_rate"]) / rate_max).ravel(),
-                        ((rate_max + step["theta_rate"]) / rate_max).ravel(),
-                    ]
-                ),
-            ),
-            (
-                "position limit (4.27)",
-                xp.concatenate([((step["theta"] - lo) / span).ravel(), ((hi - step["theta"]) / span).ravel()]),
-            ),
+            ("torque limit (4.26)", (1.0 - (step["torque"] / torque_max) ** 2).ravel()),
+            ("velocity limit (4.26)", (1.0 - (step["theta_rate"] / rate_max) ** 2).ravel()),
+            ("position limit (4.27)", (4.0 * (step["theta"] - lo) * (hi - step["theta"]) / span**2).ravel()),
             ("no take-off (4.17)", r_y / weight),
-            ("no slip (4.19)", xp.concatenate([(p.mu * r_y - r_x) / weight, (p.mu * r_y + r_x) / weight])),
-            (
-                "ZMP in the foot (4.18)",
-                xp.concatenate(
-                    [
-                        (step["zmp_moment"] + p.l_p * r_y) / (weight * p.L_p),
-                        (p.toe_length * r_y - step["zmp_moment"]) / (weight * p.L_p),
-                    ]
-                ),
-            ),
+            ("no slip (4.19)", ((p.mu * r_y) ** 2 - r_x**2) / weight**2),
+            ("ZMP in the foot (4.18)", (zm + p.l_p * r_y) * (p.toe_length * r_y - zm) / (weight * p.L_p) ** 2),
             (
                 "swing heel and toe above the ground (4.20)",
                 xp.concatenate([step["heel2_y"][1:-1], step["toe2_y"][1:-1]]) / sc.length,
@@ -353,11 +330,11 @@ class SingleSupportGait:
                 ("impact: impulse pushes up (4.21)", xp.reshape(i_y / scale, (1,))),
                 (
                     "impact: impulse in the friction cone (4.21)",
-                    xp.stack([(p.mu * i_y - i_x) / scale, (p.mu * i_y + i_x) / scale]),
+                    xp.reshape(((p.mu * i_y) ** 2 - i_x**2) / scale**2, (1,)),
                 ),
                 (
                     "impact: impulse ZMP under the foot (4.22)",
-                    xp.stack([(m_2 + p.l_p * i_y) / (scale * p.L_p), (p.toe_length * i_y - m_2) / (scale * p.L_p)]),
+                    xp.reshape((m_2 + p.l_p * i_y) * (p.toe_length * i_y - m_2) / (scale * p.L_p) ** 2, (1,)),
                 ),
                 ("impact: old stance heel and toe lift off (4.23)", step["liftoff_velocity"] / sc.speed),
                 ("impact: swing foot moves down before impact", xp.reshape(-step["pre_impact_sole_velocity"], (1,))),
