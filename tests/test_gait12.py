@@ -230,3 +230,13 @@ def test_bad_requests_are_named(biped: Biped) -> None:
         CaseOptions("C2")
     with pytest.raises(ValueError, match="starts must be"):
         OptimizerSettings(starts=0)
+
+
+def test_gait2_optimum_satisfies_the_kkt_conditions(biped: Biped, gait2: tuple[GaitResult, GaitResult]) -> None:
+    """First-order optimality checked independently of SLSQP: ∇f = Σ λ ∇g with λ ≥ 0 on the active set."""
+    result, _ = gait2
+    problem = SingleSupportGait(2, 0.5, CaseOptions(), "torque", biped)
+    compiled = CompiledProblem(problem, OptimizerSettings())
+    x = np.array(list(result.parameters.values()))
+    residual = compiled.kkt_residual(x, problem.layout.lower, problem.layout.upper)
+    assert residual <= OptimizerSettings().kkt_tolerance

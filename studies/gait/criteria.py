@@ -114,7 +114,7 @@ def compute_criteria(
         energy=c_energy,
         hydraulic=c_hex,
         storage=c_storage,
-        hydraulic_physical=duration * hex_phys / d,
-        storage_physical=duration * storage_phys / d,
+        hydraulic_physical=float(duration * hex_phys / d),
+        storage_physical=float(duration * storage_phys / d),
         cost_of_transport=c_energy / weight,
     )

@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pandas as pd
-from scipy.optimize import minimize
+from scipy.optimize import minimize, nnls
 
 from multibody import HYDROID, Biped
 
@@ -51,6 +51,11 @@ class OptimizerSettings:
         feasibility_tolerance: largest accepted violation on the fine grid, in scaled units.
         margin: constraints are imposed as g ≥ margin on the optimisation grid, so that they still
             hold between its samples.
+        restarts: how many times SLSQP is restarted from where its line search stalled (exit mode 8).
+        kkt_tolerance: a stalled start (exit mode 8) still counts as converged when the first-order
+            optimality residual ‖∇f − Σ λ_i ∇g_i‖ / ‖∇f‖, with λ ≥ 0 on the active inequalities and
+            bounds (non-negative least squares), is below this. SLSQP's own successful exits reach
+            1e-5 to 2e-4 here (gait 1 with the knee locked, 0.5 m/s), hence 1e-3.
     """
 
     n_grid: int = 41
@@ -61,6 +66,8 @@ class OptimizerSettings:
     ftol: float = 1e-9
     feasibility_tolerance: float = 1e-5
     margin: float = 1e-3
+    restarts: int = 2
+    kkt_tolerance: float = 1e-3
 
     def __post_init__(self) -> None:
         if self.n_grid < 5:
@@ -69,6 +76,8 @@ class OptimizerSettings:
             raise ValueError(f"check_refinement must be ≥ 1, got {self.check_refinement}")
         if self.starts < 1:
             raise ValueError(f"starts must be ≥ 1, got {self.starts}")
+        if self.restarts < 0:
+            raise ValueError(f"restarts must be ≥ 0, got {self.restarts}")
         if self.max_iterations < 1:
             raise ValueError(f"max_iterations must be ≥ 1, got {self.max_iterations}")
         if not (self.feasibility_tolerance > 0 and self.margin >= 0):
@@ -140,6 +149,25 @@ class CompiledProblem:
             },
         ]
         return fun, cons
+
+    def kkt_residual(self, x: np.ndarray, lower: np.ndarray, upper: np.ndarray, active: float = 1e-6) -> float:
+        """Relative first-order optimality residual at x (see ``OptimizerSettings.kkt_tolerance``).
+
+        Active: the equalities (either sign), inequalities within ``active`` of the margin, and
+        bounds within ``active`` of x. Multipliers by non-negative least squares.
+        """
+        values, jac = self._eval(np.asarray(x, dtype=float))
+        grad = jac[0]
+        eq = jac[1 : 1 + self.n_eq]
+        g = values[1 + self.n_eq :] - self.settings.margin
+        ineq = jac[1 + self.n_eq :][g <= active]
+        eye = np.eye(x.size)
+        bounds = np.vstack([eye[x - lower <= active], -eye[upper - x <= active]])
+        normals = np.vstack([eq, -eq, ineq, bounds])
+        if normals.size == 0:
+            return float(np.linalg.norm(grad) / max(np.linalg.norm(grad), 1e-300))
+        _, residual = nnls(normals.T, grad, maxiter=50 * normals.shape[0])
+        return float(residual / max(np.linalg.norm(grad), 1e-300))
 
     def violations(self, x: np.ndarray, basis: SplineBasis) -> tuple[float, str, list[str]]:
         """Largest violation on ``basis``'s grid, the worst constraint's name and every violated group."""
@@ -315,18 +343,35 @@ def optimize_gait(
     bounds = list(zip(problem.layout.lower, problem.layout.upper, strict=True))
     outcomes = []
     for k, x0 in enumerate(starting_points(problem, settings)):
-        with np.errstate(all="ignore"):
-            res = minimize(
-                fun,
-                x0,
-                jac=True,
-                method="SLSQP",
-                bounds=bounds,
-                constraints=cons,
-                options={"maxiter": settings.max_iterations, "ftol": settings.ftol},
-            )
+        res, iterations = None, 0
+        start = x0
+        for _attempt in range(1 + settings.restarts):
+            with np.errstate(all="ignore"):
+                res = minimize(
+                    fun,
+                    start,
+                    jac=True,
+                    method="SLSQP",
+                    bounds=bounds,
+                    constraints=cons,
+                    options={"maxiter": settings.max_iterations, "ftol": settings.ftol},
+                )
+            iterations += int(res.nit)
+            # SLSQP's line search can stall near an optimum ("positive directional derivative",
+            # exit mode 8); a restart from where it stopped rebuilds its quasi-Newton matrix.
+            if res.success or res.status != 8 or not np.all(np.isfinite(res.x)):
+                break
+            start = res.x
+        res.nit = iterations
         x = np.clip(res.x, problem.layout.lower, problem.layout.upper)
         finite = bool(np.all(np.isfinite(compiled.values(x))))
+        if finite and not res.success and res.status == 8:
+            # The line search stalled: accept the point only if it satisfies the first-order
+            # optimality (KKT) conditions, checked independently of SLSQP.
+            residual = compiled.kkt_residual(x, problem.layout.lower, problem.layout.upper)
+            if residual <= settings.kkt_tolerance:
+                res.success = True
+                res.message = f"{res.message}; KKT conditions hold (relative residual {residual:.1e})"
         worst, worst_name, violated = (
             compiled.violations(x, compiled.fine_basis) if finite else (math.inf, "non-finite model", ["non-finite"])
         )

@@ -337,8 +337,12 @@ class SingleSupportGait:
                     xp.reshape((m_2 + p.l_p * i_y) * (p.toe_length * i_y - m_2) / (scale * p.L_p) ** 2, (1,)),
                 ),
                 ("impact: old stance heel and toe lift off (4.23)", step["liftoff_velocity"] / sc.speed),
-                ("impact: swing foot moves down before impact", xp.reshape(-step["pre_impact_sole_velocity"], (1,))),
             ]
+            if self.gait == 2:
+                # In gait 1 the swing foot lands still by construction (4.9): nothing to constrain.
+                ineq.append(
+                    ("impact: swing foot moves down before impact", xp.reshape(-step["pre_impact_sole_velocity"], (1,)))
+                )
         if self.layout.has("peak_power"):
             ineq.append(("peak power epigraph", self._peak_constraints(x, step, xp)))
         return eq, ineq
