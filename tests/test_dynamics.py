@@ -63,16 +63,20 @@ def test_gravity_is_gradient_of_potential(biped: Biped, rng: np.random.Generator
     assert np.max(np.abs(grad - ch.gravity_vector(q))) < TIGHT
 
 
-@pytest.mark.parametrize("support", SUPPORTS)
-def test_fast_inverse_dynamics_equals_matrix_form(biped: Biped, rng: np.random.Generator, support: str) -> None:
-    ch = biped.chain(support)
-    q, dq, ddq = random_states(rng, 300, WIDTH[support])
-    matrix_form = (
+def _matrix_form(ch, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:  # noqa: ANN001
+    """A q̈ + C q̇ + G from the independently coded A (3.25), C (3.30) and G (3.31)."""
+    return (
         np.einsum("nij,nj->ni", ch.mass_matrix(q), ddq)
         + np.einsum("nij,nj->ni", ch.coriolis_matrix(q, dq), dq)
         + ch.gravity_vector(q)
     )
-    assert np.max(np.abs(ch.generalized_forces(q, dq, ddq) - matrix_form)) < TIGHT
+
+
+@pytest.mark.parametrize("support", SUPPORTS)
+def test_fast_inverse_dynamics_equals_matrix_form(biped: Biped, rng: np.random.Generator, support: str) -> None:
+    ch = biped.chain(support)
+    q, dq, ddq = random_states(rng, 300, WIDTH[support])
+    assert np.max(np.abs(ch.generalized_forces(q, dq, ddq) - _matrix_form(ch, q, dq, ddq))) < TIGHT
 
 
 @pytest.mark.parametrize("support", SUPPORTS)
@@ -193,12 +197,7 @@ def test_parallel_kernel_equals_matrix_form(biped: Biped, rng: np.random.Generat
 
     ch = biped.general
     q, dq, ddq = random_states(rng, PARALLEL_MIN_SAMPLES + 123, 9)
-    matrix_form = (
-        np.einsum("nij,nj->ni", ch.mass_matrix(q), ddq)
-        + np.einsum("nij,nj->ni", ch.coriolis_matrix(q, dq), dq)
-        + ch.gravity_vector(q)
-    )
-    assert np.max(np.abs(ch.generalized_forces(q, dq, ddq) - matrix_form)) < TIGHT
+    assert np.max(np.abs(ch.generalized_forces(q, dq, ddq) - _matrix_form(ch, q, dq, ddq))) < TIGHT
 
 
 @pytest.mark.parametrize("support", SUPPORTS)
