@@ -7,6 +7,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from multibody import Biped, Springs
+from multibody.chain import PlanarChain
 
 from .conftest import random_states
 
@@ -63,7 +64,7 @@ def test_gravity_is_gradient_of_potential(biped: Biped, rng: np.random.Generator
     assert np.max(np.abs(grad - ch.gravity_vector(q))) < TIGHT
 
 
-def _matrix_form(ch, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:  # noqa: ANN001
+def _matrix_form(ch: PlanarChain, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
     """A q̈ + C q̇ + G from the independently coded A (3.25), C (3.30) and G (3.31)."""
     return (
         np.einsum("nij,nj->ni", ch.mass_matrix(q), ddq)
