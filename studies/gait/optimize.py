@@ -256,12 +256,11 @@ def starting_points(problem: SingleSupportGait, settings: OptimizerSettings) -> 
     x0 = default_guess(problem)
     points = [x0]
     d0 = float(np.clip(0.25 + 0.25 * problem.speed, 0.2, 0.55))
-    for k in range(1, settings.starts):
+    for _ in range(1, settings.starts):
         d = d0 * (1.0 + 0.25 * rng.uniform(-1.0, 1.0))
         base = default_guess(problem, step_length=d, crouch=rng.uniform(0.94, 0.99))
         x = base + 0.5 * layout.spread * rng.standard_normal(layout.size)
         points.append(np.clip(x, layout.lower, layout.upper))
-        del k
     return points
 
 

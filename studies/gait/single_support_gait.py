@@ -55,7 +55,6 @@ class Scales:
     length: float = 0.1  # m: heights and distances in decimetres
     speed: float = 1.0  # m/s: post-impact point velocities
     power: float = 100.0  # W: peak-power epigraph variables
-    objective: dict | None = None
 
     def objective_scale(self, objective: str) -> float:
         return {"torque": 1.0e3, "energy": 1.0e2, "hydraulic": 1.0e2, "storage": 1.0e2}[objective]
