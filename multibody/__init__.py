@@ -1,8 +1,8 @@
 """multibody: the HYDROID biped model.
 
-Parameters (:data:`HYDROID`), the analytic Lagrange model (:class:`Biped`) and,
-from a later issue, the Exudyn model. Nothing here imports from ``cosim`` or
-``studies``.
+Parameters (:data:`HYDROID`), the analytic Lagrange model (:class:`Biped`) and
+the Exudyn model (:mod:`multibody.exudyn_model`, :mod:`multibody.exudyn_simulation`,
+imported on demand). Nothing here imports from ``cosim`` or ``studies``.
 """
 
 from .biped import Biped

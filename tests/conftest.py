@@ -26,3 +26,29 @@ def random_states(rng: np.random.Generator, n: int, width: int, spread: float = 
     dq = rng.uniform(-2.0, 2.0, (n, width))
     ddq = rng.uniform(-10.0, 10.0, (n, width))
     return q, dq, ddq
+
+
+def heel_toe_states(biped: Biped, rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
+    """n double-support states: heel-toe configurations (annex B.2), rates and accelerations keeping toe 2 held."""
+    found = []
+    while sum(len(f) for f in found) < n:
+        q = biped.heel_toe_configuration(
+            q_p1=rng.uniform(0.0, 0.3, 4 * n),
+            q_p2=rng.uniform(-0.5, 0.0, 4 * n),
+            q1=rng.uniform(0.0, 0.35, 4 * n),
+            q2=rng.uniform(0.05, 0.4, 4 * n),
+            q5=rng.uniform(-0.1, 0.1, 4 * n),
+            d=rng.uniform(0.05, 0.3, 4 * n),
+            unreachable="nan",
+        )
+        found.append(q[np.all(np.isfinite(q), axis=1)])
+    q = np.concatenate(found)[:n]
+    ch = biped.double
+    toe = [ch.point_index("toe2")]
+    jac = ch.jacobians(q, toe)[:, 0]
+    pinv = np.linalg.pinv(jac)
+    proj = np.eye(7) - pinv @ jac
+    dq = np.einsum("nij,nj->ni", proj, rng.uniform(-1.0, 1.0, (n, 7)))
+    bias = ch.accelerations(q, dq, np.zeros_like(dq), toe)[:, 0]  # J̇ q̇
+    ddq = np.einsum("nij,nj->ni", proj, rng.uniform(-5.0, 5.0, (n, 7))) - np.einsum("nij,nj->ni", pinv, bias)
+    return q, dq, ddq

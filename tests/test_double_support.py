@@ -7,47 +7,21 @@ import numpy as np
 from multibody import Biped, Springs
 from multibody.impacts import point_jacobian
 
-from .conftest import random_states
+from .conftest import heel_toe_states, random_states
 
 #: Two formulations of O(100) N·m torques agree to rounding; the issue's bound is 1e-9.
 AGREE = 1e-9
 
 
-def plausible_double_support(biped: Biped, rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
-    """Heel-toe configurations (annex B.2) with random rates: dq, ddq such that the rear toe stays held."""
-    found = []
-    while sum(len(f) for f in found) < n:
-        q = biped.heel_toe_configuration(
-            q_p1=rng.uniform(0.0, 0.3, 4 * n),
-            q_p2=rng.uniform(-0.5, 0.0, 4 * n),
-            q1=rng.uniform(0.0, 0.35, 4 * n),
-            q2=rng.uniform(0.05, 0.4, 4 * n),
-            q5=rng.uniform(-0.1, 0.1, 4 * n),
-            d=rng.uniform(0.05, 0.3, 4 * n),
-            unreachable="nan",
-        )
-        found.append(q[np.all(np.isfinite(q), axis=1)])
-    q = np.concatenate(found)[:n]
-    ch = biped.double
-    toe = [ch.point_index("toe2")]
-    jac = ch.jacobians(q, toe)[:, 0]
-    proj = np.eye(7) - np.linalg.pinv(jac) @ jac
-    dq = np.einsum("nij,nj->ni", proj, rng.uniform(-1.0, 1.0, (n, 7)))
-    bias = ch.accelerations(q, dq, np.zeros_like(dq), toe)[:, 0]
-    ddq_free = np.einsum("nij,nj->ni", proj, rng.uniform(-5.0, 5.0, (n, 7)))
-    ddq = ddq_free - np.einsum("nij,nj->ni", np.linalg.pinv(jac), bias)  # J q̈ + J̇ q̇ = 0
-    return q, dq, ddq
-
-
 def test_toe_constraint_of_the_generated_motion(biped: Biped, rng: np.random.Generator) -> None:
-    q, dq, ddq = plausible_double_support(biped, rng, 100)
+    q, dq, ddq = heel_toe_states(biped, rng, 100)
     acc = biped.double.accelerations(q, dq, ddq, [biped.double.point_index("toe2")])
     assert np.max(np.abs(acc)) < 1e-12
 
 
 def test_double_support_equals_general_model_with_heel_and_toe_held(biped: Biped, rng: np.random.Generator) -> None:
     """General model (3.6): A q̈ + C q̇ + G = B Γ + J_heel1ᵀ R1 + J_toe2ᵀ R2 with R2x given, solved for Γ, R1, R2y."""
-    q, dq, ddq = plausible_double_support(biped, rng, 300)
+    q, dq, ddq = heel_toe_states(biped, rng, 300)
     r2x = rng.uniform(-80.0, 80.0, 300)
     ds = biped.double_support(q, dq, ddq, R2x=r2x)
     qg, dqg, ddqg = biped.to_general(q, dq, ddq, support="double")
@@ -68,7 +42,7 @@ def test_double_support_equals_general_model_with_heel_and_toe_held(biped: Biped
 
 def test_double_support_zmp_is_the_weighted_centre_of_pressure(biped: Biped, rng: np.random.Generator) -> None:
     """(3.20) with heel 1 at x = 0 and toe 2 at x = −d equals the whole-robot moment balance about the ground."""
-    q, dq, ddq = plausible_double_support(biped, rng, 200)
+    q, dq, ddq = heel_toe_states(biped, rng, 200)
     ds = biped.double_support(q, dq, ddq, R2x=0.0)
     ch = biped.double
     pts = list(ch.body_points)
@@ -83,7 +57,7 @@ def test_double_support_zmp_is_the_weighted_centre_of_pressure(biped: Biped, rng
 
 def test_annex_d_r2x_minimises_the_torque_criterion(biped: Biped, rng: np.random.Generator) -> None:
     """Where the clamp is inactive, ΓᵀΓ is stationary in R2x (D.11); everywhere feasible, the contacts hold."""
-    q, dq, ddq = plausible_double_support(biped, rng, 400)
+    q, dq, ddq = heel_toe_states(biped, rng, 400)
     springs = Springs.on("ankle", 30.0, legs="both")
     best = biped.double_support(q, dq, ddq, springs=springs)
     r2x = best.R2[:, 0]

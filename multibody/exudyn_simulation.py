@@ -1,0 +1,511 @@
+"""Hybrid forward simulation of walking with the Exudyn model: phases, events, impacts, leg exchange.
+
+:func:`simulate_walk` chains contact phases of :class:`multibody.exudyn_model.ExudynBiped`:
+
+* ``gait="flat"`` (gaits 1 and 2, §4): single support until the swing sole lands (heel 2 or toe 2
+  reaching the ground, with the foot flat to ``flat_landing_tolerance``); flat-foot impact (3.35)
+  (``"flat_knee_locked"`` (3.45) with the knee lock); leg exchange E (3.47)–(3.48); next single support.
+* ``gait="heel_toe"`` (gait 3): single support until heel 2 strikes; legs exchanged *before* the heel
+  impact as (4.12) does, heel impact (3.39) holding heel 1 and toe 2; double support until toe 1 lands;
+  toe impact (3.42) (``"toe_knee_locked"`` (3.46) with the knee lock); single support on foot 1.
+
+Every phase is one :meth:`ExudynBiped.simulate`: Exudyn's implicit solver, with the event located
+inside the step. The impact map is Exudyn's (``impact_map="exudyn"``, (3.35) solved with Exudyn's
+mass matrix and contact Jacobians of the free robot) or the analytic one (``"analytic"``,
+:meth:`multibody.Biped.impact`); the other one is evaluated too and their difference recorded in
+the events table, so every impact is cross-checked.
+
+Frames: each phase uses its model's frame (single support: origin on the ground below the stance
+ankle; double support: origin at heel 1). ``x_origin`` in the samples is the world x of that origin,
+so the hip's world x is ``x_origin + x_h``.
+
+Ground-contact validity is checked on every sample and every impact, with the contact forces of
+Exudyn's constraint multipliers:
+
+* normal reaction > 0 on every foot in contact (4.17); friction cone |R_x| ≤ μ R_y (4.19), μ = ``params.mu``;
+* ZMP inside the support: −l_p ≤ ZMP ≤ L_p − l_p from the stance ankle in single support (4.18),
+  between toe 2 and heel 1 in double support;
+* impacts: normal impulses > 0 inside the friction cone (4.21), the impulse's centre of pressure under
+  a flat landing foot (4.22), the foot that leaves the ground leaves upward (4.23);
+* swing points above the ground (4.20): a watched point reaching the ground ends the phase.
+
+A violation ends the walk with ``status="violation"``, its time and reason (or, with
+``stop_on_violation=False``, is collected and the walk goes on); nothing raises from inside the
+simulation except a faulty torque law.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from ._checks import as_samples, choice
+from .biped import Biped
+from .exudyn_model import CONTACT_TOLERANCE, ExudynBiped, PhaseRecord, SolverSettings, TorqueLaw
+from .kinematics import GENERAL_COORDINATES, leg_exchange_matrix
+from .parameters import HYDROID, JOINT_NAMES, BipedParameters
+from .springs import Springs
+
+GAITS: tuple[str, ...] = ("flat", "heel_toe")
+
+_E = leg_exchange_matrix("general")
+
+
+@dataclass(frozen=True)
+class WalkSettings:
+    """Options of :func:`simulate_walk`.
+
+    Attributes:
+        gait: ``"flat"`` (gaits 1, 2) or ``"heel_toe"`` (gait 3).
+        n_steps: stop after this many touchdowns of the swing foot (leg exchanges).
+        t_end: stop at this time (s), status ``"ok"``.
+        max_phase_duration: a phase without event after this long (s) ends the walk with ``"no_event"``.
+        knee_lock: lock the stance knee during every single-support phase, with the knee-locked impact maps.
+        impact_map: ``"exudyn"`` or ``"analytic"``: whose impact map moves the state on (the other is the cross-check).
+        sampling: ``"continuous"`` or ``"step"`` torque sampling (see :meth:`ExudynBiped.simulate`).
+        solver: Exudyn solver settings (step h, method): ``method="rk44"`` applies to single support; double
+            support always uses the implicit trapezoidal rule with the same step.
+        flat_landing_tolerance: gait "flat": largest |q_p2| (rad) at touchdown for a flat landing; the new
+            stance foot is then taken as flat (its angle set to 0).
+        check_contacts: check the ground-contact conditions listed in the module docstring.
+        stop_on_violation: end the walk at the first violation (else collect them all).
+    """
+
+    gait: str = "flat"
+    n_steps: int = 2
+    t_end: float = math.inf
+    max_phase_duration: float = 2.0
+    knee_lock: bool = False
+    impact_map: str = "exudyn"
+    sampling: str = "continuous"
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    flat_landing_tolerance: float = 1e-3
+    check_contacts: bool = True
+    stop_on_violation: bool = True
+
+    def __post_init__(self) -> None:
+        choice("WalkSettings.gait", self.gait, GAITS)
+        choice("WalkSettings.impact_map", self.impact_map, ("exudyn", "analytic"))
+        choice("WalkSettings.sampling", self.sampling, ("continuous", "step"))
+        if not (isinstance(self.n_steps, int) and self.n_steps >= 0):
+            raise ValueError(f"WalkSettings.n_steps must be a non-negative integer, got {self.n_steps!r}")
+        if not self.t_end > 0:
+            raise ValueError(f"WalkSettings.t_end must be positive, got {self.t_end!r}")
+        if not (math.isfinite(self.max_phase_duration) and self.max_phase_duration > 0):
+            raise ValueError(f"WalkSettings.max_phase_duration must be positive, got {self.max_phase_duration!r}")
+        if not self.flat_landing_tolerance >= 0:
+            raise ValueError(f"WalkSettings.flat_landing_tolerance must be ≥ 0, got {self.flat_landing_tolerance!r}")
+        if not isinstance(self.solver, SolverSettings):
+            raise ValueError(f"WalkSettings.solver must be a SolverSettings, got {type(self.solver).__name__}")
+        if self.solver.method == "rk44" and self.knee_lock:
+            raise ValueError("WalkSettings.knee_lock needs solver method 'trapezoidal' (the lock is a constraint)")
+
+
+@dataclass(frozen=True)
+class Violation:
+    """A ground-contact condition that failed: when, in which phase, and why."""
+
+    t: float
+    phase: int
+    reason: str
+
+
+@dataclass
+class WalkResult:
+    """Outcome of :func:`simulate_walk`.
+
+    Attributes:
+        samples: one row per integration step of every phase (see :data:`SAMPLE_COLUMNS`).
+        events: one row per impact (:data:`EVENT_COLUMNS`): time, kind, the point that struck, the pre- and
+            post-impact general state (arrays ``(9,)`` in the pre-impact frame and leg labels; the heel impact
+            of gait 3 after the relabelling), impulses by label, kinetic energies (J), the largest difference
+            between the Exudyn and the analytic impact map (rad/s, m/s), and the frame's world x.
+        status: ``"ok"``, ``"violation"``, ``"no_event"`` or ``"solver_failure"``.
+        reason: why the walk ended.
+        t_status: time of the status (s).
+        steps: touchdowns completed.
+        violations: every violation found (the first one only when stopping on violation).
+    """
+
+    samples: pd.DataFrame
+    events: pd.DataFrame
+    status: str
+    reason: str
+    t_status: float
+    steps: int
+    violations: list[Violation]
+
+
+#: Columns of :attr:`WalkResult.samples`.
+SAMPLE_COLUMNS: tuple[str, ...] = (
+    "t",
+    "phase",
+    "step",
+    "support",
+    "stance_leg",
+    "x_origin",
+    *GENERAL_COORDINATES,
+    *(f"d{c}" for c in GENERAL_COORDINATES),
+    *(f"Gamma{i + 1}" for i in range(len(JOINT_NAMES))),
+    "R1x",
+    "R1y",
+    "M1",
+    "R2x",
+    "R2y",
+    "zmp",
+    "knee_lock_torque",
+)
+
+
+#: Columns of :attr:`WalkResult.events`.
+EVENT_COLUMNS: tuple[str, ...] = (
+    "t",
+    "phase",
+    "step",
+    "kind",
+    "point",
+    "q_minus",
+    "dq_minus",
+    "dq_plus",
+    "impulse",
+    "ke_minus",
+    "ke_plus",
+    "impact_map_difference",
+    "x_origin",
+)
+
+
+class _Walk:
+    """State of one :func:`simulate_walk` call."""
+
+    def __init__(
+        self,
+        settings: WalkSettings,
+        params: BipedParameters,
+        springs: Springs | None,
+        torque: TorqueLaw | None,
+    ) -> None:
+        self.s, self.p, self.torque = settings, params, torque
+        self.models = {
+            "single": ExudynBiped("single", params, springs, settings.solver),
+            "floating": ExudynBiped("floating", params, springs, settings.solver),
+        }
+        if settings.gait == "heel_toe":  # the closed loop needs the implicit solver whatever single support uses
+            implicit = dataclasses.replace(settings.solver, method="trapezoidal")
+            self.models["double"] = ExudynBiped("double", params, springs, implicit)
+        self.biped = Biped(params)
+        self.rows: list[pd.DataFrame] = []
+        self.events: list[dict] = []
+        self.violations: list[Violation] = []
+        self.phase = 0
+        self.steps = 0
+        self.x_origin = 0.0
+        self.stance_leg = "A"
+
+    # -------------------------------------------------------------- checks
+    def violate(self, t: float, reason: str) -> None:
+        self.violations.append(Violation(float(t), self.phase, reason))
+
+    def check_samples(self, support: str, rec: PhaseRecord, forces: dict[str, np.ndarray], toe_x: float) -> int:
+        """Index of the first sample that violates a contact condition, or −1."""
+        if not self.s.check_contacts or rec.t.size == 0:
+            return -1
+        mu, p = self.p.mu, self.p
+        bad: list[tuple[np.ndarray, str]] = []
+        r1 = forces["R1"]
+        where = "stance-foot" if support == "single" else "front-heel"
+        bad.append((r1[:, 1] <= 0.0, f"{where} normal reaction R1y ≤ 0 (take-off, (4.17))"))
+        bad.append((np.abs(r1[:, 0]) > mu * r1[:, 1], f"{where} reaction outside the friction cone μ = {mu} (4.19)"))
+        zmp = forces["zmp"]
+        if support == "single":
+            outside = (zmp < -p.l_p) | (zmp > p.toe_length)
+            bad.append(
+                (
+                    outside,
+                    f"ZMP outside the stance foot [−l_p, L_p − l_p] = [{-p.l_p:.4f}, {p.toe_length:.4f}] m (4.18)",
+                )
+            )
+        else:
+            r2 = forces["R2"]
+            bad.append((r2[:, 1] <= 0.0, "rear-toe normal reaction R2y ≤ 0 (take-off, (4.17))"))
+            bad.append(
+                (np.abs(r2[:, 0]) > mu * r2[:, 1], f"rear-toe reaction outside the friction cone μ = {mu} (4.19)")
+            )
+            bad.append(((zmp < toe_x) | (zmp > 0.0), "ZMP outside the support [toe 2, heel 1] (4.18)"))
+        first = -1
+        for mask, reason in bad:
+            hits = np.flatnonzero(mask)
+            if hits.size:
+                k = int(hits[0])
+                if self.s.stop_on_violation:
+                    if first < 0 or k < first:
+                        first, why = k, reason
+                else:
+                    self.violate(rec.t[k], f"{reason} (first of {hits.size} samples)")
+        if first >= 0:
+            self.violate(rec.t[first], why)
+        return first
+
+    def check_impact(
+        self, t: float, kind: str, impulse: np.ndarray, labels: tuple[str, ...], qg: np.ndarray, dq_plus: np.ndarray
+    ) -> bool:
+        """(4.21)–(4.23) for one impact; False when a violation was recorded."""
+        if not self.s.check_contacts:
+            return True
+        mu, found = self.p.mu, []
+        for fx_label, fy_label in (("I2x", "I2y"), ("I1x", "I1y"), ("I1x_heel", "I1y_heel"), ("I2x_toe", "I2y_toe")):
+            if fy_label in labels:
+                ix, iy = impulse[labels.index(fx_label)], impulse[labels.index(fy_label)]
+                if iy <= 0.0:
+                    found.append(f"{kind} impact: normal impulse {fy_label} = {iy:.4g} N·s ≤ 0 (4.21)")
+                elif abs(ix) > mu * iy:
+                    found.append(f"{kind} impact: impulse {fx_label}, {fy_label} outside the friction cone (4.21)")
+        for m_label, fy_label in (("M2", "I2y"), ("M1", "I1y")):
+            if m_label in labels and impulse[labels.index(fy_label)] > 0:
+                cop = impulse[labels.index(m_label)] / impulse[labels.index(fy_label)]
+                if not -self.p.l_p <= cop <= self.p.toe_length:
+                    found.append(f"{kind} impact: impulse centre of pressure {cop:.4f} m outside the foot (4.22)")
+        leaving = {"flat": 1, "flat_knee_locked": 1, "toe": 2, "toe_knee_locked": 2}.get(kind)
+        if leaving is not None:
+            points = (f"heel{leaving}", f"toe{leaving}")
+            vel = self.models["floating"].point_velocities(qg, dq_plus, points)
+            if min(vel[p][1] for p in points) < -CONTACT_TOLERANCE:
+                found.append(f"{kind} impact: foot {leaving} does not leave the ground upward (4.23)")
+        for reason in found:
+            self.violate(t, reason)
+        return not found
+
+    # -------------------------------------------------------------- phases
+    def record(self, support: str, rec: PhaseRecord) -> tuple[dict, float]:
+        """Append the phase's samples to the table; returns the contact forces and the rear-toe ground x."""
+        model = self.models[support]
+        n = rec.t.size
+        forces = model.reactions(rec.lam[:n]) if n else {}
+        qg, dqg = model.general_state(rec.q[:n], rec.dq[:n]) if n else (np.zeros((0, 9)), np.zeros((0, 9)))
+        toe_x = model.toe_ground_x() if support == "double" else 0.0
+        if support == "single":
+            r1, m1 = forces["R1"], forces["M1"]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                zmp = (m1 - self.p.h_p * r1[:, 0]) / r1[:, 1]
+            r2 = np.full((n, 2), np.nan)
+        else:
+            r1, r2, m1 = forces["R1"], forces["R2"], np.full(n, np.nan)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                zmp = toe_x * r2[:, 1] / (r1[:, 1] + r2[:, 1])
+        knee = forces["knee"] if self.s.knee_lock and support == "single" else np.full(n, np.nan)
+        data = {
+            "t": rec.t[:n],
+            "phase": np.full(n, self.phase),
+            "step": np.full(n, self.steps),
+            "support": [support] * n,
+            "stance_leg": [self.stance_leg] * n,
+            "x_origin": np.full(n, self.x_origin),
+        }
+        for j, c in enumerate(GENERAL_COORDINATES):
+            data[c] = qg[:, j]
+        for j, c in enumerate(GENERAL_COORDINATES):
+            data[f"d{c}"] = dqg[:, j]
+        for i in range(6):
+            data[f"Gamma{i + 1}"] = rec.torque[:n, i]
+        data.update(R1x=r1[:, 0], R1y=r1[:, 1], M1=m1, R2x=r2[:, 0], R2y=r2[:, 1], zmp=zmp, knee_lock_torque=knee)
+        self.rows.append(pd.DataFrame(data, columns=list(SAMPLE_COLUMNS)))
+        return {"R1": r1, "R2": r2, "zmp": zmp}, toe_x
+
+    def run_phase(self, support: str, q: np.ndarray, dq: np.ndarray, t: float) -> tuple[PhaseRecord, str | None]:
+        """Integrate, record and check one phase; returns the record and a terminal status (or None)."""
+        model = self.models[support]
+        if hasattr(self.torque, "start_phase"):
+            self.torque.start_phase(self.phase, support, t)
+        if support == "single":
+            events, watch = ("heel2", "toe2"), ()
+        else:
+            events, watch = ("toe1",), ("heel2",)
+        duration = min(self.s.max_phase_duration, self.s.t_end - t)
+        knee = self.s.knee_lock and support == "single"
+        rec = model.simulate(
+            q, dq, duration, self.torque, self.s.sampling, t, events, watch, knee, ground_check=self.s.check_contacts
+        )
+        forces, toe_x = self.record(support, rec)
+        first = self.check_samples(support, rec, forces, toe_x)
+        if first >= 0 and self.s.stop_on_violation:
+            self.rows[-1] = self.rows[-1].iloc[: first + 1]
+            return rec, "violation"
+        if rec.status != "ok":
+            if rec.status == "violation":
+                self.violate(rec.t[-1] if rec.t.size else t, rec.reason)
+            return rec, rec.status
+        if rec.event is None:
+            if rec.t[-1] >= self.s.t_end - 1e-12:
+                return rec, "ok"
+            return rec, "no_event"
+        return rec, None
+
+    # -------------------------------------------------------------- impacts
+    def impact(self, kind: str, qg: np.ndarray, dqg: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple, float]:
+        exudyn_plus, exudyn_impulse, labels = self.models["floating"].impact(kind, qg, dqg)
+        analytic = self.biped.impact(kind, qg, dqg)
+        difference = float(np.max(np.abs(exudyn_plus - analytic.dq_plus)))
+        if self.s.impact_map == "exudyn":
+            return exudyn_plus, exudyn_impulse, labels, difference
+        return analytic.dq_plus, analytic.impulse, analytic.labels, difference
+
+    def log_event(
+        self,
+        t: float,
+        kind: str,
+        point: str,
+        qg: np.ndarray,
+        dqg: np.ndarray,
+        dq_plus: np.ndarray,
+        impulse: np.ndarray,
+        labels: tuple,
+        difference: float,
+    ) -> None:
+        ke = self.models["floating"].kinetic_energy
+        self.events.append(
+            {
+                "t": t,
+                "phase": self.phase,
+                "step": self.steps,
+                "kind": kind,
+                "point": point,
+                "q_minus": qg.copy(),
+                "dq_minus": dqg.copy(),
+                "dq_plus": dq_plus.copy(),
+                "impulse": dict(zip(labels, impulse.tolist(), strict=True)),
+                "ke_minus": float(ke(qg, dqg)),
+                "ke_plus": float(ke(qg, dq_plus)),
+                "impact_map_difference": difference,
+                "x_origin": self.x_origin,
+            }
+        )
+
+    def transition(self, support: str, rec: PhaseRecord) -> tuple[str, np.ndarray, np.ndarray] | str:
+        """Impact and relabelling after a phase's event: the next phase, or a terminal status."""
+        t, point = float(rec.t[-1]), rec.event
+        model = self.models[support]
+        qg, dqg = model.general_state(rec.q[-1], rec.dq[-1])
+        if support == "single":
+            if self.s.gait == "flat":
+                if abs(qg[1]) > self.s.flat_landing_tolerance:
+                    self.violate(t, f"swing foot lands at q_p2 = {qg[1]:.4g} rad ({point} first), not flat")
+                    return "violation"
+                kind = "flat_knee_locked" if self.s.knee_lock else "flat"
+                dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
+                self.log_event(t, kind, point, qg, dqg, dq_plus, impulse, labels, diff)
+                ok = self.check_impact(t, kind, impulse, labels, qg, dq_plus)
+                ankle2 = model.point_positions(rec.q[-1], ("ankle2",))["ankle2"]
+                q_next, dq_next = _E @ qg, _E @ dq_plus
+                self.x_origin += float(ankle2[0])
+                self.steps += 1
+                self.stance_leg = "B" if self.stance_leg == "A" else "A"
+                nxt = ("single", q_next[1:7], dq_next[1:7])
+            else:
+                if point != "heel2":
+                    self.violate(t, f"gait 3 expects a heel strike, but {point} reached the ground first")
+                    return "violation"
+                heel2 = model.point_positions(rec.q[-1], ("heel2",))["heel2"]
+                q_ex, dq_ex = _E @ qg, _E @ dqg  # relabel before the heel impact (4.12)
+                dq_plus, impulse, labels, diff = self.impact("heel", q_ex, dq_ex)
+                self.log_event(t, "heel", point, q_ex, dq_ex, dq_plus, impulse, labels, diff)
+                ok = self.check_impact(t, "heel", impulse, labels, q_ex, dq_plus)
+                self.x_origin += float(heel2[0])
+                self.steps += 1
+                self.stance_leg = "B" if self.stance_leg == "A" else "A"
+                nxt = ("double", q_ex[:7], dq_plus[:7])
+        else:
+            kind = "toe_knee_locked" if self.s.knee_lock else "toe"
+            dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
+            self.log_event(t, kind, point, qg, dqg, dq_plus, impulse, labels, diff)
+            ok = self.check_impact(t, kind, impulse, labels, qg, dq_plus)
+            ankle1 = model.point_positions(rec.q[-1], ("ankle1",))["ankle1"]
+            self.x_origin += float(ankle1[0])
+            nxt = ("single", qg[1:7], dq_plus[1:7])
+        if not ok and self.s.stop_on_violation:
+            return "violation"
+        return nxt
+
+
+def simulate_walk(
+    q0: object,
+    dq0: object,
+    torque: TorqueLaw | None = None,
+    settings: WalkSettings | None = None,
+    params: BipedParameters = HYDROID,
+    springs: Springs | None = None,
+) -> WalkResult:
+    """Hybrid forward simulation of walking with the Exudyn model through phases and impacts.
+
+    Args:
+        q0, dq0: initial state: ``q_ss (6,)`` to start in single support, or ``q_ds (7,)`` (gait
+            ``"heel_toe"`` only) to start in double support, with its rates.
+        torque: the torque law ``torque(t, q, dq) -> (6,)`` (N·m), t absolute (s), q, dq in the
+            coordinates of the current phase (6 in single, 7 in double support). If it has a method
+            ``start_phase(phase: int, support: str, t: float)``, that is called before each phase.
+            None: passive. Γ2 is 0 while the knee is locked.
+        settings: :class:`WalkSettings` (gait, steps, solver, impact map, checks).
+        params: the robot.
+        springs: parallel springs (3.21), the same :class:`multibody.Springs` as the analytic model.
+
+    Returns:
+        A :class:`WalkResult` with the samples and events as pandas DataFrames and the status.
+    """
+    if settings is None:
+        settings = WalkSettings()
+    if not isinstance(settings, WalkSettings):
+        raise ValueError(f"settings must be a WalkSettings or None, got {type(settings).__name__}")
+    if torque is not None and not callable(torque):
+        raise ValueError(f"torque must be a callable torque(t, q, dq) -> (6,) or None, got {type(torque).__name__}")
+    width = np.shape(q0)[0] if np.ndim(q0) == 1 else None
+    if width not in (6, 7):
+        raise ValueError(f"q0: expected q_ss (6,) or q_ds (7,), got shape {np.shape(q0)}")
+    support = "single" if width == 6 else "double"
+    if support == "double" and settings.gait != "heel_toe":
+        raise ValueError("q0: a double-support start (7 coordinates) needs gait='heel_toe'")
+    q, _ = as_samples("q0", q0, width)
+    dq, _ = as_samples("dq0", dq0, width)
+    q, dq = q[0], dq[0]
+    walk = _Walk(settings, params, springs, torque)
+    t, status, reason = 0.0, "ok", f"{settings.n_steps} steps completed"
+    while True:
+        if walk.steps >= settings.n_steps:
+            break
+        if t >= settings.t_end - 1e-12:
+            reason = "end time reached"
+            break
+        rec, terminal = walk.run_phase(support, q, dq, t)
+        if rec.t.size:
+            t = float(rec.t[-1])
+        if terminal is not None:
+            status = terminal
+            if terminal == "ok":
+                reason = "end time reached"
+            elif terminal == "no_event":
+                reason = f"no event in {settings.max_phase_duration} s of {support} support"
+            elif terminal == "solver_failure":
+                reason = rec.reason
+            break
+        nxt = walk.transition(support, rec)
+        walk.phase += 1
+        if isinstance(nxt, str):
+            status = nxt
+            break
+        support, q, dq = nxt
+    if walk.violations:
+        first = walk.violations[0]
+        if status in ("ok", "violation"):
+            status, reason, t = "violation", first.reason, first.t
+    samples = pd.concat(walk.rows, ignore_index=True) if walk.rows else pd.DataFrame(columns=list(SAMPLE_COLUMNS))
+    return WalkResult(
+        samples=samples,
+        events=pd.DataFrame(walk.events, columns=list(EVENT_COLUMNS)),
+        status=status,
+        reason=reason,
+        t_status=t,
+        steps=walk.steps,
+        violations=walk.violations,
+    )

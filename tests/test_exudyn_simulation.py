@@ -1,0 +1,446 @@
+"""Forward simulation with the Exudyn model: open-loop replay, energy, knee lock, Exudyn pitfalls, hybrid walks.
+
+The test motion is a designed walking step (:class:`DesignedStep`): joint-space interpolation between two
+flat-feet configurations (annex B.1) with a swing-leg bump, swing foot kept flat, landing flat at T with
+the sole moving down. Its analytic inverse dynamics (3.9) is the open-loop torque; along it the stance
+reaction stays positive, inside the friction cone and with the ZMP on the foot, and the flat-foot impact
+at T satisfies (4.21)–(4.23) (checked below with the analytic model, so a failure of the Exudyn side is
+not a design accident).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from multibody import Biped, Springs, leg_exchange_matrix
+from multibody.exudyn_model import ExudynBiped, SolverSettings
+from multibody.exudyn_simulation import EVENT_COLUMNS, SAMPLE_COLUMNS, WalkSettings, simulate_walk
+
+#: Open-loop replay over 0.3 s: the issue's bound (rad). Measured: trapezoidal rule (O(h²)) 7.8e-6 rad at h = 1 ms,
+#: so the test runs it at 0.5 ms (2.0e-6); RK44 (O(h⁴)) 7.8e-11 rad at h = 1 ms, held to RK44_REPLAY.
+REPLAY = 1e-5
+RK44_REPLAY = 1e-9
+#: Exudyn's multipliers against the analytic reactions for Exudyn's own (q, q̇, q̈): rounding plus the
+#: Newton tolerance (1e-10 relative), relative to the reaction scale (|R1| ≈ weight ≈ 440 N); measured ≤ 2e-10.
+MULTIPLIER = 1e-8
+#: Post-impact velocities of the walk against :meth:`Biped.impact` at the recorded pre-impact state: the issue's
+#: bound; measured 3e-13 rad/s (Exudyn's impact map, from Exudyn's mass matrix and Jacobians).
+IMPACT = 1e-10
+#: Passive energy drift, max |E − E0| / |E0| over 0.3 s of a falling robot with springs, per (method, h):
+#: trapezoidal rule (generalized-α, ρ∞ = 1), O(h²): measured 5.3e-6 at 1 ms, 5.4e-8 at 0.1 ms;
+#: RK44, O(h⁴): measured 1.5e-7 at 1 ms, 1.9e-12 at 0.1 ms.
+ENERGY_DRIFT = {("trapezoidal", 1e-3): 1e-5, ("trapezoidal", 1e-4): 1e-7, ("rk44", 1e-3): 1e-6, ("rk44", 1e-4): 1e-10}
+#: Closed-loop (double support) passive drift over 0.05 s at h = 1 ms: measured 1.3e-7.
+ENERGY_DRIFT_DOUBLE = 1e-6
+#: The knee lock (an index-3 coordinate constraint) holds the angle to the Newton tolerance (rad).
+LOCK = 1e-9
+#: The pre-impact state found by the event search is the designed landing state up to the integration error:
+#: measured 3.8e-6 rad and 1.2e-4 rad/s (trapezoidal, 1 ms), 4e-11 rad and 7e-10 rad/s (RK44, 1 ms).
+LANDING_STATE = 1e-4
+
+
+@dataclass
+class DesignedStep:
+    """A walking step q_ss(t), t in [0, T], and its open-loop torque from the analytic inverse dynamics.
+
+    Phase time t restarts at every phase (``start_phase``). ``corrections[phase]`` adds ``c · t (1 − t/T)²``
+    in that phase (0 at both ends, rate c at the start, 0 at T): the second step of a walk starts from the
+    post-impact velocity instead of the designed one. ``tilt`` raises the swing toe, q_p2 = tilt (t/T)², so
+    that the heel lands first (gait 3).
+    """
+
+    biped: Biped
+    T: float = 0.35  # s, step duration
+    bump: float = 0.55  # rad, swing-leg lift amplitude
+    hip_share: float = 0.42  # of the bump on the swing hip q3
+    knee_share: float = -0.96  # of the bump on the swing shin q4
+    tilt: float = 0.0  # rad, swing-foot angle at landing
+    corrections: dict[int, np.ndarray] = field(default_factory=dict)
+    t_start: float = 0.0
+    phases: list[tuple[int, str, float]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.q_start = self.biped.flat_feet_configuration(x_h=-0.07, y_h=0.70, q5=0.0, d=-0.14)[0]
+        self.q_end = self.biped.flat_feet_configuration(x_h=0.07, y_h=0.70, q5=0.0, d=0.14)[0]
+        self.correction = np.zeros(6)
+
+    def motion(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, q̇, q̈) ``(n, 6)`` at phase times t."""
+        s = np.atleast_1d(np.asarray(t, dtype=float))
+        u, T = s / self.T, self.T
+        w = np.pi / T
+        lift = self.bump * np.stack([np.sin(np.pi * u), w * np.cos(np.pi * u), -(w**2) * np.sin(np.pi * u)])
+        span = self.q_end - self.q_start
+        q = self.q_start + span * u[:, None]
+        dq = np.broadcast_to(span / T, q.shape).copy()
+        ddq = np.zeros_like(q)
+        for j, share in ((3, self.hip_share), (4, self.knee_share)):
+            q[:, j] += share * lift[0]
+            dq[:, j] += share * lift[1]
+            ddq[:, j] += share * lift[2]
+        q[:, 0] += self.tilt * u**2
+        dq[:, 0] += 2 * self.tilt * u / T
+        ddq[:, 0] += 2 * self.tilt / T**2
+        phi = np.stack([s * (1 - u) ** 2, (1 - u) ** 2 - 2 * u * (1 - u), -4 / T * (1 - u) + 2 * u / T])
+        c = self.correction
+        return q + np.outer(phi[0], c), dq + np.outer(phi[1], c), ddq + np.outer(phi[2], c)
+
+    def start_phase(self, phase: int, support: str, t: float) -> None:
+        self.t_start = t
+        self.correction = self.corrections.get(phase, np.zeros(6))
+        self.phases.append((phase, support, t))
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        motion = self.motion(t - self.t_start)
+        return self.biped.single_support(*motion).torque[0]
+
+    def second_step_correction(self) -> np.ndarray:
+        """Rates of the second step's start: the designed landing through the analytic flat impact, exchanged."""
+        q_landing, dq_landing = self.landing()
+        after = leg_exchange_matrix("general") @ self.biped.impact("flat", q_landing, dq_landing).dq_plus
+        return after[1:7] - self.motion(0.0)[1][0]
+
+    def landing(self) -> tuple[np.ndarray, np.ndarray]:
+        """The designed pre-impact state, general coordinates ``(9,)`` and rates."""
+        q, dq, _ = self.motion(self.T)
+        return self.biped.to_general(q[0], dq[0], support="single")
+
+
+@pytest.fixture
+def step(biped: Biped) -> DesignedStep:
+    return DesignedStep(biped)
+
+
+def test_the_designed_step_is_a_valid_walking_step(biped: Biped, step: DesignedStep) -> None:
+    """Preconditions of the tests below, with the analytic model: contacts valid, flat landing, valid impact."""
+    p = biped.params
+    q, dq, ddq = step.motion(np.linspace(0.0, step.T, 351))
+    ss = biped.single_support(q, dq, ddq)
+    assert np.all(ss.grf[:, 1] > 0) and np.all(np.abs(ss.grf[:, 0]) < p.mu * ss.grf[:, 1])
+    assert np.all((ss.zmp > -p.l_p) & (ss.zmp < p.toe_length))
+    heights = biped.positions(q[1:-1], "single", ("heel2", "toe2"))
+    assert min(heights["heel2"][:, 1].min(), heights["toe2"][:, 1].min()) > 0
+    assert np.all(q[:, 0] == 0.0)  # the swing foot stays flat
+    qg, dqg = biped.to_general(q[-1], dq[-1], support="single")
+    assert biped.general.velocities(qg[None], dqg[None], [biped.general.point_index("sole2")])[0, 0, 1] < 0
+    impact = biped.impact("flat", qg, dqg)
+    ix, iy, m = impact.impulse
+    assert iy > 0 and abs(ix) < p.mu * iy and -p.l_p < m / iy < p.toe_length
+    lift = biped.general.velocities(
+        qg[None], impact.dq_plus[None], [biped.general.point_index(n) for n in ("heel1", "toe1")]
+    )
+    assert np.all(lift[0, :, 1] > 0)
+
+
+# --------------------------------------------------------------------------------------------------- replay
+@pytest.mark.parametrize(("method", "h", "bound"), [("trapezoidal", 5e-4, REPLAY), ("rk44", 1e-3, RK44_REPLAY)])
+def test_open_loop_replay_reproduces_the_trajectory(
+    biped: Biped, step: DesignedStep, method: str, h: float, bound: float
+) -> None:
+    """Analytic inverse-dynamics torques fed open loop to Exudyn for 0.3 s reproduce q(t) to 1e-5 rad."""
+    eb = ExudynBiped("single", settings=SolverSettings(step=h, method=method))
+    q0, dq0, _ = step.motion(0.0)
+    rec = eb.simulate(q0[0], dq0[0], 0.3, torque=step)
+    assert rec.status == "ok" and rec.event is None
+    assert rec.t[-1] == pytest.approx(0.3)
+    q_ref, _, _ = step.motion(rec.t)
+    assert np.max(np.abs(rec.q - q_ref)) < bound
+    # The reaction is Exudyn's (the held foot's multipliers, or for RK44 the held tree's M q̈ − f) and
+    # equals (3.11) for the motion Exudyn computed.
+    reactions = eb.reactions(rec.lam)
+    analytic = biped.single_support(rec.q, rec.dq, rec.ddq)
+    assert np.max(np.abs(reactions["R1"] - analytic.grf)) / np.max(np.abs(analytic.grf)) < MULTIPLIER
+    assert np.max(np.abs(rec.torque - analytic.torque)) / np.max(np.abs(analytic.torque)) < 1e-3  # open loop
+
+
+# --------------------------------------------------------------------------------------------------- energy
+@pytest.mark.parametrize(("method", "h"), sorted(ENERGY_DRIFT))
+def test_passive_single_support_conserves_energy(rng: np.random.Generator, method: str, h: float) -> None:
+    """Energy (3.3) + (3.5) + (3.23) of the passive robot: drift stated per integrator and step in ENERGY_DRIFT."""
+    springs = Springs(stiffness=(40.0, 80.0, 20.0, 20.0, 80.0, 40.0))
+    eb = ExudynBiped("single", springs=springs, settings=SolverSettings(step=h, method=method))
+    q0, dq0 = rng.uniform(-0.3, 0.3, 6), rng.uniform(-1.0, 1.0, 6)
+    rec = eb.simulate(q0, dq0, 0.3)
+    assert rec.status == "ok"
+    energy = eb.energy(rec.q, rec.dq)
+    assert np.max(np.abs(energy - energy[0])) / abs(energy[0]) < ENERGY_DRIFT[method, h]
+
+
+def test_passive_double_support_conserves_energy_with_the_toe_held(biped: Biped) -> None:
+    q0 = biped.heel_toe_configuration(q_p1=0.1, q_p2=-0.2, q1=0.2, q2=0.25, q5=0.0, d=0.2)[0]
+    eb = ExudynBiped("double")
+    rec = eb.simulate(q0, np.zeros(7), 0.05)
+    assert rec.status == "ok"
+    energy = eb.energy(rec.q, rec.dq)
+    assert np.max(np.abs(energy - energy[0])) / abs(energy[0]) < ENERGY_DRIFT_DOUBLE
+    toe = biped.positions(rec.q, "double", ("toe2",))["toe2"]
+    assert np.max(np.abs(toe - toe[0])) < 1e-12  # index-3 constraint: the toe does not drift
+    # The multipliers are the toe and heel reactions (3.18)–(3.19) of the simulated motion. The passive robot
+    # buckles and nearly falls freely (reactions of a few N), so errors are measured against its weight.
+    reactions = eb.reactions(rec.lam)
+    ds = biped.double_support(rec.q, rec.dq, rec.ddq, R2x=reactions["R2"][:, 0])
+    scale = biped.params.weight
+    assert np.max(np.abs(reactions["R2"] - ds.R2)) / scale < MULTIPLIER
+    assert np.max(np.abs(reactions["R1"] - ds.R1)) / scale < MULTIPLIER
+    assert np.max(np.abs(ds.torque)) / scale < MULTIPLIER  # passive: the joints need no torque
+
+
+# ----------------------------------------------------------------------------------------------- knee lock
+def test_knee_lock_holds_the_knee_and_records_its_torque(biped: Biped, step: DesignedStep) -> None:
+    """The stance knee is held by a constraint; Γ2 = 0 and the lock carries the knee torque of (3.9)."""
+    q0, dq0, _ = step.motion(0.0)
+    dq0 = dq0[0].copy()
+    dq0[2] = dq0[1]  # θ̇2 = q̇2 − q̇1 = 0 at the lock
+    eb = ExudynBiped("single")
+    rec = eb.simulate(q0[0], dq0, 0.1, torque=step, knee_lock=True)
+    assert rec.status == "ok"
+    theta = eb.joint_angles(rec.q)
+    assert np.max(np.abs(theta[:, 1] - theta[0, 1])) < LOCK
+    assert np.all(rec.torque[:, 1] == 0.0)
+    lock = eb.reactions(rec.lam)["knee"]
+    analytic = biped.single_support(rec.q, rec.dq, rec.ddq)
+    assert np.max(np.abs(lock - analytic.joint_torque[:, 1])) / np.max(np.abs(lock)) < MULTIPLIER
+    others = [0, 2, 3, 4, 5]
+    assert np.max(np.abs(rec.torque[:, others] - analytic.torque[:, others])) < 1e-6 * np.max(np.abs(lock))
+
+
+# ------------------------------------------------------------------------------------------ Exudyn pitfalls
+def test_step_hook_gets_the_start_of_the_step_and_a_restart_uses_the_new_state(biped: Biped) -> None:
+    """PreStepUserFunction receives the END of the step: the hook must see t_k = k h; and a second
+    simulate() from another state must really start there (Exudyn silently keeps the old state otherwise)."""
+    h = 1e-3
+    eb = ExudynBiped("single", settings=SolverSettings(step=h))
+    seen: list[float] = []
+
+    def hook(t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        seen.append(t)
+        return np.zeros(6)
+
+    q_a = biped.flat_feet_configuration(x_h=0.0, y_h=0.72, q5=0.0, d=0.2)[0]
+    rec_a = eb.simulate(q_a, np.zeros(6), 0.01, torque=hook, sampling="step", t0=2.0)
+    assert np.allclose(seen, 2.0 + h * np.arange(10), atol=1e-12, rtol=0)
+    assert np.allclose(rec_a.t, 2.0 + h * np.arange(11), atol=1e-12, rtol=0)
+    q_b = q_a + np.array([0.0, 0.05, 0.05, -0.05, -0.05, 0.1])
+    rec_b = eb.simulate(q_b, np.full(6, 0.3), 0.01)
+    assert np.max(np.abs(rec_b.q[0] - q_b)) < 1e-15 and np.max(np.abs(rec_b.dq[0] - 0.3)) < 1e-15
+    # The second run continues smoothly from q_b (no jump back to q_a's trajectory).
+    assert np.max(np.abs(rec_b.q[1] - q_b)) < 1e-2
+
+
+def test_a_step_hook_is_called_once_per_step_taken_and_not_during_the_event_search(step: DesignedStep) -> None:
+    """A stateful hook (an FMU behind it) must see each step once: the event search re-uses the held torque."""
+    calls: list[float] = []
+
+    def hook(t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        calls.append(t)
+        return step(t, q, dq)
+
+    q0, dq0, _ = step.motion(0.0)
+    rec = ExudynBiped("single").simulate(q0[0], dq0[0], 0.5, torque=hook, sampling="step", events=("heel2", "toe2"))
+    assert rec.status == "ok" and rec.event in ("heel2", "toe2")
+    assert len(calls) == rec.t.size - 1  # steps taken: the full ones and the last, shortened one
+    assert np.allclose(calls, rec.t[:-1], atol=1e-12, rtol=0)
+    assert 0 < rec.t[-1] - rec.t[-2] <= 1e-3
+
+
+def test_step_and_continuous_sampling_agree_for_a_constant_torque() -> None:
+    torque = np.array([20.0, -10.0, 5.0, 3.0, -2.0, 0.5])
+    q0 = np.array([0.0, -0.05, 0.0, 0.1, 0.0, 0.02])
+    runs = [
+        ExudynBiped("single").simulate(q0, np.zeros(6), 0.05, torque=lambda t, q, dq: torque, sampling=mode)
+        for mode in ("continuous", "step")
+    ]
+    assert np.max(np.abs(runs[0].q - runs[1].q)) < 1e-12
+    assert np.all(runs[1].torque == torque)
+
+
+@pytest.mark.parametrize("sampling", ["continuous", "step"])
+def test_a_faulty_torque_law_raises_its_own_error_and_the_model_stays_usable(sampling: str) -> None:
+    eb = ExudynBiped("single")
+
+    def faulty(t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        if t > 0.005:
+            raise KeyError("controller state lost")
+        return np.zeros(6)
+
+    with pytest.raises(KeyError, match="controller state lost"):
+        eb.simulate(np.zeros(6), np.zeros(6), 0.01, torque=faulty, sampling=sampling)
+    with pytest.raises(ValueError, match="torque: the torque law must return 6 finite values"):
+        eb.simulate(np.zeros(6), np.zeros(6), 0.01, torque=lambda t, q, dq: np.zeros(5), sampling=sampling)
+    rec = eb.simulate(np.zeros(6), np.zeros(6), 0.01)
+    assert rec.status == "ok" and rec.t.size == 11
+    assert np.max(np.abs(eb.mass_matrix(np.zeros(6)) - Biped().mass_matrix(np.zeros(6), "single"))) < 1e-12
+
+
+# ------------------------------------------------------------------------------------------------- walking
+@pytest.mark.parametrize(
+    ("method", "impact_map"), [("trapezoidal", "exudyn"), ("rk44", "exudyn"), ("trapezoidal", "analytic")]
+)
+def test_hybrid_walk_through_a_known_impact(biped: Biped, step: DesignedStep, method: str, impact_map: str) -> None:
+    """Two-step walk: the step lands at the designed state; the post-impact velocity is Biped.impact's; the
+    next step starts from it with the legs exchanged; Exudyn's own impact map agrees with the analytic one."""
+    q_landing, dq_landing = step.landing()
+    exchange = leg_exchange_matrix("general")
+    law = DesignedStep(biped, corrections={1: step.second_step_correction()})
+    q0, dq0, _ = law.motion(0.0)
+    solver = SolverSettings(step=1e-3, method=method)
+    settings = WalkSettings(gait="flat", n_steps=2, t_end=step.T + 0.15, solver=solver, impact_map=impact_map)
+    result = simulate_walk(q0[0], dq0[0], law, settings)
+    assert result.status == "ok", result.reason
+    assert result.reason == "end time reached" and result.steps == 1
+    assert [p[1] for p in law.phases] == ["single", "single"]
+    assert list(result.samples.columns) == list(SAMPLE_COLUMNS)
+    assert len(result.events) == 1
+    event = result.events.iloc[0]
+    assert event.kind == "flat" and event.point in ("heel2", "toe2")
+    assert event.t == pytest.approx(step.T, abs=1e-4)
+    assert np.max(np.abs(event.q_minus - q_landing)) < LANDING_STATE
+    assert np.max(np.abs(event.dq_minus - dq_landing)) < 10 * LANDING_STATE
+    analytic = biped.impact("flat", event.q_minus, event.dq_minus)
+    assert np.max(np.abs(event.dq_plus - analytic.dq_plus)) < IMPACT
+    assert event.impact_map_difference < IMPACT
+    assert event.ke_plus < event.ke_minus
+    # The next phase starts from E q⁻, E q̇⁺ in the frame of the new stance ankle.
+    samples = result.samples
+    first = samples[samples.phase == 1].iloc[0]
+    expected_q, expected_dq = exchange @ event.q_minus, exchange @ event.dq_plus
+    names = ["q_p2", "q1", "q2", "q3", "q4", "q5"]
+    assert np.max(np.abs(first[names].to_numpy(float) - expected_q[1:7])) < 1e-12
+    assert np.max(np.abs(first[[f"d{n}" for n in names]].to_numpy(float) - expected_dq[1:7])) < 1e-12
+    assert first.stance_leg != samples.iloc[0].stance_leg
+    ankle2 = biped.positions(samples[samples.phase == 0].iloc[-1][names].to_numpy(float), "single", ("ankle2",))
+    assert first.x_origin == pytest.approx(ankle2["ankle2"][0], abs=1e-12)
+    # Reactions of the walk are Exudyn's multipliers; they satisfy the contact conditions throughout.
+    assert np.all(samples.R1y > 0) and np.all(np.abs(samples.R1x) < biped.params.mu * samples.R1y)
+    assert result.violations == []
+
+
+def test_walk_with_the_stance_knee_locked_records_the_lock_torque(biped: Biped, step: DesignedStep) -> None:
+    q0, dq0, _ = step.motion(0.0)
+    dq0 = dq0[0].copy()
+    dq0[2] = dq0[1]  # the stance knee at rest when it locks
+    settings = WalkSettings(knee_lock=True, t_end=0.1, check_contacts=False, sampling="step")
+    result = simulate_walk(q0[0], dq0, step, settings)
+    assert result.status == "ok", result.reason
+    samples = result.samples
+    knee = samples.q2 - samples.q1
+    assert np.max(np.abs(knee - knee.iloc[0])) < LOCK
+    assert np.all(samples.Gamma2 == 0.0) and np.all(np.isfinite(samples.knee_lock_torque))
+    q = samples[["q_p2", "q1", "q2", "q3", "q4", "q5"]].to_numpy(float)
+    dq = samples[["dq_p2", "dq1", "dq2", "dq3", "dq4", "dq5"]].to_numpy(float)
+    # The lock torque equals the knee torque of (3.9) for the recorded motion; the accelerations come from central
+    # differences of the recorded rates (O(h²), measured 2e-6 relative), hence the bound.
+    ddq = np.gradient(dq, samples.t.to_numpy(), axis=0)
+    required = biped.single_support(q, dq, ddq).joint_torque[:, 1]
+    inner = slice(5, -5)
+    error = np.max(np.abs(samples.knee_lock_torque.to_numpy()[inner] - required[inner]))
+    assert error < 1e-4 * np.max(np.abs(required))
+
+
+def test_hybrid_walk_of_gait_three_through_heel_and_toe_impacts(biped: Biped) -> None:
+    """Single support → heel strike (legs exchanged first, (4.12)) → double support → toe landing → single."""
+    tilted = DesignedStep(biped, tilt=0.15)  # the swing toe rises: the heel lands first
+
+    def law(t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        if len(q) == 7:  # double support: push the rear heel up with the rear ankle
+            return np.array([0.0, 0.0, 0.0, 0.0, 0.0, -30.0])
+        return tilted(t, q, dq) if t < tilted.T else np.zeros(6)
+
+    q0, dq0, _ = tilted.motion(0.0)
+    settings = WalkSettings(gait="heel_toe", n_steps=3, t_end=0.37, check_contacts=False)
+    result = simulate_walk(q0[0], dq0[0], law, settings)
+    assert result.status == "ok", result.reason
+    assert list(result.events.kind) == ["heel", "toe"]
+    assert list(result.events.point) == ["heel2", "toe1"]
+    for _, event in result.events.iterrows():
+        analytic = biped.impact(event.kind, event.q_minus, event.dq_minus)
+        assert np.max(np.abs(event.dq_plus - analytic.dq_plus)) < IMPACT
+        assert event.impact_map_difference < IMPACT
+    supports = result.samples.groupby("phase").support.first().tolist()
+    assert supports == ["single", "double", "single"]
+    double = result.samples[result.samples.support == "double"]
+    # Double support: both contacts carry load (R1 heel, R2 toe from Exudyn's multipliers).
+    assert np.all(np.isfinite(double[["R1x", "R1y", "R2x", "R2y"]].to_numpy()))
+    heel = result.events.iloc[0]
+    first = double.iloc[0]
+    assert (
+        np.max(np.abs(first[["q_p1", "q_p2", "q1", "q2", "q3", "q4", "q5"]].to_numpy(float) - heel.q_minus[:7])) < 1e-12
+    )
+
+
+def test_a_contact_violation_is_a_status_with_time_and_reason(biped: Biped) -> None:
+    """The second step of the designed walk, continued open loop, drives the ZMP past the toe: the walk stops
+    with status "violation" at the first sample where the analytic ZMP of the recorded motion is outside."""
+    correction = {1: DesignedStep(biped).second_step_correction()}
+    law = DesignedStep(biped, corrections=correction)
+    q0, dq0, _ = law.motion(0.0)
+    result = simulate_walk(q0[0], dq0[0], law, WalkSettings(n_steps=2, t_end=1.0))
+    assert result.status == "violation"
+    assert "ZMP outside the stance foot" in result.reason
+    assert len(result.violations) == 1 and result.violations[0].phase == 1
+    last = result.samples.iloc[-1]
+    assert last.t == result.t_status
+    assert last.zmp > biped.params.toe_length
+    assert np.all(result.samples.zmp.iloc[:-1] <= biped.params.toe_length)
+    # Collecting instead of stopping: the walk goes on and lists every violated condition once.
+    again = DesignedStep(biped, corrections=correction)
+    relaxed = simulate_walk(q0[0], dq0[0], again, WalkSettings(n_steps=2, t_end=0.75, stop_on_violation=False))
+    assert relaxed.status == "violation" and relaxed.samples.t.iloc[-1] > result.t_status
+    assert any("ZMP" in v.reason for v in relaxed.violations)
+
+
+def test_double_support_events_and_watched_points(biped: Biped) -> None:
+    """Passive double support: the front toe landing is an event located to 1e-12 m; the rear heel reaching
+    the ground (a watched point, (4.20)) ends the phase with a violation, not an exception."""
+    eb = ExudynBiped("double")
+    q_toe = biped.heel_toe_configuration(q_p1=0.1, q_p2=-0.1, q1=0.25, q2=0.3, q5=0.0, d=0.12)[0]
+    rec = eb.simulate(q_toe, np.zeros(7), 0.3, events=("toe1",), watch=("heel2",))
+    assert rec.status == "ok" and rec.event == "toe1"
+    assert abs(eb.point_positions(rec.q[-1], ("toe1",))["toe1"][1]) < 1e-12
+    assert rec.t[-1] - rec.t[-2] <= eb.settings.step
+    q_heel = biped.heel_toe_configuration(q_p1=0.1, q_p2=-0.05, q1=0.25, q2=0.3, q5=0.0, d=0.12)[0]
+    rec = eb.simulate(q_heel, np.zeros(7), 0.3, events=("toe1",), watch=("heel2",))
+    assert rec.status == "violation" and "heel2 reached the ground" in rec.reason
+    assert (
+        eb.point_positions(rec.q[-1], ("heel2",))["heel2"][1]
+        < 0
+        < eb.point_positions(rec.q[-2], ("heel2",))["heel2"][1]
+    )
+
+
+def test_a_violation_in_double_support_matches_the_recorded_reactions(biped: Biped) -> None:
+    """The passive robot buckles at once: the walk reports the first violated contact condition, and the
+    recorded reactions (Exudyn's multipliers) at the reported time show it."""
+    q0 = biped.heel_toe_configuration(q_p1=0.1, q_p2=-0.2, q1=0.2, q2=0.25, q5=0.0, d=0.2)[0]
+    result = simulate_walk(q0, np.zeros(7), None, WalkSettings(gait="heel_toe", n_steps=1))
+    assert result.status == "violation" and "front-heel reaction outside the friction cone" in result.reason
+    assert list(result.events.columns) == list(EVENT_COLUMNS) and result.events.empty
+    row = result.samples.iloc[-1]
+    assert row.t == result.t_status and row.support == "double"
+    assert abs(row.R1x) > biped.params.mu * row.R1y
+
+
+@pytest.mark.parametrize(
+    "call,match",
+    [
+        (lambda: simulate_walk(np.zeros(5), np.zeros(5)), r"q0: expected q_ss \(6,\) or q_ds \(7,\)"),
+        (lambda: simulate_walk(np.zeros(7), np.zeros(7)), "needs gait='heel_toe'"),
+        (lambda: simulate_walk(np.zeros(6), np.zeros(5)), r"dq0: expected shape"),
+        (lambda: simulate_walk(np.zeros(6), np.zeros(6), torque=3), "torque must be a callable"),
+        (lambda: simulate_walk(np.zeros(6), np.zeros(6), settings={"gait": "flat"}), "settings must be a WalkSettings"),
+        (lambda: WalkSettings(gait="run"), "WalkSettings.gait must be one of"),
+        (lambda: WalkSettings(n_steps=-1), "WalkSettings.n_steps"),
+        (lambda: WalkSettings(impact_map="guess"), "WalkSettings.impact_map"),
+        (lambda: WalkSettings(max_phase_duration=0.0), "WalkSettings.max_phase_duration"),
+        (
+            lambda: WalkSettings(knee_lock=True, solver=SolverSettings(method="rk44")),
+            "WalkSettings.knee_lock needs solver method 'trapezoidal'",
+        ),
+    ],
+)
+def test_bad_walk_input_is_a_value_error(call, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        call()
