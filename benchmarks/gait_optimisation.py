@@ -67,7 +67,7 @@ def main() -> int:
         compiled._cache_x = None
         results["ours"] = minimize(fun, x0, jac=True, method="SLSQP", bounds=bounds, constraints=cons, options=options)
 
-    n_eq, margin, basis = compiled.n_eq, settings.margin, compiled.basis
+    n_eq, margin, basis = compiled.n_eq, compiled.margins, compiled.basis
 
     def numpy_values(x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         step = problem.step(x, basis, np)

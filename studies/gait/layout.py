@@ -64,6 +64,10 @@ class ParameterLayout:
     def has(self, block: str) -> bool:
         return block in self._slices
 
+    def index(self, block: str) -> slice:
+        """The slice of ``block`` in the vector."""
+        return self._slices[block]
+
     def get(self, x: object, block: str) -> object:
         """The entries of ``x`` that belong to ``block`` (numpy or JAX)."""
         return x[self._slices[block]]

@@ -49,8 +49,10 @@ class OptimizerSettings:
         max_iterations: SLSQP iteration cap per start.
         ftol: SLSQP's objective tolerance.
         feasibility_tolerance: largest accepted violation on the fine grid, in scaled units.
-        margin: constraints are imposed as g ≥ margin on the optimisation grid, so that they still
-            hold between its samples.
+        margin: the constraints sampled along the step that can dip between samples (limits,
+            reactions, ZMP, swing-foot clearance) are imposed as g ≥ margin on the optimisation grid,
+            so that they still hold on the fine grid; single-instant conditions and epigraph rows get
+            none (:meth:`~studies.gait.single_support_gait.SingleSupportGait.margin_profile`).
         restarts: how many times SLSQP is restarted from where its line search stalled (exit mode 8).
         kkt_tolerance: a stalled start (exit mode 8) still counts as converged when the first-order
             optimality residual ‖∇f − Σ λ_i ∇g_i‖ / ‖∇f‖, with λ ≥ 0 on the active inequalities and
@@ -65,7 +67,7 @@ class OptimizerSettings:
     max_iterations: int = 400
     ftol: float = 1e-9
     feasibility_tolerance: float = 1e-5
-    margin: float = 1e-3
+    margin: float = 5e-3
     restarts: int = 2
     kkt_tolerance: float = 1e-3
 
@@ -97,6 +99,9 @@ class CompiledProblem:
         eq, ineq = self.groups(x0, self.basis, np)
         self.n_eq = sum(a.size for _, a in eq)
         self.n_ineq = sum(a.size for _, a in ineq)
+        self.margins = settings.margin * np.concatenate(
+            [problem.margin_profile(name, a.size, self.basis.tau) for name, a in ineq]
+        )
 
         def stacked(x: jax.Array) -> jax.Array:
             step = problem.step(x, self.basis, jnp)
@@ -130,7 +135,7 @@ class CompiledProblem:
         return self._eval(x)[1]
 
     def scipy_functions(self) -> tuple:
-        n_eq, margin = self.n_eq, self.settings.margin
+        n_eq, margin = self.n_eq, self.margins
 
         def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
             v, j = self._eval(x)
@@ -159,7 +164,7 @@ class CompiledProblem:
         values, jac = self._eval(np.asarray(x, dtype=float))
         grad = jac[0]
         eq = jac[1 : 1 + self.n_eq]
-        g = values[1 + self.n_eq :] - self.settings.margin
+        g = values[1 + self.n_eq :] - self.margins
         ineq = jac[1 + self.n_eq :][g <= active]
         eye = np.eye(x.size)
         bounds = np.vstack([eye[x - lower <= active], -eye[upper - x <= active]])
@@ -206,7 +211,8 @@ def default_guess(problem: SingleSupportGait, step_length: float | None = None, 
     * step length d₀ = clip(0.25 + 0.25 v, 0.2, 0.55) m;
     * end velocities: the legs rotate forward at −v / (l1 + l2) (model.md §9), torso and foot still;
     * via-point: stance leg upright under the hip, swing thigh forward 0.1 rad, swing knee bent 0.5 rad;
-    * springs: K₀ = 5% of k_max; peak-power variables just above the guess' own peaks.
+    * springs: K₀ = 0, so that the first start of a spring case is the basic case's start (the other
+      starts draw K); peak-power variables just above the guess' own peaks.
     """
     biped, case, layout = problem.biped, problem.case, problem.layout
     v = problem.speed
@@ -235,7 +241,7 @@ def default_guess(problem: SingleSupportGait, step_length: float | None = None, 
     keys = ["q_p2", "q1", "q3", "q4", "q5"] if case.knee_locked else list(via)
     values["via"] = np.array([via[k] for k in keys])
     if layout.has("stiffness"):
-        values["stiffness"] = np.array([0.05 * case.k_max])
+        values["stiffness"] = np.array([0.0])
     if layout.has("peak_power"):
         n_peak = len(layout.get(np.zeros(layout.size), "peak_power"))
         values["peak_power"] = np.zeros(n_peak)
@@ -260,6 +266,8 @@ def starting_points(problem: SingleSupportGait, settings: OptimizerSettings) -> 
         d = d0 * (1.0 + 0.25 * rng.uniform(-1.0, 1.0))
         base = default_guess(problem, step_length=d, crouch=rng.uniform(0.94, 0.99))
         x = base + 0.5 * layout.spread * rng.standard_normal(layout.size)
+        if layout.has("stiffness"):
+            x[layout.index("stiffness")] = rng.uniform(0.0, 0.2 * problem.case.k_max)
         points.append(np.clip(x, layout.lower, layout.upper))
     return points
 

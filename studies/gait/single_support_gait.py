@@ -47,6 +47,20 @@ _E_SS = leg_exchange_matrix("single")
 _E_GENERAL = leg_exchange_matrix("general")
 _SPRING_ROLES = {"ankle": (0, 5), "knee": (1, 4), "hip": (2, 3)}
 
+#: Constraint groups sampled along the step that can dip between samples: the optimiser imposes them
+#: with a margin (``OptimizerSettings.margin``) so that they hold on the fine re-check grid; see
+#: :meth:`SingleSupportGait.margin_profile`.
+SAMPLED_WITH_MARGIN: frozenset[str] = frozenset(
+    {
+        "torque limit (4.26)",
+        "velocity limit (4.26)",
+        "position limit (4.27)",
+        "no take-off (4.17)",
+        "no slip (4.19)",
+        "ZMP in the foot (4.18)",
+    }
+)
+
 
 @dataclass(frozen=True)
 class Scales:
@@ -291,6 +305,24 @@ class SingleSupportGait:
         return out
 
     # -------------------------------------------------- constraints, objective
+    #: The swing foot's clearance margin ramps up from 0 at lift-off and landing over this share of the step.
+    CLEARANCE_RAMP = 0.1
+
+    def margin_profile(self, name: str, size: int, tau: np.ndarray) -> np.ndarray:
+        """Weight (0..1) of the optimiser's margin on each row of constraint group ``name``.
+
+        1 for :data:`SAMPLED_WITH_MARGIN`; for the swing heel and toe a ramp from 0 at the contact
+        instants to 1 after :attr:`CLEARANCE_RAMP` of the step (the foot leaves and reaches the
+        ground at zero height); 0 for single-instant conditions and epigraph rows.
+        """
+        if name in SAMPLED_WITH_MARGIN:
+            return np.ones(size)
+        if name == "swing heel and toe above the ground (4.20)":
+            inner = tau[1:-1]
+            ramp = np.clip(np.minimum(inner, 1.0 - inner) / self.CLEARANCE_RAMP, 0.0, 1.0)
+            return np.concatenate([ramp, ramp])
+        return np.zeros(size)
+
     def constraint_groups(self, x: object, step: dict, xp: ModuleType) -> tuple[list, list]:
         """Named equality (= 0) and inequality (≥ 0) constraints, each a scaled 1-D array (§4.9)."""
         p, lim, sc = self.biped.params, self.biped.params.limits, self.scales
