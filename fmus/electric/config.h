@@ -1,0 +1,10 @@
+/* ElectricDrive: model-internal state (not FMI variables), read through S(x). */
+#ifndef CONFIG_ELECTRIC_H
+#define CONFIG_ELECTRIC_H
+
+typedef struct {
+    unsigned clamp_latch; /* bit k set while input k is out of range (its warning was logged at onset) */
+    int limited_latch;    /* current limit active (warned at onset) */
+} ModelState;
+
+#endif
