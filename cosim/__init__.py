@@ -1,1 +1,14 @@
-"""cosim: the Exudyn plant coupled to actuator FMUs through fmpy, and the energy accounting (uses multibody)."""
+"""cosim: the Exudyn plant coupled to actuator FMUs through fmpy, and the energy accounting (uses multibody).
+
+* :mod:`cosim.reference` — :class:`ReferenceGait`, the tracked gait as plain arrays;
+* :mod:`cosim.actuators` — one actuator per physical joint (FMU via fmpy, or ideal), role mapping;
+* :mod:`cosim.master` — :class:`CoSimSettings`, :class:`Gains`, the controller and :func:`run_cosim`;
+* :mod:`cosim.energy` — energy balances per physical joint × working mode and for the whole robot;
+* :mod:`cosim.output` — CSV/Parquet/PNG files and the JSON summary.
+"""
+
+from .actuators import ActuatorSpec
+from .master import CoSimResult, CoSimSettings, Gains, run_cosim
+from .reference import ReferenceGait
+
+__all__ = ["ActuatorSpec", "CoSimResult", "CoSimSettings", "Gains", "ReferenceGait", "run_cosim"]

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._arrays import Array
+from ._arrays import Array, array_namespace
 from .chain import PlanarChain
 from .kinematics import B_DS, B_SS, joint_angles
 from .parameters import BipedParameters
@@ -110,33 +110,43 @@ def single_support(
 
 
 def _double_support_terms(
-    chain: PlanarChain, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Γ = E + F R2x, R2y = M2y + N_y R2x (D.7)–(D.9), (D.15); plus Σ F_k and the toe position."""
+    chain: PlanarChain, q: Array, dq: Array, ddq: Array
+) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """Γ = E + F R2x, R2y = M2y + N_y R2x (D.7)–(D.9), (D.15); plus Σ F_k and the toe position.
+
+    Runs on numpy or JAX arrays (the gait-3 optimiser differentiates through it).
+    """
+    xp = array_namespace(q, dq, ddq)
     tau, sum_f = chain.link_forces(q, dq, ddq)
     toe = chain.point_index("toe2")
     jac = chain.jacobians(q, [toe])[:, 0]  # (n, 2, 7), (C.7)
     n = q.shape[0]
-    system = np.empty((n, 7, 7))
-    system[:, :, :6] = B_DS
-    system[:, :, 6] = jac[:, 1]
-    rhs = np.stack([tau, -jac[:, 0]], axis=2)  # solve for the R2x-free part and the R2x coefficient
-    sol = np.linalg.solve(system, rhs)
+    actuation = xp.broadcast_to(xp.asarray(B_DS, dtype=jac.dtype), (n, 7, 6))
+    system = xp.concatenate([actuation, jac[:, 1][:, :, None]], axis=2)
+    rhs = xp.stack([tau, -jac[:, 0]], axis=2)  # solve for the R2x-free part and the R2x coefficient
+    sol = xp.linalg.solve(system, rhs)
     e_gamma, f_gamma = sol[:, :6, 0], sol[:, :6, 1]
     m2y, n_y = sol[:, 6, 0], sol[:, 6, 1]
     toe_x = chain.positions(q, [toe])[:, 0, 0]
     return e_gamma, f_gamma, m2y, n_y, sum_f, toe_x
 
 
+def double_support_terms(
+    chain: PlanarChain, q: Array, dq: Array, ddq: Array
+) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """Public name of the annex-D decomposition (E, F, M2y, N_y, Σ F_k, toe-2 x), numpy or JAX."""
+    return _double_support_terms(chain, q, dq, ddq)
+
+
 def optimal_r2x(
-    e_gamma: np.ndarray,
-    f_gamma: np.ndarray,
-    m2y: np.ndarray,
-    n_y: np.ndarray,
-    m1x: np.ndarray,
-    m1y_total: np.ndarray,
+    e_gamma: Array,
+    f_gamma: Array,
+    m2y: Array,
+    n_y: Array,
+    m1x: Array,
+    m1y_total: Array,
     mu: float,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[Array, Array]:
     """R2x minimising ΓᵀΓ, clamped to no take-off and no slip on both feet (annex D).
 
     With Γ = E + F R2x (D.9) the unconstrained optimum is R2x* = −FᵀE / FᵀF (D.11).
@@ -150,6 +160,8 @@ def optimal_r2x(
     first, D.1.1.1), and where that is empty too, R2x* itself (D.14); those
     samples are flagged infeasible so the optimiser sees the violation.
 
+    Runs on numpy or JAX arrays (piecewise smooth: the clamps are ``where`` selections).
+
     Args:
         e_gamma, f_gamma: ``(n, 6)``; m2y, n_y: ``(n,)``; m1x, m1y_total: Σ_k F_k along x and y ``(n,)``
             (R1x = m1x − R2x, R1y = m1y_total − R2y).
@@ -157,10 +169,11 @@ def optimal_r2x(
     Returns:
         R2x ``(n,)`` and a feasibility flag ``(n,)``.
     """
-    ff = np.einsum("ni,ni->n", f_gamma, f_gamma)
-    fe = np.einsum("ni,ni->n", f_gamma, e_gamma)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r_opt = np.where(ff > 0, -fe / ff, 0.0)
+    xp = array_namespace(e_gamma, f_gamma, m2y, n_y, m1x, m1y_total)
+    ff = xp.sum(f_gamma * f_gamma, axis=1)
+    fe = xp.sum(f_gamma * e_gamma, axis=1)
+    safe_ff = xp.where(ff > 0, ff, 1.0)
+    r_opt = xp.where(ff > 0, -fe / safe_ff, 0.0)
     m1y = m1y_total - m2y
     # Rows: (a, b) of a + b R ≥ 0.
     takeoff = [(m2y, n_y), (m1y, -n_y)]
@@ -171,25 +184,24 @@ def optimal_r2x(
         (mu * m1y + m1x, -mu * n_y - 1.0),
     ]
 
-    def interval(rows: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        lo = np.full_like(r_opt, -np.inf)
-        hi = np.full_like(r_opt, np.inf)
-        ok = np.ones(r_opt.shape, dtype=bool)
+    def interval(rows: list[tuple[Array, Array]]) -> tuple[Array, Array, Array]:
+        lo = xp.full(r_opt.shape, -xp.inf, dtype=r_opt.dtype)
+        hi = xp.full(r_opt.shape, xp.inf, dtype=r_opt.dtype)
+        ok = xp.ones(r_opt.shape, dtype=bool)
         for a, b_raw in rows:
-            b = np.where(np.abs(b_raw) < _ZERO_COEFFICIENT, 0.0, b_raw)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                bound = -a / b
-            lo = np.where(b > 0, np.maximum(lo, bound), lo)
-            hi = np.where(b < 0, np.minimum(hi, bound), hi)
-            ok &= (b != 0) | (a >= 0)
+            b = xp.where(xp.abs(b_raw) < _ZERO_COEFFICIENT, 0.0, b_raw)
+            bound = -a / xp.where(b != 0, b, 1.0)
+            lo = xp.where(b > 0, xp.maximum(lo, bound), lo)
+            hi = xp.where(b < 0, xp.minimum(hi, bound), hi)
+            ok = ok & ((b != 0) | (a >= 0))
         return lo, hi, ok & (lo <= hi)
 
     lo_all, hi_all, ok_all = interval(takeoff + slip)
     lo_to, hi_to, ok_to = interval(takeoff)
-    r2x = np.where(
+    r2x = xp.where(
         ok_all,
-        np.clip(r_opt, lo_all, hi_all),
-        np.where(ok_to, np.clip(r_opt, lo_to, hi_to), r_opt),
+        xp.clip(r_opt, lo_all, hi_all),
+        xp.where(ok_to, xp.clip(r_opt, lo_to, hi_to), r_opt),
     )
     return r2x, ok_all
 

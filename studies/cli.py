@@ -1,7 +1,8 @@
 """The ``hydroid`` command line.
 
 ``hydroid`` with no arguments runs the main job on the embedded defaults (the model summary).
-``hydroid optimize ...`` finds an optimal gait; ``hydroid fmus build`` builds the actuator FMUs.
+``hydroid optimize ...`` finds an optimal gait; ``hydroid fmus build`` builds the actuator FMUs;
+``hydroid study run FILE`` runs a study (``studies.study``) and ``hydroid study report DIR`` reports it.
 Bad arguments get a one-line error naming the argument and exit status 2; an infeasible
 optimisation exits with status 1 and says why.
 """
@@ -11,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -48,11 +50,17 @@ def _build_parser() -> argparse.ArgumentParser:
     sub.add_parser("summary", help="print the model summary (the default main job)")
 
     opt = sub.add_parser("optimize", help="optimise a gait-1 or gait-2 step")
-    opt.add_argument("--gait", type=int, choices=(1, 2), required=True, help="1 impactless, 2 flat-foot impact")
+    opt.add_argument(
+        "--gait", type=int, choices=(1, 2, 3), required=True, help="1 impactless, 2 flat-foot impact, 3 double support"
+    )
     opt.add_argument("--speed", type=_positive_float("--speed"), required=True, help="walking speed (m/s)")
     opt.add_argument("--out", type=Path, required=True, help="directory for result.json and trajectory.csv")
-    opt.add_argument("--case", default="A", choices=("A", "B1", "B2", "C1", "C2", "D"))
-    opt.add_argument("--joint", choices=("ankle", "knee", "hip"), help="spring joint (cases B1, B2)")
+    opt.add_argument("--case", default="A", choices=("A", "B1", "B2", "B3", "C1", "C2", "D"))
+    opt.add_argument(
+        "--joint",
+        choices=("ankle", "knee", "hip"),
+        help="spring joint (B1, B2; gait 3 defaults: B1 ankle, B2 knee, B3 hip)",
+    )
     opt.add_argument("--k", type=float, help="fixed spring stiffness (N·m/rad); optimised when omitted")
     opt.add_argument("--k-max", type=_positive_float("--k-max"), help="upper bound of an optimised stiffness")
     opt.add_argument("--knee-angle", type=float, help="fixed knee lock angle β in degrees (C2; optional for D)")
@@ -61,10 +69,34 @@ def _build_parser() -> argparse.ArgumentParser:
     opt.add_argument("--seed", type=int, default=0)
     opt.add_argument("--grid", type=int, default=41, help="samples of the optimisation grid")
     opt.add_argument("--json", action="store_true", help="print the result JSON instead of a summary")
+    opt.add_argument(
+        "--mode", type=int, choices=(1, 2, 3, 4, 5, 6), help="gait 3: spring activation mode (default B1 6, B2 3, B3 4)"
+    )
+    opt.add_argument(
+        "--k-sweep",
+        metavar="KMAX:N",
+        help="gait 3, case A: re-evaluate the optimum with N stiffnesses in [0, KMAX] on --joint for modes 1-6 "
+        "(or --mode), written to k_sweep.csv",
+    )
+
+    study = sub.add_parser("study", help="run and report studies (cases × speeds × starts)")
+    study_sub = study.add_subparsers(dest="study_command", parser_class=_Parser, required=True)
+    run = study_sub.add_parser("run", help="run a study file; resumes from the results already in --out")
+    run.add_argument("file", type=Path, help="the study file (TOML)")
+    run.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local worker processes")
+    run.add_argument("--scheduler", help="a Dask scheduler address (tcp://host:8786): run the units there")
+    run.add_argument("--out", type=Path, help="output directory (default results/<study name>)")
+    run.add_argument("--quiet", action="store_true", help="no progress line")
+    rep = study_sub.add_parser("report", help="rebuild the table, figures and report.md of a study directory")
+    rep.add_argument("dir", type=Path, help="the study's output directory")
 
     fmus = sub.add_parser("fmus", help="actuator FMUs")
     fmus_sub = fmus.add_subparsers(dest="fmus_command", parser_class=_Parser, required=True)
     fmus_sub.add_parser("build", help="build fmus/build/*.fmu from the C sources with gcc (make -C fmus)")
+
+    from .cosim_command import add_parser as add_cosim_parser
+
+    add_cosim_parser(sub, _positive_float)
     return parser
 
 
@@ -73,12 +105,21 @@ def _optimize(args: argparse.Namespace) -> int:
     from .gait.optimize import OptimizerSettings, optimize_gait
 
     knee = math.radians(args.knee_angle) if args.knee_angle is not None else None
+    joint = args.joint
+    if args.gait == 3 and joint is None and args.case in ("B1", "B2"):
+        joint = {"B1": "ankle", "B2": "knee"}[args.case]  # the thesis' gait-3 cases (§5.5)
+    if args.gait != 3 and (args.mode is not None or args.k_sweep is not None):
+        raise ValueError("--mode and --k-sweep are gait-3 options")
+    sweep = _k_sweep(args.k_sweep) if args.k_sweep is not None else None
+    if sweep is not None and (args.case != "A" or args.joint is None):
+        raise ValueError("--k-sweep re-evaluates the basic gait: use --case A and name the spring --joint")
     case = CaseOptions(
         case=args.case,
-        joint=args.joint,
+        joint=None if sweep is not None else joint,
         stiffness=args.k,
         k_max=args.k_max if args.k_max is not None else DEFAULT_K_MAX,
         knee_angle=knee,
+        mode=None if sweep is not None else args.mode,
     )
     settings = OptimizerSettings(n_grid=args.grid, starts=args.starts, seed=args.seed)
 
@@ -92,9 +133,57 @@ def _optimize(args: argparse.Namespace) -> int:
     else:
         print(result.summary())
         print(f"  saved to {args.out}")
+    if sweep is not None and result.ok:
+        from .gait.optimize import stiffness_sweep
+
+        modes = (args.mode,) if args.mode is not None else (1, 2, 3, 4, 5, 6)
+        table = stiffness_sweep(result, args.joint, sweep, modes, settings)
+        table.to_csv(Path(args.out) / "k_sweep.csv", index=False, float_format="%.17g")
+        if not args.json:
+            print(f"  K-sweep ({len(table)} rows, modes {', '.join(map(str, modes))}) saved to {args.out}/k_sweep.csv")
     if not result.ok:
         print(f"hydroid: {result.status}: {result.message}", file=sys.stderr)
         return EXIT_INFEASIBLE
+    return 0
+
+
+def _k_sweep(text: str) -> list[float]:
+    """``KMAX:N`` → N stiffnesses evenly spaced in [0, KMAX] (N·m/rad)."""
+    try:
+        k_max, n = text.split(":")
+        k_max_v, n_v = float(k_max), int(n)
+    except ValueError:
+        raise ValueError(f"--k-sweep must be KMAX:N, e.g. 600:13; got {text!r}") from None
+    if not (math.isfinite(k_max_v) and k_max_v > 0 and n_v >= 2):
+        raise ValueError(f"--k-sweep needs KMAX > 0 and N ≥ 2; got {text!r}")
+    return [k_max_v * i / (n_v - 1) for i in range(n_v)]
+
+
+def _study(args: argparse.Namespace) -> int:
+    from .study.report import report_dir, write_manifest, write_report
+    from .study.runner import run_study
+    from .study.spec import load_study
+
+    if args.study_command == "report":
+        path = report_dir(args.dir)
+        print(f"report: {path}")
+        return 0
+    spec = load_study(args.file)
+    why = spec.unavailable()
+    if why is not None:
+        print(f"hydroid: error: {why}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.workers < 1:
+        raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
+    out = args.out if args.out is not None else Path("results") / spec.name
+    summary = run_study(spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
+    write_manifest(spec, out, summary.records)
+    path = write_report(spec, summary.records, out)
+    print(
+        f"study {spec.name}: {summary.planned} units ({summary.computed} computed, {summary.reused} from the store, "
+        f"{summary.failed} not optimal) in {summary.wall_time_s:.1f} s"
+    )
+    print(f"report: {path}")
     return 0
 
 
@@ -116,8 +205,14 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "optimize":
             return _optimize(args)
+        if args.command == "study":
+            return _study(args)
         if args.command == "fmus":
             return _fmus_build()
+        if args.command == "cosim":
+            from .cosim_command import run as run_cosim_command
+
+            return run_cosim_command(args)
     except ValueError as exc:
         print(f"hydroid: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

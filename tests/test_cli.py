@@ -30,7 +30,7 @@ def test_unknown_command_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
     [
         (["optimize", "--gait", "2", "--speed", "-1", "--out", "x"], "--speed must be positive"),
         (["optimize", "--gait", "2", "--speed", "0.5", "--out", "x", "--case", "Z"], "argument --case: invalid choice"),
-        (["optimize", "--gait", "3", "--speed", "0.5", "--out", "x"], "argument --gait: invalid choice"),
+        (["optimize", "--gait", "4", "--speed", "0.5", "--out", "x"], "argument --gait: invalid choice"),
         (["optimize", "--gait", "2", "--speed", "0.5", "--out", "x", "--joint", "knee"], "does not apply"),
         (["optimize", "--gait", "2", "--speed", "0.5", "--out", "x", "--case", "B1"], "needs joint"),
         (

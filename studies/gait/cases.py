@@ -8,6 +8,11 @@
 | C1 | stance knee locked through single support, lock angle β optimised |
 | C2 | stance knee locked, β fixed (the thesis: the mean β of C1) |
 | D  | knee locked (β optimised unless given) plus identical hip springs |
+| B3 | gait 3 only: hip springs, activation mode 4 (§5.5) |
+
+Gait 3 (§5.5): a spring case engages its springs by activation ``mode`` (1–6, see
+:data:`studies.gait.double_support_gait.SPRING_MODES`); by default B1 = mode 6, B2 = mode 3, B3 = mode 4
+as in the thesis; B3's joint defaults to the hip. Gaits 1/2 take no mode and no B3.
 
 A spring's stiffness K is optimised within ``[0, k_max]`` unless ``stiffness`` is given.
 """
@@ -17,7 +22,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-CASES: tuple[str, ...] = ("A", "B1", "B2", "C1", "C2", "D")
+CASES: tuple[str, ...] = ("A", "B1", "B2", "B3", "C1", "C2", "D")
+MODES: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
 JOINTS: tuple[str, ...] = ("ankle", "knee", "hip")
 #: Default upper bound of an optimised spring stiffness (N·m/rad). Assumption: about 4× the
 #: stiffness that holds the heaviest joint torque of Table 3.2 (157 N·m) over 0.5 rad.
@@ -34,6 +40,7 @@ class CaseOptions:
         stiffness: fixed K (N·m/rad), or None to optimise it in ``[0, k_max]``.
         k_max: upper bound of an optimised K.
         knee_angle: fixed lock angle β (rad) for C2 (optional for D), None to optimise it.
+        mode: gait 3's spring activation mode 1..6 (§5.5), None for the case's thesis default.
     """
 
     case: str = "A"
@@ -41,11 +48,22 @@ class CaseOptions:
     stiffness: float | None = None
     k_max: float = DEFAULT_K_MAX
     knee_angle: float | None = None
+    mode: int | None = None
 
     def __post_init__(self) -> None:
         if self.case not in CASES:
             raise ValueError(f"case must be one of {', '.join(CASES)}; got {self.case!r}")
-        if self.case in ("B1", "B2"):
+        if self.case == "B3":
+            if self.joint is None:
+                object.__setattr__(self, "joint", "hip")
+            elif self.joint not in JOINTS:
+                raise ValueError(f"case B3 needs joint = 'ankle', 'knee' or 'hip'; got {self.joint!r}")
+        if self.mode is not None:
+            if self.case not in ("B1", "B2", "B3"):
+                raise ValueError(f"case {self.case} has no gait-3 spring; a mode does not apply")
+            if isinstance(self.mode, bool) or self.mode not in MODES:
+                raise ValueError(f"mode must be one of 1..6 (§5.5), got {self.mode!r}")
+        if self.case in ("B1", "B2", "B3"):
             if self.joint not in JOINTS:
                 raise ValueError(f"case {self.case} needs joint = 'ankle', 'knee' or 'hip'; got {self.joint!r}")
         elif self.case == "D":
@@ -76,7 +94,7 @@ class CaseOptions:
 
     @property
     def has_springs(self) -> bool:
-        return self.case in ("B1", "B2", "D")
+        return self.case in ("B1", "B2", "B3", "D")
 
     @property
     def spring_joint(self) -> str | None:

@@ -80,8 +80,16 @@ def compute_criteria(
     step_length: float,
     weight: float,
     stance_knee_locked: bool,
+    knee_storing_time: float | None = None,
 ) -> Criteria:
-    """Every criterion of one step from its time series (see the module docstring for shapes)."""
+    """Every criterion of one step from its time series (see the module docstring for shapes).
+
+    ``knee_storing_time``: gait 3 locks the stance knee only through single support, so the physical
+    knee stores for T_is = T_ss (this value) and spends as the front knee in double support (role 2)
+    and as the swing knee (role 5) through the next step: its (6.20) runs over the two-step cycle
+    [role 2 of this step, role 5 of the next], both steps sampled as given (``t`` may repeat a
+    time at a phase boundary). None (gaits 1/2): locked the whole step, T_is = T.
+    """
     if step_length <= 0:
         raise ValueError(f"step_length must be positive, got {step_length}")
     duration = float(t[-1] - t[0])
@@ -95,7 +103,12 @@ def compute_criteria(
     # Per role, except the locked knee (physical bookkeeping): it stores through its stance step
     # (T_is = T, no demand) and spends through its swing step (role 5), sized once, counted twice.
     role_power = [float(peaks[i]) for i in range(6)]
-    if stance_knee_locked:
+    two_step_t = np.concatenate([t, t + duration])
+    if stance_knee_locked and knee_storing_time is not None:
+        cycle = np.concatenate([power[:, KNEE_PAIR[0]], power[:, KNEE_PAIR[1]]])
+        knee = storage_power(cycle, two_step_t, knee_storing_time)
+        role_power[KNEE_PAIR[0]] = role_power[KNEE_PAIR[1]] = knee
+    elif stance_knee_locked:
         knee = storage_power(power[:, KNEE_PAIR[1]], t, duration)
         role_power[KNEE_PAIR[0]] = role_power[KNEE_PAIR[1]] = knee
     c_storage = duration * sum(role_power) / d
@@ -105,9 +118,15 @@ def compute_criteria(
     storage_phys = 0.0
     for stance, swing in PHYSICAL_PAIRS:
         hex_phys += 2.0 * max(peaks[stance], peaks[swing])
-        cycle_t = np.concatenate([t, t[1:] + duration])
-        cycle_power = np.concatenate([power[:, stance], power[1:, swing]])
-        storing = duration if (stance_knee_locked and (stance, swing) == KNEE_PAIR) else 0.0
+        locked_pair = stance_knee_locked and (stance, swing) == KNEE_PAIR
+        if knee_storing_time is None:
+            cycle_t = np.concatenate([t, t[1:] + duration])
+            cycle_power = np.concatenate([power[:, stance], power[1:, swing]])
+            storing = duration if locked_pair else 0.0
+        else:
+            cycle_t = two_step_t
+            cycle_power = np.concatenate([power[:, stance], power[:, swing]])
+            storing = knee_storing_time if locked_pair else 0.0
         storage_phys += 2.0 * storage_power(cycle_power, cycle_t, storing)
     return Criteria(
         torque=c_torque,

@@ -30,11 +30,21 @@ from multibody import HYDROID, Biped
 
 from .cases import CaseOptions
 from .criteria import compute_criteria
+from .double_support_gait import DoubleSupportGait
 from .result import COORDINATES, GaitResult
 from .single_support_gait import SingleSupportGait
 from .spline import SplineBasis, uniform_grid
 
+#: A gait problem: :class:`SingleSupportGait` (gaits 1, 2) or :class:`DoubleSupportGait` (gait 3). Both
+#: expose ``layout``, ``step(x, grids, xp)``, ``constraint_groups``, ``objective_value``,
+#: ``margin_profile`` and ``stiffness``; gait 3 also ``grids``, ``default_guess``, ``criteria``,
+#: ``trajectory`` and ``impact_summary``, which this module supplies for gaits 1/2.
+GaitProblem = SingleSupportGait | DoubleSupportGait
+
 jax.config.update("jax_enable_x64", True)
+
+#: Constraint groups that are part of the objective's formulation, not of the gait (see violations()).
+AUXILIARY_GROUPS: frozenset[str] = frozenset({"peak power epigraph"})
 
 
 @dataclass(frozen=True)
@@ -89,18 +99,25 @@ class OptimizerSettings:
 class CompiledProblem:
     """Objective, constraints and their exact Jacobians of one problem, compiled with JAX."""
 
-    def __init__(self, problem: SingleSupportGait, settings: OptimizerSettings) -> None:
+    def __init__(self, problem: GaitProblem, settings: OptimizerSettings) -> None:
         self.problem = problem
         self.settings = settings
-        self.basis = SplineBasis.with_via_point(uniform_grid(settings.n_grid))
-        fine_n = settings.check_refinement * (settings.n_grid - 1) + 1
-        self.fine_basis = SplineBasis.with_via_point(uniform_grid(fine_n))
+        if isinstance(problem, SingleSupportGait):
+            self.basis = SplineBasis.with_via_point(uniform_grid(settings.n_grid))
+            fine_n = settings.check_refinement * (settings.n_grid - 1) + 1
+            self.fine_basis = SplineBasis.with_via_point(uniform_grid(fine_n))
+            profile_grid = self.basis.tau
+        else:
+            # One grid per phase (double, single support); the re-check refines both.
+            self.basis = problem.grids(settings.n_grid)
+            self.fine_basis = problem.grids(settings.n_grid, settings.check_refinement)
+            profile_grid = self.basis
         x0 = default_guess(problem)
         eq, ineq = self.groups(x0, self.basis, np)
         self.n_eq = sum(a.size for _, a in eq)
         self.n_ineq = sum(a.size for _, a in ineq)
         self.margins = settings.margin * np.concatenate(
-            [problem.margin_profile(name, a.size, self.basis.tau) for name, a in ineq]
+            [problem.margin_profile(name, a.size, profile_grid) for name, a in ineq]
         )
 
         def stacked(x: jax.Array) -> jax.Array:
@@ -155,6 +172,37 @@ class CompiledProblem:
         ]
         return fun, cons
 
+    def restore_feasibility(
+        self, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray, iterations: int = 300
+    ) -> np.ndarray:
+        """A point near ``x0`` that (nearly) satisfies the constraints: min Σ h² + Σ min(0, g − margin)².
+
+        Bounded quasi-Newton (L-BFGS-B) with the exact Jacobian. Gait 3 uses it before SLSQP, whose
+        linearised subproblem is often incompatible at a start far from feasible.
+        """
+        from scipy.optimize import minimize as _minimize
+
+        n_eq, margin = self.n_eq, self.margins
+
+        def penalty(x: np.ndarray) -> tuple[float, np.ndarray]:
+            v, j = self._eval(x)
+            h = v[1 : 1 + n_eq]
+            g = np.minimum(v[1 + n_eq :] - margin, 0.0)
+            grad = 2.0 * (h @ j[1 : 1 + n_eq] + g @ j[1 + n_eq :])
+            return float(h @ h + g @ g), grad
+
+        with np.errstate(all="ignore"):
+            res = _minimize(
+                penalty,
+                x0,
+                jac=True,
+                method="L-BFGS-B",
+                bounds=list(zip(lower, upper, strict=True)),
+                options={"maxiter": iterations},
+            )
+        x = np.asarray(res.x, dtype=float)
+        return x if np.all(np.isfinite(x)) else x0
+
     def kkt_residual(self, x: np.ndarray, lower: np.ndarray, upper: np.ndarray, active: float = 1e-6) -> float:
         """Relative first-order optimality residual at x (see ``OptimizerSettings.kkt_tolerance``).
 
@@ -175,8 +223,14 @@ class CompiledProblem:
         return float(residual / max(np.linalg.norm(grad), 1e-300))
 
     def violations(self, x: np.ndarray, basis: SplineBasis) -> tuple[float, str, list[str]]:
-        """Largest violation on ``basis``'s grid, the worst constraint's name and every violated group."""
+        """Largest violation on ``basis``'s grid, the worst constraint's name and every violated group.
+
+        Only the physical constraints count. The epigraph rows (:data:`AUXILIARY_GROUPS`) tie the
+        peak-power variables to the *sampled* power; between samples the true peak can exceed them,
+        which changes no constraint of the gait, and the reported criteria use the exact peaks.
+        """
         eq, ineq = self.groups(np.asarray(x, dtype=float), basis, np)
+        ineq = [(name, arr) for name, arr in ineq if name not in AUXILIARY_GROUPS]
         worst, worst_name, violated = 0.0, "none", []
         tol = self.settings.feasibility_tolerance
         for name, arr in eq:
@@ -201,8 +255,10 @@ def _leg_length(biped: Biped, knee: float) -> float:
     return math.sqrt(p.l1**2 + p.l2**2 + 2 * p.l1 * p.l2 * math.cos(knee))
 
 
-def default_guess(problem: SingleSupportGait, step_length: float | None = None, crouch: float = 0.97) -> np.ndarray:
+def default_guess(problem: GaitProblem, step_length: float | None = None, crouch: float = 0.97) -> np.ndarray:
     """The documented initial guess: a symmetric step from the inverse geometric model.
+
+    Gait 3: :meth:`DoubleSupportGait.default_guess`. Gaits 1/2:
 
     * end configuration: both feet flat (annex B.1), the hip midway between the ankles at
       ``crouch`` × the height a straight leg would reach (knees slightly bent), torso upright;
@@ -214,6 +270,8 @@ def default_guess(problem: SingleSupportGait, step_length: float | None = None, 
     * springs: K₀ = 0, so that the first start of a spring case is the basic case's start (the other
       starts draw K); peak-power variables just above the guess' own peaks.
     """
+    if not isinstance(problem, SingleSupportGait):
+        return problem.default_guess(step_length, crouch)
     biped, case, layout = problem.biped, problem.case, problem.layout
     v = problem.speed
     d = step_length if step_length is not None else float(np.clip(0.25 + 0.25 * v, 0.2, 0.55))
@@ -255,13 +313,16 @@ def default_guess(problem: SingleSupportGait, step_length: float | None = None, 
     return np.clip(layout.pack(values), layout.lower, layout.upper)
 
 
-def starting_points(problem: SingleSupportGait, settings: OptimizerSettings) -> list[np.ndarray]:
+def starting_points(problem: GaitProblem, settings: OptimizerSettings) -> list[np.ndarray]:
     """The default guess, then seeded variations: other step lengths and a Gaussian spread per block."""
     rng = np.random.default_rng(settings.seed)
     layout = problem.layout
     x0 = default_guess(problem)
     points = [x0]
-    d0 = float(np.clip(0.25 + 0.25 * problem.speed, 0.2, 0.55))
+    if isinstance(problem, SingleSupportGait):
+        d0 = float(np.clip(0.25 + 0.25 * problem.speed, 0.2, 0.55))
+    else:
+        d0 = problem.nominal_step_length()
     for _ in range(1, settings.starts):
         d = d0 * (1.0 + 0.25 * rng.uniform(-1.0, 1.0))
         base = default_guess(problem, step_length=d, crouch=rng.uniform(0.94, 0.99))
@@ -292,7 +353,9 @@ def _provenance(settings: OptimizerSettings) -> dict:
     }
 
 
-def _trajectory(problem: SingleSupportGait, step: dict) -> pd.DataFrame:
+def _trajectory(problem: GaitProblem, step: dict) -> pd.DataFrame:
+    if not isinstance(problem, SingleSupportGait):
+        return problem.trajectory(step)
     biped = problem.biped
     cols: dict[str, np.ndarray] = {"t": step["t"]}
     for prefix, key in (("", "q"), ("dq_", "dq"), ("ddq_", "ddq")):
@@ -326,10 +389,10 @@ def optimize_gait(
     biped: Biped | None = None,
     progress: object | None = None,
 ) -> GaitResult:
-    """Find the optimal cyclic step of gait 1 or 2 at ``speed`` for ``case`` and ``objective``.
+    """Find the optimal cyclic step of gait 1, 2 or 3 at ``speed`` for ``case`` and ``objective``.
 
     Args:
-        gait: 1 or 2 (gait 3 is a later issue).
+        gait: 1, 2 (:class:`SingleSupportGait`) or 3 (:class:`DoubleSupportGait`).
         speed: walking speed (m/s), > 0.
         case: the study case, :class:`CaseOptions` (case A by default).
         objective: ``"torque"``, ``"energy"``, ``"hydraulic"`` or ``"storage"``.
@@ -343,15 +406,25 @@ def optimize_gait(
     case = case or CaseOptions()
     settings = settings or OptimizerSettings()
     biped = biped or Biped(HYDROID)
-    problem = SingleSupportGait(gait, speed, case, objective, biped)
+    problem = make_problem(gait, speed, case, objective, biped)
     t0 = time.perf_counter()
     compiled = CompiledProblem(problem, settings)
+    # Gait 3 with the torque objective: SLSQP searches with the smooth cubic R2x(t) (its line search
+    # fails through the kinks of annex D's clamps, measured at 1.2 m/s), and the result is evaluated
+    # and re-checked with R2x from annex D's closed form, which can only lower C_Γ on the same motion.
+    report, checker = problem, compiled
+    if isinstance(problem, DoubleSupportGait) and objective == "torque":
+        report = DoubleSupportGait(speed, case, objective, biped, r2x_closed_form=True)
+        checker = CompiledProblem(report, settings)
+    restart_on = (8,) if isinstance(problem, SingleSupportGait) else (4, 8)
     fun, cons = compiled.scipy_functions()
     bounds = list(zip(problem.layout.lower, problem.layout.upper, strict=True))
     outcomes = []
     for k, x0 in enumerate(starting_points(problem, settings)):
         res, iterations = None, 0
         start = x0
+        if not isinstance(problem, SingleSupportGait):
+            start = compiled.restore_feasibility(x0, problem.layout.lower, problem.layout.upper)
         for _attempt in range(1 + settings.restarts):
             with np.errstate(all="ignore"):
                 res = minimize(
@@ -366,7 +439,9 @@ def optimize_gait(
             iterations += int(res.nit)
             # SLSQP's line search can stall near an optimum ("positive directional derivative",
             # exit mode 8); a restart from where it stopped rebuilds its quasi-Newton matrix.
-            if res.success or res.status != 8 or not np.all(np.isfinite(res.x)):
+            # Gait 3 also restarts after "inequality constraints incompatible" (exit mode 4), which
+            # its linearised subproblem reports near feasible points.
+            if res.success or res.status not in restart_on or not np.all(np.isfinite(res.x)):
                 break
             start = res.x
         res.nit = iterations
@@ -379,8 +454,11 @@ def optimize_gait(
             if residual <= settings.kkt_tolerance:
                 res.success = True
                 res.message = f"{res.message}; KKT conditions hold (relative residual {residual:.1e})"
+        x_check = _project(problem, report, x)
         worst, worst_name, violated = (
-            compiled.violations(x, compiled.fine_basis) if finite else (math.inf, "non-finite model", ["non-finite"])
+            checker.violations(x_check, checker.fine_basis)
+            if finite
+            else (math.inf, "non-finite model", ["non-finite"])
         )
         objective_value = float(compiled.values(x)[0]) if finite else math.inf
         outcomes.append((res, x, worst, worst_name, violated, objective_value))
@@ -401,11 +479,33 @@ def optimize_gait(
             status = "not_converged"
             message = f"the optimiser stopped without converging: {best[0].message}"
     res, x, worst, worst_name, _violated, _ = best
-    return _package(problem, compiled, settings, x, res, status, message, worst, worst_name, wall)
+    result = _package(
+        report, checker, settings, _project(problem, report, x), res, status, message, worst, worst_name, wall
+    )
+    if report is not problem:
+        result.parameters = {**problem.layout.named(x), **result.parameters}
+        result.message += "; R2x by annex D's closed form (searched as a cubic)"
+    return result
+
+
+def _project(search: GaitProblem, report: GaitProblem, x: np.ndarray) -> np.ndarray:
+    """``x`` of ``search`` restricted to the parameters of ``report`` (the same problem less its R2x cubic)."""
+    if search is report:
+        return x
+    named = search.layout.named(x)
+    return np.array([named[n] for n in report.layout.names])
+
+
+def make_problem(gait: int, speed: float, case: CaseOptions, objective: str, biped: Biped) -> GaitProblem:
+    """The optimisation problem of ``gait`` (1, 2 or 3)."""
+    if gait == 3:
+        # The search problem: R2x as a cubic for every objective (see optimize_gait for C_Γ).
+        return DoubleSupportGait(speed, case, objective, biped, r2x_closed_form=False)
+    return SingleSupportGait(gait, speed, case, objective, biped)
 
 
 def _package(
-    problem: SingleSupportGait,
+    problem: GaitProblem,
     compiled: CompiledProblem,
     settings: OptimizerSettings,
     x: np.ndarray,
@@ -417,26 +517,43 @@ def _package(
     wall: float,
 ) -> GaitResult:
     step = problem.step(x, compiled.fine_basis, np)
-    finite = bool(np.all(np.isfinite(step["torque"]))) and float(step["d"]) > 0
+    gait3 = not isinstance(problem, SingleSupportGait)
+    extra: dict = {}
+    if gait3:
+        _t, torque, _rate = problem.series(step)
+        finite = bool(np.all(np.isfinite(torque))) and float(step["d"]) > 0
+        criteria = problem.criteria(step).as_dict() if finite else {}
+        impact = problem.impact_summary(step) if finite else {}
+        beta = float(problem.beta(x)) if problem.case.knee_locked else None
+        springs = [float(k) for k in np.asarray(problem.stiffness(x, np, "single"))]
+        extra = {
+            "double_support_time": float(step["T_ds"]),
+            "foot_gap": float(step["gap"]),
+            "spring_mode": problem.mode,
+            "springs_double_support": [float(k) for k in np.asarray(problem.stiffness(x, np, "double"))],
+        }
+    else:
+        finite = bool(np.all(np.isfinite(step["torque"]))) and float(step["d"]) > 0
+        criteria = (
+            compute_criteria(
+                step["t"],
+                step["torque"],
+                step["theta_rate"],
+                float(step["d"]),
+                problem.biped.params.weight,
+                problem.case.knee_locked,
+            ).as_dict()
+            if finite
+            else {}
+        )
+        impact = {}
+        if problem.impact_kind is not None and finite:
+            impact = {lab: float(v) for lab, v in zip(step["impulse_labels"], step["impulse"], strict=True)}
+        beta = None
+        if problem.case.knee_locked:
+            beta = float(problem._beta(x))
+        springs = [float(k) for k in np.asarray(problem.stiffness(x, np))]
     trajectory = _trajectory(problem, step) if finite else pd.DataFrame()
-    criteria = (
-        compute_criteria(
-            step["t"],
-            step["torque"],
-            step["theta_rate"],
-            float(step["d"]),
-            problem.biped.params.weight,
-            problem.case.knee_locked,
-        ).as_dict()
-        if finite
-        else {}
-    )
-    impact = {}
-    if problem.impact_kind is not None and finite:
-        impact = {lab: float(v) for lab, v in zip(step["impulse_labels"], step["impulse"], strict=True)}
-    beta = None
-    if problem.case.knee_locked:
-        beta = float(problem._beta(x))
     return GaitResult(
         status=status,
         message=message,
@@ -450,7 +567,7 @@ def _package(
         step_length=float(step["d"]),
         step_time=float(step["T"]),
         knee_lock_angle=beta,
-        springs=[float(k) for k in np.asarray(problem.stiffness(x, np))],
+        springs=springs,
         converged=bool(res.success),
         iterations=int(res.nit),
         starts=settings.starts,
@@ -461,4 +578,49 @@ def _package(
         impact=impact,
         provenance=_provenance(settings),
         trajectory=trajectory,
+        **extra,
     )
+
+
+def stiffness_sweep(
+    basic: GaitResult,
+    joint: str,
+    stiffnesses: list[float] | np.ndarray,
+    modes: tuple[int, ...] = (1, 2, 3, 4, 5, 6),
+    settings: OptimizerSettings | None = None,
+    biped: Biped | None = None,
+) -> pd.DataFrame:
+    """The preliminary study of §5.5: the basic gait-3 optimum re-evaluated with springs, not re-optimised.
+
+    For every activation mode and stiffness K, the trajectory of ``basic`` (a case-A gait-3 result) is
+    kept; only the spring torques change what the actuators provide (R2x is re-chosen by annex D for
+    the torque objective, kept as optimised otherwise). Returns one row per (mode, K) with every
+    criterion, the largest constraint violation on the fine grid and whether all constraints hold.
+    """
+    if basic.gait != 3 or basic.case != "A":
+        raise ValueError(
+            f"the K-sweep re-evaluates a basic (case A) gait-3 result; got gait {basic.gait}, case {basic.case}"
+        )
+    settings = settings or OptimizerSettings(**basic.provenance.get("settings", {}))
+    biped = biped or Biped(HYDROID)
+    rows = []
+    for mode in modes:
+        for k in stiffnesses:
+            case = CaseOptions("B1", joint=joint, stiffness=float(k), mode=int(mode))
+            problem = DoubleSupportGait(basic.speed, case, basic.objective, biped)
+            x = np.array([basic.parameters[n] for n in problem.layout.names])
+            compiled = CompiledProblem(problem, settings)
+            worst, worst_name, violated = compiled.violations(x, compiled.fine_basis)
+            crit = problem.criteria(problem.step(x, compiled.fine_basis, np)).as_dict()
+            rows.append(
+                {
+                    "mode": int(mode),
+                    "joint": joint,
+                    "K": float(k),
+                    **crit,
+                    "max_violation": worst,
+                    "worst_constraint": worst_name,
+                    "feasible": not violated,
+                }
+            )
+    return pd.DataFrame(rows)

@@ -37,9 +37,14 @@ class GaitResult:
         max_violation: the largest constraint violation (scaled units, see the CLI's summary) re-checked
             on a grid ``check_refinement`` × finer than the optimisation grid; worst_constraint: its name.
         wall_time_s: wall time of the whole multi-start optimisation.
-        impact: impulses of the end-of-step impact by label (gait 2, knee-locked gait 1).
+        impact: impulses of the end-of-step impact by label (gait 2, knee-locked gait 1; gait 3: the toe impact).
         provenance: git commit, package versions, settings.
-        trajectory: one row per time sample (see :data:`TRAJECTORY_COLUMNS` for the required columns).
+        trajectory: one row per time sample (see :data:`TRAJECTORY_COLUMNS` for the required columns;
+            gait 3 adds :data:`GAIT3_COLUMNS`).
+        double_support_time: gait 3: T_ds (s); foot_gap: gait 3: the heel-to-toe gap d of (B.18) (m),
+            ``step_length`` being the distance walked per step, d + L_p.
+        spring_mode: gait 3: the spring activation mode (§5.5); springs_double_support: gait 3: per-role
+            K engaged in double support (``springs``: in single support).
     """
 
     status: str
@@ -65,6 +70,10 @@ class GaitResult:
     impact: dict[str, float] = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
     trajectory: pd.DataFrame = field(default_factory=pd.DataFrame, repr=False)
+    double_support_time: float | None = None
+    foot_gap: float | None = None
+    spring_mode: int | None = None
+    springs_double_support: list[float] | None = None
 
     @property
     def ok(self) -> bool:
@@ -85,10 +94,20 @@ class GaitResult:
             f"{self.wall_time_s:.2f} s; max violation on the fine grid {self.max_violation:.2e} "
             f"({self.worst_constraint})",
         ]
+        if self.double_support_time is not None:
+            lines.append(
+                f"  double support T_ds = {self.double_support_time:.4f} s, heel-to-toe gap d = {self.foot_gap:.4f} m"
+            )
         if self.knee_lock_angle is not None:
             lines.append(f"  knee locked at β = {self.knee_lock_angle:.4f} rad")
-        if any(self.springs):
+        if any(self.springs) or any(self.springs_double_support or []):
             lines.append("  springs K = [" + ", ".join(f"{k:.2f}" for k in self.springs) + "] N·m/rad")
+            if self.springs_double_support is not None:
+                lines.append(
+                    f"  (single support; mode {self.spring_mode}, double support K = ["
+                    + ", ".join(f"{k:.2f}" for k in self.springs_double_support)
+                    + "])"
+                )
         return "\n".join(lines)
 
     def to_json_dict(self) -> dict:
@@ -157,3 +176,7 @@ TRAJECTORY_COLUMNS: tuple[str, ...] = (
     "heel2_y",
     "toe2_y",
 )
+
+#: Columns a gait-3 trajectory adds: the phase ("double"/"single"), the front foot angle and its
+#: rates, the rear-toe reaction (zero in single support) and the front toe height.
+GAIT3_COLUMNS: tuple[str, ...] = ("phase", "q_p1", "dq_q_p1", "ddq_q_p1", "R2x", "R2y", "toe1_y")

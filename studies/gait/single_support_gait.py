@@ -128,6 +128,10 @@ class SingleSupportGait:
             raise ValueError(f"speed must be a positive number of m/s, got {speed!r}")
         if objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}; got {objective!r}")
+        if case.case == "B3":
+            raise ValueError("case B3 (hip springs, activation mode 4) is a gait-3 case")
+        if case.mode is not None:
+            raise ValueError("a spring activation mode is a gait-3 option (§5.5); gaits 1/2 take none")
         self.gait = gait
         self.speed = float(speed)
         self.case = case
@@ -313,8 +317,10 @@ class SingleSupportGait:
 
         1 for :data:`SAMPLED_WITH_MARGIN`; for the swing heel and toe a ramp from 0 at the contact
         instants to 1 after :attr:`CLEARANCE_RAMP` of the step (the foot leaves and reaches the
-        ground at zero height); 0 for single-instant conditions and epigraph rows.
+        ground at zero height); 0 for single-instant conditions and epigraph rows. ``tau`` is the
+        grid (or a :class:`SplineBasis`, whose grid is used).
         """
+        tau = getattr(tau, "tau", tau)
         if name in SAMPLED_WITH_MARGIN:
             return np.ones(size)
         if name == "swing heel and toe above the ground (4.20)":

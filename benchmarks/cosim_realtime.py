@@ -1,0 +1,101 @@
+"""Real-time factor of the co-simulation: 4 walking steps of the gait-2 optimum at h = 1 ms, side by side
+with 6 IEHA FMUs, 6 electric FMUs, the ideal actuator, and the Exudyn walk alone (the plant with a
+tabulated torque law, no master): ``python benchmarks/cosim_realtime.py [--repeat N]``.
+
+Real-time factor = simulated time / wall time of ``run_cosim`` (best of N, set-up included); µs per step =
+wall time / communication steps. The timing runs switch the contact checks off and accept any touchdown
+(``check_contacts=False``, ``flat_landing_tolerance=0.5``), so every actuator walks the same 4 steps
+whether or not it tracks the gait; the status of a normal run (checks on) is printed beside.
+Results and method: ``benchmarks/cosim_realtime.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=4)
+    args = parser.parse_args()
+
+    from cosim import ActuatorSpec, CoSimSettings, ReferenceGait, run_cosim
+    from multibody.exudyn_simulation import WalkSettings, simulate_walk
+    from studies.gait.cases import CaseOptions
+    from studies.gait.optimize import OptimizerSettings, optimize_gait
+
+    result = optimize_gait(2, 0.5, CaseOptions(), "torque", OptimizerSettings(starts=2))
+    assert result.ok, result.message
+    ref = ReferenceGait.from_trajectory(result.trajectory, result.step_length)
+    print(f"machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}")
+    print(
+        f"gait 2, case A, v = 0.5 m/s, T = {ref.step_time:.4f} s, {args.steps} steps, h = 1 ms, best of {args.repeat}"
+    )
+    print(f"{'actuator':<22} {'checked':<10} {'sim s':>7} {'wall s':>7} {'RTF':>7} {'µs/step':>8}")
+
+    rows = {}
+    for name in ("ideal", "electric", "ieha"):
+        best = None
+        checked = run_cosim(ref, CoSimSettings(n_steps=args.steps, actuator=ActuatorSpec(name))).status
+        timing = CoSimSettings(
+            n_steps=args.steps,
+            actuator=ActuatorSpec(name),
+            check_contacts=False,
+            flat_landing_tolerance=0.5,
+            min_hip_height=0.0,
+        )
+        for _ in range(args.repeat):
+            res = run_cosim(ref, timing)
+            if best is None or res.wall_time_s < best.wall_time_s:
+                best = res
+        sim = best.t_status
+        n = len(best.actuator_log)
+        rows[name] = (checked, sim, best.wall_time_s, sim / best.wall_time_s, 1e6 * best.wall_time_s / max(n, 1))
+        print(
+            f"{name:<22} {rows[name][0]:<10} {sim:7.3f} {best.wall_time_s:7.3f} "
+            f"{rows[name][3]:7.2f} {rows[name][4]:8.1f}"
+        )
+
+    # The plant alone: simulate_walk with a torque law that only looks up the tabulated feed-forward.
+    h = 1e-3
+    tau = np.arange(int(ref.step_time / h) + 50) * h
+    table = ref.feed_forward(tau + h)
+
+    class Law:
+        def __init__(self) -> None:
+            self.t0 = 0.0
+
+        def start_phase(self, phase: int, support: str, t: float) -> None:
+            self.t0 = t
+
+        def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+            return table[min(round((t - self.t0) / h), len(table) - 1)]
+
+    best_wall, sim = np.inf, 0.0
+    for _ in range(args.repeat):
+        start = time.perf_counter()
+        walk = simulate_walk(
+            ref.q[0],
+            ref.dq[0],
+            Law(),
+            WalkSettings(n_steps=args.steps, sampling="step", check_contacts=False, flat_landing_tolerance=0.5),
+        )
+        wall = time.perf_counter() - start
+        if wall < best_wall:
+            best_wall, sim, n = wall, walk.t_status, len(walk.samples)
+    print(
+        f"{'Exudyn walk alone':<22} {walk.status:<10} {sim:7.3f} {best_wall:7.3f} {sim / best_wall:7.2f} "
+        f"{1e6 * best_wall / n:8.1f}"
+    )
+    ideal = rows["ideal"][4]
+    for name in ("electric", "ieha"):
+        print(f"FMU coupling cost per step, {name}: {rows[name][4] / ideal:.2f}× the ideal actuator")
+
+
+if __name__ == "__main__":
+    main()

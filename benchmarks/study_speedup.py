@@ -1,0 +1,122 @@
+"""Parallel speed-up of the study runner: a 16-unit gait-2 sweep with 2 local workers against 1.
+
+Run: ``cd /work/main && PYTHONPATH=. .venv/bin/python benchmarks/study_speedup.py [--repeats 1]``.
+
+The sweep: cases A and C1 (criterion C_Γ) × 8 speeds 0.3–1.0 m/s × 1 start, the optimiser's
+default settings (41-sample grid). Each repetition runs 1 worker, then 2 workers, each into a
+fresh results store (nothing reused), and checks that both give the same table. It also measures
+what a worker process reuses between units: the JAX trace-and-compile time of three successive
+problems of the same structure in one process. The 1-minute load average after each run is
+printed, and each run first waits (``--patience`` s at most) for a 1-minute load below
+``--idle-load``: on a shared machine other jobs distort the speed-up. ``efficiency`` is the
+sum of the unit times over (workers × wall time): how busy the runner keeps its workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from studies.study.report import study_table
+from studies.study.runner import run_study
+from studies.study.spec import load_study
+
+STUDY = """\
+[study]
+name = "speedup"
+gait = 2
+objective = "torque"
+reference = "A"
+starts = 1
+seed = 0
+
+[speeds]
+values = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
+
+[cases.A]
+case = "A"
+
+[cases.C1]
+case = "C1"
+"""
+
+
+def compile_times(n: int = 3) -> list[float]:
+    """Trace + compile time of the first evaluation of ``n`` same-structure problems in this process."""
+    from multibody import Biped
+    from studies.gait.cases import CaseOptions
+    from studies.gait.optimize import CompiledProblem, OptimizerSettings, default_guess
+    from studies.gait.single_support_gait import SingleSupportGait
+
+    biped, out = Biped(), []
+    for k in range(n):
+        problem = SingleSupportGait(2, 0.4 + 0.1 * k, CaseOptions("A"), "torque", biped)
+        compiled = CompiledProblem(problem, OptimizerSettings())
+        t0 = time.perf_counter()
+        compiled.jacobian(default_guess(problem))
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def wait_idle(threshold: float, patience_s: float) -> float:
+    """Wait until the 1-minute load average is below ``threshold`` (at most ``patience_s``); returns it."""
+    deadline = time.monotonic() + patience_s
+    while os.getloadavg()[0] >= threshold and time.monotonic() < deadline:
+        time.sleep(5.0)
+    return os.getloadavg()[0]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--idle-load", type=float, default=0.8, help="wait for a 1-min load below this before a run")
+    parser.add_argument("--patience", type=float, default=600.0, help="longest wait for an idle machine (s)")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "speedup.toml"
+        path.write_text(STUDY)
+        spec = load_study(path)
+        rows = []
+        for r in range(args.repeats):
+            tables = {}
+            for workers in (1, 2):
+                out = Path(tmp) / f"r{r}-w{workers}"
+                load_before = wait_idle(args.idle_load, args.patience)
+                summary = run_study(spec, out, workers=workers, progress=False)
+                assert summary.computed == 16, summary
+                tables[workers], _ = study_table(spec, summary.records)
+                unit_sum = sum(rec.wall_time_s for rec in summary.records)
+                rows.append(
+                    {
+                        "repeat": r,
+                        "workers": workers,
+                        "wall_s": summary.wall_time_s,
+                        "sum_unit_s": unit_sum,
+                        "optimal": sum(rec.status == "optimal" for rec in summary.records),
+                        "efficiency": unit_sum / (workers * summary.wall_time_s),
+                        "load_before": load_before,
+                        "load_after": os.getloadavg()[0],
+                    }
+                )
+                print(rows[-1], flush=True)
+            pd.testing.assert_frame_equal(tables[1], tables[2])
+        df = pd.DataFrame(rows)
+        wall = df.pivot(index="repeat", columns="workers", values="wall_s")
+        speedup = wall[1] / wall[2]
+        print(df.to_string(index=False))
+        print(f"speed-up 2 workers vs 1: {', '.join(f'{s:.2f}×' for s in speedup)} (mean {speedup.mean():.2f}×)")
+    print("trace + compile per problem in one process:", ", ".join(f"{t:.2f} s" for t in compile_times()))
+    print(f"python {platform.python_version()}, {platform.machine()}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,436 @@
+"""Actuators of the co-simulation: one per physical joint, an FMU through fmpy or the ideal built-in.
+
+Physical joints and joint roles
+-------------------------------
+The six physical joints are :data:`PHYSICAL_JOINTS` (left/right ankle, knee, hip). The model's joint
+*roles* 1..6 are stance ankle, stance knee, stance hip, swing hip, swing knee, swing ankle (model.md §1,
+(3.28)); the leg exchange after each step (3.47)–(3.48) swaps which physical leg holds the stance roles.
+:func:`role_of` maps a physical joint to its role and sign for a given stance leg.
+
+The physical angle is measured distal link relative to proximal link, the convention of the *swing*
+roles (θ4 = q3 − q5, θ5 = q4 − q3, θ6 = q_p2 − q4); the stance roles measure the same joint the other
+way round (θ1 = q1 − q_p1, ...), so for a stance role ``θ_phys = −θ_role`` and ``Γ_phys = −Γ_role``
+(power Γθ̇ is the same). With this sign the physical angle is continuous through the leg exchange:
+the new stance knee's θ2⁺ = −θ5⁻ (E of (3.47) swaps q1 ↔ q4, q2 ↔ q3).
+
+Actuators
+---------
+* :class:`IdealActuator`: torque = torque_ref, no dynamics; lossless and reversible, so
+  E_el = E_mech = Σ Γ Δθ (the "electrical-energy-free" reference).
+* :class:`FMUActuator`: an FMI 2.0 Co-Simulation FMU with the common interface of ``fmus/README.md``
+  (inputs ``torque_ref``, ``omega``, ``theta``, ``mode``; outputs ``torque``, ``P_el``, ``E_el``,
+  ``E_mech``, ``E_loss``, ``E_stored``, ...), stepped through fmpy's low-level ``fmi2SetReal`` /
+  ``fmi2DoStep`` / ``fmi2GetReal`` with preallocated ctypes arrays (TOOLCHAIN.md: 2.2 µs against
+  3.7 µs per step for the wrappers). Per-joint parameter presets come from ``fmus/presets.toml``
+  (``[<modelIdentifier>.<ankle|knee|hip>]``), then the caller's overrides.
+"""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import shutil
+import tempfile
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Where ``make -C fmus`` puts the FMUs and the per-joint presets.
+FMU_BUILD = ROOT / "fmus" / "build"
+PRESETS = ROOT / "fmus" / "presets.toml"
+#: Actuator names accepted besides a path to an ``.fmu`` file.
+NAMED_FMUS: dict[str, str] = {"ieha": "IEHA.fmu", "electric": "ElectricDrive.fmu"}
+ACTUATOR_NAMES: tuple[str, ...] = ("ideal", *NAMED_FMUS)
+
+PHYSICAL_JOINTS: tuple[str, ...] = ("left_ankle", "left_knee", "left_hip", "right_ankle", "right_knee", "right_hip")
+#: Joint kind of each physical joint (the preset table to use).
+JOINT_KIND: dict[str, str] = {j: j.split("_")[1] for j in PHYSICAL_JOINTS}
+
+#: Working modes of a physical joint (see :func:`working_modes`).
+WORKING_MODES: tuple[str, ...] = ("normal", "storage", "held")
+
+#: Role index (0-based) of each joint kind, for the stance leg and for the swing leg (model.md §1).
+_STANCE_ROLE = {"ankle": 0, "knee": 1, "hip": 2}
+_SWING_ROLE = {"hip": 3, "knee": 4, "ankle": 5}
+
+#: The outputs every FMU of the common interface has (fmus/README.md "Interface").
+COMMON_OUTPUTS: tuple[str, ...] = ("torque", "P_el", "E_el", "E_mech", "E_loss", "E_stored", "E_unmet")
+COMMON_INPUTS: tuple[str, ...] = ("torque_ref", "omega", "theta")
+
+
+def role_of(joint: str, stance_leg: str) -> tuple[int, float]:
+    """The role index (0..5) of a physical joint and the sign ``θ_phys = s·θ_role`` (module docstring).
+
+    Args:
+        joint: one of :data:`PHYSICAL_JOINTS`.
+        stance_leg: ``"left"`` or ``"right"``.
+    """
+    leg, kind = joint.split("_")
+    if leg == stance_leg:
+        return _STANCE_ROLE[kind], -1.0
+    return _SWING_ROLE[kind], 1.0
+
+
+def role_maps(stance_leg: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(index (6,), sign (6,))`` such that physical joint j has role ``index[j]`` and sign ``sign[j]``."""
+    pairs = [role_of(j, stance_leg) for j in PHYSICAL_JOINTS]
+    return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+
+
+def working_modes(stance_leg: str, knee_locked: bool, storage: bool) -> tuple[str, ...]:
+    """Working mode of each physical joint during a single-support step (issue #7, model.md §6).
+
+    The stance knee is ``"storage"`` when it is locked and stores (chapter 7, case B2), ``"held"`` when it
+    is locked without storage; every other joint (and the stance knee of an unlocked gait) is ``"normal"``.
+    """
+    modes = []
+    for joint in PHYSICAL_JOINTS:
+        role, _ = role_of(joint, stance_leg)
+        if role == 1 and knee_locked:
+            modes.append("storage" if storage else "held")
+        else:
+            modes.append("normal")
+    return tuple(modes)
+
+
+class ActuatorError(RuntimeError):
+    """An actuator could not be loaded or stepped (the message names the FMU and the call)."""
+
+
+@dataclass(frozen=True)
+class ActuatorSpec:
+    """Which actuator drives the joints.
+
+    Attributes:
+        name: ``"ideal"``, ``"ieha"``, ``"electric"`` or a path to an FMU with the common interface.
+        parameters: per joint kind (``"ankle"``, ``"knee"``, ``"hip"``), FMI parameter values applied after
+            the presets, e.g. ``{"knee": {"P_limit": 120.0}}``.
+        use_presets: apply ``fmus/presets.toml`` for the FMU's model identifier.
+        joints: per joint kind, another actuator (a name or an FMU path) than ``name``, e.g.
+            ``{"knee": "ieha"}`` with ``name="ideal"``: IEHA knees, ideal ankles and hips.
+        mode_inputs: the FMU's integer ``mode`` input for each working mode. Defaults: normal 0,
+            storage 1 (IEHA: distributor D blocks the joint and the pump charges the accumulator), held 1
+            (electric: the brake holds). For the IEHA "held" is 0: its mode 1 would charge the
+            accumulator, and the multibody knee lock carries the joint anyway.
+    """
+
+    name: str = "ideal"
+    parameters: dict[str, dict[str, float]] | None = None
+    use_presets: bool = True
+    joints: dict[str, str] | None = None
+    mode_inputs: dict[str, int] | None = None
+
+    def resolve(self, name: str | None = None) -> Path | None:
+        """The FMU path of ``name`` (default: :attr:`name`), None for the ideal actuator; a clear error
+        when the file is missing."""
+        name = self.name if name is None else name
+        if name == "ideal":
+            return None
+        if name in NAMED_FMUS:
+            path = FMU_BUILD / NAMED_FMUS[name]
+            if not path.is_file():
+                raise ActuatorError(f"actuator {name!r}: {path} is missing; build it with `make -C fmus`")
+            return path
+        path = Path(name)
+        if path.suffix != ".fmu":
+            raise ActuatorError(
+                f"actuator must be one of {', '.join(ACTUATOR_NAMES)} or a path to an .fmu file, got {name!r}"
+            )
+        if not path.is_file():
+            raise ActuatorError(f"actuator: no FMU at {path}")
+        return path
+
+
+class IdealActuator:
+    """torque = torque_ref, lossless: E_el = E_mech = Σ torque·Δθ (module docstring)."""
+
+    output_names: tuple[str, ...] = COMMON_OUTPUTS
+    can_rollback = True
+    model_identifier = "ideal"
+
+    def __init__(self, joint: str) -> None:
+        self.joint = joint
+        self.torque_ref = 0.0
+        self.e_mech = 0.0
+        self.mode = 0
+        self._kept = 0.0
+
+    def save_state(self) -> None:
+        self._kept = self.e_mech
+
+    def restore_state(self) -> None:
+        self.e_mech = self._kept
+
+    def set_inputs(self, torque_ref: float, omega: float, theta: float, mode: int) -> None:
+        self.torque_ref, self.mode = float(torque_ref), int(mode)
+
+    def step(self, t: float, h: float, delta_theta: float) -> None:
+        """Advance over [t, t + h]; the joint turned by ``delta_theta`` under the held torque."""
+        self.e_mech += self.torque_ref * delta_theta
+        self._p = self.torque_ref * delta_theta / h if h > 0 else 0.0
+
+    def torque(self) -> float:
+        return self.torque_ref
+
+    def outputs(self) -> np.ndarray:
+        p = getattr(self, "_p", 0.0)
+        return np.array([self.torque_ref, p, self.e_mech, self.e_mech, 0.0, 0.0, 0.0])
+
+    def close(self) -> None:
+        pass
+
+
+_STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+
+
+class _Unpacked:
+    """An FMU extracted once per process (removed at exit)."""
+
+    cache: ClassVar[dict[Path, tuple[str, object]]] = {}
+
+    @classmethod
+    def get(cls, path: Path) -> tuple[str, object]:
+        from fmpy import extract, read_model_description
+
+        key = path.resolve()
+        if key not in cls.cache:
+            directory = tempfile.mkdtemp(prefix=f"hydroid_cosim_{path.stem}_")
+            atexit.register(shutil.rmtree, directory, ignore_errors=True)
+            try:
+                md = read_model_description(str(path))
+                extract(str(path), directory)
+            except Exception as exc:  # fmpy raises several types for broken files
+                raise ActuatorError(f"actuator: cannot read the FMU {path}: {exc}") from None
+            cls.cache[key] = (directory, md)
+        return cls.cache[key]
+
+
+def load_presets(model_identifier: str, path: Path = PRESETS) -> dict[str, dict[str, float]]:
+    """``{kind: {parameter: value}}`` for one model identifier from ``fmus/presets.toml`` (empty if absent)."""
+    if not path.is_file():
+        return {}
+    data = tomllib.loads(path.read_text())
+    return {kind: dict(values) for kind, values in data.get(model_identifier, {}).items()}
+
+
+class FMUActuator:
+    """One Co-Simulation instance of an FMU with the common interface, for one physical joint.
+
+    Args:
+        path: the ``.fmu`` file.
+        joint: the physical joint (instance name, preset kind).
+        parameters: FMI parameter values set before initialisation.
+        start_time: the experiment start (s).
+    """
+
+    def __init__(self, path: Path, joint: str, parameters: dict[str, float], start_time: float = 0.0) -> None:
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+
+        directory, md = _Unpacked.get(path)
+        if md.coSimulation is None:
+            raise ActuatorError(f"actuator: {path.name} has no Co-Simulation interface")
+        self.path, self.joint = path, joint
+        self.model_identifier = md.coSimulation.modelIdentifier
+        variables = {v.name: v for v in md.modelVariables}
+        missing = [n for n in (*COMMON_INPUTS, "mode", *COMMON_OUTPUTS) if n not in variables]
+        if missing:
+            raise ActuatorError(f"actuator: {path.name} lacks the common interface variables {missing}")
+        self.messages: list[tuple[str, str]] = []
+        self._logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = self._logger
+        libc = ctypes.CDLL(None)
+        libc.calloc.restype = ctypes.c_void_p
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(libc.calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(libc.free)
+        self.fmu = FMU2Slave(
+            guid=md.guid, unzipDirectory=directory, modelIdentifier=self.model_identifier, instanceName=joint
+        )
+        real_outputs = [
+            v.name
+            for v in md.modelVariables
+            if v.causality == "output" and v.type == "Real" and v.name not in COMMON_OUTPUTS
+        ]
+        #: every Real output: the common ones first, then the model's own.
+        self.output_names: tuple[str, ...] = (*COMMON_OUTPUTS, *real_outputs)
+        self.int_output_names = tuple(
+            v.name for v in md.modelVariables if v.causality == "output" and v.type in ("Integer", "Enumeration")
+        )
+        try:
+            self.fmu.instantiate(callbacks=self._callbacks)
+            self.fmu.setupExperiment(startTime=start_time)
+            self.fmu.enterInitializationMode()
+            for name, value in parameters.items():
+                var = variables.get(name)
+                if var is None or var.causality not in ("parameter", "input"):
+                    raise ActuatorError(f"actuator {path.name}, joint {joint}: no parameter named {name!r}")
+                if var.type == "Real":
+                    self.fmu.setReal([var.valueReference], [float(value)])
+                else:
+                    self.fmu.setInteger([var.valueReference], [int(value)])
+            self.fmu.exitInitializationMode()
+        except ActuatorError:
+            raise
+        except Exception as exc:
+            raise ActuatorError(f"actuator {path.name}, joint {joint}: initialisation failed: {exc}") from None
+        self.J_reflected = (
+            float(self.fmu.getReal([variables["J_reflected"].valueReference])[0]) if "J_reflected" in variables else 0.0
+        )
+        vr_in = [variables[n].valueReference for n in COMMON_INPUTS]
+        vr_out = [variables[n].valueReference for n in self.output_names]
+        vr_int = [variables[n].valueReference for n in self.int_output_names]
+        self._vr_in = (ctypes.c_uint * 3)(*vr_in)
+        self._in = (ctypes.c_double * 3)()
+        self._vr_out = (ctypes.c_uint * len(vr_out))(*vr_out)
+        self._out = (ctypes.c_double * len(vr_out))()
+        self._vr_int = (ctypes.c_uint * max(len(vr_int), 1))(*vr_int)
+        self._int = (ctypes.c_int * max(len(vr_int), 1))()
+        self._vr_mode = (ctypes.c_uint * 1)(variables["mode"].valueReference)
+        self._mode_value = (ctypes.c_int * 1)(0)
+        self._mode = 0
+        #: the FMU can roll back a step (needed by the look-ahead coupling of cosim.master)
+        self.can_rollback = bool(md.coSimulation.canGetAndSetFMUstate)
+        self._state = ctypes.c_void_p()
+        # Raw FMI calls (the shared library's functions, typed by fmpy): fmpy's wrappers raise on a bad
+        # status, these return it, so a failed step becomes a status of the walk.
+        dll = self.fmu.dll
+        self._set_real = dll.fmi2SetReal
+        self._get_real = dll.fmi2GetReal
+        self._do_step = dll.fmi2DoStep
+        self._set_integer = dll.fmi2SetInteger
+        self._get_integer = dll.fmi2GetInteger
+        self._get_state = dll.fmi2GetFMUstate
+        self._set_state = dll.fmi2SetFMUstate
+        self._free_state = dll.fmi2FreeFMUstate
+        self._c = self.fmu.component
+        self._get_outputs()
+
+    def _log(self, env: object, instance: bytes, status: int, category: bytes, message: bytes) -> None:
+        if len(self.messages) < 100:
+            self.messages.append(
+                (_STATUS[status] if 0 <= status < 6 else str(status), message.decode(errors="replace"))
+            )
+
+    def set_inputs(self, torque_ref: float, omega: float, theta: float, mode: int) -> None:
+        self._in[0], self._in[1], self._in[2] = torque_ref, omega, theta
+        self._set_real(self._c, self._vr_in, 3, self._in)
+        if mode != self._mode:
+            self._mode_value[0] = mode
+            self._set_integer(self._c, self._vr_mode, 1, self._mode_value)
+            self._mode = mode
+
+    def step(self, t: float, h: float, delta_theta: float) -> None:
+        status = self._do_step(self._c, t, h, 1)
+        if status > 1:  # Discard, Error, Fatal
+            last = self.messages[-1][1] if self.messages else ""
+            raise ActuatorError(
+                f"actuator {self.path.name}, joint {self.joint}: doStep({t:.6f}, {h:.3e}) returned "
+                f"{_STATUS[status]} {last}".rstrip()
+            )
+        self._get_outputs()
+
+    def save_state(self) -> None:
+        """Keep the FMU state (fmi2GetFMUstate into one reused buffer)."""
+        if self._get_state(self._c, ctypes.byref(self._state)) > 1:
+            raise ActuatorError(f"actuator {self.path.name}, joint {self.joint}: fmi2GetFMUstate failed")
+
+    def restore_state(self) -> None:
+        """Go back to the state kept by :meth:`save_state`."""
+        if self._set_state(self._c, self._state) > 1:
+            raise ActuatorError(f"actuator {self.path.name}, joint {self.joint}: fmi2SetFMUstate failed")
+        self._get_outputs()
+
+    def _get_outputs(self) -> None:
+        self._get_real(self._c, self._vr_out, len(self.output_names), self._out)
+
+    def torque(self) -> float:
+        return self._out[0]
+
+    def outputs(self) -> np.ndarray:
+        return np.frombuffer(self._out, dtype=np.float64).copy()
+
+    def integer_outputs(self) -> np.ndarray:
+        if not self.int_output_names:
+            return np.zeros(0, dtype=int)
+        self._get_integer(self._c, self._vr_int, len(self.int_output_names), self._int)
+        return np.array(self._int[: len(self.int_output_names)], dtype=int)
+
+    def close(self) -> None:
+        try:
+            if self._state:
+                self._free_state(self._c, ctypes.byref(self._state))
+            self.fmu.terminate()
+            self.fmu.freeInstance()
+        except Exception:  # already freed or failed: nothing left to release
+            pass
+
+
+def default_mode_inputs(model_identifier: str | None) -> dict[str, int]:
+    """The FMU ``mode`` input of each working mode (see :class:`ActuatorSpec`)."""
+    held = 0 if model_identifier == "IEHA" else 1
+    return {"normal": 0, "storage": 1, "held": held}
+
+
+def make_actuators(spec: ActuatorSpec, start_time: float = 0.0) -> tuple[list, list[dict[str, int]], str]:
+    """One actuator per physical joint, the mode-input map of each, and a description.
+
+    Raises:
+        ActuatorError: a missing or broken FMU, an unknown parameter or joint kind, a failed initialisation.
+    """
+    choice = spec.joints or {}
+    extra = spec.parameters or {}
+    for kind in (*choice, *extra):
+        if kind not in _STANCE_ROLE:
+            raise ActuatorError(f"actuator: joint kind must be ankle, knee or hip, got {kind!r}")
+    acts: list = []
+    modes: list[dict[str, int]] = []
+    names: dict[str, str] = {}
+    try:
+        for joint in PHYSICAL_JOINTS:
+            kind = JOINT_KIND[joint]
+            name = choice.get(kind, spec.name)
+            path = spec.resolve(name)
+            if path is None:
+                acts.append(IdealActuator(joint))
+                modes.append(default_mode_inputs(None) | (spec.mode_inputs or {}))
+                names[kind] = "ideal"
+                continue
+            _, md = _Unpacked.get(path)
+            ident = md.coSimulation.modelIdentifier if md.coSimulation is not None else ""
+            presets = load_presets(ident) if spec.use_presets else {}
+            params = {**presets.get(kind, {}), **extra.get(kind, {})}
+            acts.append(FMUActuator(path, joint, params, start_time))
+            modes.append(default_mode_inputs(ident) | (spec.mode_inputs or {}))
+            names[kind] = f"{ident} ({path.name})"
+    except BaseException:
+        for a in acts:
+            a.close()
+        raise
+    kinds = set(names.values())
+    description = kinds.pop() if len(kinds) == 1 else ", ".join(f"{k}: {v}" for k, v in names.items())
+    return acts, modes, description
+
+
+__all__ = [
+    "ACTUATOR_NAMES",
+    "PHYSICAL_JOINTS",
+    "WORKING_MODES",
+    "ActuatorError",
+    "ActuatorSpec",
+    "FMUActuator",
+    "IdealActuator",
+    "make_actuators",
+    "role_maps",
+    "role_of",
+    "working_modes",
+]

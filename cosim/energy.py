@@ -1,0 +1,170 @@
+"""Energy accounting of a co-simulated walk: pure functions of recorded signals (thesis §6.4, (6.4)–(6.16)).
+
+Per physical joint × working mode (:func:`joint_mode_table`), from the actuators' cumulative outputs
+of the common FMU interface (``fmus/README.md``): over every communication interval the increments of
+E_el, E_mech, E_stored, E_loss (and the model's own E_loss_* and accumulator flows) are added to the
+working mode of that interval. Each FMU's own balance E_el − E_mech − ΔE_stored − E_loss = 0 therefore
+closes per row to rounding.
+
+Whole robot (:func:`robot_balance`): the change of mechanical energy E = T + V_g + V_springs
+((3.3), (3.5), (3.23)) equals the actuator work on the joints minus the kinetic energy lost in the
+impacts (3.35). The work uses the torque Exudyn's trapezoidal rule actually applied: a torque held
+over step k acts as (Γ_k−1 + Γ_k)/2, except on the first step of a phase and on the located last step,
+which start from freshly computed accelerations (:class:`cosim.master.Controller`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .actuators import PHYSICAL_JOINTS
+
+#: Cumulative outputs summed per interval (J), when the actuator has them.
+ENERGY_OUTPUTS: tuple[str, ...] = ("E_el", "E_mech", "E_stored", "E_loss", "E_unmet", "E_acc_in", "E_acc_out")
+
+
+def interval_increments(log: pd.DataFrame, joint: str, names: tuple[str, ...]) -> pd.DataFrame:
+    """Increments of the cumulative outputs ``names`` of ``joint`` over each logged interval, with the
+    interval's working mode (the row that ends it; see :func:`cosim.master.actuator_log`)."""
+    if len(log) < 2:
+        return pd.DataFrame(columns=["working_mode", *names])
+    data = {"working_mode": log[f"{joint}.working_mode"].to_numpy()[1:]}
+    for name in names:
+        data[name] = np.diff(log[f"{joint}.{name}"].to_numpy(dtype=float))
+    return pd.DataFrame(data)
+
+
+def joint_mode_table(log: pd.DataFrame, output_names: tuple[str, ...]) -> pd.DataFrame:
+    """Energy balance per physical joint × working mode (J).
+
+    Columns: ``joint``, ``working_mode``, ``duration_s``, ``E_el`` (electrical in), ``W_pos``, ``W_neg``
+    (mechanical work on the joint, positive and negative parts of the per-interval increments),
+    ``E_mech`` = W_pos + W_neg, ``dE_stored`` (change of stored energy), ``E_stored_in`` / ``E_reused``
+    (accumulator energy in / out, IEHA), ``E_loss`` and every ``E_loss_<kind>`` the actuator reports,
+    ``E_unmet``, ``residual`` = E_el − E_mech − dE_stored − E_loss and ``residual_rel`` = |residual| /
+    (|E_el| + |E_mech| + |dE_stored| + E_loss) (0 when all are 0).
+    """
+    losses = tuple(n for n in output_names if n.startswith("E_loss_"))
+    names = tuple(n for n in (*ENERGY_OUTPUTS, *losses) if n in output_names)
+    t = log["t"].to_numpy(dtype=float) if len(log) else np.zeros(0)
+    dt = np.diff(t)
+    rows = []
+    for joint in PHYSICAL_JOINTS:
+        have = tuple(n for n in names if f"{joint}.{n}" in log)
+        inc = interval_increments(log, joint, have)
+        for n in names:
+            if n not in inc:
+                inc[n] = 0.0
+        inc["dt"] = dt
+        for mode, part in inc.groupby("working_mode", sort=True):
+            if mode == "":
+                continue
+            w = part["E_mech"].to_numpy()
+            row = {
+                "joint": joint,
+                "working_mode": mode,
+                "duration_s": float(part["dt"].sum()),
+                "E_el": float(part["E_el"].sum()),
+                "W_pos": float(w[w > 0].sum()),
+                "W_neg": float(w[w < 0].sum()),
+                "E_mech": float(w.sum()),
+                "dE_stored": float(part["E_stored"].sum()),
+                "E_stored_in": float(part["E_acc_in"].sum()) if "E_acc_in" in part else 0.0,
+                "E_reused": float(part["E_acc_out"].sum()) if "E_acc_out" in part else 0.0,
+                "E_loss": float(part["E_loss"].sum()),
+                **{n: float(part[n].sum()) for n in losses},
+                "E_unmet": float(part["E_unmet"].sum()) if "E_unmet" in part else 0.0,
+            }
+            row["residual"] = row["E_el"] - row["E_mech"] - row["dE_stored"] - row["E_loss"]
+            scale = abs(row["E_el"]) + abs(row["E_mech"]) + abs(row["dE_stored"]) + abs(row["E_loss"])
+            row["residual_rel"] = abs(row["residual"]) / scale if scale > 0 else 0.0
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def effective_torque(gamma_held: np.ndarray, phase: np.ndarray) -> np.ndarray:
+    """Torque acting over each sample interval ``(n − 1, 6)`` under Exudyn's trapezoidal rule.
+
+    Args:
+        gamma_held: ``(n, 6)`` the torque held from each sample on.
+        phase: ``(n,)`` the phase of each sample; an interval between two phases (the impact) has no
+            torque. Within a phase of m samples: interval 0 and the last (located) interval carry
+            their own held torque, interval k in between (Γ_k−1 + Γ_k)/2 (module docstring).
+    """
+    n = gamma_held.shape[0]
+    out = np.zeros((max(n - 1, 0), gamma_held.shape[1]))
+    for k in range(n - 1):
+        if phase[k + 1] != phase[k]:
+            continue
+        first = k == 0 or phase[k - 1] != phase[k]
+        last = k + 2 >= n or phase[k + 2] != phase[k]
+        out[k] = gamma_held[k] if first or last else 0.5 * (gamma_held[k - 1] + gamma_held[k])
+    return out
+
+
+def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, float]:
+    """Whole-robot balance: ΔE = W_act − E_impact + residual (module docstring).
+
+    Args:
+        timeseries: :attr:`cosim.master.CoSimResult.timeseries` (``t``, ``phase``, ``theta_i``,
+            ``Gamma_i``, ``E_robot``).
+        events: the impacts (``t``, ``ke_minus``, ``ke_plus``); only those up to the last sample count.
+
+    Returns:
+        ``dE_robot``, ``W_actuators``, ``W_pos``, ``W_neg``, ``E_impact_loss``, ``residual`` (J) and
+        ``residual_rel`` = |residual| / (W_pos − W_neg + E_impact_loss).
+    """
+    if len(timeseries) < 2:
+        return dict.fromkeys(
+            ("dE_robot", "W_actuators", "W_pos", "W_neg", "E_impact_loss", "residual", "residual_rel"), 0.0
+        )
+    theta = timeseries[[f"theta_{i}" for i in range(1, 7)]].to_numpy(dtype=float)
+    gamma = timeseries[[f"Gamma_{i}" for i in range(1, 7)]].to_numpy(dtype=float)
+    phase = timeseries["phase"].to_numpy()
+    same = phase[1:] == phase[:-1]
+    work = effective_torque(gamma, phase) * np.diff(theta, axis=0) * same[:, None]
+    t_last = float(timeseries["t"].iloc[-1])
+    loss = 0.0
+    if len(events):
+        done = events[events["t"] <= t_last + 1e-12]
+        # An impact at the very end counts only if the walk recorded its post-impact row.
+        if len(done) and done["t"].iloc[-1] >= t_last - 1e-12 and phase[-1] == phase[-2]:
+            done = done.iloc[:-1]
+        loss = float((done["ke_minus"] - done["ke_plus"]).sum())
+    energy = timeseries["E_robot"].to_numpy(dtype=float)
+    d_e = float(energy[-1] - energy[0])
+    w = float(work.sum())
+    w_pos, w_neg = float(work[work > 0].sum()), float(work[work < 0].sum())
+    residual = d_e - (w - loss)
+    scale = w_pos - w_neg + loss
+    return {
+        "dE_robot": d_e,
+        "W_actuators": w,
+        "W_pos": w_pos,
+        "W_neg": w_neg,
+        "E_impact_loss": loss,
+        "residual": residual,
+        "residual_rel": abs(residual) / scale if scale > 0 else 0.0,
+    }
+
+
+def totals(table: pd.DataFrame, robot: dict[str, float], steps: int, distance: float, weight: float) -> dict:
+    """Totals of a walk: electrical, mechanical, stored, lost (J), per step, per metre and the specific
+    cost of transport E_el / (m g distance) (model.md §6, Table 2.1)."""
+    e_el = float(table["E_el"].sum()) if len(table) else 0.0
+    e_mech = float(table["E_mech"].sum()) if len(table) else 0.0
+    e_stored = float(table["dE_stored"].sum()) if len(table) else 0.0
+    e_loss = float(table["E_loss"].sum()) if len(table) else 0.0
+    per_m = e_el / distance if distance > 0 else float("nan")
+    return {
+        "E_el_J": e_el,
+        "E_mech_J": e_mech,
+        "E_stored_delta_J": e_stored,
+        "E_loss_J": e_loss,
+        "E_impact_loss_J": robot.get("E_impact_loss", 0.0),
+        "E_el_per_step_J": e_el / steps if steps > 0 else float("nan"),
+        "energy_per_metre_J_per_m": per_m,
+        "cost_of_transport": per_m / weight if distance > 0 else float("nan"),
+        "balance_residual": robot.get("residual_rel", 0.0),
+    }

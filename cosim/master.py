@@ -1,0 +1,644 @@
+"""The co-simulation master: the Exudyn biped walking through impacts, one actuator per physical joint.
+
+Coupling (fixed communication step h = Exudyn's step)
+-----------------------------------------------------
+:func:`multibody.exudyn_simulation.simulate_walk` with ``sampling="step"`` calls the torque law once
+at the start of every Exudyn step, t_k (TOOLCHAIN.md: the PreStep hook gets the end-of-step time;
+the walk passes t − h), and holds its torque over [t_k, t_k+1]. At each call the master maps the
+stance/swing roles onto left/right for the current step (:mod:`cosim.actuators`: each actuator
+belongs to one physical joint for the whole walk, so the knee that stored energy in stance keeps its
+accumulator when it swings), computes torque_ref with :class:`Controller`, sets it with the joint's
+working mode, ω and θ, and returns the actuators' torque to Exudyn. Two schemes
+(:attr:`CoSimSettings.coupling`):
+
+* ``"lookahead"`` (default): every FMU is stepped at once over [t_k, t_k + h] (``doStep(t_k, h)``)
+  and its end-of-step torque acts over the step. The step that ends at a touchdown is shorter than h
+  (the walk locates the impact inside it): at the next call the FMU state kept before the step
+  (``fmi2GetFMUstate``) is restored and the step redone with the actual length τ
+  (``canHandleVariableCommunicationStepSize``; both FMUs of ``fmus/`` have both capabilities).
+* ``"delayed"``: the FMUs follow the multibody step just taken, [t_k−1, t_k], with the mean rate
+  ω = Δθ/Δt (their ∫ torque·ω dt is then the multibody work of that torque), and their torque acts one
+  step later. Used automatically for an FMU without FMU-state support.
+
+The ideal built-in acts at once in both. Before t = 0 the FMUs are run for ``warmup`` with the first
+demand and the initial joint rates, so that a hydraulic actuator starts pressurised.
+
+Stops are statuses, never exceptions: a walk ends ``"completed"`` after N steps, or with
+``"fall"`` (no flat touchdown, a swing point through the ground, the hip below
+``CoSimSettings.min_hip_height``), ``"lift_off"`` (4.17), ``"slip"`` (4.19), ``"zmp"`` (4.18),
+``"impact"`` (4.21)–(4.23), ``"solver_failure"`` or ``"actuator_failure"``, with time, step and
+reason; everything recorded up to then is kept.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from multibody import HYDROID, Biped
+from multibody.exudyn_model import ExudynBiped, SolverSettings
+from multibody.exudyn_simulation import WalkSettings, simulate_walk
+from multibody.kinematics import GENERAL_COORDINATES
+
+from .actuators import (
+    PHYSICAL_JOINTS,
+    ActuatorError,
+    ActuatorSpec,
+    IdealActuator,
+    make_actuators,
+    role_maps,
+    working_modes,
+)
+from .reference import ReferenceGait
+
+STATUSES: tuple[str, ...] = (
+    "completed",
+    "fall",
+    "lift_off",
+    "slip",
+    "zmp",
+    "impact",
+    "solver_failure",
+    "actuator_failure",
+)
+
+
+#: Largest 2 ζ ω_n h accepted: the explicit, held feedback of one step is stable for 2ζω_n h < 2 in the
+#: error dynamics; with the half-step lag of the trapezoidal mean (Controller) a factor 4 margin is kept.
+MAX_DAMPING_STEP = 0.5
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Tracking feedback, shaped by the joint-space mass matrix (TOOLCHAIN.md "Feedback gains").
+
+    Γ_fb = M_θ(θ_ref) (ω_n² e + 2 ζ ω_n ė), e = θ_ref − θ, with M_θ the single-support mass matrix in the
+    joint angles θ (3.28): M_θ = T⁻ᵀ A(q) T⁻¹ for θ = T q_ss, A of (3.9). Every joint then has the error
+    dynamics ë + 2ζω_n ė + ω_n² e ≈ 0 whatever its inertia; diagonal gains diverge at h = 1 ms on the
+    light feet (large eigenvalues of M⁻¹K_d). Discrete stability of the sample-and-hold loop needs
+    ω_n h ≪ 1 and 2ζω_n h < 2: at the defaults ω_n h = 0.03, 2ζω_n h = 0.06 for h = 1 ms.
+
+    Attributes:
+        omega_n: natural frequency of the error dynamics (rad/s). 30 rad/s (4.8 Hz) is a third of the
+            IEHA's torque-loop crossover (100 rad/s, fmus/README.md) so the outer loop does not excite it.
+        zeta: damping ratio (critically damped).
+    """
+
+    omega_n: float = 30.0
+    zeta: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("omega_n", "zeta"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"Gains.{name} must be a finite number ≥ 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class CoSimSettings:
+    """Options of :func:`run_cosim`.
+
+    Attributes:
+        h: communication step = Exudyn step (s).
+        n_steps: walking steps (touchdowns) to run.
+        actuator: which actuator drives the joints (:class:`cosim.actuators.ActuatorSpec`).
+        gains: tracking feedback; ``Gains(0, 0)`` is pure feed-forward.
+        feedback: False removes the feedback altogether.
+        max_phase_duration: a step without touchdown after this long (s) is a fall.
+        min_hip_height: the hip below this height (m) is a fall (standing hip ≈ 0.84 m, l1 + l2 + h_p).
+        check_contacts: check no take-off, friction cone, ZMP, impact conditions (multibody.exudyn_simulation).
+        flat_landing_tolerance: largest |q_p2| (rad) of a flat touchdown.
+        warmup: the FMUs are first run this long (s) before t = 0 with the initial demand and joint rates,
+            so that their torque and pump flow start at those of the gait instead of 0 (the IEHA needs
+            about 0.1 s to build its pressures); the energies are counted from t = 0.
+        coupling: ``"lookahead"`` (default): at t_k every FMU is stepped over [t_k, t_k + h] with the demand and
+            the joint state at t_k, and its end-of-step torque acts over the step; when an impact cuts the
+            step to τ < h, the FMU state kept before the step is restored (fmi2Get/SetFMUstate) and the
+            step redone with τ. ``"delayed"``: the FMU follows the multibody step with its mean rate
+            Δθ/Δt, and its torque acts one step later (for FMUs without FMU-state support, used
+            automatically then). See the module docstring.
+        feed_forward_lead: extra lead (s) of the feed-forward over the actuator: None is 0 for the ideal
+            actuator and the look-ahead coupling, h for the delayed one (its torque acts one step late).
+        progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
+    """
+
+    h: float = 1e-3
+    n_steps: int = 4
+    actuator: ActuatorSpec = field(default_factory=ActuatorSpec)
+    gains: Gains = field(default_factory=Gains)
+    feedback: bool = True
+    max_phase_duration: float = 2.0
+    min_hip_height: float = 0.5
+    check_contacts: bool = True
+    flat_landing_tolerance: float = 2e-3
+    warmup: float = 0.3
+    coupling: str = "lookahead"
+    feed_forward_lead: float | None = None
+    progress: Callable[[float, int], None] | None = None
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.h, (int, float)) and math.isfinite(self.h) and 1e-5 <= self.h <= 1e-2):
+            raise ValueError(f"CoSimSettings.h must be a step in [1e-5, 1e-2] s, got {self.h!r}")
+        if not (isinstance(self.n_steps, int) and not isinstance(self.n_steps, bool) and self.n_steps >= 1):
+            raise ValueError(f"CoSimSettings.n_steps must be an integer ≥ 1, got {self.n_steps!r}")
+        if not isinstance(self.actuator, ActuatorSpec):
+            raise ValueError(f"CoSimSettings.actuator must be an ActuatorSpec, got {type(self.actuator).__name__}")
+        if not isinstance(self.gains, Gains):
+            raise ValueError(f"CoSimSettings.gains must be a Gains, got {type(self.gains).__name__}")
+        if self.feedback and 2.0 * self.gains.zeta * self.gains.omega_n * self.h > MAX_DAMPING_STEP:
+            raise ValueError(
+                f"CoSimSettings.gains: 2 ζ ω_n h = {2 * self.gains.zeta * self.gains.omega_n * self.h:.3f} exceeds "
+                f"{MAX_DAMPING_STEP} (the sample-and-hold loop is not stable); lower gains.omega_n or h"
+            )
+        if self.coupling not in ("lookahead", "delayed"):
+            raise ValueError(f"CoSimSettings.coupling must be 'lookahead' or 'delayed', got {self.coupling!r}")
+        if not (math.isfinite(self.warmup) and self.warmup >= 0):
+            raise ValueError(f"CoSimSettings.warmup must be ≥ 0 s, got {self.warmup!r}")
+        if self.feed_forward_lead is not None and not (
+            math.isfinite(self.feed_forward_lead) and 0 <= self.feed_forward_lead <= 0.05
+        ):
+            raise ValueError(f"CoSimSettings.feed_forward_lead must be in [0, 0.05] s, got {self.feed_forward_lead!r}")
+        if not (math.isfinite(self.max_phase_duration) and self.max_phase_duration > 0):
+            raise ValueError(f"CoSimSettings.max_phase_duration must be positive, got {self.max_phase_duration!r}")
+
+
+@dataclass
+class CoSimResult:
+    """Outcome of :func:`run_cosim`.
+
+    Attributes:
+        status: one of :data:`STATUSES`; reason: text; t_status: time (s); steps_completed: touchdowns.
+        timeseries: one row per sample (see :func:`run_cosim`).
+        actuator_log: one row per communication step (:func:`actuator_log`), the input of the energy
+            accounting (:mod:`cosim.energy`).
+        events: impacts (multibody.exudyn_simulation's events table).
+        actuator: description; output_names: the Real outputs recorded per joint.
+        reference: the tracked gait; settings: the options; distance_m: hip travel in x (m).
+        messages: FMU log messages by joint (at most 100 each).
+        wall_time_s: wall time of the walk.
+    """
+
+    status: str
+    reason: str
+    t_status: float
+    steps_completed: int
+    timeseries: pd.DataFrame
+    actuator_log: pd.DataFrame
+    events: pd.DataFrame
+    actuator: str
+    output_names: tuple[str, ...]
+    reference: ReferenceGait
+    settings: CoSimSettings
+    distance_m: float
+    messages: dict[str, list[tuple[str, str]]]
+    wall_time_s: float
+
+    @property
+    def completed(self) -> bool:
+        return self.status == "completed"
+
+
+class Controller:
+    """Feed-forward plus mass-matrix-shaped PD on the joint angles (:class:`Gains`).
+
+    Γ_ref(t_k) = Γ_ff(τ_k + h) + M_θ(τ_k) (ω_n² e + 2ζω_n ė), with τ_k = t_k − t_step the time in the step,
+    e = θ_ref(τ_k) − θ(t_k) and ė = θ̇_ref(τ_k) − θ̇(t_k). Why the feed-forward at τ_k + h: Exudyn's trapezoidal rule
+    (Newmark γ = ½) uses the accelerations at both ends of a step, and the start-of-step acceleration was
+    computed with the previous step's held torque, so a torque held over step k acts as (Γ_k−1 + Γ_k)/2.
+    Sampling at τ_k + h makes that mean Γ_ff(τ_k + h/2) + O(h²), the midpoint value (measured: the
+    tracking error of pure feed-forward over 20 ms drops from first to second order in h).
+    Γ_ff is the inverse dynamics (3.9) of the reference; Γ2 is 0 while the stance knee is locked.
+    Everything that depends on τ only is tabulated once on the grid τ_k = k h (every step starts its
+    Exudyn steps at its own t0, so the grid is the same for every step).
+    """
+
+    def __init__(
+        self, reference: ReferenceGait, h: float, gains: Gains, feedback: bool, horizon: float, lead: float = 0.0
+    ) -> None:
+        self.ref, self.h = reference, h
+        biped = Biped()
+        n = math.ceil(horizon / h) + 2
+        tau = np.arange(n) * h
+        mid = tau + h + lead  # see the class docstring; lead: the actuator's known delay
+        ex = ExudynBiped("single")
+        self.T = ex.P @ ex.S  # θ = T q_ss (3.28)
+        q_k, dq_k, _ = reference.state(tau)
+        self.theta_ref = q_k @ self.T.T
+        self.dtheta_ref = dq_k @ self.T.T
+        self.ff = reference.feed_forward(mid, biped)
+        if feedback and (gains.omega_n > 0 or gains.zeta > 0):
+            A = biped.mass_matrix(q_k, "single")  # (n, 6, 6) in q_ss
+            Tinv = np.linalg.inv(self.T)
+            M = np.einsum("ji,njk,kl->nil", Tinv, A, Tinv)  # T⁻ᵀ A T⁻¹
+            self.Kp = gains.omega_n**2 * M
+            self.Kd = 2.0 * gains.zeta * gains.omega_n * M
+        else:
+            self.Kp = self.Kd = None
+        if reference.knee_locked:
+            self.ff[:, 1] = 0.0
+        self.n = n
+
+    def index(self, tau: float) -> int:
+        k = round(tau / self.h)
+        return min(max(k, 0), self.n - 1)
+
+    def torque_ref(self, k: int, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+        out = self.ff[k].copy()
+        if self.Kp is not None:
+            e = self.theta_ref[k] - theta
+            de = self.dtheta_ref[k] - dtheta
+            out += self.Kp[k] @ e + self.Kd[k] @ de
+        return out
+
+
+class _AbortError(Exception):
+    """Ends the walk from inside the torque law (actuator failure)."""
+
+
+class _Law:
+    """The torque law handed to simulate_walk: actuators, role mapping and controller per step."""
+
+    def __init__(self, reference: ReferenceGait, settings: CoSimSettings, actuators: list, mode_inputs: dict) -> None:
+        self.ref, self.s, self.acts, self.mode_inputs = reference, settings, actuators, mode_inputs
+        self.ideal = all(isinstance(a, IdealActuator) for a in actuators)
+        self.is_ideal = [isinstance(a, IdealActuator) for a in actuators]
+        self.lookahead = (
+            not self.ideal
+            and settings.coupling == "lookahead"
+            and all(getattr(a, "can_rollback", False) for a in actuators)
+        )
+        self.pending: list[tuple] = [()] * len(actuators)
+        self.h_pending = settings.h
+        lead = settings.feed_forward_lead
+        if lead is None:
+            lead = 0.0 if (self.ideal or self.lookahead) else settings.h
+        self.controller = Controller(
+            reference, settings.h, settings.gains, settings.feedback, settings.max_phase_duration, lead
+        )
+        self.T = self.controller.T
+        self.phase = -1
+        self.t_phase = 0.0
+        self.stance = "left"
+        self.support = ""
+        self.k = 0
+        self.t_prev: float | None = None
+        self.theta_phys_prev = np.zeros(6)
+        self.records: list[tuple] = []
+        self.next_progress = 0.0
+        self.steps = 0
+        self.snapshots: list[tuple] = []
+        self.set_roles()
+        self.torque_ref_phys = np.zeros(6)
+        self.held_modes = self.modes
+        self.held_codes = self.mode_codes
+
+    def set_roles(self) -> None:
+        self.index, self.sign = role_maps(self.stance)
+        self.modes = working_modes(self.stance, self.ref.knee_locked, self.ref.storage)
+        self.mode_codes = [self.mode_inputs[j][m] for j, m in enumerate(self.modes)]
+
+    def start_phase(self, phase: int, support: str, t: float) -> None:
+        if self.phase >= 0:  # flat-foot gait: every touchdown exchanges the legs (3.47)
+            self.stance = "right" if self.stance == "left" else "left"
+            self.steps += 1
+            self.set_roles()
+        self.phase, self.t_phase, self.support, self.k = phase, t, support, 0
+
+    def sync(self, t: float, theta_phys: np.ndarray, omega_phys: np.ndarray | None = None) -> None:
+        """Advance every actuator from t_prev to t (the joints moved to ``theta_phys``) and snapshot them."""
+        if self.t_prev is None:
+            self.warm_up(t, theta_phys, np.zeros(6) if omega_phys is None else omega_phys)
+            self.snapshot(t, theta_phys, ("",) * 6, np.zeros(6))
+        elif self.lookahead:
+            # The pending step [t_prev, t_prev + h] was taken ahead; an impact cut it to t − t_prev.
+            dt = t - self.t_prev
+            if abs(dt - self.h_pending) > 1e-12:
+                for j, act in enumerate(self.acts):
+                    act.restore_state()
+                    if dt > 1e-15:
+                        act.set_inputs(*self.pending[j])
+                        act.step(self.t_prev, dt, self.pending[j][1] * dt)
+            if dt > 1e-15:
+                self.snapshot(t, theta_phys, self.held_modes, self.torque_ref_phys)
+        elif t > self.t_prev + 1e-15:
+            dt = t - self.t_prev
+            dtheta = theta_phys - self.theta_phys_prev
+            omega = dtheta / dt
+            for j, act in enumerate(self.acts):
+                act.set_inputs(self.torque_ref_phys[j], float(omega[j]), float(theta_phys[j]), self.held_codes[j])
+                act.step(self.t_prev, dt, float(dtheta[j]))
+            self.snapshot(t, theta_phys, self.held_modes, self.torque_ref_phys)
+        self.t_prev = t
+        self.theta_phys_prev = theta_phys
+
+    def warm_up(self, t: float, theta_phys: np.ndarray, omega_phys: np.ndarray) -> None:
+        """Run the actuators from t − warmup to t with the first demand and the initial joint rates
+        (settings.warmup): the FMUs see θ only as a range check (the IEHA's chamber volumes are
+        linearised), so a constant ω lets the pump settle to the flow of the initial motion."""
+        if self.ideal or self.s.warmup <= 0:
+            return
+        n = max(1, math.ceil(self.s.warmup / self.s.h - 1e-9))
+        h = self.s.warmup / n
+        for j, act in enumerate(self.acts):
+            act.set_inputs(self.torque_ref_phys[j], float(omega_phys[j]), float(theta_phys[j]), self.held_codes[j])
+        for i in range(n):
+            for act in self.acts:
+                act.step(t - self.s.warmup + i * h, h, 0.0)
+
+    def snapshot(self, t: float, theta_phys: np.ndarray, modes: tuple[str, ...], torque_ref: np.ndarray) -> None:
+        """Actuator state at t; ``modes`` and ``torque_ref`` are those of the interval that ends at t."""
+        outputs = [act.outputs() for act in self.acts]
+        self.snapshots.append((t, outputs, theta_phys.copy(), tuple(modes), np.array(torque_ref, dtype=float)))
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        theta = self.T @ q
+        dtheta = self.T @ dq
+        theta_phys = np.empty(6)
+        theta_phys[:] = self.sign * theta[self.index]
+        k = self.controller.index(t - self.t_phase)
+        ref = self.controller.torque_ref(k, theta, dtheta)
+        if self.ref.knee_locked:
+            ref[1] = 0.0  # the lock carries the stance knee (model.md §3); its actuator is asked for nothing
+        if self.t_prev is None:  # the warm-up holds the first demand
+            self.torque_ref_phys = self.sign * ref[self.index]
+        try:
+            self.sync(t, theta_phys, self.sign * dtheta[self.index])
+        except ActuatorError as exc:
+            raise _AbortError(str(exc)) from None
+        self.torque_ref_phys = self.sign * ref[self.index]
+        self.held_modes, self.held_codes = self.modes, self.mode_codes
+        if self.lookahead:  # step the FMUs over [t, t + h] now; their end-of-step torque acts over the step
+            omega_phys = self.sign * dtheta[self.index]
+            try:
+                for j, act in enumerate(self.acts):
+                    self.pending[j] = (
+                        float(self.torque_ref_phys[j]),
+                        float(omega_phys[j]),
+                        float(theta_phys[j]),
+                        self.held_codes[j],
+                    )
+                    act.set_inputs(*self.pending[j])
+                    act.save_state()
+                    act.step(t, self.s.h, self.pending[j][1] * self.s.h)
+            except ActuatorError as exc:
+                raise _AbortError(str(exc)) from None
+            self.h_pending = self.s.h
+        else:  # delayed coupling (or all ideal): the ideal joints act at once
+            for j, act in enumerate(self.acts):
+                if self.is_ideal[j]:
+                    act.set_inputs(self.torque_ref_phys[j], 0.0, 0.0, self.mode_codes[j])
+        phys = np.array([act.torque() for act in self.acts])
+        gamma = np.empty(6)
+        gamma[self.index] = self.sign * phys
+        self.records.append((self.phase, self.k, t, self.stance, ref.copy(), gamma.copy(), self.mode_codes, self.modes))
+        self.k += 1
+        if self.s.progress is not None and t >= self.next_progress:
+            self.s.progress(t, self.steps)
+            self.next_progress = t + 0.05
+        return gamma
+
+
+def _classify(status: str, reason: str) -> str:
+    """Map simulate_walk's status and reason to :data:`STATUSES`."""
+    if status == "ok":
+        return "completed"
+    if status == "no_event":
+        return "fall"
+    if status == "solver_failure":
+        return "solver_failure"
+    for tag, name in (("(4.17)", "lift_off"), ("(4.19)", "slip"), ("(4.18)", "zmp")):
+        if tag in reason:
+            return name
+    if "impact" in reason and any(tag in reason for tag in ("(4.21)", "(4.22)", "(4.23)")):
+        return "impact"
+    return "fall"
+
+
+def _theta_general(qg: np.ndarray) -> np.ndarray:
+    """Role angles θ1..θ6 (3.28) from general coordinates ``(n, 9)``."""
+    qp1, qp2, q1, q2, q3, q4, q5 = (qg[:, i] for i in range(7))
+    return np.column_stack([q1 - qp1, q2 - q1, q5 - q2, q3 - q5, q4 - q3, qp2 - q4])
+
+
+def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -> CoSimResult:
+    """Walk ``settings.n_steps`` steps of ``reference`` in co-simulation (module docstring).
+
+    Returns:
+        A :class:`CoSimResult`. ``timeseries`` has one row per Exudyn sample (every step start and
+        every touchdown, pre- and post-impact): ``t, phase, step, support, stance_leg, x_origin``, the
+        general coordinates and rates (``q_*``, ``dq_*`` as :data:`multibody.GENERAL_COORDINATES`),
+        role quantities ``theta_i``, ``Gamma_ref_i`` (controller), ``Gamma_i`` (applied, held from the
+        sample on), ``theta_ref_i``, reactions ``R1x, R1y, M1``, ``zmp``, ``knee_lock_torque``, and per
+        physical joint ``<joint>.<output>`` for every Real FMU output (cumulative energies at the sample),
+        ``<joint>.theta`` (physical angle), ``<joint>.torque_ref``, ``<joint>.mode`` (FMU input) and
+        ``<joint>.working_mode``; ``E_robot`` the mechanical energy (kinetic + gravity + springs, J).
+
+    Raises:
+        ValueError: bad arguments (a wrong type); everything that happens during the walk is a status.
+    """
+    if not isinstance(reference, ReferenceGait):
+        raise ValueError(f"reference must be a cosim.ReferenceGait, got {type(reference).__name__}")
+    settings = CoSimSettings() if settings is None else settings
+    if not isinstance(settings, CoSimSettings):
+        raise ValueError(f"settings must be a CoSimSettings, got {type(settings).__name__}")
+    start = time.perf_counter()
+    try:
+        actuators, mode_inputs, description = make_actuators(settings.actuator, start_time=-settings.warmup)
+    except ActuatorError as exc:
+        return _empty_result(reference, settings, "actuator_failure", str(exc))
+    law = _Law(reference, settings, actuators, mode_inputs)
+    walk_settings = WalkSettings(
+        gait="flat",
+        n_steps=settings.n_steps,
+        max_phase_duration=settings.max_phase_duration,
+        knee_lock=reference.knee_locked,
+        impact_map="exudyn",
+        sampling="step",
+        solver=SolverSettings(step=settings.h),
+        flat_landing_tolerance=settings.flat_landing_tolerance,
+        check_contacts=settings.check_contacts,
+    )
+    q0, dq0 = reference.q[0], reference.dq[0]
+    aborted = ""
+    try:
+        walk = simulate_walk(q0, dq0, law, walk_settings, HYDROID, reference.spring_model())
+    except _AbortError as exc:
+        walk, aborted = None, str(exc)
+    try:
+        if walk is None:
+            frame = _records_only(law, actuators)
+            log = actuator_log(law) if law.snapshots else pd.DataFrame()
+            status, reason = "actuator_failure", aborted
+            t_status = float(frame["t"].iloc[-1]) if len(frame) else 0.0
+            events = pd.DataFrame()
+            steps = law.steps
+        else:
+            frame, log, status, reason, t_status = _assemble(walk, law, actuators, reference, settings)
+            events = walk.events
+            steps = int(walk.steps)
+    finally:
+        messages = {a.joint: list(getattr(a, "messages", [])) for a in actuators}
+        for a in actuators:
+            a.close()
+    distance = 0.0
+    if len(frame) and "q_x_h" in frame:
+        xw = frame["x_origin"] + frame["q_x_h"]
+        distance = float(xw.iloc[-1] - xw.iloc[0])
+    return CoSimResult(
+        status=status,
+        reason=reason,
+        t_status=t_status,
+        steps_completed=steps,
+        timeseries=frame,
+        actuator_log=log,
+        events=events,
+        actuator=description,
+        output_names=tuple(dict.fromkeys(n for a in actuators for n in a.output_names)),
+        reference=reference,
+        settings=settings,
+        distance_m=distance,
+        messages=messages,
+        wall_time_s=time.perf_counter() - start,
+    )
+
+
+def _empty_result(reference: ReferenceGait, settings: CoSimSettings, status: str, reason: str) -> CoSimResult:
+    empty = pd.DataFrame()
+    return CoSimResult(
+        status=status,
+        reason=reason,
+        t_status=0.0,
+        steps_completed=0,
+        timeseries=empty,
+        actuator_log=empty,
+        events=empty,
+        actuator=settings.actuator.name,
+        output_names=(),
+        reference=reference,
+        settings=settings,
+        distance_m=0.0,
+        messages={},
+        wall_time_s=0.0,
+    )
+
+
+def _records_only(law: _Law, actuators: list) -> pd.DataFrame:
+    rows = [{"t": r[2], "phase": r[0], "stance_leg": r[3]} for r in law.records]
+    return pd.DataFrame(rows)
+
+
+def _assemble(
+    walk: object, law: _Law, actuators: list, reference: ReferenceGait, settings: CoSimSettings
+) -> tuple[pd.DataFrame, pd.DataFrame, str, str, float]:
+    """Join the walk's samples with the master's per-step records and the actuators' outputs."""
+    samples: pd.DataFrame = walk.samples.copy()  # type: ignore[attr-defined]
+    status = _classify(walk.status, walk.reason)  # type: ignore[attr-defined]
+    reason, t_status = walk.reason, float(walk.t_status)  # type: ignore[attr-defined]
+    if status == "completed" and walk.steps < settings.n_steps:  # type: ignore[attr-defined]
+        status = "fall"
+    n = len(samples)
+    qg = samples[list(GENERAL_COORDINATES)].to_numpy()
+    theta = _theta_general(qg)
+    # Final sync: advance the actuators to the last sample (the walk makes no call there).
+    if n:
+        last = samples.iloc[-1]
+        phys = law.sign * theta[-1][law.index] if last["phase"] == law.phase else law.theta_phys_prev
+        try:
+            law.sync(float(last["t"]), phys)
+        except ActuatorError as exc:
+            status, reason, t_status = "actuator_failure", str(exc), float(last["t"])
+    # The per-call records, keyed by (phase, k); the outputs after each sync are stored at the call.
+    samples["k"] = samples.groupby("phase").cumcount()
+    rec = pd.DataFrame(
+        {
+            "phase": [r[0] for r in law.records],
+            "k": [r[1] for r in law.records],
+            "stance_leg_phys": [r[3] for r in law.records],
+            **{f"Gamma_ref_{i + 1}": [r[4][i] for r in law.records] for i in range(6)},
+            **{f"Gamma_cmd_{i + 1}": [r[5][i] for r in law.records] for i in range(6)},
+        }
+    )
+    frame = samples.merge(rec, on=["phase", "k"], how="left")
+    for i in range(6):
+        frame[f"theta_{i + 1}"] = theta[:, i]
+        frame = frame.rename(columns={f"Gamma{i + 1}": f"Gamma_{i + 1}"})
+    # Reference angles at each sample.
+    tau = frame["t"].to_numpy() - frame.groupby("phase")["t"].transform("first").to_numpy()
+    q_ref, _, _ = reference.state(tau)
+    theta_ref = q_ref @ law.T.T
+    for i in range(6):
+        frame[f"theta_ref_{i + 1}"] = theta_ref[:, i]
+    # Actuator outputs at every sample: the snapshots taken at each sync, matched by time.
+    log = actuator_log(law)
+    frame = _attach_outputs(frame, log, law)
+    # Mechanical energy of the robot (kinetic + gravity + springs), frame-independent in y.
+    dqg = frame[[f"d{c}" for c in GENERAL_COORDINATES]].to_numpy()
+    frame["E_robot"] = Biped().energy(qg, dqg, support="general", springs=reference.spring_model())
+    rename = {c: f"q_{c}" for c in GENERAL_COORDINATES} | {f"d{c}": f"dq_{c}" for c in GENERAL_COORDINATES}
+    frame = frame.rename(columns=rename)
+    # A fall without a contact violation: the hip too low.
+    low = np.flatnonzero(frame["q_y_h"].to_numpy() < settings.min_hip_height)
+    if low.size:
+        cut = int(low[0])
+        frame = frame.iloc[: cut + 1].reset_index(drop=True)
+        status = "fall"
+        t_status = float(frame["t"].iloc[-1])
+        reason = f"hip below {settings.min_hip_height} m at t = {t_status:.4f} s"
+    frame["t_rel"] = tau[: len(frame)]
+    t_last = float(frame["t"].iloc[-1]) if len(frame) else 0.0
+    log = log[log["t"] <= t_last + 1e-12].reset_index(drop=True)
+    return frame, log, status, reason, t_status
+
+
+def actuator_log(law: _Law) -> pd.DataFrame:
+    """The actuators' snapshots as a table: ``t`` and per physical joint the Real outputs (cumulative
+    energies at t), ``theta`` (physical angle at t), and ``torque_ref``, ``working_mode`` of the interval
+    that *ends* at t (empty on the first row)."""
+    snaps = law.snapshots
+    cols: dict[str, object] = {"t": np.array([s[0] for s in snaps])}
+    for j, joint in enumerate(PHYSICAL_JOINTS):
+        outputs = np.array([s[1][j] for s in snaps])  # (m, n_out of this joint)
+        for m, name in enumerate(law.acts[j].output_names):
+            cols[f"{joint}.{name}"] = outputs[:, m]
+        cols[f"{joint}.theta"] = np.array([s[2][j] for s in snaps])
+        cols[f"{joint}.torque_ref"] = np.array([s[4][j] for s in snaps])
+        cols[f"{joint}.working_mode"] = [s[3][j] for s in snaps]
+    return pd.DataFrame(cols)
+
+
+def _attach_outputs(frame: pd.DataFrame, log: pd.DataFrame, law: _Law) -> pd.DataFrame:
+    """Every actuator output at each sample (the last snapshot at or before its time), the physical
+    angles, and the working mode and FMU mode input held from the sample on."""
+    t_snap = log["t"].to_numpy()
+    t = frame["t"].to_numpy()
+    idx = np.clip(np.searchsorted(t_snap, t + 1e-12, side="right") - 1, 0, len(log) - 1)
+    cols: dict[str, object] = {}
+    for j, joint in enumerate(PHYSICAL_JOINTS):
+        for name in (*law.acts[j].output_names, "theta"):
+            cols[f"{joint}.{name}"] = log[f"{joint}.{name}"].to_numpy()[idx]
+    by_key = {(r[0], r[1]): r for r in law.records}
+    maps = {leg: role_maps(leg) for leg in ("left", "right")}
+    for j, joint in enumerate(PHYSICAL_JOINTS):
+        codes, modes, refs = [], [], []
+        for phase, k in zip(frame["phase"], frame["k"], strict=True):
+            r = by_key.get((phase, k))
+            if r is None:  # a touchdown row: the last command of the phase is still held
+                r = by_key.get((phase, k - 1))
+            if r is None:
+                codes.append(-1)
+                modes.append("")
+                refs.append(np.nan)
+                continue
+            index, sign = maps[r[3]]
+            codes.append(r[6][j])
+            modes.append(r[7][j])
+            refs.append(sign[j] * r[4][index[j]])
+        cols[f"{joint}.torque_ref"] = np.array(refs)
+        cols[f"{joint}.mode"] = np.array(codes)
+        cols[f"{joint}.working_mode"] = modes
+    return pd.concat([frame, pd.DataFrame(cols, index=frame.index)], axis=1)

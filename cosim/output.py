@@ -1,0 +1,140 @@
+"""Files and summary of a co-simulated walk: CSV and Parquet tables, PNG figures, the JSON summary."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from multibody import HYDROID
+
+from .energy import joint_mode_table, robot_balance, totals
+from .master import CoSimResult
+
+TIMESERIES = "timeseries"
+JOINTS = "energy_joints"
+ROBOT = "energy_robot"
+SUMMARY = "summary.json"
+PLOT_BALANCE = "energy_balance.png"
+PLOT_TRACKING = "torque_tracking.png"
+
+
+def summarise(result: CoSimResult) -> tuple[dict, pd.DataFrame, dict]:
+    """The JSON summary (issue #7's keys), the per-joint × mode table and the whole-robot balance."""
+    table = joint_mode_table(result.actuator_log, result.output_names) if len(result.actuator_log) else pd.DataFrame()
+    robot = (
+        robot_balance(result.timeseries, result.events)
+        if len(result.timeseries)
+        else robot_balance(pd.DataFrame(), pd.DataFrame())
+    )
+    weight = HYDROID.weight
+    tot = totals(table, robot, result.steps_completed, result.distance_m, weight) if len(table) else {}
+    frame = result.timeseries
+    err = float("nan")
+    if len(frame) and "theta_ref_1" in frame:
+        theta = frame[[f"theta_{i}" for i in range(1, 7)]].to_numpy()
+        ref = frame[[f"theta_ref_{i}" for i in range(1, 7)]].to_numpy()
+        err = float(np.nanmax(np.abs(theta - ref)))
+    summary = {
+        "status": result.status,
+        "reason": result.reason,
+        "t_status_s": result.t_status,
+        "steps_completed": result.steps_completed,
+        "distance_m": result.distance_m,
+        "actuator": result.actuator,
+        "h_s": result.settings.h,
+        "tracking_error_max_rad": err,
+        **tot,
+        "robot": robot,
+        "wall_time_s": result.wall_time_s,
+        "real_time_factor": (result.t_status / result.wall_time_s) if result.wall_time_s > 0 else None,
+        "joints": table.to_dict(orient="records"),
+    }
+    return _finite(summary), table, robot
+
+
+def _finite(value: object) -> object:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if isinstance(value, np.generic):
+        return _finite(value.item())
+    return value
+
+
+def save(result: CoSimResult, directory: str | Path, plots: bool = True) -> dict:
+    """Write the time series, the tables (CSV + Parquet), ``summary.json`` and the figures; returns the summary."""
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    summary, table, robot = summarise(result)
+    frame = result.timeseries.copy()
+    for col in frame.columns:  # Parquet needs one type per column
+        if frame[col].dtype == object:
+            frame[col] = frame[col].astype(str)
+    frame.to_csv(out / f"{TIMESERIES}.csv", index=False)
+    frame.to_parquet(out / f"{TIMESERIES}.parquet", index=False)
+    table.to_csv(out / f"{JOINTS}.csv", index=False)
+    table.to_parquet(out / f"{JOINTS}.parquet", index=False)
+    robot_table = pd.DataFrame([robot])
+    robot_table.to_csv(out / f"{ROBOT}.csv", index=False)
+    robot_table.to_parquet(out / f"{ROBOT}.parquet", index=False)
+    (out / SUMMARY).write_text(json.dumps(summary, indent=2, allow_nan=False))
+    if plots and len(result.timeseries):
+        plot(result, table, robot, out)
+    return summary
+
+
+def plot(result: CoSimResult, table: pd.DataFrame, robot: dict, out: Path) -> None:
+    """Two PNGs: the energy balance per joint × mode with the robot balance, and torque tracking."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [3, 1]})
+    if len(table):
+        labels = [f"{j}\n{m}" for j, m in zip(table.joint, table.working_mode, strict=True)]
+        x = np.arange(len(table))
+        width = 0.2
+        for i, (col, name) in enumerate(
+            (("E_el", "electrical"), ("W_pos", "work +"), ("W_neg", "work −"), ("E_loss", "losses"))
+        ):
+            ax.bar(x + (i - 1.5) * width, table[col], width, label=name)
+        ax.set_xticks(x, labels, fontsize=7)
+        ax.set_ylabel("J")
+        ax.legend(fontsize=8)
+        ax.set_title(f"{result.actuator}: energy per physical joint × working mode")
+    parts = {
+        "ΔE robot": robot["dE_robot"],
+        "actuator work": robot["W_actuators"],
+        "impact loss": -robot["E_impact_loss"],
+        "residual": robot["residual"],
+    }
+    bx.bar(list(parts), list(parts.values()), color=["C0", "C1", "C3", "C7"])
+    bx.tick_params(axis="x", labelrotation=30, labelsize=8)
+    bx.set_title(f"robot: residual {robot['residual_rel']:.1e}")
+    fig.tight_layout()
+    fig.savefig(out / PLOT_BALANCE, dpi=110)
+    plt.close(fig)
+
+    frame = result.timeseries
+    fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex=True)
+    names = ("stance ankle", "stance knee", "stance hip", "swing hip", "swing knee", "swing ankle")
+    for i, axis in enumerate(axes.T.flat):
+        axis.plot(frame["t"], frame[f"Gamma_ref_{i + 1}"], lw=1, label="Γ_ref (controller)")
+        axis.plot(frame["t"], frame[f"Gamma_{i + 1}"], lw=1, ls="--", label="Γ (actuator)")
+        axis.set_title(f"Γ{i + 1} {names[i]}", fontsize=9)
+        axis.set_ylabel("N·m")
+    axes[0, 0].legend(fontsize=8)
+    for axis in axes[-1]:
+        axis.set_xlabel("t (s)")
+    fig.suptitle(f"{result.actuator}: torque tracking, {result.status}")
+    fig.tight_layout()
+    fig.savefig(out / PLOT_TRACKING, dpi=110)
+    plt.close(fig)

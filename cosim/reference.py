@@ -1,0 +1,193 @@
+"""The gait a co-simulation tracks, as plain data: :class:`ReferenceGait`.
+
+``cosim`` may not import ``studies`` (layers point one way, README "Layout"), so the optimiser's
+``GaitResult`` is converted by the caller (``studies.cosim_command``) into this small dataclass of
+arrays. One step of a periodic flat-foot gait (gaits 1 and 2, §4.4–§4.5) in single support:
+
+* ``t (n,)`` from 0 to the step time T; ``q, dq, ddq (n, 6)`` in ``q_ss = [q_p2, q1, q2, q3, q4, q5]``
+  (joint trajectories are cubic splines in time (4.1)–(4.2): between samples the reference is the
+  cubic Hermite interpolant of (q, q̇), exact on every spline piece);
+* ``torque (n, 6)`` the optimal actuator torques Γ (3.9) (roles 1..6, without the spring part);
+* ``knee_lock_torque (n,)`` what the lock carries while the stance knee is locked (else zeros);
+* the step length d, the springs, whether the stance knee is locked and whether it stores (chapter 7).
+
+The state at t = 0 is the post-impact, leg-exchanged state of the periodic gait (4.5): the walk
+starts from it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import CubicHermiteSpline
+
+from multibody import Biped, Springs
+
+#: q_ss names, the column order of ``q``, ``dq``, ``ddq`` (model.md §1).
+COORDINATES: tuple[str, ...] = ("q_p2", "q1", "q2", "q3", "q4", "q5")
+
+
+@dataclass(frozen=True)
+class ReferenceGait:
+    """One optimised step as arrays (see the module docstring).
+
+    Attributes:
+        t: ``(n,)`` s, increasing, t[0] = 0, t[-1] = step time T.
+        q, dq, ddq: ``(n, 6)`` single-support coordinates and their rates (rad, rad/s, rad/s²).
+        torque: ``(n, 6)`` feed-forward actuator torques Γ1..Γ6 (N·m), roles as model.md §1.
+        step_length: d (m), the distance walked per step.
+        knee_locked: the stance knee is locked through single support (cases C, D; chapter-7 B).
+        storage: with the knee locked, its actuator stores energy while locked (chapter-7 B2/B3).
+        springs: per-role parallel stiffness K1..K6 (N·m/rad), θ0 = 0 (3.21).
+        knee_lock_torque: ``(n,)`` torque the lock carries (N·m), zeros when not locked.
+        label: free text (gait, case, speed) for reports.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    torque: np.ndarray
+    step_length: float
+    knee_locked: bool = False
+    storage: bool = False
+    springs: tuple[float, ...] = (0.0,) * 6
+    knee_lock_torque: np.ndarray | None = None
+    label: str = ""
+    _splines: tuple = field(default=(), repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float)
+        if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0) or t[0] != 0.0:
+            raise ValueError("ReferenceGait.t must be an increasing 1-D array of times (s) starting at 0")
+        arrays = {}
+        for name in ("q", "dq", "ddq", "torque"):
+            a = np.asarray(getattr(self, name), dtype=float)
+            if a.shape != (t.size, 6) or not np.all(np.isfinite(a)):
+                raise ValueError(f"ReferenceGait.{name} must be a finite ({t.size}, 6) array, got shape {a.shape}")
+            arrays[name] = a
+        d = self.step_length
+        if not (isinstance(d, (int, float)) and math.isfinite(d) and d > 0):
+            raise ValueError(f"ReferenceGait.step_length must be a positive length (m), got {self.step_length!r}")
+        if len(self.springs) != 6 or any(not (math.isfinite(k) and k >= 0) for k in self.springs):
+            raise ValueError(f"ReferenceGait.springs must be 6 finite stiffnesses ≥ 0, got {self.springs!r}")
+        if self.storage and not self.knee_locked:
+            raise ValueError("ReferenceGait.storage: storing while locked needs knee_locked=True")
+        lock = np.zeros(t.size) if self.knee_lock_torque is None else np.asarray(self.knee_lock_torque, dtype=float)
+        if lock.shape != (t.size,):
+            raise ValueError(f"ReferenceGait.knee_lock_torque must have shape ({t.size},), got {lock.shape}")
+        object.__setattr__(self, "t", t)
+        for name, a in arrays.items():
+            object.__setattr__(self, name, a)
+        object.__setattr__(self, "knee_lock_torque", lock)
+        object.__setattr__(self, "springs", tuple(float(k) for k in self.springs))
+        splines = (
+            CubicHermiteSpline(t, arrays["q"], arrays["dq"], axis=0, extrapolate=True),
+            CubicHermiteSpline(t, arrays["dq"], arrays["ddq"], axis=0, extrapolate=True),
+        )
+        object.__setattr__(self, "_splines", splines)
+
+    @property
+    def step_time(self) -> float:
+        """T (s)."""
+        return float(self.t[-1])
+
+    @property
+    def speed(self) -> float:
+        """v = d / T (m/s)."""
+        return self.step_length / self.step_time
+
+    def spring_model(self) -> Springs | None:
+        """The parallel springs as :class:`multibody.Springs`, or None when all K are 0."""
+        if not any(self.springs):
+            return None
+        return Springs(stiffness=self.springs)
+
+    def state(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference q, q̇, q̈ ``(m, 6)`` at step times ``tau (m,)`` (extrapolated past T by the last piece)."""
+        tau = np.asarray(tau, dtype=float)
+        q_spline, dq_spline = self._splines
+        return q_spline(tau), q_spline(tau, 1), dq_spline(tau, 1)
+
+    def feed_forward(self, tau: np.ndarray, biped: Biped | None = None) -> np.ndarray:
+        """Feed-forward Γ ``(m, 6)`` at step times ``tau``: the single-support inverse dynamics (3.9) of the
+        interpolated reference (springs included as in (3.21)–(3.24)); Γ2 = 0 while the knee is locked."""
+        biped = Biped() if biped is None else biped
+        q, dq, ddq = self.state(tau)
+        torque = np.array(biped.single_support(q, dq, ddq, springs=self.spring_model()).torque)
+        if self.knee_locked:
+            torque[:, 1] = 0.0
+        return torque
+
+    def time_scaled(self, factor: float) -> ReferenceGait:
+        """The same path walked ``factor`` times faster (t → t/factor; q̇ ×factor, q̈ ×factor²).
+
+        The stored optimal torques are re-timed, not recomputed: the feed-forward no longer matches
+        the motion (used to provoke a fall in tests)."""
+        if not (math.isfinite(factor) and factor > 0):
+            raise ValueError(f"factor must be positive, got {factor!r}")
+        return ReferenceGait(
+            t=self.t / factor,
+            q=self.q,
+            dq=self.dq * factor,
+            ddq=self.ddq * factor**2,
+            torque=self.torque,
+            step_length=self.step_length,
+            knee_locked=self.knee_locked,
+            storage=self.storage,
+            springs=self.springs,
+            knee_lock_torque=self.knee_lock_torque,
+            label=f"{self.label} ×{factor:g} speed",
+        )
+
+    @classmethod
+    def from_trajectory(
+        cls,
+        trajectory: object,
+        step_length: float,
+        knee_locked: bool = False,
+        storage: bool = False,
+        springs: tuple[float, ...] = (0.0,) * 6,
+        label: str = "",
+    ) -> ReferenceGait:
+        """From a trajectory table with columns ``t``, ``q_*``, ``dq_*``, ``ddq_*``, ``torque_1..6`` and
+        optionally ``knee_lock_torque`` (a pandas DataFrame, e.g. ``GaitResult.trajectory``)."""
+        try:
+            columns = set(trajectory.columns)  # type: ignore[attr-defined]
+        except AttributeError:
+            raise ValueError("trajectory must be a table (pandas DataFrame) with named columns") from None
+        need = [
+            "t",
+            *COORDINATES,
+            *(f"dq_{c}" for c in COORDINATES),
+            *(f"ddq_{c}" for c in COORDINATES),
+            *(f"torque_{i}" for i in range(1, 7)),
+        ]
+        missing = [c for c in need if c not in columns]
+        if missing:
+            raise ValueError(f"trajectory: missing columns {missing}")
+        if "phase" in columns:
+            raise ValueError("trajectory: gait 3 (double support) is not supported by the co-simulation yet")
+
+        def block(names: list[str]) -> np.ndarray:
+            return np.column_stack([np.asarray(trajectory[n], dtype=float) for n in names])  # type: ignore[index]
+
+        t = np.asarray(trajectory["t"], dtype=float)  # type: ignore[index]
+        lock = np.asarray(trajectory["knee_lock_torque"], dtype=float) if "knee_lock_torque" in columns else None  # type: ignore[index]
+        if lock is not None:
+            lock = np.nan_to_num(lock)
+        return cls(
+            t=t - t[0],
+            q=block(list(COORDINATES)),
+            dq=block([f"dq_{c}" for c in COORDINATES]),
+            ddq=block([f"ddq_{c}" for c in COORDINATES]),
+            torque=block([f"torque_{i}" for i in range(1, 7)]),
+            step_length=float(step_length),
+            knee_locked=bool(knee_locked),
+            storage=bool(storage),
+            springs=tuple(float(k) for k in springs),
+            knee_lock_torque=lock,
+            label=label,
+        )

@@ -1,0 +1,174 @@
+"""``hydroid cosim``: walk an optimised gait in co-simulation with an actuator, write its energy balance.
+
+``cosim`` may not import ``studies`` (README "Layout"), so this glue converts a :class:`GaitResult`
+(loaded with ``--result DIR`` or optimised first with ``--gait G --case C --speed V``) into a
+:class:`cosim.ReferenceGait` and runs :func:`cosim.run_cosim`. Files: ``timeseries``,
+``energy_joints``, ``energy_robot`` (CSV + Parquet), ``summary.json``, ``energy_balance.png``,
+``torque_tracking.png``. The exit status is 0 when the walk completes, 1 for a fall or another stop
+(the status and reason are printed), 2 for bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+EXIT_STOPPED = 1
+
+
+def add_parser(sub: argparse._SubParsersAction, positive_float) -> None:
+    """Add the ``cosim`` subcommand to the ``hydroid`` parser."""
+    cos = sub.add_parser("cosim", help="walk an optimised gait in co-simulation with actuator FMUs")
+    src = cos.add_mutually_exclusive_group(required=True)
+    src.add_argument("--result", type=Path, help="a saved optimisation (result.json + trajectory.csv)")
+    src.add_argument("--gait", type=int, choices=(1, 2), help="optimise this gait first (with --case, --speed)")
+    cos.add_argument("--case", default="A", choices=("A", "B1", "B2", "C1", "C2", "D"))
+    cos.add_argument("--joint", choices=("ankle", "knee", "hip"), help="spring joint (cases B1, B2)")
+    cos.add_argument("--speed", type=positive_float("--speed"), help="walking speed (m/s), with --gait")
+    cos.add_argument("--objective", default="torque", choices=("torque", "energy", "hydraulic", "storage"))
+    cos.add_argument("--starts", type=int, default=2, help="optimiser starts, with --gait")
+    cos.add_argument(
+        "--storage",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the locked stance knee stores energy (default: on for --objective storage)",
+    )
+    cos.add_argument("--actuator", default="ieha", help="ieha, electric, ideal or a path to an FMU (.fmu)")
+    cos.add_argument(
+        "--joint-actuator",
+        action="append",
+        default=[],
+        metavar="KIND=ACTUATOR",
+        help="another actuator for one joint kind, e.g. knee=ieha (repeatable)",
+    )
+    cos.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KIND.NAME=VALUE",
+        help="an FMU parameter for one joint kind, e.g. knee.P_limit=60 (repeatable)",
+    )
+    cos.add_argument("--steps", type=int, default=4, help="walking steps")
+    cos.add_argument("--h", type=positive_float("--h"), default=1e-3, help="communication step (s)")
+    cos.add_argument("--out", type=Path, required=True, help="output directory")
+    cos.add_argument("--json", action="store_true", help="print the summary JSON")
+    cos.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _reference(args: argparse.Namespace):
+    from cosim import ReferenceGait
+
+    from .gait.result import GaitResult
+
+    if args.result is not None:
+        result = GaitResult.load(args.result)
+    else:
+        if args.speed is None:
+            raise ValueError("--gait needs --speed")
+        from .gait.cases import CaseOptions
+        from .gait.optimize import OptimizerSettings, optimize_gait
+
+        print(f"optimising gait {args.gait}, case {args.case}, v = {args.speed} m/s ...", file=sys.stderr, flush=True)
+        result = optimize_gait(
+            args.gait,
+            args.speed,
+            CaseOptions(args.case, joint=args.joint),
+            args.objective,
+            OptimizerSettings(starts=args.starts),
+        )
+        result.save(Path(args.out) / "gait")
+    if not result.ok:
+        raise ValueError(f"the gait is not optimal ({result.status}: {result.message}); nothing to walk")
+    if result.gait not in (1, 2):
+        raise ValueError(f"gait {result.gait}: the co-simulation walks gaits 1 and 2 so far")
+    locked = result.knee_lock_angle is not None
+    storage = (result.objective == "storage") if args.storage is None else bool(args.storage)
+    return ReferenceGait.from_trajectory(
+        result.trajectory,
+        result.step_length,
+        knee_locked=locked,
+        storage=storage and locked,
+        springs=tuple(result.springs),
+        label=f"gait {result.gait}, case {result.case}, v = {result.speed:g} m/s",
+    )
+
+
+class _Bar:
+    """A one-line progress bar on stderr."""
+
+    def __init__(self, total: float, steps: int) -> None:
+        self.total, self.steps = total, steps
+
+    def __call__(self, t: float, done: int) -> None:
+        frac = min(1.0, t / self.total) if self.total > 0 else 1.0
+        n = int(30 * frac)
+        print(f"\r[{'#' * n}{'.' * (30 - n)}] t = {t:6.3f} s, step {done}/{self.steps}", end="", file=sys.stderr)
+
+
+def _actuator_spec(args: argparse.Namespace):
+    """The :class:`cosim.ActuatorSpec` of the arguments; a bad name or parameter is a ValueError."""
+    from cosim import ActuatorSpec
+    from cosim.actuators import ActuatorError
+
+    kinds = ("ankle", "knee", "hip")
+    joints: dict[str, str] = {}
+    for item in args.joint_actuator:
+        kind, _, name = item.partition("=")
+        if kind not in kinds or not name:
+            raise ValueError(f"--joint-actuator must be KIND=ACTUATOR with KIND in {kinds}, got {item!r}")
+        joints[kind] = name
+    params: dict[str, dict[str, float]] = {}
+    for item in args.param:
+        key, _, value = item.partition("=")
+        kind, _, name = key.partition(".")
+        try:
+            number = float(value)
+        except ValueError:
+            raise ValueError(f"--param must be KIND.NAME=VALUE with a number, got {item!r}") from None
+        if kind not in kinds or not name:
+            raise ValueError(f"--param must be KIND.NAME=VALUE with KIND in {kinds}, got {item!r}")
+        params.setdefault(kind, {})[name] = number
+    spec = ActuatorSpec(args.actuator, parameters=params or None, joints=joints or None)
+    try:
+        for name in {args.actuator, *joints.values()}:
+            spec.resolve(name)
+    except ActuatorError as exc:
+        raise ValueError(str(exc)) from None
+    return spec
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``hydroid cosim`` (module docstring)."""
+    from cosim import CoSimSettings, run_cosim
+    from cosim.output import save
+
+    if args.steps < 1:
+        raise ValueError(f"--steps must be ≥ 1, got {args.steps}")
+    if not (math.isfinite(args.h) and 1e-5 <= args.h <= 1e-2):
+        raise ValueError(f"--h must be in [1e-5, 1e-2] s, got {args.h}")
+    spec = _actuator_spec(args)
+    reference = _reference(args)
+    bar = None if args.quiet or not sys.stderr.isatty() else _Bar(args.steps * reference.step_time, args.steps)
+    settings = CoSimSettings(h=args.h, n_steps=args.steps, actuator=spec, progress=bar)
+    result = run_cosim(reference, settings)
+    if bar is not None:
+        print(file=sys.stderr)
+    summary = save(result, args.out)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(
+            f"{reference.label}, actuator {result.actuator}: {result.status} after {result.steps_completed} steps "
+            f"({result.distance_m:.3f} m) at t = {result.t_status:.4f} s\n"
+            f"  E_el = {summary.get('E_el_J', float('nan')):.3f} J, "
+            f"{summary.get('energy_per_metre_J_per_m') or float('nan'):.3f} J/m, "
+            f"CoT = {summary.get('cost_of_transport') or float('nan'):.4f}, "
+            f"robot balance residual {summary['robot']['residual_rel']:.2e}\n  saved to {args.out}"
+        )
+    if result.status != "completed":
+        print(f"hydroid: {result.status}: {result.reason} (t = {result.t_status:.4f} s)", file=sys.stderr)
+        return EXIT_STOPPED
+    return 0

@@ -1,0 +1,438 @@
+"""The study runner: work units (case, speed, start) in local processes or on a Dask cluster.
+
+* Units are planned from a :class:`~studies.study.spec.StudySpec`. A unit is *ready* when what it
+  depends on is finished: a derived case (``knee_angle_from``) waits for every unit of its source
+  case; with ``warm_start`` the start-0 unit at a speed waits for the start-0 unit at the previous
+  speed of the same case and starts from its optimum.
+* Ready units already in the store (same key and settings hash) are not recomputed; the others
+  are submitted to a local process pool (``spawn``, one JAX thread per process, processes reused
+  across units) or, with ``scheduler``, to a ``distributed.Client``.
+* Every finished unit is written to the store atomically, failed ones with their reason
+  (infeasible, not converged, or the exception); the sweep goes on.
+* A progress line with an ETA goes to stderr.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
+from concurrent.futures import wait as futures_wait
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .spec import StudySpec
+from .store import ResultStore, UnitKey, UnitRecord, settings_hash
+
+#: Bump when the meaning of a unit's inputs changes: every stored unit is then recomputed.
+UNIT_FORMAT = 1
+#: One compute thread per worker process: the units are the parallelism.
+SINGLE_THREAD_ENV = {
+    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "NUMBA_NUM_THREADS": "1",
+}
+
+
+@dataclass
+class Unit:
+    """One optimisation: a case at a speed from one start."""
+
+    case: str
+    speed: float
+    start: int
+    depends_on: list[tuple[str, float, int]] = field(default_factory=list)
+    needs_case: str | None = None
+    warm_from: tuple[str, float, int] | None = None
+
+    @property
+    def ident(self) -> tuple[str, float, int]:
+        return (self.case, self.speed, self.start)
+
+    def label(self) -> str:
+        return f"{self.case} v={self.speed:g} s{self.start}"
+
+
+@dataclass
+class RunSummary:
+    """What a run did: units planned, reused from the store, computed now, and failed."""
+
+    planned: int
+    reused: int
+    computed: int
+    failed: int
+    wall_time_s: float
+    out: Path
+    records: list[UnitRecord]
+
+
+class StudyUnavailableError(ValueError):
+    """The study asks for a step that does not exist yet (gait 3, co-simulation)."""
+
+
+def plan_units(spec: StudySpec) -> list[Unit]:
+    """Every unit of the study, in resolution order of the cases, speeds ascending, starts ascending."""
+    units: list[Unit] = []
+    for label in spec.order():
+        case = spec.cases[label]
+        for i, speed in enumerate(spec.speeds):
+            for start in range(spec.starts):
+                unit = Unit(label, speed, start)
+                if case.knee_angle_from is not None:
+                    unit.needs_case = case.knee_angle_from
+                if spec.warm_start and start == 0 and i > 0:
+                    unit.warm_from = (label, spec.speeds[i - 1], 0)
+                    unit.depends_on.append(unit.warm_from)
+                units.append(unit)
+    return units
+
+
+def settings_for(spec: StudySpec) -> Any:
+    """The :class:`OptimizerSettings` of one unit: the study's optimiser table, one start, the study seed."""
+    from studies.gait.optimize import OptimizerSettings
+
+    return OptimizerSettings(**spec.optimizer, starts=1, seed=spec.seed)
+
+
+def best_record(records: list[UnitRecord]) -> UnitRecord | None:
+    """The optimal record with the least objective (ties: lowest start), or None."""
+    ok = [r for r in records if r.status == "optimal"]
+    if not ok:
+        return None
+    return min(ok, key=lambda r: (float(r.inputs["objective_value"]), r.key.start))
+
+
+def derived_knee_angle(records: list[UnitRecord]) -> float | None:
+    """The mean β over speeds of a case's best optima; None when it has none."""
+    by_speed: dict[float, list[UnitRecord]] = {}
+    for r in records:
+        by_speed.setdefault(r.key.speed, []).append(r)
+    betas = []
+    for speed in sorted(by_speed):
+        best = best_record(by_speed[speed])
+        if best is not None and best.inputs.get("knee_lock_angle") is not None:
+            betas.append(float(best.inputs["knee_lock_angle"]))
+    return float(np.mean(betas)) if betas else None
+
+
+def unit_payload(spec: StudySpec, unit: Unit, knee_angle: float | None, x0: list[float] | None) -> tuple[dict, UnitKey]:
+    """The worker's input for ``unit`` (JSON-able) and its store key."""
+    case = spec.cases[unit.case]
+    options = case.options(knee_angle=knee_angle)
+    settings = settings_for(spec)
+    payload = {
+        "format": UNIT_FORMAT,
+        "gait": spec.gait,
+        "speed": unit.speed,
+        "case_options": asdict(options),
+        "objective": case.objective,
+        "settings": asdict(settings),
+        "start": unit.start,
+        "x0": x0,
+    }
+    key = UnitKey(spec.name, unit.case, unit.speed, unit.start, settings_hash(payload))
+    return payload, key
+
+
+# ------------------------------------------------------------------------------------------ worker side
+_PATCH_LOCK = threading.Lock()
+
+
+def init_worker() -> None:
+    """Local worker process start-up: one compute thread (before JAX is imported)."""
+    os.environ.update(SINGLE_THREAD_ENV)
+
+
+def run_unit(payload: dict) -> dict:
+    """Run one unit in a worker; never raises: an exception becomes ``status = "error"`` with its reason.
+
+    Start 0 is the optimiser's documented default guess; start k ≥ 1 is the k-th point of
+    ``starting_points(problem, OptimizerSettings(starts=k + 1, seed))``, i.e. exactly the start
+    ``optimize_gait(starts=N, seed)`` would try; a warm start passes ``x0``.
+    """
+    t0 = time.perf_counter()
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    try:
+        import studies.gait.optimize as gopt
+        from studies.gait.cases import CaseOptions
+        from studies.gait.single_support_gait import SingleSupportGait
+
+        case = CaseOptions(**payload["case_options"])
+        settings = gopt.OptimizerSettings(**payload["settings"])
+        start, x0 = payload["start"], payload["x0"]
+        if start == 0 and x0 is None:
+            result = gopt.optimize_gait(payload["gait"], payload["speed"], case, payload["objective"], settings)
+        else:
+            # Until optimize_gait takes an initial point (x0), substitute its start list for this call.
+            make = getattr(gopt, "make_problem", None)  # gait 3 (issue #6) adds make_problem
+            args = (payload["speed"], case, payload["objective"], gopt.Biped())
+            problem = make(payload["gait"], *args) if make is not None else SingleSupportGait(payload["gait"], *args)
+            if x0 is not None:
+                point = np.clip(np.asarray(x0, dtype=float), problem.layout.lower, problem.layout.upper)
+            else:
+                seeded = gopt.OptimizerSettings(**{**payload["settings"], "starts": start + 1})
+                point = gopt.starting_points(problem, seeded)[start]
+            with _PATCH_LOCK:
+                original = gopt.starting_points
+                gopt.starting_points = lambda _problem, _settings: [point]
+                try:
+                    result = gopt.optimize_gait(payload["gait"], payload["speed"], case, payload["objective"], settings)
+                finally:
+                    gopt.starting_points = original
+        return {
+            "status": result.status,
+            "reason": result.message,
+            "result": result,
+            "wall_time_s": time.perf_counter() - t0,
+            "worker": worker,
+        }
+    except Exception as exc:  # a failed unit is recorded, the sweep goes on
+        reason = f"{type(exc).__name__}: {exc}"
+        tb = traceback.format_exc(limit=4)
+        return {
+            "status": "error",
+            "reason": f"{reason}\n{tb}",
+            "result": None,
+            "wall_time_s": time.perf_counter() - t0,
+            "worker": worker,
+        }
+
+
+# ------------------------------------------------------------------------------------------ executors
+class _LocalExecutor:
+    def __init__(self, workers: int) -> None:
+        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=init_worker)
+
+    def submit(self, payload: dict) -> Any:
+        return self.pool.submit(run_unit, payload)
+
+    def wait(self, pending: set) -> set:
+        done, _ = futures_wait(pending, return_when=FIRST_COMPLETED)
+        return done
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class _DaskExecutor:
+    def __init__(self, scheduler: Any) -> None:
+        from distributed import Client
+
+        self.own = not hasattr(scheduler, "submit")
+        if self.own:
+            try:
+                self.client = Client(scheduler, timeout="20s")
+            except (OSError, TimeoutError) as exc:
+                raise ValueError(f"--scheduler {scheduler}: cannot reach the Dask scheduler: {exc}") from None
+        else:
+            self.client = scheduler
+
+    def submit(self, payload: dict) -> Any:
+        return self.client.submit(run_unit, payload, pure=False)
+
+    def wait(self, pending: set) -> set:
+        from distributed import wait
+
+        done, _ = wait(list(pending), return_when="FIRST_COMPLETED")
+        return set(done)
+
+    def close(self) -> None:
+        if self.own:
+            self.client.close()
+
+
+class Progress:
+    """One progress line on stderr: done/total, percent, elapsed, and an ETA from the time per unit computed so far.
+
+    With N workers the rate already includes the parallelism (wall time per finished unit).
+    """
+
+    def __init__(self, total: int, stream: Any = None, enabled: bool = True) -> None:
+        self.total = total
+        self.done = 0
+        self.reused = 0
+        self.t0 = time.perf_counter()
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = enabled
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+
+    @staticmethod
+    def _clock(seconds: float) -> str:
+        if not math.isfinite(seconds):
+            return "--:--"
+        s = round(seconds)
+        return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+
+    def line(self, last: str = "") -> str:
+        elapsed = time.perf_counter() - self.t0
+        computed = self.done - self.reused  # units taken from the store cost nothing: not in the rate
+        eta = elapsed / computed * (self.total - self.done) if computed else math.inf
+        if self.done == self.total:
+            eta = 0.0
+        pct = 100.0 * self.done / self.total if self.total else 100.0
+        width = 24
+        bar = "#" * int(width * pct / 100) + "." * (width - int(width * pct / 100))
+        text = f"[{bar}] {self.done}/{self.total} units {pct:3.0f}%  elapsed {self._clock(elapsed)}"
+        text += f"  ETA {self._clock(eta)}"
+        return text + (f"  last: {last}" if last else "")
+
+    def step(self, last: str = "", reused: bool = False) -> None:
+        """One more unit finished (``reused``: taken from the store); prints the line."""
+        self.done += 1
+        self.reused += reused
+        if not self.enabled:
+            return
+        end = "\r" if self.tty and self.done < self.total else "\n"
+        print(self.line(last), end=end, file=self.stream, flush=True)
+
+
+# ------------------------------------------------------------------------------------------ the run
+def run_study(
+    spec: StudySpec,
+    out: str | Path,
+    workers: int = 2,
+    scheduler: Any = None,
+    progress: bool = True,
+    on_unit: Callable[[UnitRecord], None] | None = None,
+) -> RunSummary:
+    """Run every unit of ``spec`` not yet in the store under ``out``; returns what was done.
+
+    Args:
+        spec: the validated study.
+        out: the output directory (the store lives in ``out/units``).
+        workers: local worker processes (ignored with ``scheduler``).
+        scheduler: a Dask scheduler address (``tcp://host:8786``) or a ``distributed.Client``.
+        progress: print the progress line on stderr.
+        on_unit: called with each unit's record as it is written.
+    """
+    why = spec.unavailable()
+    if why is not None:
+        raise StudyUnavailableError(why)
+    if workers < 1:
+        raise ValueError(f"--workers must be ≥ 1, got {workers}")
+    t0 = time.perf_counter()
+    out = Path(out)
+    store = ResultStore(out)
+    store.clean_temporaries()
+    units = plan_units(spec)
+    by_id = {u.ident: u for u in units}
+    finished: dict[tuple[str, float, int], UnitRecord] = {}
+    waiting = list(units)
+    reused = computed = failed = 0
+    bar = Progress(len(units), enabled=progress)
+    executor: Any = None
+    pending: dict[Any, tuple[Unit, UnitKey, dict]] = {}
+
+    def case_done(label: str) -> bool:
+        return all(i in finished for i in by_id if i[0] == label)
+
+    def ready(unit: Unit) -> bool:
+        if unit.needs_case is not None and not case_done(unit.needs_case):
+            return False
+        return all(d in finished for d in unit.depends_on)
+
+    def resolve(unit: Unit) -> tuple[dict, UnitKey]:
+        knee = None
+        if unit.needs_case is not None:
+            source = [r for i, r in finished.items() if i[0] == unit.needs_case]
+            knee = derived_knee_angle(source)
+            if knee is None:
+                raise ValueError(f"case {unit.case} takes β from case {unit.needs_case}, which has no optimal result")
+        x0 = None
+        if unit.warm_from is not None:
+            prev = finished[unit.warm_from]
+            if prev.status == "optimal":
+                x0 = [float(v) for v in prev.inputs["x"]]
+        return unit_payload(spec, unit, knee, x0)
+
+    def record(unit: Unit, key: UnitKey, payload: dict, outcome: dict) -> UnitRecord:
+        result = outcome["result"]
+        inputs = dict(payload)
+        if result is not None:
+            inputs["x"] = list(result.parameters.values())
+            inputs["knee_lock_angle"] = result.knee_lock_angle
+            obj = result.criteria.get(payload["objective"], math.inf) if result.criteria else math.inf
+            inputs["objective_value"] = obj if math.isfinite(obj) else None
+        rec = store.put(
+            key, inputs, result, outcome["status"], outcome["reason"], outcome["wall_time_s"], outcome["worker"]
+        )
+        if rec.inputs.get("objective_value") is None:
+            rec.inputs["objective_value"] = math.inf
+        return rec
+
+    try:
+        while waiting or pending:
+            progressed = False
+            for unit in list(waiting):
+                if not ready(unit):
+                    continue
+                waiting.remove(unit)
+                progressed = True
+                try:
+                    payload, key = resolve(unit)
+                except ValueError as exc:
+                    key = UnitKey(spec.name, unit.case, unit.speed, unit.start, "unresolved")
+                    outcome = {"status": "error", "reason": str(exc), "result": None, "wall_time_s": 0.0, "worker": ""}
+                    rec = record(unit, key, {"objective": spec.cases[unit.case].objective}, outcome)
+                    finished[unit.ident] = rec
+                    failed += 1
+                    bar.step(f"{unit.label()} error")
+                    continue
+                stored = store.get(key)
+                if stored is not None and stored.status != "error":
+                    if stored.inputs.get("objective_value") is None:
+                        stored.inputs["objective_value"] = math.inf
+                    finished[unit.ident] = stored
+                    reused += 1
+                    failed += stored.status != "optimal"
+                    bar.step(f"{unit.label()} {stored.status} (stored)", reused=True)
+                    continue
+                if executor is None:
+                    executor = _DaskExecutor(scheduler) if scheduler is not None else _LocalExecutor(workers)
+                pending[executor.submit(payload)] = (unit, key, payload)
+            if pending:
+                for fut in executor.wait(set(pending)):
+                    unit, key, payload = pending.pop(fut)
+                    try:
+                        outcome = fut.result()
+                    except Exception as exc:  # a lost worker, a broken pool: recorded, the sweep goes on
+                        outcome = {
+                            "status": "error",
+                            "reason": f"{type(exc).__name__}: {exc}",
+                            "result": None,
+                            "wall_time_s": 0.0,
+                            "worker": "",
+                        }
+                    rec = record(unit, key, payload, outcome)
+                    finished[unit.ident] = rec
+                    computed += 1
+                    failed += rec.status != "optimal"
+                    bar.step(f"{unit.label()} {rec.status}")
+                    if on_unit is not None:
+                        on_unit(rec)
+            elif waiting and not progressed:
+                raise RuntimeError("study units wait on each other; this is a bug in the planner")
+    finally:
+        if executor is not None:
+            executor.close()
+    return RunSummary(
+        planned=len(units),
+        reused=reused,
+        computed=computed,
+        failed=failed,
+        wall_time_s=time.perf_counter() - t0,
+        out=out,
+        records=[finished[u.ident] for u in units],
+    )

@@ -1,0 +1,510 @@
+"""Study files: a TOML schema, its validation and the resolution order of derived cases.
+
+A study file (read with :mod:`tomllib`) names its gait, its cases, the speed grid, the
+objective, the starts and seed, an optional co-simulation and the reference case::
+
+    [study]
+    name = "tiny"            # required; names the results store
+    gait = 2                 # 1 or 2 (3 is validated but not available yet, issue #6)
+    objective = "torque"     # torque | energy | hydraulic | storage (a case may override it)
+    reference = "A"          # the case that savings are computed against, at the same speed
+    saving_criterion = "torque"  # optional; defaults to the objective
+    starts = 1               # work units per (case, speed); start 0 is the documented default guess
+    seed = 0                 # seed of the starts k ≥ 1
+    warm_start = false       # start 0 at the next speed from the optimum at the previous one
+
+    [speeds]                 # either values = [...] or start/stop/step (stop included)
+    values = [0.4, 0.5]
+
+    [optimizer]              # optional: OptimizerSettings fields (n_grid, max_iterations, ftol, ...)
+    n_grid = 21
+
+    [cases.A]                # one table per case; the table name is the case's label
+    case = "A"               # the thesis case code (studies.gait.cases.CASES)
+
+    [cases.C2]
+    case = "C2"
+    knee_angle_from = "C1"   # β fixed at the mean β of case C1's optima (or knee_angle = 10.0 in degrees)
+
+    [cosim]                  # optional, validated; not available yet (issue #7)
+    actuator = "ieha"
+    steps = 10
+
+Every error is one :class:`ValueError` naming the file, the line of the key, the key and the problem.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+OBJECTIVES: tuple[str, ...] = ("torque", "energy", "hydraulic", "storage")
+CRITERIA: tuple[str, ...] = (
+    "torque",
+    "energy",
+    "hydraulic",
+    "storage",
+    "hydraulic_physical",
+    "storage_physical",
+    "cost_of_transport",
+)
+GAITS: tuple[int, ...] = (1, 2, 3)
+AVAILABLE_GAITS: tuple[int, ...] = (1, 2)
+ACTUATORS: tuple[str, ...] = ("ieha", "electric")
+#: Spring activation modes of gait 3 (thesis §5.5), accepted in a case only with gait 3.
+SPRING_MODES: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
+#: OptimizerSettings fields a study may set (``starts`` and ``seed`` are the study's own).
+OPTIMIZER_KEYS: dict[str, type] = {
+    "n_grid": int,
+    "check_refinement": int,
+    "max_iterations": int,
+    "ftol": float,
+    "feasibility_tolerance": float,
+    "margin": float,
+    "restarts": int,
+    "kkt_tolerance": float,
+}
+STUDY_KEYS = {"name", "gait", "objective", "reference", "saving_criterion", "starts", "seed", "warm_start", "title"}
+SPEED_KEYS = {"values", "start", "stop", "step"}
+CASE_KEYS = {
+    "case",
+    "joint",
+    "stiffness",
+    "k_max",
+    "knee_angle",
+    "knee_angle_from",
+    "objective",
+    "mode",
+    "description",
+}
+COSIM_KEYS = {"actuator", "steps"}
+TOP_KEYS = {"study", "speeds", "optimizer", "cases", "cosim", "report"}
+REPORT_KEYS = {"stick_speed"}
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+
+
+@dataclass(frozen=True)
+class CaseSpec:
+    """One case of a study: the optimiser's options, and where a derived value comes from.
+
+    Attributes:
+        label: the table name under ``[cases]`` (unique in the study).
+        case: the thesis case code (A, B1, B2, C1, C2, D).
+        joint, stiffness, k_max: spring options (``stiffness`` None: K optimised).
+        knee_angle: fixed lock angle β in radians (the file gives degrees), or None.
+        knee_angle_from: label of the case whose optima's mean β fixes this case's β.
+        objective: the case's objective (the study's unless overridden).
+        mode: gait-3 spring activation mode, or None.
+        description: free text for the report.
+    """
+
+    label: str
+    case: str
+    joint: str | None = None
+    stiffness: float | None = None
+    k_max: float | None = None
+    knee_angle: float | None = None
+    knee_angle_from: str | None = None
+    objective: str = "torque"
+    mode: int | None = None
+    description: str = ""
+
+    @property
+    def knee_locked(self) -> bool:
+        """The case locks the stance knee (C1, C2, D): it has a β."""
+        return self.case in ("C1", "C2", "D")
+
+    def options(self, knee_angle: float | None = None) -> Any:
+        """The :class:`studies.gait.cases.CaseOptions`, with a derived β when given."""
+        from studies.gait.cases import DEFAULT_K_MAX, CaseOptions
+
+        return CaseOptions(
+            case=self.case,
+            joint=self.joint,
+            stiffness=self.stiffness,
+            k_max=self.k_max if self.k_max is not None else DEFAULT_K_MAX,
+            knee_angle=knee_angle if knee_angle is not None else self.knee_angle,
+        )
+
+
+@dataclass(frozen=True)
+class CosimSpec:
+    """The optional co-simulation of each optimum (issue #7): the actuator FMU and the number of steps."""
+
+    actuator: str
+    steps: int
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A validated study file."""
+
+    path: Path
+    name: str
+    gait: int
+    objective: str
+    reference: str
+    saving_criterion: str
+    starts: int
+    seed: int
+    warm_start: bool
+    speeds: tuple[float, ...]
+    cases: dict[str, CaseSpec]
+    optimizer: dict[str, Any] = field(default_factory=dict)
+    cosim: CosimSpec | None = None
+    stick_speed: float | None = None
+    title: str = ""
+
+    def order(self) -> list[str]:
+        """Case labels in an order where every case comes after the cases it derives from."""
+        return _resolution_order(self.cases)
+
+    def unavailable(self) -> str | None:
+        """Why this study cannot run yet (a step not available), or None."""
+        if self.gait not in AVAILABLE_GAITS:
+            return f"{self.path}: gait {self.gait} (double support) is not available yet (issue #6); nothing was run"
+        if self.cosim is not None:
+            return (
+                f"{self.path}: the co-simulation ([cosim], actuator {self.cosim.actuator!r}) is not available "
+                "yet (issue #7); nothing was run"
+            )
+        return None
+
+
+class _Locator:
+    """Finds the line of a key in the TOML text (tomllib gives no positions for semantic errors)."""
+
+    _HEADER = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
+
+    def __init__(self, path: Path, text: str) -> None:
+        self.path = path
+        self.lines = text.splitlines()
+        self.headers: list[tuple[int, tuple[str, ...]]] = []
+        for i, line in enumerate(self.lines, start=1):
+            m = self._HEADER.match(line)
+            if m:
+                parts = tuple(p.strip().strip('"').strip("'") for p in m.group(1).split("."))
+                self.headers.append((i, parts))
+
+    def line(self, table: tuple[str, ...], key: str | None = None) -> int | None:
+        """Line of ``key`` inside ``[table]`` (or of the header when key is None); None when not found."""
+        for k, (start, parts) in enumerate(self.headers):
+            if parts != table:
+                continue
+            if key is None:
+                return start
+            end = self.headers[k + 1][0] if k + 1 < len(self.headers) else len(self.lines) + 1
+            pattern = re.compile(rf"^\s*[\"']?{re.escape(key)}[\"']?\s*=")
+            for i in range(start + 1, end):
+                if pattern.match(self.lines[i - 1]):
+                    return i
+            return start
+        # A key given as a dotted key or an inline table: the first line that names it.
+        if key is not None:
+            pattern = re.compile(rf"(^|[\s{{,.]){re.escape(key)}\s*=")
+            for i, line in enumerate(self.lines, start=1):
+                if pattern.search(line):
+                    return i
+        return None
+
+    def error(self, table: tuple[str, ...], key: str | None, problem: str) -> ValueError:
+        line = self.line(table, key)
+        where = f"{self.path}:{line}" if line is not None else f"{self.path}"
+        name = ".".join((*table, key) if key else table) or "(top level)"
+        return ValueError(f"{where}: {name}: {problem}")
+
+
+def load_study(path: str | Path) -> StudySpec:
+    """Read and validate a study file; raises one :class:`ValueError` naming file, line, key and problem."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such study file")
+    text = path.read_text(encoding="utf-8")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    return parse_study(data, path, text)
+
+
+def parse_study(data: dict, path: Path, text: str) -> StudySpec:
+    """Validate the parsed TOML ``data`` of ``path`` (``text`` locates the keys)."""
+    loc = _Locator(path, text)
+    _unknown(loc, (), data, TOP_KEYS)
+    study = _table(loc, data, "study", required=True)
+    _unknown(loc, ("study",), study, STUDY_KEYS)
+
+    name = _get(loc, ("study",), study, "name", str, required=True)
+    if not _NAME.match(name):
+        raise loc.error(("study",), "name", f"must be letters, digits, '_', '-' or '.', got {name!r}")
+    gait = _get(loc, ("study",), study, "gait", int, required=True)
+    if gait not in GAITS:
+        raise loc.error(("study",), "gait", f"must be 1, 2 or 3, got {gait}")
+    objective = _get(loc, ("study",), study, "objective", str, default="torque")
+    if objective not in OBJECTIVES:
+        raise loc.error(("study",), "objective", f"must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
+    saving = _get(loc, ("study",), study, "saving_criterion", str, default=objective)
+    if saving not in CRITERIA:
+        raise loc.error(("study",), "saving_criterion", f"must be one of {', '.join(CRITERIA)}, got {saving!r}")
+    starts = _get(loc, ("study",), study, "starts", int, default=1)
+    if starts < 1:
+        raise loc.error(("study",), "starts", f"must be ≥ 1, got {starts}")
+    seed = _get(loc, ("study",), study, "seed", int, default=0)
+    if seed < 0:
+        raise loc.error(("study",), "seed", f"must be ≥ 0, got {seed}")
+    warm = _get(loc, ("study",), study, "warm_start", bool, default=False)
+    title = _get(loc, ("study",), study, "title", str, default="")
+
+    speeds = _speeds(loc, _table(loc, data, "speeds", required=True))
+    optimizer = _optimizer(loc, _table(loc, data, "optimizer", required=False))
+
+    cases_table = _table(loc, data, "cases", required=True)
+    if not cases_table:
+        raise loc.error(("cases",), None, "a study needs at least one case")
+    cases: dict[str, CaseSpec] = {}
+    for label, raw in cases_table.items():
+        if not isinstance(raw, dict):
+            raise loc.error(("cases",), label, f"must be a table [cases.{label}], got {type(raw).__name__}")
+        if not _NAME.match(label):
+            raise loc.error(("cases", label), None, "case label must be letters, digits, '_', '-' or '.'")
+        cases[label] = _case(loc, label, raw, gait, objective)
+    for label, spec in cases.items():
+        if spec.knee_angle_from is not None and spec.knee_angle_from not in cases:
+            raise loc.error(
+                ("cases", label),
+                "knee_angle_from",
+                f"unknown case {spec.knee_angle_from!r}; the cases are {', '.join(cases)}",
+            )
+        if spec.knee_angle_from is not None and not cases[spec.knee_angle_from].knee_locked:
+            raise loc.error(
+                ("cases", label),
+                "knee_angle_from",
+                f"case {spec.knee_angle_from!r} ({cases[spec.knee_angle_from].case}) does not lock the knee: "
+                "it has no β",
+            )
+    try:
+        _resolution_order(cases)
+    except ValueError as exc:
+        raise loc.error(("cases",), None, str(exc)) from None
+
+    reference = _get(loc, ("study",), study, "reference", str, required=True)
+    if reference not in cases:
+        raise loc.error(("study",), "reference", f"unknown case {reference!r}; the cases are {', '.join(cases)}")
+
+    cosim = None
+    cosim_table = _table(loc, data, "cosim", required=False)
+    if cosim_table is not None:
+        _unknown(loc, ("cosim",), cosim_table, COSIM_KEYS)
+        actuator = _get(loc, ("cosim",), cosim_table, "actuator", str, required=True)
+        if actuator not in ACTUATORS:
+            raise loc.error(("cosim",), "actuator", f"must be one of {', '.join(ACTUATORS)}, got {actuator!r}")
+        steps = _get(loc, ("cosim",), cosim_table, "steps", int, default=10)
+        if steps < 1:
+            raise loc.error(("cosim",), "steps", f"must be ≥ 1, got {steps}")
+        cosim = CosimSpec(actuator, steps)
+
+    stick_speed = None
+    report = _table(loc, data, "report", required=False)
+    if report is not None:
+        _unknown(loc, ("report",), report, REPORT_KEYS)
+        stick_speed = _get(loc, ("report",), report, "stick_speed", float, default=None)
+        if stick_speed is not None and not any(math.isclose(stick_speed, v) for v in speeds):
+            raise loc.error(("report",), "stick_speed", f"{stick_speed} is not on the speed grid {list(speeds)}")
+
+    return StudySpec(
+        path=path,
+        name=name,
+        gait=gait,
+        objective=objective,
+        reference=reference,
+        saving_criterion=saving,
+        starts=starts,
+        seed=seed,
+        warm_start=warm,
+        speeds=speeds,
+        cases=cases,
+        optimizer=optimizer,
+        cosim=cosim,
+        stick_speed=stick_speed,
+        title=title,
+    )
+
+
+def _table(loc: _Locator, data: dict, key: str, required: bool) -> dict | None:
+    if key not in data:
+        if required:
+            raise loc.error((), key, f"missing table [{key}]")
+        return None
+    value = data[key]
+    if not isinstance(value, dict):
+        raise loc.error((), key, f"must be a table [{key}], got {type(value).__name__}")
+    return value
+
+
+def _unknown(loc: _Locator, table: tuple[str, ...], data: dict, known: set[str]) -> None:
+    for key in data:
+        if key not in known:
+            raise loc.error(table, key, f"unknown key; allowed: {', '.join(sorted(known))}")
+
+
+def _get(
+    loc: _Locator,
+    table: tuple[str, ...],
+    data: dict,
+    key: str,
+    kind: type,
+    required: bool = False,
+    default: Any = None,
+) -> Any:
+    if key not in data:
+        if required:
+            raise loc.error(table, key, "missing (required)")
+        return default
+    value = data[key]
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise loc.error(table, key, f"must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise loc.error(table, key, f"must be finite, got {value}")
+        return value
+    if kind is int and (isinstance(value, bool) or not isinstance(value, int)):
+        raise loc.error(table, key, f"must be an integer, got {value!r}")
+    if kind is bool and not isinstance(value, bool):
+        raise loc.error(table, key, f"must be true or false, got {value!r}")
+    if kind is str and not isinstance(value, str):
+        raise loc.error(table, key, f"must be a string, got {value!r}")
+    return value
+
+
+def _speeds(loc: _Locator, table: dict) -> tuple[float, ...]:
+    t = ("speeds",)
+    _unknown(loc, t, table, SPEED_KEYS)
+    if "values" in table:
+        extra = sorted(set(table) & {"start", "stop", "step"})
+        if extra:
+            raise loc.error(t, extra[0], "give either values or start/stop/step, not both")
+        raw = table["values"]
+        if not isinstance(raw, list):
+            raise loc.error(t, "values", f"must be a list of speeds (m/s), got {raw!r}")
+        values = []
+        for v in raw:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise loc.error(t, "values", f"every speed must be a finite number, got {v!r}")
+            values.append(float(v))
+    elif {"start", "stop", "step"} <= set(table):
+        start, stop, step = (_get(loc, t, table, k, float) for k in ("start", "stop", "step"))
+        if step <= 0:
+            raise loc.error(t, "step", f"must be positive, got {step}")
+        if stop < start:
+            raise loc.error(t, "stop", f"stop {stop} is below start {start}: the bounds contradict")
+        n = math.floor((stop - start) / step + 1e-9) + 1
+        values = [round(start + i * step, 12) for i in range(n)]
+    else:
+        missing = sorted({"start", "stop", "step"} - set(table))
+        raise loc.error(t, missing[0] if table else "values", "give values = [...] or start, stop and step")
+    if not values:
+        raise loc.error(t, "values", "the speed grid is empty")
+    for v in values:
+        if v <= 0:
+            raise loc.error(t, "values", f"every speed must be positive (m/s), got {v}")
+    if len(set(values)) != len(values):
+        raise loc.error(t, "values", f"speeds repeat: {values}")
+    return tuple(sorted(values))
+
+
+def _optimizer(loc: _Locator, table: dict | None) -> dict[str, Any]:
+    if table is None:
+        return {}
+    t = ("optimizer",)
+    _unknown(loc, t, table, set(OPTIMIZER_KEYS))
+    out = {k: _get(loc, t, table, k, OPTIMIZER_KEYS[k]) for k in table}
+    from studies.gait.optimize import OptimizerSettings
+
+    try:
+        OptimizerSettings(**out)
+    except ValueError as exc:
+        key = next((k for k in out if k in str(exc)), next(iter(out)))
+        raise loc.error(t, key, str(exc)) from None
+    return out
+
+
+def _case(loc: _Locator, label: str, raw: dict, gait: int, objective: str) -> CaseSpec:
+    t = ("cases", label)
+    _unknown(loc, t, raw, CASE_KEYS)
+    from studies.gait.cases import CASES, JOINTS
+
+    code = _get(loc, t, raw, "case", str, required=True)
+    if code not in CASES:
+        raise loc.error(t, "case", f"unknown case {code!r}; the cases are {', '.join(CASES)}")
+    joint = _get(loc, t, raw, "joint", str)
+    if joint is not None and joint not in JOINTS:
+        raise loc.error(t, "joint", f"must be one of {', '.join(JOINTS)}, got {joint!r}")
+    stiffness = _get(loc, t, raw, "stiffness", float)
+    k_max = _get(loc, t, raw, "k_max", float)
+    knee_deg = _get(loc, t, raw, "knee_angle", float)
+    knee_from = _get(loc, t, raw, "knee_angle_from", str)
+    if knee_deg is not None and knee_from is not None:
+        raise loc.error(t, "knee_angle_from", "give either knee_angle (degrees) or knee_angle_from, not both")
+    obj = _get(loc, t, raw, "objective", str, default=objective)
+    if obj not in OBJECTIVES:
+        raise loc.error(t, "objective", f"must be one of {', '.join(OBJECTIVES)}, got {obj!r}")
+    mode = _get(loc, t, raw, "mode", int)
+    if mode is not None:
+        if gait != 3:
+            raise loc.error(t, "mode", f"spring activation modes exist only for gait 3 (the study has gait {gait})")
+        if mode not in SPRING_MODES:
+            raise loc.error(t, "mode", f"must be one of 1–6, got {mode}")
+    description = _get(loc, t, raw, "description", str, default="")
+    spec = CaseSpec(
+        label=label,
+        case=code,
+        joint=joint,
+        stiffness=stiffness,
+        k_max=k_max,
+        knee_angle=math.radians(knee_deg) if knee_deg is not None else None,
+        knee_angle_from=knee_from,
+        objective=obj,
+        mode=mode,
+        description=description,
+    )
+    # Let the optimiser's own checks speak, with a placeholder β where the value is derived later.
+    placeholder = 0.1 if knee_from is not None else None
+    try:
+        spec.options(knee_angle=placeholder)
+    except ValueError as exc:
+        message = str(exc)
+        key = "case"
+        for candidate in ("stiffness", "k_max", "knee_angle", "joint"):
+            if candidate in message and candidate in raw:
+                key = candidate
+                break
+        if "bounds contradict" in message:
+            key = "stiffness"
+        raise loc.error(t, key, message) from None
+    return spec
+
+
+def _resolution_order(cases: dict[str, CaseSpec]) -> list[str]:
+    order: list[str] = []
+    state: dict[str, int] = {}
+
+    def visit(label: str, chain: list[str]) -> None:
+        if state.get(label) == 2:
+            return
+        if state.get(label) == 1:
+            raise ValueError("cases derive from each other in a cycle: " + " → ".join([*chain, label]))
+        state[label] = 1
+        source = cases[label].knee_angle_from
+        if source is not None:
+            visit(source, [*chain, label])
+        state[label] = 2
+        order.append(label)
+
+    for label in cases:
+        visit(label, [])
+    return order

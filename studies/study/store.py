@@ -1,0 +1,188 @@
+"""The results store: one directory per finished work unit, written atomically.
+
+Layout under the study's output directory::
+
+    units/<study>/<case>/v<speed>/s<start>-<hash>/unit.json       # key, status, reason, timing
+                                                 result.json      # GaitResult (when it ran)
+                                                 trajectory.csv
+
+A unit is keyed by (study, case, speed, start, settings hash). The hash covers everything the
+optimisation depends on (gait, case options with derived values resolved, objective, optimiser
+settings, the start's seed and its initial point when warm-started), so a changed setting
+invalidates exactly the units it changes. A unit is written into a temporary directory and then
+renamed into place (``os.replace``): a killed run leaves finished units whole and nothing else
+(stray ``.tmp-*`` directories are ignored and removed on the next run).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from studies.gait.result import GaitResult
+
+UNIT_FILE = "unit.json"
+#: Unit statuses: the optimiser's (optimal, infeasible, not_converged) and "error" (an exception).
+FINISHED = ("optimal", "infeasible", "not_converged")
+
+
+def settings_hash(payload: dict[str, Any]) -> str:
+    """A short stable hash of a JSON-able description of a unit's inputs."""
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def speed_tag(speed: float) -> str:
+    """A file-name tag of a speed that round-trips ``repr`` precision (``v0.5``)."""
+    return "v" + repr(float(speed))
+
+
+@dataclass(frozen=True)
+class UnitKey:
+    """(study, case, speed, start, settings hash)."""
+
+    study: str
+    case: str
+    speed: float
+    start: int
+    digest: str
+
+    def relative(self) -> Path:
+        return Path("units") / self.study / self.case / speed_tag(self.speed) / f"s{self.start}-{self.digest}"
+
+
+@dataclass
+class UnitRecord:
+    """What the store holds for one unit; ``result`` is loaded lazily."""
+
+    key: UnitKey
+    status: str
+    reason: str
+    wall_time_s: float
+    worker: str
+    path: Path
+    inputs: dict
+
+    def result(self) -> GaitResult | None:
+        """The stored :class:`GaitResult`, or None for a unit that raised."""
+        if not (self.path / "result.json").is_file():
+            return None
+        return GaitResult.load(self.path)
+
+
+class ResultStore:
+    """Atomic, resumable store of finished units under ``root``."""
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        self.root.mkdir(parents=True, exist_ok=True)
+
+    def path(self, key: UnitKey) -> Path:
+        return self.root / key.relative()
+
+    def has(self, key: UnitKey, retry_errors: bool = True) -> bool:
+        """True when ``key`` is finished (with ``retry_errors``, a unit that raised counts as not done)."""
+        record = self.get(key)
+        if record is None:
+            return False
+        return not (retry_errors and record.status == "error")
+
+    def get(self, key: UnitKey) -> UnitRecord | None:
+        return self._read(self.path(key))
+
+    def put(
+        self,
+        key: UnitKey,
+        inputs: dict,
+        result: GaitResult | None,
+        status: str,
+        reason: str,
+        wall_time_s: float,
+        worker: str = "",
+    ) -> UnitRecord:
+        """Write one unit atomically: a temporary directory, then ``os.replace`` into place."""
+        final = self.path(key)
+        final.parent.mkdir(parents=True, exist_ok=True)
+        tmp = final.parent / f".tmp-{final.name}-{uuid.uuid4().hex[:8]}"
+        tmp.mkdir()
+        try:
+            if result is not None:
+                result.save(tmp)
+            meta = {
+                "key": {
+                    "study": key.study,
+                    "case": key.case,
+                    "speed": key.speed,
+                    "start": key.start,
+                    "digest": key.digest,
+                },
+                "status": status,
+                "reason": reason,
+                "wall_time_s": wall_time_s,
+                "worker": worker,
+                "inputs": inputs,
+            }
+            (tmp / UNIT_FILE).write_text(json.dumps(meta, indent=2, allow_nan=False))
+            if final.exists():  # a retried error unit: replace it
+                old = final.parent / f".tmp-old-{final.name}-{uuid.uuid4().hex[:8]}"
+                os.replace(final, old)
+                os.replace(tmp, final)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.replace(tmp, final)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
+        record = self._read(final)
+        assert record is not None
+        return record
+
+    def records(self, study: str | None = None) -> list[UnitRecord]:
+        """Every finished unit (of ``study`` when given), in a stable order."""
+        base = self.root / "units"
+        if study is not None:
+            base = base / study
+        if not base.is_dir():
+            return []
+        out = []
+        for meta in sorted(base.rglob(UNIT_FILE)):
+            if any(part.startswith(".tmp-") for part in meta.parts):
+                continue
+            record = self._read(meta.parent)
+            if record is not None:
+                out.append(record)
+        return out
+
+    def clean_temporaries(self) -> int:
+        """Remove ``.tmp-*`` directories a killed run left behind; returns how many."""
+        base = self.root / "units"
+        if not base.is_dir():
+            return 0
+        stray = [p for p in base.rglob(".tmp-*") if p.is_dir()]
+        for p in stray:
+            shutil.rmtree(p, ignore_errors=True)
+        return len(stray)
+
+    @staticmethod
+    def _read(path: Path) -> UnitRecord | None:
+        meta_path = path / UNIT_FILE
+        if not meta_path.is_file():
+            return None
+        meta = json.loads(meta_path.read_text())
+        k = meta["key"]
+        key = UnitKey(k["study"], k["case"], float(k["speed"]), int(k["start"]), k["digest"])
+        return UnitRecord(
+            key=key,
+            status=meta["status"],
+            reason=meta["reason"],
+            wall_time_s=float(meta["wall_time_s"]),
+            worker=meta.get("worker", ""),
+            path=path,
+            inputs=meta.get("inputs", {}),
+        )

@@ -1,0 +1,349 @@
+"""Co-simulation master (issue #7): tracking, energy balances, actuator swap, storage, falls.
+
+The gaits come from the optimiser at test time (a few seconds each), never from pinned numbers.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim import ActuatorSpec, CoSimSettings, Gains, ReferenceGait, run_cosim
+from cosim.actuators import FMU_BUILD, PHYSICAL_JOINTS, ActuatorError, role_of, working_modes
+from cosim.energy import effective_torque, joint_mode_table, robot_balance
+from cosim.master import STATUSES
+
+#: Issue #7: the ideal actuator tracks the optimal trajectory within this over 4 steps (rad).
+TRACKING_TOLERANCE = 1e-3
+#: Issue #7: the whole-robot balance ΔE = W − E_impact closes to 1 % of the gross work.
+ROBOT_BALANCE_TOLERANCE = 1e-2
+#: Issue #7: every FMU's balance E_el − E_mech − ΔE_stored − E_loss closes per row to this (relative);
+#: the FMUs close it to ≤ 2e-13 per step (fmus/README.md), summing 10³ steps keeps it far below.
+JOINT_BALANCE_TOLERANCE = 1e-6
+
+IEHA = FMU_BUILD / "IEHA.fmu"
+ELECTRIC = FMU_BUILD / "ElectricDrive.fmu"
+needs_fmus = pytest.mark.skipif(not (IEHA.is_file() and ELECTRIC.is_file()), reason="FMUs not built (make -C fmus)")
+
+
+def _optimum(gait: int, case: str, objective: str):
+    from studies.gait.cases import CaseOptions
+    from studies.gait.optimize import OptimizerSettings, optimize_gait
+
+    result = optimize_gait(gait, 0.5, CaseOptions(case), objective, OptimizerSettings(starts=2))
+    assert result.ok, result.message
+    return result
+
+
+def _reference(result, storage: bool = False) -> ReferenceGait:
+    gait, case = result.gait, result.case
+    return ReferenceGait.from_trajectory(
+        result.trajectory,
+        result.step_length,
+        knee_locked=result.knee_lock_angle is not None,
+        storage=storage,
+        springs=tuple(result.springs),
+        label=f"gait {gait} {case}",
+    )
+
+
+@pytest.fixture(scope="module")
+def gait2_result():
+    """The gait-2 optimum at 0.5 m/s, case A, criterion C_Γ (a GaitResult)."""
+    return _optimum(2, "A", "torque")
+
+
+@pytest.fixture(scope="module")
+def gait2(gait2_result) -> ReferenceGait:
+    return _reference(gait2_result)
+
+
+@pytest.fixture(scope="module")
+def ideal_walk(gait2: ReferenceGait):
+    return run_cosim(gait2, CoSimSettings(n_steps=4))
+
+
+def _tracking_error(frame: pd.DataFrame) -> float:
+    theta = frame[[f"theta_{i}" for i in range(1, 7)]].to_numpy()
+    ref = frame[[f"theta_ref_{i}" for i in range(1, 7)]].to_numpy()
+    return float(np.max(np.abs(theta - ref)))
+
+
+# ------------------------------------------------------------------ role mapping, pure functions
+def test_roles_swap_with_the_stance_leg() -> None:
+    for joint in PHYSICAL_JOINTS:
+        left, s_left = role_of(joint, "left")
+        right, s_right = role_of(joint, "right")
+        assert left + right == 5, "a physical joint takes mirrored roles (i ↔ 7 − i) on alternate steps"
+        assert s_left == -s_right
+    assert working_modes("left", True, True)[PHYSICAL_JOINTS.index("left_knee")] == "storage"
+    assert working_modes("left", True, False)[PHYSICAL_JOINTS.index("left_knee")] == "held"
+    assert set(working_modes("right", True, True)) - {"normal"} == {"storage"}
+    assert set(working_modes("left", False, False)) == {"normal"}
+
+
+def test_effective_torque_of_the_trapezoidal_rule() -> None:
+    rng = np.random.default_rng(7)
+    gamma = rng.normal(size=(6, 2))
+    phase = np.array([0, 0, 0, 0, 1, 1])
+    out = effective_torque(gamma, phase)
+    np.testing.assert_array_equal(out[0], gamma[0])  # first step of a phase
+    np.testing.assert_array_equal(out[1], 0.5 * (gamma[0] + gamma[1]))
+    np.testing.assert_array_equal(out[2], gamma[2])  # located last step
+    np.testing.assert_array_equal(out[3], 0.0)  # the impact
+    np.testing.assert_array_equal(out[4], gamma[4])
+
+
+def test_joint_mode_table_is_a_pure_function_of_the_log() -> None:
+    t = np.linspace(0.0, 0.01, 11)
+    e_mech = np.cumsum(np.r_[0.0, np.tile([1.0, -0.5], 5)])
+    log = pd.DataFrame({"t": t})
+    for joint in PHYSICAL_JOINTS:
+        log[f"{joint}.E_mech"] = e_mech
+        log[f"{joint}.E_el"] = 2.0 * t + e_mech
+        log[f"{joint}.E_loss"] = 2.0 * t
+        log[f"{joint}.E_stored"] = 0.0
+        log[f"{joint}.E_unmet"] = 0.0
+        log[f"{joint}.working_mode"] = ["", *(["normal"] * 5), *(["storage"] * 5)]
+    table = joint_mode_table(log, ("E_el", "E_mech", "E_loss", "E_stored", "E_unmet"))
+    assert len(table) == 12
+    normal = table[(table.joint == "left_knee") & (table.working_mode == "normal")].iloc[0]
+    assert normal.W_pos == pytest.approx(3.0) and normal.W_neg == pytest.approx(-1.0)
+    assert table.residual_rel.max() < 1e-12
+
+
+# ------------------------------------------------------------------ ideal actuator
+def test_ideal_actuator_tracks_gait2_over_four_steps(ideal_walk) -> None:
+    assert ideal_walk.status == "completed", ideal_walk.reason
+    assert ideal_walk.steps_completed == 4
+    assert _tracking_error(ideal_walk.timeseries) < TRACKING_TOLERANCE
+    assert ideal_walk.distance_m == pytest.approx(4 * ideal_walk.reference.step_length, rel=0.02)
+
+
+def test_ideal_actuator_mechanical_balance_closes(ideal_walk) -> None:
+    robot = robot_balance(ideal_walk.timeseries, ideal_walk.events)
+    assert robot["E_impact_loss"] > 0, "gait 2 loses kinetic energy at every flat-foot impact"
+    assert robot["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    table = joint_mode_table(ideal_walk.actuator_log, ideal_walk.output_names)
+    assert set(table.joint) == set(PHYSICAL_JOINTS)
+    # The ideal actuator's work is the multibody work of the applied torque, up to the trapezoidal mean.
+    assert table.E_mech.sum() == pytest.approx(robot["W_actuators"], rel=ROBOT_BALANCE_TOLERANCE)
+
+
+# ------------------------------------------------------------------ FMUs
+@needs_fmus
+def test_ieha_balances_close_per_joint_and_for_the_robot(gait2: ReferenceGait) -> None:
+    res = run_cosim(gait2, CoSimSettings(n_steps=1, actuator=ActuatorSpec("ieha")))
+    assert res.status in STATUSES
+    table = joint_mode_table(res.actuator_log, res.output_names)
+    assert set(table.joint) == set(PHYSICAL_JOINTS)
+    assert {"E_loss_motor", "E_loss_pump", "E_loss_leak", "E_loss_valve"} <= set(table.columns)
+    assert (table.E_loss > 0).all(), "the spinning pump has losses whatever the joint does"
+    assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+    robot = robot_balance(res.timeseries, res.events)
+    assert robot["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+
+
+@needs_fmus
+@pytest.mark.xfail(
+    strict=True,
+    reason="the IEHA FMU cannot track the gait's small, sign-changing swing-leg torques (S2 dead band of the "
+    "passive distributor, D_a·dp_switch ≈ 2.6 N·m at the ankle): the swing foot touches the ground within 5 ms",
+)
+def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGait) -> None:
+    per_metre = []
+    for h in (1e-3, 5e-4):
+        res = run_cosim(gait2, CoSimSettings(n_steps=2, h=h, actuator=ActuatorSpec("ieha")))
+        assert res.status == "completed", res.reason
+        table = joint_mode_table(res.actuator_log, res.output_names)
+        per_metre.append(table.E_el.sum() / res.distance_m)
+    assert per_metre[1] == pytest.approx(per_metre[0], rel=1e-2)
+
+
+def _electric_table(
+    reference: ReferenceGait, spec: ActuatorSpec, coupling: str = "lookahead"
+) -> tuple[pd.DataFrame, object]:
+    settings = CoSimSettings(n_steps=1, actuator=spec, gains=Gains(omega_n=60.0), coupling=coupling)
+    res = run_cosim(reference, settings)
+    assert res.status == "completed", res.reason
+    assert _tracking_error(res.timeseries) < TRACKING_TOLERANCE
+    table = joint_mode_table(res.actuator_log, res.output_names)
+    assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+    assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    return table, res
+
+
+@needs_fmus
+def test_electric_and_a_third_fmu_swap_in(gait2: ReferenceGait, tmp_path: Path) -> None:
+    electric, res = _electric_table(gait2, ActuatorSpec("electric"))
+    assert {"E_loss_joule", "E_loss_gear", "E_loss_brake"} <= set(electric.columns)
+    assert (electric.E_loss > 0).all()
+    assert "left_knee.current" in res.timeseries
+    third = tmp_path / "ElectricDriveLossy.fmu"
+    shutil.copy(ELECTRIC, third)
+    other = {kind: {"eta_gear": 0.6, "regen": 1} for kind in ("ankle", "knee", "hip")}
+    table, _ = _electric_table(gait2, ActuatorSpec(str(third), parameters=other))
+    assert table.E_loss_gear.sum() > electric.E_loss_gear.sum(), "a worse gearbox loses more"
+    delayed, _ = _electric_table(gait2, ActuatorSpec("electric"), coupling="delayed")
+    assert delayed.E_el.sum() == pytest.approx(electric.E_el.sum(), rel=0.05), "both couplings: one physics"
+
+
+def test_missing_or_bad_actuator_is_a_status(gait2: ReferenceGait, tmp_path: Path) -> None:
+    res = run_cosim(gait2, CoSimSettings(n_steps=1, actuator=ActuatorSpec(str(tmp_path / "none.fmu"))))
+    assert res.status == "actuator_failure" and "none.fmu" in res.reason
+    with pytest.raises(ActuatorError, match="actuator must be one of"):
+        ActuatorSpec("hydraulic").resolve()
+    with pytest.raises(ValueError, match=r"CoSimSettings\.h"):
+        CoSimSettings(h=0.0)
+    with pytest.raises(ValueError, match=r"CoSimSettings\.gains"):
+        CoSimSettings(h=1e-2, gains=Gains(omega_n=100.0))
+
+
+# ------------------------------------------------------------------ knee lock and storage
+@pytest.fixture(scope="module")
+def gait2_knee_locked() -> ReferenceGait:
+    """Case C1 (stance knee locked, β optimised), stored with chapter 7's storage on (case B2)."""
+    return _reference(_optimum(2, "C1", "torque"), storage=True)
+
+
+def test_knee_locked_gait_holds_the_stance_knee(gait2_knee_locked: ReferenceGait) -> None:
+    res = run_cosim(gait2_knee_locked, CoSimSettings(n_steps=2))
+    assert res.status == "completed", res.reason
+    frame = res.timeseries
+    for phase, part in frame.groupby("phase"):
+        stance = part["stance_leg_phys"].dropna().iloc[0]
+        knee = part[f"{stance}_knee.working_mode"]
+        assert (knee[part["k"] < part["k"].max()] == "storage").all(), f"phase {phase}"
+        assert np.ptp(part["theta_2"]) < 1e-9, "the lock holds θ2"
+    table = joint_mode_table(res.actuator_log, res.output_names)
+    assert set(table[table.working_mode == "storage"].joint) == {"left_knee", "right_knee"}
+
+
+#: IEHA knees, ideal ankles and hips; the knee motor at a modest constant power (a study sets P of (6.20)).
+IEHA_KNEES = ActuatorSpec("ideal", joints={"knee": "ieha"}, parameters={"knee": {"P_limit": 60.0}})
+
+
+@needs_fmus
+def test_ieha_stance_knee_charges_its_accumulator_in_storage_mode(gait2_knee_locked: ReferenceGait) -> None:
+    res = run_cosim(gait2_knee_locked, CoSimSettings(n_steps=1, actuator=IEHA_KNEES))
+    assert res.status in STATUSES
+    log = res.actuator_log
+    storing = log["left_knee.working_mode"] == "storage"
+    assert storing.sum() > 0.9 * (len(log) - 1), "the stance knee stores through single support"
+    assert (res.timeseries["left_knee.mode"] == 1).any(), "the IEHA gets mode 1 (distributor D: storage)"
+    table = joint_mode_table(log, res.output_names).set_index(["joint", "working_mode"])
+    assert table.loc[("left_knee", "storage"), "E_stored_in"] > 0, "the accumulator charges"
+    assert table.loc[("left_knee", "storage"), "dE_stored"] > 0
+    assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+    assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+
+
+@needs_fmus
+@pytest.mark.xfail(
+    strict=True,
+    reason="the IEHA swing knee does not track the swing torque: the swing foot lands early (toe first, "
+    "q_p2 ≈ −3e-3 rad at t ≈ 0.36 s), so the stored energy is never re-used in a next swing",
+)
+def test_ieha_stance_knee_stores_then_reuses(gait2_knee_locked: ReferenceGait) -> None:
+    res = run_cosim(gait2_knee_locked, CoSimSettings(n_steps=2, actuator=IEHA_KNEES))
+    assert res.status == "completed", res.reason
+    table = joint_mode_table(res.actuator_log, res.output_names).set_index(["joint", "working_mode"])
+    assert table.loc[("left_knee", "storage"), "E_stored_in"] > 0
+    assert table.loc[("left_knee", "normal"), "E_reused"] > 0
+
+
+# ------------------------------------------------------------------ falls
+def test_a_fall_is_a_status_with_the_record_kept(gait2: ReferenceGait) -> None:
+    fast = gait2.time_scaled(2.0)  # 4× the accelerations: the ZMP leaves the foot at once
+    res = run_cosim(fast, CoSimSettings(n_steps=4, feedback=False))
+    assert res.status in set(STATUSES) - {"completed"}
+    assert res.reason and 0 <= res.t_status < fast.step_time
+    assert len(res.timeseries) >= 1
+    # Open loop at the optimal speed: the unstable walk drifts until a contact condition fails.
+    res = run_cosim(gait2, CoSimSettings(n_steps=4, feedback=False))
+    assert res.status in set(STATUSES) - {"completed"}, res.reason
+    assert 0 < res.t_status < 4 * gait2.step_time
+    frame = res.timeseries
+    assert len(frame) > 10 and frame["t"].iloc[-1] <= res.t_status + 1e-9
+    assert _tracking_error(frame) > TRACKING_TOLERANCE, "without feedback the walk drifts off the reference"
+    assert robot_balance(frame, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+
+
+# ------------------------------------------------------------------ CLI
+def test_cli_cosim_writes_the_balance_and_prints_json(gait2_result, tmp_path: Path, capsys) -> None:
+    import json
+
+    from studies.cli import main
+
+    gait_dir = gait2_result.save(tmp_path / "gait")
+    out = tmp_path / "cosim"
+    code = main(
+        ["cosim", "--result", str(gait_dir), "--actuator", "ideal", "--steps", "2", "--out", str(out), "--json"]
+    )
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    keys = [
+        "status",
+        "steps_completed",
+        "distance_m",
+        "tracking_error_max_rad",
+        "E_el_J",
+        "E_mech_J",
+        "E_stored_delta_J",
+        "E_loss_J",
+        "energy_per_metre_J_per_m",
+        "cost_of_transport",
+        "balance_residual",
+        "joints",
+    ]
+    assert set(keys) <= set(summary)
+    assert summary["status"] == "completed" and summary["steps_completed"] == 2
+    assert summary["balance_residual"] < ROBOT_BALANCE_TOLERANCE
+    assert len(summary["joints"]) == 6
+    for name in ("timeseries", "energy_joints", "energy_robot"):
+        assert (out / f"{name}.csv").is_file() and (out / f"{name}.parquet").is_file()
+    assert (out / "energy_balance.png").stat().st_size > 0 and (out / "torque_tracking.png").stat().st_size > 0
+    table = pd.read_parquet(out / "energy_joints.parquet")
+    assert set(table.joint) == set(PHYSICAL_JOINTS)
+
+
+def test_cli_cosim_bad_arguments_are_one_line_errors(tmp_path: Path, capsys) -> None:
+    from studies.cli import main
+
+    code = main(["cosim", "--result", str(tmp_path / "missing"), "--out", str(tmp_path / "o")])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "no result.json" in err and len(err.strip().splitlines()) == 1
+
+
+@needs_fmus
+@pytest.mark.parametrize("fmu", [IEHA, ELECTRIC])
+def test_lookahead_rollback_equals_a_direct_short_step(fmu: Path) -> None:
+    """The look-ahead coupling redoes a step cut by an impact: save, step h, restore, step τ must equal
+    stepping τ directly (bit for bit: the FMU state is copied, fmus/README.md)."""
+    from cosim.actuators import FMUActuator
+
+    rng = np.random.default_rng(11)
+    a, b = FMUActuator(fmu, "left_knee", {}), FMUActuator(fmu, "left_knee", {})
+    try:
+        t, h = 0.0, 1e-3
+        for _ in range(50):
+            inputs = (float(rng.uniform(-30, 30)), float(rng.uniform(-2, 2)), float(rng.uniform(-0.5, 0.5)), 0)
+            tau = float(rng.uniform(0.1, 1.0)) * h
+            a.set_inputs(*inputs)
+            a.save_state()
+            a.step(t, h, 0.0)
+            a.restore_state()
+            a.set_inputs(*inputs)
+            a.step(t, tau, 0.0)
+            b.set_inputs(*inputs)
+            b.step(t, tau, 0.0)
+            t += tau
+        np.testing.assert_array_equal(a.outputs(), b.outputs())
+    finally:
+        a.close()
+        b.close()

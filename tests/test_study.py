@@ -1,0 +1,345 @@
+"""The study runner (issue #8): a tiny study end to end, savings, kill and resume, Dask, bad study files."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from studies.cli import main
+from studies.study.report import FIGURE_FILES, TABLE_COLUMNS, read_manifest, study_table
+from studies.study.runner import (
+    SINGLE_THREAD_ENV,
+    Progress,
+    Unit,
+    derived_knee_angle,
+    plan_units,
+    run_study,
+    run_unit,
+    unit_payload,
+)
+from studies.study.spec import load_study
+from studies.study.store import ResultStore
+
+ROOT = Path(__file__).resolve().parents[1]
+#: 2 cases × 2 speeds × 1 start on a coarse grid: 4 optimisations.
+TINY = """\
+[study]
+name = "tiny"
+gait = 2
+objective = "torque"
+reference = "A"
+starts = 1
+seed = 3
+
+[speeds]
+values = [0.4, 0.5]
+
+[optimizer]
+n_grid = 21
+
+[cases.A]
+case = "A"
+
+[cases.C1]
+case = "C1"
+"""
+N_UNITS = 4
+
+
+def _write(tmp: Path, text: str, name: str = "study.toml") -> Path:
+    path = tmp / name
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """The tiny study file and its output directory after one uninterrupted run through the CLI."""
+    tmp = tmp_path_factory.mktemp("tiny")
+    study = _write(tmp, TINY)
+    out = tmp / "out"
+    assert main(["study", "run", str(study), "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    return study, out
+
+
+def test_tiny_study_report_has_the_documented_columns_and_figures(tiny: tuple[Path, Path]) -> None:
+    _, out = tiny
+    table = pd.read_csv(out / "table.csv")
+    assert list(table.columns) == list(TABLE_COLUMNS)
+    assert len(table) == 4 and set(table["case"]) == {"A", "C1"} and set(table["speed"]) == {0.4, 0.5}
+    assert (table["status"] == "optimal").all(), table[["case", "speed", "status", "reason"]]
+    assert table[["torque", "energy", "hydraulic", "storage", "d", "T"]].notna().all().all()
+    assert table.loc[table["case"] == "C1", "beta"].notna().all()
+    assert table.loc[table["case"] == "A", "beta"].isna().all()
+    assert table["foot_impulse_y"].notna().all()  # gait 2 ends with a flat-foot impact
+    assert table.loc[table["case"] == "C1", "knee_impulse"].notna().all()
+    assert (table["T"] - table["d"] / table["speed"]).abs().max() < 1e-9
+    parquet = pd.read_parquet(out / "table.parquet")
+    assert list(parquet.columns) == list(TABLE_COLUMNS) and len(parquet) == 4
+    figures = {p.name for p in (out / "figures").glob("*.png")}
+    assert set(FIGURE_FILES) <= figures
+    for kind in ("stick", "joints", "reactions"):
+        assert {f"{kind}_A_v0.4.png", f"{kind}_C1_v0.4.png"} & figures or {
+            f"{kind}_A_v0.5.png",
+            f"{kind}_C1_v0.5.png",
+        } <= figures
+    report = (out / "report.md").read_text()
+    for name in figures:
+        assert f"(figures/{name})" in report
+    assert report.count("| optimal |") == 4
+    assert len(list((out / "units" / "tiny").rglob("unit.json"))) == N_UNITS
+
+
+def test_report_command_rebuilds_the_same_table(tiny: tuple[Path, Path], capsys: pytest.CaptureFixture) -> None:
+    _, out = tiny
+    before = pd.read_csv(out / "table.csv")
+    assert main(["study", "report", str(out)]) == 0
+    assert "report.md" in capsys.readouterr().out
+    pd.testing.assert_frame_equal(pd.read_csv(out / "table.csv"), before)
+
+
+def test_savings_are_against_the_reference_rows_at_the_same_speed(tiny: tuple[Path, Path]) -> None:
+    _, out = tiny
+    spec, records = read_manifest(out)
+    for reference in ("A", "C1"):
+        table, _ = study_table(dataclasses.replace(spec, reference=reference), records)
+        for row in table.itertuples(index=False):
+            ref = table[(table["case"] == reference) & (table["speed"] == row.speed)]
+            assert len(ref) == 1
+            expected = 100.0 * (ref["torque"].iloc[0] - row.torque) / ref["torque"].iloc[0]
+            assert row.reference_value == ref["torque"].iloc[0]
+            assert row.saving_pct == pytest.approx(expected, rel=1e-12, abs=1e-12)
+        assert (table.loc[table["case"] == reference, "saving_pct"] == 0.0).all()
+        other = table[table["case"] != reference]
+        assert (other["reference_value"] != other["torque"]).all()  # a distinct row, not the row itself
+
+
+def _count_units(out: Path) -> int:
+    return len(list((out / "units").rglob("unit.json"))) if (out / "units").is_dir() else 0
+
+
+def test_a_killed_run_resumes_without_recomputing(tiny: tuple[Path, Path], tmp_path: Path) -> None:
+    study, reference_out = tiny
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "studies.cli", "study", "run", str(study), "--out", str(out), "--workers", "1"],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while _count_units(out) < 1 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    done = _count_units(out)
+    assert 1 <= done < N_UNITS, "the run must be killed after its first finished unit and before the last"
+    store = ResultStore(out)
+    assert len(store.records()) == done  # every unit in the store is whole
+
+    spec = load_study(study)
+    summary = run_study(spec, out, workers=2, progress=False)
+    assert summary.reused == done and summary.computed == N_UNITS - done
+    again = run_study(spec, out, workers=2, progress=False)
+    assert again.computed == 0 and again.reused == N_UNITS
+    resumed, _ = study_table(spec, summary.records)
+    uninterrupted = pd.read_parquet(reference_out / "table.parquet")
+    pd.testing.assert_frame_equal(resumed.reset_index(drop=True), uninterrupted, check_dtype=False)
+
+
+def test_dask_local_cluster_gives_the_same_table(tiny: tuple[Path, Path], tmp_path: Path) -> None:
+    import distributed
+
+    study, reference_out = tiny
+    spec = load_study(study)
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        env=dict(SINGLE_THREAD_ENV),
+    ) as cluster:
+        address = cluster.scheduler_address  # what `hydroid study run --scheduler ADDRESS` passes
+        assert address.startswith("tcp://127.0.0.1:")
+        summary = run_study(spec, tmp_path / "dask", scheduler=address, progress=False)
+    assert summary.computed == N_UNITS
+    workers = {r.worker for r in summary.records}
+    assert all(w and not w.endswith(f":{os.getpid()}") for w in workers)  # ran on the cluster's processes
+    table, _ = study_table(spec, summary.records)
+    pd.testing.assert_frame_equal(
+        table.reset_index(drop=True), pd.read_parquet(reference_out / "table.parquet"), check_dtype=False
+    )
+
+
+def test_a_changed_setting_invalidates_only_what_it_changes(tmp_path: Path) -> None:
+    base = load_study(_write(tmp_path, TINY, "a.toml"))
+    changed = load_study(_write(tmp_path, TINY.replace('case = "C1"', 'case = "C1"\nknee_angle = 5.0'), "b.toml"))
+    regrid = load_study(_write(tmp_path, TINY.replace("n_grid = 21", "n_grid = 25"), "c.toml"))
+
+    def digests(spec) -> dict:
+        return {u.ident: unit_payload(spec, u, None, None)[1].digest for u in plan_units(spec)}
+
+    a, b, c = digests(base), digests(changed), digests(regrid)
+    assert a.keys() == b.keys() == c.keys() and len(a) == N_UNITS
+    for ident in a:
+        assert (a[ident] == b[ident]) == (ident[0] == "A")  # only C1's units change
+        assert a[ident] != c[ident]  # the grid changes every unit
+    assert len(set(a.values())) == N_UNITS
+
+
+def test_a_failing_unit_is_recorded_with_its_reason(tmp_path: Path) -> None:
+    spec = load_study(_write(tmp_path, TINY))
+    payload, key = unit_payload(spec, plan_units(spec)[0], None, None)
+    outcome = run_unit({**payload, "gait": 7})
+    assert outcome["status"] == "error" and outcome["result"] is None
+    assert "gait" in outcome["reason"]
+    store = ResultStore(tmp_path / "out")
+    rec = store.put(key, payload, None, outcome["status"], outcome["reason"], outcome["wall_time_s"])
+    assert rec.status == "error" and "gait" in rec.reason
+    assert not store.has(key)  # errors are retried on the next run
+    assert store.has(key, retry_errors=False)
+
+
+def test_progress_line_has_an_eta() -> None:
+    bar = Progress(4, enabled=False)
+    assert "ETA --:--" in bar.line()
+    bar.step(reused=True)  # a unit from the store says nothing about the time per unit
+    assert "1/4 units" in bar.line() and "ETA --:--" in bar.line()
+    bar.step()
+    line = bar.line("A v=0.4 s0 optimal")
+    assert re.search(r"2/4 units\s+50%.*ETA \d+:\d\d", line) and line.endswith("A v=0.4 s0 optimal")
+
+
+def _bad(text: str, tmp_path: Path) -> str:
+    path = _write(tmp_path, text)
+    with pytest.raises(ValueError) as exc:
+        load_study(path)
+    message = str(exc.value)
+    assert str(path) in message and len(message.splitlines()) == 1
+    return message
+
+
+def _line_of(text: str, needle: str) -> int:
+    return next(i for i, line in enumerate(text.splitlines(), start=1) if needle in line)
+
+
+@pytest.mark.parametrize(
+    "edit,needle,key,problem",
+    [
+        (('objective = "torque"', 'objective = "torque"\nspeed = 0.5'), "speed = 0.5", "study.speed", "unknown key"),
+        (('[cases.C1]\ncase = "C1"', '[cases.C1]\ncase = "C9"'), 'case = "C9"', "cases.C1.case", "unknown case"),
+        (("values = [0.4, 0.5]", "values = []"), "values = []", "speeds.values", "empty"),
+        (
+            ('[cases.C1]\ncase = "C1"', '[cases.B1]\ncase = "B1"\njoint = "hip"\nstiffness = 900.0\nk_max = 100.0'),
+            "stiffness = 900.0",
+            "cases.B1.stiffness",
+            "bounds contradict",
+        ),
+        (("values = [0.4, 0.5]", "start = 0.8\nstop = 0.2\nstep = 0.1"), "stop = 0.2", "speeds.stop", "contradict"),
+        (('reference = "A"', 'reference = "Z"'), 'reference = "Z"', "study.reference", "unknown case 'Z'"),
+        (('reference = "A"\n', ""), "[study]", "study.reference", "missing"),
+        (
+            ('[cases.C1]\ncase = "C1"', '[cases.C1]\ncase = "C1"\n\n[cases.C2]\ncase = "C2"\nknee_angle_from = "X"'),
+            'knee_angle_from = "X"',
+            "cases.C2.knee_angle_from",
+            "unknown case 'X'",
+        ),
+        (('[cases.A]\ncase = "A"', '[cases.A]\ncase = "A"\nmode = 3'), "mode = 3", "cases.A.mode", "only for gait 3"),
+    ],
+)
+def test_bad_study_files_get_one_clear_error(
+    edit: tuple[str, str], needle: str, key: str, problem: str, tmp_path: Path
+) -> None:
+    old, new = edit
+    assert old in TINY
+    text = TINY.replace(old, new)
+    message = _bad(text, tmp_path)
+    assert f":{_line_of(text, needle)}:" in message, message
+    assert key in message and problem in message, message
+
+
+@pytest.mark.parametrize(
+    "edit,issue",
+    [
+        (("gait = 2", "gait = 3"), "issue #6"),
+        (("[cases.A]", '[cosim]\nactuator = "ieha"\nsteps = 4\n\n[cases.A]'), "issue #7"),
+    ],
+)
+def test_unavailable_steps_stop_before_any_work(
+    edit: tuple[str, str], issue: str, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    study = _write(tmp_path, TINY.replace(*edit))
+    out = tmp_path / "out"
+    assert main(["study", "run", str(study), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert issue in err and "not available yet" in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_derived_cases_run_after_their_source(tmp_path: Path) -> None:
+    head = TINY[: TINY.index("[cases.A]")]
+    text = (
+        head + '[cases.C2]\ncase = "C2"\nknee_angle_from = "C1"\n\n[cases.A]\ncase = "A"\n\n[cases.C1]\ncase = "C1"\n'
+    )
+    spec = load_study(_write(tmp_path, text))
+    assert list(spec.cases) == ["C2", "A", "C1"]
+    order = spec.order()
+    assert order.index("C1") < order.index("C2")
+    assert all(u.needs_case == "C1" for u in plan_units(spec) if u.case == "C2")
+    cycle = text.replace('[cases.C1]\ncase = "C1"', '[cases.C1]\ncase = "C1"\nknee_angle_from = "C2"')
+    message = _bad(cycle, tmp_path)
+    assert "cycle" in message
+
+
+def test_warm_start_begins_at_the_previous_speeds_optimum(tiny: tuple[Path, Path], tmp_path: Path) -> None:
+    study, reference_out = tiny
+    text = study.read_text().replace("seed = 3", "seed = 3\nwarm_start = true")
+    text = text.replace('[cases.C1]\ncase = "C1"\n', "")
+    spec = load_study(_write(tmp_path, text))
+    out = tmp_path / "out"
+    cold = ResultStore(reference_out)
+    first = next(r for r in cold.records("tiny") if r.key.case == "A" and r.key.speed == 0.4)
+    shutil.copytree(first.path, out / first.path.relative_to(reference_out))  # the same key: reused
+    summary = run_study(spec, out, workers=1, progress=False)
+    assert summary.reused == 1 and summary.computed == 1
+    warm = next(r for r in summary.records if r.key.speed == 0.5)
+    assert warm.inputs["x0"] == first.inputs["x"]  # started from the optimum at 0.4 m/s
+    cold_05 = next(r for r in cold.records("tiny") if r.key.case == "A" and r.key.speed == 0.5)
+    assert warm.key.digest != cold_05.key.digest and warm.status == "optimal", warm.reason
+
+
+def test_derived_beta_is_the_mean_of_the_source_cases_best_optima(tiny: tuple[Path, Path]) -> None:
+    _, out = tiny
+    spec, records = read_manifest(out)
+    table, _ = study_table(spec, records)
+    beta = derived_knee_angle([r for r in records if r.key.case == "C1"])
+    assert beta == pytest.approx(table.loc[table["case"] == "C1", "beta"].mean(), rel=1e-12)
+    assert derived_knee_angle([r for r in records if r.key.case == "A"]) is None  # no knee lock, no β
+    c2 = dataclasses.replace(spec.cases["C1"], label="C2", case="C2", knee_angle_from="C1")
+    derived = dataclasses.replace(spec, cases={**spec.cases, "C2": c2})
+    payload, _ = unit_payload(derived, Unit("C2", 0.4, 0, needs_case="C1"), beta, None)
+    assert payload["case_options"]["knee_angle"] == beta and payload["case_options"]["case"] == "C2"
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "studies" / "examples").glob("*.toml")), ids=lambda p: p.name)
+def test_example_study_files_are_valid(path: Path) -> None:
+    spec = load_study(path)
+    units = plan_units(spec)
+    assert len(units) == len(spec.cases) * len(spec.speeds) * spec.starts
+    assert spec.reference in spec.cases
