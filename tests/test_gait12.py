@@ -240,3 +240,10 @@ def test_gait2_optimum_satisfies_the_kkt_conditions(biped: Biped, gait2: tuple[G
     x = np.array(list(result.parameters.values()))
     residual = compiled.kkt_residual(x, problem.layout.lower, problem.layout.upper)
     assert residual <= OptimizerSettings().kkt_tolerance
+
+
+def test_initial_points_are_checked_and_used() -> None:
+    with pytest.raises(ValueError, match=r"initial_points\[0\]: expected 17 finite values"):
+        optimize_gait(2, 0.5, initial_points=[np.zeros(3)])
+    with pytest.raises(ValueError, match="at least one start"):
+        optimize_gait(2, 0.5, initial_points=[])

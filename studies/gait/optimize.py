@@ -388,6 +388,7 @@ def optimize_gait(
     settings: OptimizerSettings | None = None,
     biped: Biped | None = None,
     progress: object | None = None,
+    initial_points: list[np.ndarray] | None = None,
 ) -> GaitResult:
     """Find the optimal cyclic step of gait 1, 2 or 3 at ``speed`` for ``case`` and ``objective``.
 
@@ -399,6 +400,8 @@ def optimize_gait(
         settings: :class:`OptimizerSettings`.
         biped: the robot (HYDROID by default).
         progress: optional callable ``progress(start_index, n_starts, message)``.
+        initial_points: the starts to run instead of :func:`starting_points` (e.g. one warm start,
+            or one chosen start of a study's work unit); each a vector of the problem's layout.
 
     Returns:
         A :class:`GaitResult`; check ``.status`` (only ``"optimal"`` is a gait).
@@ -420,7 +423,21 @@ def optimize_gait(
     fun, cons = compiled.scipy_functions()
     bounds = list(zip(problem.layout.lower, problem.layout.upper, strict=True))
     outcomes = []
-    for k, x0 in enumerate(starting_points(problem, settings)):
+    if initial_points is None:
+        points = starting_points(problem, settings)
+    else:
+        points = []
+        for i, point in enumerate(initial_points):
+            arr = np.asarray(point, dtype=float)
+            if arr.shape != (problem.layout.size,) or not np.all(np.isfinite(arr)):
+                raise ValueError(
+                    f"initial_points[{i}]: expected {problem.layout.size} finite values "
+                    f"({', '.join(problem.layout.names)}), got shape {arr.shape}"
+                )
+            points.append(np.clip(arr, problem.layout.lower, problem.layout.upper))
+        if not points:
+            raise ValueError("initial_points: give at least one start, or None for the default starts")
+    for k, x0 in enumerate(points):
         res, iterations = None, 0
         start = x0
         if not isinstance(problem, SingleSupportGait):

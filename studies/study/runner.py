@@ -18,7 +18,6 @@ import math
 import os
 import socket
 import sys
-import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -147,9 +146,6 @@ def unit_payload(spec: StudySpec, unit: Unit, knee_angle: float | None, x0: list
 
 
 # ------------------------------------------------------------------------------------------ worker side
-_PATCH_LOCK = threading.Lock()
-
-
 def init_worker() -> None:
     """Local worker process start-up: one compute thread (before JAX is imported)."""
     os.environ.update(SINGLE_THREAD_ENV)
@@ -167,7 +163,6 @@ def run_unit(payload: dict) -> dict:
     try:
         import studies.gait.optimize as gopt
         from studies.gait.cases import CaseOptions
-        from studies.gait.single_support_gait import SingleSupportGait
 
         case = CaseOptions(**payload["case_options"])
         settings = gopt.OptimizerSettings(**payload["settings"])
@@ -175,22 +170,15 @@ def run_unit(payload: dict) -> dict:
         if start == 0 and x0 is None:
             result = gopt.optimize_gait(payload["gait"], payload["speed"], case, payload["objective"], settings)
         else:
-            # Until optimize_gait takes an initial point (x0), substitute its start list for this call.
-            make = getattr(gopt, "make_problem", None)  # gait 3 (issue #6) adds make_problem
-            args = (payload["speed"], case, payload["objective"], gopt.Biped())
-            problem = make(payload["gait"], *args) if make is not None else SingleSupportGait(payload["gait"], *args)
+            problem = gopt.make_problem(payload["gait"], payload["speed"], case, payload["objective"], gopt.Biped())
             if x0 is not None:
-                point = np.clip(np.asarray(x0, dtype=float), problem.layout.lower, problem.layout.upper)
+                point = np.asarray(x0, dtype=float)
             else:
                 seeded = gopt.OptimizerSettings(**{**payload["settings"], "starts": start + 1})
                 point = gopt.starting_points(problem, seeded)[start]
-            with _PATCH_LOCK:
-                original = gopt.starting_points
-                gopt.starting_points = lambda _problem, _settings: [point]
-                try:
-                    result = gopt.optimize_gait(payload["gait"], payload["speed"], case, payload["objective"], settings)
-                finally:
-                    gopt.starting_points = original
+            result = gopt.optimize_gait(
+                payload["gait"], payload["speed"], case, payload["objective"], settings, initial_points=[point]
+            )
         return {
             "status": result.status,
             "reason": result.message,
