@@ -72,6 +72,7 @@ from .single_support_gait import (
     SAMPLED_WITH_MARGIN,
     GaitTuning,
     Scales,
+    flat_impulse_conditions,
     trapezoid_weights,
 )
 from .spline import SplineBasis, uniform_grid
@@ -531,19 +532,8 @@ class DoubleSupportGait:
             ("step length", xp.reshape((step["d"] - self.tuning.min_step_length) / sc.length, (1,))),
             ("feet apart in double support (B.18)", xp.reshape(step["gap"] / sc.length, (1,))),
         ]
-        imp = step["impulse"]
-        scale = p.total_mass * sc.speed
-        i_x, i_y, m_1 = imp[0], imp[1], imp[2]
+        ineq += flat_impulse_conditions(p, sc, step["impulse"], "toe impact", xp)
         ineq += [
-            ("toe impact: impulse pushes up (4.21)", xp.reshape(i_y / scale, (1,))),
-            (
-                "toe impact: impulse in the friction cone (4.21)",
-                xp.reshape(((p.mu * i_y) ** 2 - i_x**2) / scale**2, (1,)),
-            ),
-            (
-                "toe impact: impulse ZMP under the foot (4.22)",
-                xp.reshape((m_1 + p.l_p * i_y) * (p.toe_length * i_y - m_1) / (scale * p.L_p) ** 2, (1,)),
-            ),
             (
                 "toe impact: rear toe leaves the ground (4.25)",
                 xp.reshape(step["rear_toe_velocity"][1] / sc.speed, (1,)),

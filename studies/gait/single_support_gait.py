@@ -92,6 +92,24 @@ class GaitTuning:
     storage_smoothing: float = 0.5
 
 
+def flat_impulse_conditions(
+    params: object, scales: Scales, impulse: object, label: str, xp: ModuleType
+) -> list[tuple[str, object]]:
+    """(4.21)–(4.22) for the impulse (I_x, I_y, M) of a foot landing flat: it pushes up, stays in the
+    friction cone and its ZMP lies under the foot; scaled rows ≥ 0 (one smooth row per two-sided bound)."""
+    p = params
+    scale = p.total_mass * scales.speed
+    i_x, i_y, moment = impulse[0], impulse[1], impulse[2]
+    return [
+        (f"{label}: impulse pushes up (4.21)", xp.reshape(i_y / scale, (1,))),
+        (f"{label}: impulse in the friction cone (4.21)", xp.reshape(((p.mu * i_y) ** 2 - i_x**2) / scale**2, (1,))),
+        (
+            f"{label}: impulse ZMP under the foot (4.22)",
+            xp.reshape((moment + p.l_p * i_y) * (p.toe_length * i_y - moment) / (scale * p.L_p) ** 2, (1,)),
+        ),
+    ]
+
+
 def trapezoid_weights(tau: np.ndarray) -> np.ndarray:
     """Weights w with ∫₀¹ f dτ ≈ w·f on the grid (the trapezoidal rule); ∫ f dt = T w·f."""
     w = np.zeros_like(tau)
@@ -360,19 +378,8 @@ class SingleSupportGait:
             q_end = step["q_end"]
             ineq.append(("q3 ≠ q4 at landing (4.9)", xp.reshape(q_end[3] - q_end[4] - self.tuning.knee_gap, (1,))))
         if self.impact_kind is not None:
-            imp = step["impulse"]
-            scale = p.total_mass * sc.speed
-            i_x, i_y, m_2 = imp[0], imp[1], imp[2]
+            ineq += flat_impulse_conditions(p, sc, step["impulse"], "impact", xp)
             ineq += [
-                ("impact: impulse pushes up (4.21)", xp.reshape(i_y / scale, (1,))),
-                (
-                    "impact: impulse in the friction cone (4.21)",
-                    xp.reshape(((p.mu * i_y) ** 2 - i_x**2) / scale**2, (1,)),
-                ),
-                (
-                    "impact: impulse ZMP under the foot (4.22)",
-                    xp.reshape((m_2 + p.l_p * i_y) * (p.toe_length * i_y - m_2) / (scale * p.L_p) ** 2, (1,)),
-                ),
                 ("impact: old stance heel and toe lift off (4.23)", step["liftoff_velocity"] / sc.speed),
             ]
             if self.gait == 2:
