@@ -72,7 +72,9 @@ from .single_support_gait import (
     SAMPLED_WITH_MARGIN,
     GaitTuning,
     Scales,
+    flat_foot_conditions,
     flat_impulse_conditions,
+    joint_limit_conditions,
     trapezoid_weights,
 )
 from .spline import SplineBasis, uniform_grid
@@ -488,24 +490,17 @@ class DoubleSupportGait:
 
     def constraint_groups(self, x: object, step: dict, xp: ModuleType) -> tuple[list, list]:
         """Named equality (= 0) and inequality (≥ 0) constraints, scaled, of both phases (§4.9)."""
-        p, lim, sc = self.biped.params, self.biped.params.limits, self.scales
+        p, sc = self.biped.params, self.scales
         w = p.weight
-        torque_max, rate_max = np.asarray(lim.torque_max), np.asarray(lim.dtheta_max)
-        lo, hi = np.asarray(lim.theta_min), np.asarray(lim.theta_max)
-        span = hi - lo
         ds, ss = step["ds"], step["ss"]
         torque = xp.concatenate([ds["torque"], ss["torque"]])
         rate = xp.concatenate([ds["theta_rate"], ss["theta_rate"]])
         theta = xp.concatenate([ds["theta"], ss["theta"]])
         r1, r2 = ds["R1"], ds["R2"]
-        r_x, r_y = ss["R1"][:, 0], ss["R1"][:, 1]
-        zm = ss["zmp_moment"]
         eq = [("swing heel on the ground at heel contact", xp.reshape(step["heel_height"] / sc.length, (1,)))]
         c_lim = math.cos(CLOSURE_MIN_ANGLE)
         ineq = [
-            ("torque limit (4.26)", (1.0 - (torque / torque_max) ** 2).ravel()),
-            ("velocity limit (4.26)", (1.0 - (rate / rate_max) ** 2).ravel()),
-            ("position limit (4.27)", (4.0 * (theta - lo) * (hi - theta) / span**2).ravel()),
+            *joint_limit_conditions(p.limits, torque, rate, theta),
             ("double support: no take-off on both feet (4.17)", xp.concatenate([r1[:, 1], r2[:, 1]]) / w),
             (
                 "double support: no slip on both feet (4.19)",
@@ -522,9 +517,7 @@ class DoubleSupportGait:
                 "double support: rear leg within reach",
                 xp.concatenate([c_lim - ds["closure_cos"], c_lim + ds["closure_cos"]]),
             ),
-            ("no take-off (4.17)", r_y / w),
-            ("no slip (4.19)", ((p.mu * r_y) ** 2 - r_x**2) / w**2),
-            ("ZMP in the foot (4.18)", (zm + p.l_p * r_y) * (p.toe_length * r_y - zm) / (w * p.L_p) ** 2),
+            *flat_foot_conditions(p, ss["R1"], ss["zmp_moment"]),
             (
                 "swing heel and toe above the ground (4.20)",
                 xp.concatenate([ss["heel2_y"][1:-1], ss["toe2_y"][1:-1]]) / sc.length,

@@ -92,6 +92,40 @@ class GaitTuning:
     storage_smoothing: float = 0.5
 
 
+def joint_limit_conditions(
+    limits: object, torque: object, theta_rate: object, theta: object
+) -> list[tuple[str, object]]:
+    """(4.26)–(4.27) on sampled ``(n, 6)`` torques, rates and angles, one smooth row per two-sided bound.
+
+    |u| ≤ 1 ⇔ 1 − u² ≥ 0 and lo ≤ θ ≤ hi ⇔ (θ − lo)(hi − θ) ≥ 0: half the rows SLSQP has to carry.
+    """
+    torque_max, rate_max = np.asarray(limits.torque_max), np.asarray(limits.dtheta_max)
+    lo, hi = np.asarray(limits.theta_min), np.asarray(limits.theta_max)
+    span = hi - lo
+    return [
+        ("torque limit (4.26)", (1.0 - (torque / torque_max) ** 2).ravel()),
+        ("velocity limit (4.26)", (1.0 - (theta_rate / rate_max) ** 2).ravel()),
+        ("position limit (4.27)", (4.0 * (theta - lo) * (hi - theta) / span**2).ravel()),
+    ]
+
+
+def flat_foot_conditions(params: object, reaction: object, zmp_numerator: object) -> list[tuple[str, object]]:
+    """(4.17)–(4.19) for a flat stance foot: no take-off, no slip, ZMP in the foot; scaled rows ≥ 0.
+
+    |R_x| ≤ μ R_y ⇔ μ²R_y² − R_x² ≥ 0 given R_y ≥ 0; likewise for the ZMP, whose two factors cannot
+    both be negative while R_y ≥ 0.
+    """
+    p = params
+    w = p.weight
+    r_x, r_y = reaction[:, 0], reaction[:, 1]
+    zm = zmp_numerator  # ZMP · R1y, see multibody.support_dynamics.zmp_moment
+    return [
+        ("no take-off (4.17)", r_y / w),
+        ("no slip (4.19)", ((p.mu * r_y) ** 2 - r_x**2) / w**2),
+        ("ZMP in the foot (4.18)", (zm + p.l_p * r_y) * (p.toe_length * r_y - zm) / (w * p.L_p) ** 2),
+    ]
+
+
 def flat_impulse_conditions(
     params: object, scales: Scales, impulse: object, label: str, xp: ModuleType
 ) -> list[tuple[str, object]]:
@@ -349,25 +383,11 @@ class SingleSupportGait:
 
     def constraint_groups(self, x: object, step: dict, xp: ModuleType) -> tuple[list, list]:
         """Named equality (= 0) and inequality (≥ 0) constraints, each a scaled 1-D array (§4.9)."""
-        p, lim, sc = self.biped.params, self.biped.params.limits, self.scales
-        weight = p.weight
-        torque_max = np.asarray(lim.torque_max)
-        rate_max = np.asarray(lim.dtheta_max)
-        lo, hi = np.asarray(lim.theta_min), np.asarray(lim.theta_max)
-        span = hi - lo
-        r_x, r_y = step["reaction"][:, 0], step["reaction"][:, 1]
+        p, sc = self.biped.params, self.scales
         eq = [("swing foot on the ground at landing", xp.reshape(step["landing_height"] / sc.length, (1,)))]
-        # Two-sided bounds as one smooth row each (half the rows SLSQP has to carry):
-        # |u| ≤ 1 ⇔ 1 − u² ≥ 0; lo ≤ θ ≤ hi ⇔ (θ − lo)(hi − θ) ≥ 0; |R_x| ≤ μ R_y ⇔ μ²R_y² − R_x² ≥ 0 given
-        # R_y ≥ 0; likewise for the ZMP, whose two factors cannot both be negative while R_y ≥ 0.
-        zm = step["zmp_moment"]
         ineq = [
-            ("torque limit (4.26)", (1.0 - (step["torque"] / torque_max) ** 2).ravel()),
-            ("velocity limit (4.26)", (1.0 - (step["theta_rate"] / rate_max) ** 2).ravel()),
-            ("position limit (4.27)", (4.0 * (step["theta"] - lo) * (hi - step["theta"]) / span**2).ravel()),
-            ("no take-off (4.17)", r_y / weight),
-            ("no slip (4.19)", ((p.mu * r_y) ** 2 - r_x**2) / weight**2),
-            ("ZMP in the foot (4.18)", (zm + p.l_p * r_y) * (p.toe_length * r_y - zm) / (weight * p.L_p) ** 2),
+            *joint_limit_conditions(p.limits, step["torque"], step["theta_rate"], step["theta"]),
+            *flat_foot_conditions(p, step["reaction"], step["zmp_moment"]),
             (
                 "swing heel and toe above the ground (4.20)",
                 xp.concatenate([step["heel2_y"][1:-1], step["toe2_y"][1:-1]]) / sc.length,
