@@ -169,10 +169,6 @@ def _study(args: argparse.Namespace) -> int:
         print(f"report: {path}")
         return 0
     spec = load_study(args.file)
-    why = spec.unavailable()
-    if why is not None:
-        print(f"hydroid: error: {why}", file=sys.stderr)
-        return EXIT_USAGE
     if args.workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
     out = args.out if args.out is not None else Path("results") / spec.name
@@ -181,7 +177,7 @@ def _study(args: argparse.Namespace) -> int:
     path = write_report(spec, summary.records, out)
     print(
         f"study {spec.name}: {summary.planned} units ({summary.computed} computed, {summary.reused} from the store, "
-        f"{summary.failed} not optimal) in {summary.wall_time_s:.1f} s"
+        f"{summary.failed} failed: not optimal, or a walk that did not complete) in {summary.wall_time_s:.1f} s"
     )
     print(f"report: {path}")
     return 0

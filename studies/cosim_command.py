@@ -59,8 +59,6 @@ def add_parser(sub: argparse._SubParsersAction, positive_float) -> None:
 
 
 def _reference(args: argparse.Namespace):
-    from cosim import ReferenceGait
-
     from .gait.result import GaitResult
 
     if args.result is not None:
@@ -80,12 +78,25 @@ def _reference(args: argparse.Namespace):
             OptimizerSettings(starts=args.starts),
         )
         result.save(Path(args.out) / "gait")
+    return reference_gait(result, args.storage)
+
+
+def reference_gait(result, storage: bool | None = None):
+    """The :class:`cosim.ReferenceGait` of an optimal :class:`GaitResult`; a ValueError names what is wrong.
+
+    Args:
+        result: the optimum to walk.
+        storage: the locked stance knee stores energy (IEHA mode 1); None: on when the gait was
+            optimised for C_s (``objective == "storage"``). Only a knee-locked gait can store.
+    """
+    from cosim import ReferenceGait
+
     if not result.ok:
         raise ValueError(f"the gait is not optimal ({result.status}: {result.message}); nothing to walk")
     if result.gait not in (1, 2):
         raise ValueError(f"gait {result.gait}: the co-simulation walks gaits 1 and 2 so far")
     locked = result.knee_lock_angle is not None
-    storage = (result.objective == "storage") if args.storage is None else bool(args.storage)
+    storage = (result.objective == "storage") if storage is None else bool(storage)
     return ReferenceGait.from_trajectory(
         result.trajectory,
         result.step_length,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import re
 import shutil
@@ -16,7 +17,16 @@ import pandas as pd
 import pytest
 
 from studies.cli import main
-from studies.study.report import FIGURE_FILES, TABLE_COLUMNS, read_manifest, study_table
+from studies.study.report import (
+    COSIM_COLUMNS,
+    FIGURE_FILES,
+    K_SWEEP_CSV,
+    RECHECK_FAILED,
+    TABLE_COLUMNS,
+    read_manifest,
+    study_table,
+    write_report,
+)
 from studies.study.runner import (
     SINGLE_THREAD_ENV,
     Progress,
@@ -28,7 +38,7 @@ from studies.study.runner import (
     unit_payload,
 )
 from studies.study.spec import load_study
-from studies.study.store import ResultStore
+from studies.study.store import COSIM_START, ResultStore
 
 ROOT = Path(__file__).resolve().parents[1]
 #: 2 cases × 2 speeds × 1 start on a coarse grid: 4 optimisations.
@@ -274,22 +284,103 @@ def test_bad_study_files_get_one_clear_error(
     assert key in message and problem in message, message
 
 
+def test_cosim_step_walks_each_best_optimum_and_resumes(tiny: tuple[Path, Path], tmp_path: Path) -> None:
+    study, reference_out = tiny
+    text = study.read_text() + '\n[cosim]\nactuator = "ideal"\nsteps = 1\n'
+    spec = load_study(_write(tmp_path, text))
+    out = tmp_path / "out"
+    shutil.copytree(reference_out / "units", out / "units")  # the optimisations are the same units
+    summary = run_study(spec, out, workers=2, progress=False)
+    assert summary.planned == 2 * N_UNITS and summary.reused == N_UNITS and summary.computed == N_UNITS
+    walks = [r for r in summary.records if r.key.start == COSIM_START]
+    assert len(walks) == N_UNITS and all(r.status == "completed" for r in walks), [r.reason for r in walks]
+    best = {(r.key.case, r.key.speed): r for r in summary.records if r.key.start == 0}
+    for walk in walks:  # each walk names the optimum it walked
+        assert walk.inputs["optimum"]["digest"] == best[(walk.key.case, walk.key.speed)].key.digest
+    table, _ = study_table(spec, summary.records)
+    assert set(COSIM_COLUMNS) <= set(table.columns)
+    assert (table["cosim_status"] == "completed").all()
+    assert (table["cosim_energy_per_metre"] > 0).all() and (table["cosim_steps"] == 1).all()
+    assert (table["cosim_balance_residual"] < 1e-2).all()  # issue #7: the whole robot closes to 1 %
+    assert (table["cosim_tracking_error_max_rad"] < 1e-3).all()
+    assert (table["cosim_criterion"] == "energy").all()
+    report = write_report(spec, summary.records, out).read_text()
+    assert "## Co-simulation (ideal, 1 steps" in report
+    assert (out / "figures" / "cosim_energy.png").is_file() and (out / "figures" / "cosim_working_modes.png").is_file()
+    again = run_study(spec, out, workers=1, progress=False)
+    assert again.computed == 0 and again.reused == 2 * N_UNITS
+
+
+def test_a_tampered_optimum_fails_the_recheck_and_is_not_reported(tiny: tuple[Path, Path], tmp_path: Path) -> None:
+    _, reference_out = tiny
+    out = tmp_path / "out"
+    shutil.copytree(reference_out, out)
+    spec, records = read_manifest(out)
+    victim = next(r for r in records if r.key.case == "C1" and r.key.speed == 0.5)
+    data = json.loads((victim.path / "result.json").read_text())
+    data["parameters"][next(iter(data["parameters"]))] += 0.05  # the stored point no longer is the optimum
+    (victim.path / "result.json").write_text(json.dumps(data))
+    spec, records = read_manifest(out)
+    table, _ = study_table(spec, records)
+    row = table[(table["case"] == "C1") & (table["speed"] == 0.5)].iloc[0]
+    assert row["status"] == RECHECK_FAILED, row["reason"]
+    assert "re-check" in row["reason"] or "criterion" in row["reason"]
+    assert pd.isna(row["torque"]) and pd.isna(row["saving_pct"])
+    others = table[~((table["case"] == "C1") & (table["speed"] == 0.5))]
+    assert (others["status"] == "optimal").all()
+
+
+GAIT3 = """\
+[study]
+name = "g3"
+gait = 3
+objective = "torque"
+reference = "A"
+starts = 1
+
+[speeds]
+values = [1.2]
+
+[cases.A]
+case = "A"
+
+[k_sweep]
+speeds = [1.2]
+joints = ["knee"]
+modes = [1, 3]
+stiffnesses = [0.0, 20.0, 40.0]
+"""
+
+
+def test_a_gait3_study_runs_with_its_k_sweep(tmp_path: Path) -> None:
+    study = _write(tmp_path, GAIT3)
+    out = tmp_path / "out"
+    assert main(["study", "run", str(study), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    table = pd.read_csv(out / "table.csv")
+    assert table["status"].tolist() == ["optimal"] and table["T_ds"].iloc[0] > 0
+    sweep = pd.read_csv(out / K_SWEEP_CSV)
+    assert len(sweep) == 2 * 3 and set(sweep["mode"]) == {1, 3} and (sweep["status"] == "evaluated").all()
+    k0 = sweep[sweep["K"] == 0.0]["torque"].to_numpy()
+    assert k0 == pytest.approx(table["torque"].iloc[0], rel=1e-9)  # K = 0 is the basic optimum itself
+    report = (out / "report.md").read_text()
+    assert "Preliminary study" in report and (out / "figures" / "k_sweep_knee.png").is_file()
+    assert (out / "figures" / "t_ds_vs_speed.png").is_file()
+
+
 @pytest.mark.parametrize(
-    "edit,issue",
+    "text,needle,key,problem",
     [
-        (("gait = 2", "gait = 3"), "issue #6"),
-        (("[cases.A]", '[cosim]\nactuator = "ieha"\nsteps = 4\n\n[cases.A]'), "issue #7"),
+        (TINY + "\n[k_sweep]\nspeeds = [0.4]\nstiffnesses = [0.0]\n", "[k_sweep]", "k_sweep", "only for gait 3"),
+        (GAIT3.replace("speeds = [1.2]", "speeds = [0.7]"), "speeds = [0.7]", "k_sweep.speeds", "not on the speed"),
+        (GAIT3.replace("modes = [1, 3]", "modes = [7]"), "modes = [7]", "k_sweep.modes", "among 1–6"),
+        (TINY + '\n[cosim]\nactuator = "hydrogen"\n', 'actuator = "hydrogen"', "cosim.actuator", "must be one of"),
+        (TINY + '\n[cosim]\nactuator = "ieha"\nh = 1.0\n', "h = 1.0", "cosim.h", "must lie in"),
     ],
 )
-def test_unavailable_steps_stop_before_any_work(
-    edit: tuple[str, str], issue: str, tmp_path: Path, capsys: pytest.CaptureFixture
-) -> None:
-    study = _write(tmp_path, TINY.replace(*edit))
-    out = tmp_path / "out"
-    assert main(["study", "run", str(study), "--out", str(out), "--quiet"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert issue in err and "not available yet" in err and len(err.splitlines()) == 1
-    assert not out.exists()
+def test_bad_k_sweep_and_cosim_tables_are_named(text: str, needle: str, key: str, problem: str, tmp_path: Path) -> None:
+    message = _bad(text, tmp_path)
+    assert f":{_line_of(text, needle)}:" in message, message
+    assert key in message and problem in message, message
 
 
 def test_derived_cases_run_after_their_source(tmp_path: Path) -> None:
@@ -341,5 +432,6 @@ def test_derived_beta_is_the_mean_of_the_source_cases_best_optima(tiny: tuple[Pa
 def test_example_study_files_are_valid(path: Path) -> None:
     spec = load_study(path)
     units = plan_units(spec)
-    assert len(units) == len(spec.cases) * len(spec.speeds) * spec.starts
+    walks = len(spec.cases) * len(spec.speeds) if spec.cosim is not None else 0
+    assert len(units) == len(spec.cases) * len(spec.speeds) * spec.starts + walks
     assert spec.reference in spec.cases

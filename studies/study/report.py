@@ -2,7 +2,9 @@
 
 The table has one row per case × speed: the best start (least objective among the optimal ones).
 A (case, speed) with no optimal start keeps its row, with the status and reason of its best
-attempt and NaN numbers. Columns: :data:`TABLE_COLUMNS` (documented there).
+attempt and NaN numbers. Every optimum is re-checked from its stored numbers first
+(:mod:`studies.study.verify`); one that fails is a ``recheck_failed`` row, its numbers left out.
+Columns: :data:`TABLE_COLUMNS` (documented there).
 """
 
 from __future__ import annotations
@@ -18,12 +20,16 @@ import pandas as pd
 from studies.gait.result import GaitResult
 
 from .spec import CRITERIA, StudySpec, load_study
-from .store import ResultStore, UnitRecord
+from .store import COSIM_START, ResultStore, UnitRecord
+from .verify import recheck_result
 
 MANIFEST = "manifest.json"
+#: Status of a row whose optimum failed the physics re-check (studies.study.verify): its numbers are left out.
+RECHECK_FAILED = "recheck_failed"
 TABLE_CSV = "table.csv"
 TABLE_PARQUET = "table.parquet"
 UNITS_CSV = "units.csv"
+K_SWEEP_CSV = "k_sweep.csv"
 REPORT_MD = "report.md"
 FIGURES = "figures"
 
@@ -36,7 +42,7 @@ FIGURES = "figures"
 #: end-of-step impulses foot_impulse_x, foot_impulse_y (N·s), foot_impulse_moment (N·m·s),
 #: knee_impulse (N·m·s, knee locked); converged, iterations, max_violation, worst_constraint;
 #: saving_criterion, reference_value and saving_pct = 100 (C_ref − C) / C_ref against the reference
-#: case at the same speed. Co-simulated energy per metre is added with the co-simulation (issue #7).
+#: case at the same speed. With ``[cosim]``: the walk of the best optimum (:data:`COSIM_COLUMNS`).
 TABLE_COLUMNS: tuple[str, ...] = (
     "study",
     "gait",
@@ -69,6 +75,43 @@ TABLE_COLUMNS: tuple[str, ...] = (
     "reference_value",
     "saving_pct",
 )
+#: Co-simulation columns (present when the study has ``[cosim]``): cosim_status (completed, a fall …,
+#: not_walked, error), cosim_reason, cosim_steps, cosim_distance_m, cosim_E_el_J (electrical energy of
+#: the six actuators), cosim_E_mech_J, cosim_E_loss_J, cosim_E_stored_delta_J, cosim_E_unmet_J (motoring
+#: work demanded but not delivered), cosim_energy_per_metre (J/m), cosim_cost_of_transport,
+#: cosim_tracking_error_max_rad, cosim_balance_residual (whole robot, relative), cosim_E_impact_J
+#: (kinetic energy lost in the impacts), cosim_criterion (the criterion the walk is compared with,
+#: :data:`COSIM_COMPARISON`), cosim_criterion_value (its value, J/m) and cosim_vs_criterion_pct =
+#: 100 (E/m co-simulated − criterion) / criterion.
+COSIM_COLUMNS: tuple[str, ...] = (
+    "cosim_status",
+    "cosim_reason",
+    "cosim_steps",
+    "cosim_distance_m",
+    "cosim_E_el_J",
+    "cosim_E_mech_J",
+    "cosim_E_loss_J",
+    "cosim_E_stored_delta_J",
+    "cosim_E_unmet_J",
+    "cosim_energy_per_metre",
+    "cosim_cost_of_transport",
+    "cosim_tracking_error_max_rad",
+    "cosim_balance_residual",
+    "cosim_E_impact_J",
+    "cosim_criterion",
+    "cosim_criterion_value",
+    "cosim_vs_criterion_pct",
+)
+#: The criterion (J/m) a walk's measured electrical energy per metre is set beside, by the case's
+#: objective: one actuator per physical joint measures the physical versions (model.md §6).
+COSIM_COMPARISON = {
+    "torque": "energy",
+    "energy": "energy",
+    "hydraulic": "hydraulic_physical",
+    "storage": "storage_physical",
+}
+#: A walk whose energy per metre differs from its criterion by more than this (%) is explained in the report.
+COSIM_DISAGREEMENT_PCT = 10.0
 #: Figure files (PNG) every report has; per-case stick, joint and reaction figures are added.
 FIGURE_FILES: tuple[str, ...] = ("criterion_vs_speed.png", "saving_vs_speed.png", "step_vs_speed.png")
 CRITERION_LABELS = {
@@ -140,15 +183,20 @@ def _objective(rec: UnitRecord) -> float:
 def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFrame, dict[tuple[str, float], GaitResult]]:
     """The tidy table, and the best :class:`GaitResult` per (case, speed) for the figures."""
     groups: dict[tuple[str, float], list[UnitRecord]] = {}
+    walks: dict[tuple[str, float], UnitRecord] = {}
     for r in records:
-        groups.setdefault((r.key.case, r.key.speed), []).append(r)
+        if r.key.start == COSIM_START:
+            walks[(r.key.case, r.key.speed)] = r
+        else:
+            groups.setdefault((r.key.case, r.key.speed), []).append(r)
+    columns = list(TABLE_COLUMNS) + (list(COSIM_COLUMNS) if spec.cosim is not None else [])
     rows, best_results = [], {}
     for label in spec.cases:
         case = spec.cases[label]
         for speed in spec.speeds:
             recs = sorted(groups.get((label, speed), []), key=lambda r: r.key.start)
             ok = [r for r in recs if r.status == "optimal"]
-            row: dict = {c: math.nan for c in TABLE_COLUMNS}
+            row: dict = {c: math.nan for c in columns}
             row.update(
                 study=spec.name,
                 gait=spec.gait,
@@ -181,11 +229,17 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
                         max_violation=result.max_violation,
                         worst_constraint=result.worst_constraint,
                     )
-                if result is not None and best.status == "optimal":
+                check = recheck_result(result) if result is not None and best.status == "optimal" else None
+                if check is not None and not check.ok:
+                    row["status"], row["reason"] = RECHECK_FAILED, check.reason
+                    row["max_violation"], row["worst_constraint"] = check.max_violation, check.worst_constraint
+                elif result is not None and best.status == "optimal":
                     best_results[(label, speed)] = result
                     row.update({c: result.criteria.get(c, math.nan) for c in CRITERIA})
                     row["objective_value"] = result.criteria.get(case.objective, math.nan)
                     row["d"], row["T"] = result.step_length, result.step_time
+                    if result.double_support_time is not None:
+                        row["T_ds"] = result.double_support_time
                     options = case.options(knee_angle=result.knee_lock_angle if case.knee_angle_from else None)
                     row["K"] = max(result.springs) if options.has_springs else math.nan
                     if result.knee_lock_angle is not None:
@@ -194,8 +248,10 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
                     row.update(_impulses(result.impact))
             else:
                 row["status"] = "missing"
+            if spec.cosim is not None:
+                row.update(_walk_columns(walks.get((label, speed)), case.objective, row))
             rows.append(row)
-    table = pd.DataFrame(rows, columns=list(TABLE_COLUMNS))
+    table = pd.DataFrame(rows, columns=columns)
     ref = table[table["case"] == spec.reference].set_index("speed")[spec.saving_criterion]
     table["reference_value"] = table["speed"].map(ref).astype(float)
     value = table[spec.saving_criterion].astype(float)
@@ -204,6 +260,46 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
         table[col] = table[col].astype("Int64")
     table["converged"] = table["converged"].astype("boolean")
     return table, best_results
+
+
+def _walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
+    """The :data:`COSIM_COLUMNS` of one (case, speed) from its co-simulation unit."""
+    out: dict = {c: math.nan for c in COSIM_COLUMNS}
+    criterion = COSIM_COMPARISON[objective]
+    out.update(cosim_criterion=criterion, cosim_criterion_value=row.get(criterion, math.nan), cosim_reason="")
+    if walk is None:
+        out["cosim_status"] = "missing"
+        return out
+    out["cosim_status"] = walk.status
+    if walk.status != "completed":
+        out["cosim_reason"] = (walk.reason or "").splitlines()[0] if walk.reason else ""
+    summary = walk.cosim_summary()
+    if summary is None:
+        return out
+
+    def num(key: str) -> float:
+        v = summary.get(key)
+        return float(v) if isinstance(v, (int, float)) else math.nan
+
+    robot = summary.get("robot") or {}
+    out.update(
+        cosim_steps=summary.get("steps_completed", math.nan),
+        cosim_distance_m=num("distance_m"),
+        cosim_E_el_J=num("E_el_J"),
+        cosim_E_mech_J=num("E_mech_J"),
+        cosim_E_loss_J=num("E_loss_J"),
+        cosim_E_stored_delta_J=num("E_stored_delta_J"),
+        cosim_E_unmet_J=sum(float(j.get("E_unmet") or 0.0) for j in summary.get("joints", [])),
+        cosim_energy_per_metre=num("energy_per_metre_J_per_m"),
+        cosim_cost_of_transport=num("cost_of_transport"),
+        cosim_tracking_error_max_rad=num("tracking_error_max_rad"),
+        cosim_balance_residual=float(robot.get("residual_rel", math.nan) or math.nan),
+        cosim_E_impact_J=float(robot.get("E_impact_loss", math.nan) or math.nan),
+    )
+    ref = out["cosim_criterion_value"]
+    if walk.status == "completed" and isinstance(ref, float) and math.isfinite(ref) and ref != 0:
+        out["cosim_vs_criterion_pct"] = 100.0 * (out["cosim_energy_per_metre"] - ref) / ref
+    return out
 
 
 def units_table(records: list[UnitRecord]) -> pd.DataFrame:
@@ -250,10 +346,11 @@ def _per_case(ax, table: pd.DataFrame, column: str, ylabel: str) -> None:
     ax.set_xlabel("speed v (m/s)")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.get_lines():
+        ax.legend(fontsize=8)
 
 
-def figures(spec: StudySpec, table: pd.DataFrame, best: dict, out: Path) -> list[str]:
+def figures(spec: StudySpec, table: pd.DataFrame, best: dict, out: Path, records: list[UnitRecord] = ()) -> list[str]:
     """Write every figure into ``out/figures``; returns their file names (relative to ``figures/``)."""
     plt = _plt()
     fig_dir = out / FIGURES
@@ -278,6 +375,22 @@ def figures(spec: StudySpec, table: pd.DataFrame, best: dict, out: Path) -> list
     _per_case(axes[1], table, "T", "step time T (s)")
     names.append(_save(fig, fig_dir / "step_vs_speed.png"))
 
+    varying = [(c, lab) for c, lab in (("K", "K (N·m/rad)"), ("beta_deg", "β (°)")) if table[c].notna().any()]
+    if varying:
+        fig, axes = plt.subplots(1, len(varying), figsize=(5 * len(varying), 4), squeeze=False)
+        for ax, (c, lab) in zip(axes[0], varying, strict=True):
+            _per_case(ax, table[table[c].notna()], c, lab)
+        names.append(_save(fig, fig_dir / "k_beta_vs_speed.png"))
+    if table["T_ds"].notna().any():
+        fig, ax = plt.subplots(figsize=(6, 4))
+        _per_case(ax, table, "T_ds", "double support T_ds (s)")
+        names.append(_save(fig, fig_dir / "t_ds_vs_speed.png"))
+    if spec.cosim is not None and table["cosim_energy_per_metre"].notna().any():
+        names.append(_cosim_figure(spec, table, fig_dir / "cosim_energy.png"))
+        walked = _walk_tables(spec, records, _stick_speed(spec, best))
+        if walked:
+            names.append(_working_mode_figure(walked, fig_dir / "cosim_working_modes.png"))
+
     speed = _stick_speed(spec, best)
     if speed is None:
         return names
@@ -295,6 +408,55 @@ def figures(spec: StudySpec, table: pd.DataFrame, best: dict, out: Path) -> list
     return names
 
 
+def _cosim_figure(spec: StudySpec, table: pd.DataFrame, path: Path) -> str:
+    """Measured energy per metre beside the criterion it estimates, per case over speed."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for k, (label, df) in enumerate(table.groupby("case", sort=False)):
+        color = f"C{k % 10}"
+        ax.plot(df["speed"], df["cosim_energy_per_metre"], "o-", color=color, label=f"{label}: co-simulated")
+        crit = df["cosim_criterion"].iloc[0]
+        ax.plot(df["speed"], df["cosim_criterion_value"], "s--", color=color, alpha=0.6, label=f"{label}: {crit}")
+    ax.set_xlabel("speed v (m/s)")
+    ax.set_ylabel("energy per metre (J/m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"{spec.name}: co-simulation ({spec.cosim.actuator}) against the criterion")
+    return _save(fig, path)
+
+
+def _walk_tables(spec: StudySpec, records, speed: float | None) -> dict[str, pd.DataFrame]:
+    """The per-joint × working-mode tables of the completed walks at ``speed``, by case."""
+    out = {}
+    for r in records:
+        if r.key.start != COSIM_START or r.status != "completed" or speed is None:
+            continue
+        if not math.isclose(r.key.speed, speed):
+            continue
+        path = r.path / "energy_joints.csv"
+        if path.is_file():
+            out[r.key.case] = pd.read_csv(path)
+    return {label: out[label] for label in spec.cases if label in out}
+
+
+def _working_mode_figure(tables: dict[str, pd.DataFrame], path: Path) -> str:
+    """Electrical energy, stored and re-used energy and losses per working mode and case (one speed)."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(tables), figsize=(5 * len(tables), 4.5), squeeze=False, sharey=True)
+    for ax, (label, t) in zip(axes[0], tables.items(), strict=True):
+        per_mode = t.groupby("working_mode")[["E_el", "W_pos", "E_stored_in", "E_reused", "E_loss"]].sum()
+        x = np.arange(len(per_mode))
+        for i, col in enumerate(per_mode.columns):
+            ax.bar(x + (i - 2) * 0.16, per_mode[col], 0.16, label=col)
+        ax.set_xticks(x, per_mode.index)
+        ax.set_title(label)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0][0].set_ylabel("J over the walk")
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle("co-simulated energy per working mode (all joints)")
+    return _save(fig, path)
+
+
 def _stick_speed(spec: StudySpec, best: dict) -> float | None:
     if spec.stick_speed is not None:
         return min(spec.speeds, key=lambda v: abs(v - spec.stick_speed))
@@ -304,12 +466,31 @@ def _stick_speed(spec: StudySpec, best: dict) -> float | None:
     return have[len(have) // 2]
 
 
+def _stick_positions(biped, rows: pd.DataFrame) -> dict[str, np.ndarray]:
+    """Points of the sampled rows in the single-support frame (origin on the ground below the stance ankle).
+
+    Gait 3's double-support rows rotate the front foot on its heel (q_p1): they use the double-support
+    chain, rooted at heel 1, which lies at x = −l_p in that frame.
+    """
+    single = biped.positions(rows[["q_p2", "q1", "q2", "q3", "q4", "q5"]].to_numpy(float), "single")
+    if "phase" not in rows or "q_p1" not in rows:
+        return single
+    double = rows["phase"].to_numpy() == "double"
+    if not double.any():
+        return single
+    angles = rows.loc[double, ["q_p1", "q_p2", "q1", "q2", "q3", "q4", "q5"]].to_numpy(float)
+    offset = np.array([-biped.params.l_p, 0.0])
+    for name, xy in biped.positions(angles, "double").items():
+        single[name] = single[name].copy()
+        single[name][double] = xy + offset
+    return single
+
+
 def _stick(biped, result: GaitResult, path: Path, title: str) -> str:
     plt = _plt()
     traj = result.trajectory
-    q = traj[["q_p2", "q1", "q2", "q3", "q4", "q5"]].to_numpy()
-    idx = np.linspace(0, len(q) - 1, 9).round().astype(int)
-    pos = biped.positions(q[idx], "single")
+    idx = np.linspace(0, len(traj) - 1, 9).round().astype(int)
+    pos = _stick_positions(biped, traj.iloc[idx])
     fig, ax = plt.subplots(figsize=(8, 4.5))
     cmap = plt.get_cmap("viridis")
     chains = [
@@ -397,8 +578,10 @@ def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) ->
     _atomic_df(table, out / TABLE_CSV, "csv")
     _atomic_df(table, out / TABLE_PARQUET, "parquet")
     _atomic_df(units_table(records), out / UNITS_CSV, "csv")
-    names = figures(spec, table, best, out)
+    names = figures(spec, table, best, out, records)
     crit = spec.saving_criterion
+    opt = [r for r in records if r.key.start != COSIM_START]
+    walks = [r for r in records if r.key.start == COSIM_START]
     lines = [
         f"# Study {spec.name}" + (f": {spec.title}" if spec.title else ""),
         "",
@@ -406,7 +589,9 @@ def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) ->
         f"{spec.starts} start(s) per case and speed (seed {spec.seed}); reference case {spec.reference}; "
         f"savings in {CRITERION_LABELS[crit]}. Study file: `{spec.path.name}`.",
         "",
-        f"{len(records)} units, {sum(r.status == 'optimal' for r in records)} optimal. "
+        f"{len(opt)} optimisation units, {sum(r.status == 'optimal' for r in opt)} optimal"
+        + (f"; {len(walks)} walks, {sum(r.status == 'completed' for r in walks)} completed" if walks else "")
+        + ". "
         f"Full table: `{TABLE_CSV}` / `{TABLE_PARQUET}`; every unit: `{UNITS_CSV}`.",
         "",
         f"| case | v (m/s) | status | objective | {crit} | saving (%) | d (m) | T (s) | β (°) | K (N·m/rad) |",
@@ -421,18 +606,170 @@ def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) ->
     if len(failed):
         lines += ["", "Not optimal:", ""]
         lines += [f"- {r.case} at {r.speed:g} m/s: {r.status}: {r.reason}" for r in failed.itertuples(index=False)]
+    if spec.cosim is not None:
+        lines += _cosim_section(spec, table, walks)
+    if spec.k_sweep is not None:
+        sweep, sweep_figs = k_sweep(spec, best, out)
+        names += sweep_figs
+        lines += _k_sweep_section(spec, sweep)
     lines += ["", "## Figures", ""]
     lines += [f"![{n}]({FIGURES}/{n})" for n in names]
-    lines += [
-        "",
-        "Co-simulation (energy per metre, energy balance per working mode): not available yet (issue #7).",
-        "",
-    ]
+    lines.append("")
     path = out / REPORT_MD
     tmp = out / (REPORT_MD + ".tmp")
     tmp.write_text("\n".join(lines), encoding="utf-8")
     os.replace(tmp, path)
     return path
+
+
+def k_sweep(spec: StudySpec, best: dict, out: Path) -> tuple[pd.DataFrame, list[str]]:
+    """Gait 3's preliminary study (§5.5) on the stored basic optima: ``k_sweep.csv`` and one figure per joint.
+
+    Every (speed, joint, mode, K) re-evaluates the best case-A optimum at that speed with the spring
+    engaged as the mode's table says (:func:`studies.gait.optimize.stiffness_sweep`), without
+    re-optimising. A speed without a basic optimum has rows with status ``no_basic_optimum``.
+    """
+    from studies.gait.optimize import stiffness_sweep
+
+    ks = spec.k_sweep
+    assert ks is not None
+    frames = []
+    for speed in ks.speeds:
+        at = min(spec.speeds, key=lambda v: abs(v - speed))
+        basic = best.get((ks.case, at))
+        for joint in ks.joints:
+            if basic is None:
+                rows = [{"mode": m, "joint": joint, "K": k} for m in ks.modes for k in ks.stiffnesses]
+                df = pd.DataFrame(rows).assign(status="no_basic_optimum")
+            else:
+                df = stiffness_sweep(basic, joint, list(ks.stiffnesses), modes=ks.modes).assign(status="evaluated")
+            frames.append(df.assign(speed=at))
+    sweep = pd.concat(frames, ignore_index=True)
+    _atomic_df(sweep, out / K_SWEEP_CSV, "csv")
+    plt = _plt()
+    names = []
+    crit = spec.cases[ks.case].objective
+    for joint in ks.joints:
+        part = sweep[(sweep["joint"] == joint) & (sweep["status"] == "evaluated")]
+        if part.empty:
+            continue
+        speeds = sorted(part["speed"].unique())
+        fig, axes = plt.subplots(1, len(speeds), figsize=(5 * len(speeds), 4), squeeze=False)
+        for ax, v in zip(axes[0], speeds, strict=True):
+            for mode, df in part[part["speed"] == v].groupby("mode"):
+                ax.plot(df["K"], df[crit], "o-", ms=3, label=f"mode {mode}")
+                bad = df[~df["feasible"].astype(bool)]
+                ax.plot(bad["K"], bad[crit], "kx", ms=6)
+            ax.set_title(f"{joint}, v = {v:g} m/s (x: a constraint fails)")
+            ax.set_xlabel("K (N·m/rad)")
+            ax.grid(alpha=0.3)
+        axes[0][0].set_ylabel(CRITERION_LABELS[crit])
+        axes[0][0].legend(fontsize=7)
+        names.append(_save(fig, out / FIGURES / f"k_sweep_{joint}.png"))
+    return sweep, names
+
+
+def _k_sweep_section(spec: StudySpec, sweep: pd.DataFrame) -> list[str]:
+    """report.md: the best mode and K per joint and speed of the preliminary study."""
+    ks = spec.k_sweep
+    assert ks is not None
+    crit = spec.cases[ks.case].objective
+    lines = [
+        "",
+        "## Preliminary study: springs on the basic optimum (§5.5)",
+        "",
+        f"The best case-{ks.case} optimum re-evaluated with K in {list(ks.stiffnesses)} N·m/rad for modes "
+        f"{list(ks.modes)}, not re-optimised (`{K_SWEEP_CSV}`). Criterion {CRITERION_LABELS[crit]}; "
+        "the best K among those where every constraint still holds.",
+        "",
+        f"| joint | v (m/s) | K = 0 | best mode | best K | {crit} | saving (%) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for (joint, speed), df in sweep.groupby(["joint", "speed"], sort=False):
+        if (df["status"] != "evaluated").all():
+            lines.append(f"| {joint} | {speed:g} | – | – | – | – | no basic optimum at this speed |")
+            continue
+        base = df[df["K"] == 0.0][crit]
+        ok = df[df["feasible"].astype(bool)]
+        base_v = float(base.iloc[0]) if len(base) else math.nan
+        if ok.empty:
+            lines.append(f"| {joint} | {speed:g} | {_fmt(base_v)} | – | – | – | every K violates a constraint |")
+            continue
+        b = ok.loc[ok[crit].idxmin()]
+        saving = 100.0 * (base_v - b[crit]) / base_v if math.isfinite(base_v) and base_v else math.nan
+        lines.append(
+            f"| {joint} | {speed:g} | {_fmt(base_v)} | {int(b['mode'])} | {_fmt(float(b['K']), 1)} | "
+            f"{_fmt(float(b[crit]))} | {_fmt(saving, 1)} |"
+        )
+    return lines
+
+
+def _cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord]) -> list[str]:
+    """report.md: each best optimum walked with the study's actuator, beside the criterion it estimates."""
+    assert spec.cosim is not None
+    lines = [
+        "",
+        f"## Co-simulation ({spec.cosim.actuator}, {spec.cosim.steps} steps, h = {spec.cosim.h:g} s)",
+        "",
+        "Each (case, speed)'s best optimum walked by the Exudyn biped with one actuator per physical joint. "
+        "E/m: measured electrical energy per metre; the criterion is the optimiser's estimate of the same "
+        "quantity; Δ = 100 (E/m − criterion) / criterion.",
+        "",
+        "| case | v (m/s) | walk | steps | E/m (J/m) | criterion | value (J/m) | Δ (%) | tracking (rad) | balance |",
+        "|---|---:|---|---:|---:|---|---:|---:|---:|---:|",
+    ]
+    for row in table.itertuples(index=False):
+        lines.append(
+            f"| {row.case} | {row.speed:g} | {row.cosim_status} | {_fmt(row.cosim_steps)} | "
+            f"{_fmt(row.cosim_energy_per_metre)} | {row.cosim_criterion} | {_fmt(row.cosim_criterion_value)} | "
+            f"{_fmt(row.cosim_vs_criterion_pct, 1)} | {_fmt(row.cosim_tracking_error_max_rad)} | "
+            f"{_fmt(row.cosim_balance_residual)} |"
+        )
+    stopped = table[table["cosim_status"] != "completed"]
+    if len(stopped):
+        lines += ["", "Walks that did not complete:", ""]
+        lines += [
+            f"- {r.case} at {r.speed:g} m/s: {r.cosim_status}: {r.cosim_reason}"
+            for r in stopped.itertuples(index=False)
+        ]
+    by_key = {(w.key.case, w.key.speed): w for w in walks}
+    far = table[table["cosim_vs_criterion_pct"].abs() > COSIM_DISAGREEMENT_PCT]
+    if len(far):
+        lines += ["", f"Where the walk and the criterion differ by more than {COSIM_DISAGREEMENT_PCT:g} %:", ""]
+        for r in far.itertuples(index=False):
+            lines.append(f"- {r.case} at {r.speed:g} m/s: {_disagreement(r, by_key.get((r.case, r.speed)))}")
+    return lines
+
+
+def _disagreement(row, walk: UnitRecord | None) -> str:
+    """The reason found for a walk's energy differing from its criterion: the measured parts, per metre."""
+    dist = row.cosim_distance_m
+    gap = (row.cosim_energy_per_metre - row.cosim_criterion_value) * dist
+    parts = {"actuator losses": row.cosim_E_loss_J, "impacts": row.cosim_E_impact_J}
+    losses: dict[str, float] = {}
+    if walk is not None and (walk.path / "energy_joints.csv").is_file():
+        joints = pd.read_csv(walk.path / "energy_joints.csv")
+        losses = {c.removeprefix("E_loss_"): float(joints[c].sum()) for c in joints.columns if c.startswith("E_loss_")}
+        parts["positive work W+"] = float(joints["W_pos"].sum())
+        parts["braking work |W−|"] = -float(joints["W_neg"].sum())
+    text = f"{row.cosim_vs_criterion_pct:+.1f} %, Δ = {gap / dist:+.3g} J/m. Measured per metre: "
+    text += ", ".join(f"{k} {v / dist:.3g}" for k, v in parts.items() if math.isfinite(v))
+    if losses:
+        top = sorted(losses.items(), key=lambda kv: -abs(kv[1]))[:3]
+        text += " (losses: " + ", ".join(f"{k} {v / dist:.3g}" for k, v in top) + ")"
+    if math.isfinite(row.cosim_tracking_error_max_rad) and row.cosim_tracking_error_max_rad > 1e-2:
+        text += f"; tracking effort: the joints left the plan by up to {row.cosim_tracking_error_max_rad:.3g} rad"
+    if math.isfinite(row.cosim_E_unmet_J) and row.cosim_E_unmet_J > 0:
+        text += f"; {row.cosim_E_unmet_J / dist:.3g} J/m demanded but not delivered (power limit)"
+    if gap > 0 and math.isfinite(row.cosim_E_loss_J) and row.cosim_E_loss_J >= 0.5 * gap:
+        text += ". Reason: actuator losses the criterion does not count"
+    elif math.isfinite(row.cosim_tracking_error_max_rad) and row.cosim_tracking_error_max_rad > 1e-2:
+        text += ". Reason: tracking effort"
+    elif gap < 0 and parts.get("braking work |W−|", 0.0) >= 0.5 * -gap:
+        text += ". Reason: the criterion counts braking work as spent; the actuator's signed E_el recovers it"
+    else:
+        text += ". Reason: impacts and the difference of the walked gait from the plan"
+    return text + "."
 
 
 def _atomic_df(df: pd.DataFrame, path: Path, kind: str) -> None:

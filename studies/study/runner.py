@@ -9,6 +9,10 @@
   across units) or, with ``scheduler``, to a ``distributed.Client``.
 * Every finished unit is written to the store atomically, failed ones with their reason
   (infeasible, not converged, or the exception); the sweep goes on.
+* With ``[cosim]``, each (case, speed) gets one more unit once all its starts are done: its best
+  optimum walked in co-simulation (:func:`cosim.run_cosim`) with the study's actuator, stored with
+  its energy tables (start :data:`COSIM_START` in the key). A (case, speed) without an optimum gets a
+  ``not_walked`` record saying so.
 * A progress line with an ETA goes to stderr.
 """
 
@@ -31,10 +35,12 @@ from typing import Any
 import numpy as np
 
 from .spec import StudySpec
-from .store import ResultStore, UnitKey, UnitRecord, settings_hash
+from .store import COSIM_START, ResultStore, UnitKey, UnitRecord, settings_hash
 
 #: Bump when the meaning of a unit's inputs changes: every stored unit is then recomputed.
 UNIT_FORMAT = 1
+#: Bump when the co-simulation's meaning changes (master, FMUs): every stored walk is then re-run.
+COSIM_FORMAT = 1
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
@@ -60,8 +66,12 @@ class Unit:
     def ident(self) -> tuple[str, float, int]:
         return (self.case, self.speed, self.start)
 
+    @property
+    def is_cosim(self) -> bool:
+        return self.start == COSIM_START
+
     def label(self) -> str:
-        return f"{self.case} v={self.speed:g} s{self.start}"
+        return f"{self.case} v={self.speed:g} " + ("cosim" if self.is_cosim else f"s{self.start}")
 
 
 @dataclass
@@ -77,12 +87,22 @@ class RunSummary:
     records: list[UnitRecord]
 
 
-class StudyUnavailableError(ValueError):
-    """The study asks for a step that does not exist yet (gait 3, co-simulation)."""
+#: Status of a co-simulation unit whose (case, speed) has no optimum to walk.
+NOT_WALKED = "not_walked"
+
+
+class _NotWalkedError(ValueError):
+    """A co-simulation unit has no optimum to walk."""
+
+
+def _succeeded(record: UnitRecord) -> bool:
+    """An optimisation that is optimal, or a walk that completed."""
+    return record.status == ("completed" if record.key.start == COSIM_START else "optimal")
 
 
 def plan_units(spec: StudySpec) -> list[Unit]:
-    """Every unit of the study, in resolution order of the cases, speeds ascending, starts ascending."""
+    """Every unit of the study, in resolution order of the cases, speeds ascending, starts ascending;
+    with ``[cosim]`` a walk after the starts of each (case, speed)."""
     units: list[Unit] = []
     for label in spec.order():
         case = spec.cases[label]
@@ -95,6 +115,8 @@ def plan_units(spec: StudySpec) -> list[Unit]:
                     unit.warm_from = (label, spec.speeds[i - 1], 0)
                     unit.depends_on.append(unit.warm_from)
                 units.append(unit)
+            if spec.cosim is not None:
+                units.append(Unit(label, speed, COSIM_START, [(label, speed, k) for k in range(spec.starts)]))
     return units
 
 
@@ -142,6 +164,27 @@ def unit_payload(spec: StudySpec, unit: Unit, knee_angle: float | None, x0: list
         "x0": x0,
     }
     key = UnitKey(spec.name, unit.case, unit.speed, unit.start, settings_hash(payload))
+    return payload, key
+
+
+def cosim_payload(spec: StudySpec, unit: Unit, best: UnitRecord) -> tuple[dict, UnitKey]:
+    """The co-simulation worker's input (the walked optimum itself travels along as ``optimum``) and its key.
+
+    The hash covers the optimum (its unit's digest and start) and the walk's settings, so a new optimum
+    or another actuator, step count or h re-runs exactly that walk.
+    """
+    assert spec.cosim is not None
+    case = spec.cases[unit.case]
+    payload = {
+        "format": COSIM_FORMAT,
+        "kind": "cosim",
+        "optimum": {"start": best.key.start, "digest": best.key.digest},
+        "actuator": spec.cosim.actuator,
+        "steps": spec.cosim.steps,
+        "h": spec.cosim.h,
+        "storage": case.stores_energy,
+    }
+    key = UnitKey(spec.name, unit.case, unit.speed, COSIM_START, settings_hash(payload))
     return payload, key
 
 
@@ -198,13 +241,46 @@ def run_unit(payload: dict) -> dict:
         }
 
 
+def run_cosim_unit(payload: dict) -> dict:
+    """Walk ``payload["optimum"]`` (a GaitResult) in co-simulation; never raises (an exception is ``"error"``)."""
+    t0 = time.perf_counter()
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    try:
+        from cosim import ActuatorSpec, CoSimSettings, run_cosim
+        from studies.cosim_command import reference_gait
+
+        reference = reference_gait(payload["result"], storage=payload["storage"])
+        settings = CoSimSettings(h=payload["h"], n_steps=payload["steps"], actuator=ActuatorSpec(payload["actuator"]))
+        walk = run_cosim(reference, settings)
+        return {
+            "status": walk.status,
+            "reason": walk.reason,
+            "result": walk,
+            "wall_time_s": time.perf_counter() - t0,
+            "worker": worker,
+        }
+    except Exception as exc:  # recorded, the sweep goes on
+        tb = traceback.format_exc(limit=4)
+        return {
+            "status": "error",
+            "reason": f"{type(exc).__name__}: {exc}\n{tb}",
+            "result": None,
+            "wall_time_s": time.perf_counter() - t0,
+            "worker": worker,
+        }
+
+
+def _dispatch(payload: dict) -> dict:
+    return run_cosim_unit(payload) if payload.get("kind") == "cosim" else run_unit(payload)
+
+
 # ------------------------------------------------------------------------------------------ executors
 class _LocalExecutor:
     def __init__(self, workers: int) -> None:
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=init_worker)
 
     def submit(self, payload: dict) -> Any:
-        return self.pool.submit(run_unit, payload)
+        return self.pool.submit(_dispatch, payload)
 
     def wait(self, pending: set) -> set:
         done, _ = futures_wait(pending, return_when=FIRST_COMPLETED)
@@ -228,7 +304,7 @@ class _DaskExecutor:
             self.client = scheduler
 
     def submit(self, payload: dict) -> Any:
-        return self.client.submit(run_unit, payload, pure=False)
+        return self.client.submit(_dispatch, payload, pure=False)
 
     def wait(self, pending: set) -> set:
         from distributed import wait
@@ -305,9 +381,6 @@ def run_study(
         progress: print the progress line on stderr.
         on_unit: called with each unit's record as it is written.
     """
-    why = spec.unavailable()
-    if why is not None:
-        raise StudyUnavailableError(why)
     if workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {workers}")
     t0 = time.perf_counter()
@@ -324,7 +397,7 @@ def run_study(
     pending: dict[Any, tuple[Unit, UnitKey, dict]] = {}
 
     def case_done(label: str) -> bool:
-        return all(i in finished for i in by_id if i[0] == label)
+        return all(i in finished for i in by_id if i[0] == label and i[2] != COSIM_START)
 
     def ready(unit: Unit) -> bool:
         if unit.needs_case is not None and not case_done(unit.needs_case):
@@ -332,6 +405,12 @@ def run_study(
         return all(d in finished for d in unit.depends_on)
 
     def resolve(unit: Unit) -> tuple[dict, UnitKey]:
+        if unit.is_cosim:
+            best = best_record([finished[d] for d in unit.depends_on])
+            if best is None:
+                raise _NotWalkedError(f"no optimal start at {unit.speed:g} m/s: nothing to walk")
+            payload, key = cosim_payload(spec, unit, best)
+            return {**payload, "result": best}, key
         knee = None
         if unit.needs_case is not None:
             source = [r for i, r in finished.items() if i[0] == unit.needs_case]
@@ -347,6 +426,11 @@ def run_study(
 
     def record(unit: Unit, key: UnitKey, payload: dict, outcome: dict) -> UnitRecord:
         result = outcome["result"]
+        if unit.is_cosim:
+            inputs = {k: v for k, v in payload.items() if k != "result"}
+            return store.put_cosim(
+                key, inputs, result, outcome["status"], outcome["reason"], outcome["wall_time_s"], outcome["worker"]
+            )
         inputs = dict(payload)
         if result is not None:
             inputs["x"] = list(result.parameters.values())
@@ -370,6 +454,12 @@ def run_study(
                 progressed = True
                 try:
                     payload, key = resolve(unit)
+                except _NotWalkedError as exc:
+                    key = UnitKey(spec.name, unit.case, unit.speed, unit.start, "not-walked")
+                    outcome = {"status": NOT_WALKED, "reason": str(exc), "result": None, "wall_time_s": 0.0}
+                    finished[unit.ident] = record(unit, key, {"kind": "cosim"}, {**outcome, "worker": ""})
+                    bar.step(f"{unit.label()} {NOT_WALKED}")
+                    continue
                 except ValueError as exc:
                     key = UnitKey(spec.name, unit.case, unit.speed, unit.start, "unresolved")
                     outcome = {"status": "error", "reason": str(exc), "result": None, "wall_time_s": 0.0, "worker": ""}
@@ -384,11 +474,13 @@ def run_study(
                         stored.inputs["objective_value"] = math.inf
                     finished[unit.ident] = stored
                     reused += 1
-                    failed += stored.status != "optimal"
+                    failed += not _succeeded(stored)
                     bar.step(f"{unit.label()} {stored.status} (stored)", reused=True)
                     continue
                 if executor is None:
                     executor = _DaskExecutor(scheduler) if scheduler is not None else _LocalExecutor(workers)
+                if unit.is_cosim:  # the optimum itself travels to the worker (a cluster need not share files)
+                    payload = {**payload, "result": payload["result"].result()}
                 pending[executor.submit(payload)] = (unit, key, payload)
             if pending:
                 for fut in executor.wait(set(pending)):
@@ -406,7 +498,7 @@ def run_study(
                     rec = record(unit, key, payload, outcome)
                     finished[unit.ident] = rec
                     computed += 1
-                    failed += rec.status != "optimal"
+                    failed += not _succeeded(rec)
                     bar.step(f"{unit.label()} {rec.status}")
                     if on_unit is not None:
                         on_unit(rec)

@@ -5,7 +5,7 @@ objective, the starts and seed, an optional co-simulation and the reference case
 
     [study]
     name = "tiny"            # required; names the results store
-    gait = 2                 # 1 or 2 (3 is validated but not available yet, issue #6)
+    gait = 2                 # 1, 2 or 3
     objective = "torque"     # torque | energy | hydraulic | storage (a case may override it)
     reference = "A"          # the case that savings are computed against, at the same speed
     saving_criterion = "torque"  # optional; defaults to the objective
@@ -26,9 +26,17 @@ objective, the starts and seed, an optional co-simulation and the reference case
     case = "C2"
     knee_angle_from = "C1"   # β fixed at the mean β of case C1's optima (or knee_angle = 10.0 in degrees)
 
-    [cosim]                  # optional, validated; not available yet (issue #7)
-    actuator = "ieha"
-    steps = 10
+    [cosim]                  # optional: walk each (case, speed)'s best optimum in co-simulation
+    actuator = "ieha"        # ieha | electric | ideal
+    steps = 4                # walking steps
+    h = 1e-3                 # communication step (s)
+
+    [k_sweep]                # gait 3 only: the preliminary study of §5.5 on the basic optimum
+    case = "A"               # the label of a case-A case (default: the reference)
+    speeds = [0.8, 1.2, 1.6] # on the speed grid
+    joints = ["ankle", "knee", "hip"]
+    modes = [1, 2, 3, 4, 5, 6]
+    stiffnesses = [0.0, 50.0, 100.0]   # K (N·m/rad)
 
 Every error is one :class:`ValueError` naming the file, the line of the key, the key and the problem.
 """
@@ -53,8 +61,7 @@ CRITERIA: tuple[str, ...] = (
     "cost_of_transport",
 )
 GAITS: tuple[int, ...] = (1, 2, 3)
-AVAILABLE_GAITS: tuple[int, ...] = (1, 2)
-ACTUATORS: tuple[str, ...] = ("ieha", "electric")
+ACTUATORS: tuple[str, ...] = ("ieha", "electric", "ideal")
 #: Spring activation modes of gait 3 (thesis §5.5), accepted in a case only with gait 3.
 SPRING_MODES: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
 #: OptimizerSettings fields a study may set (``starts`` and ``seed`` are the study's own).
@@ -81,8 +88,9 @@ CASE_KEYS = {
     "mode",
     "description",
 }
-COSIM_KEYS = {"actuator", "steps"}
-TOP_KEYS = {"study", "speeds", "optimizer", "cases", "cosim", "report"}
+COSIM_KEYS = {"actuator", "steps", "h"}
+K_SWEEP_KEYS = {"case", "speeds", "joints", "modes", "stiffnesses"}
+TOP_KEYS = {"study", "speeds", "optimizer", "cases", "cosim", "k_sweep", "report"}
 REPORT_KEYS = {"stick_speed"}
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
@@ -128,15 +136,39 @@ class CaseSpec:
             stiffness=self.stiffness,
             k_max=self.k_max if self.k_max is not None else DEFAULT_K_MAX,
             knee_angle=knee_angle if knee_angle is not None else self.knee_angle,
+            mode=self.mode,
         )
+
+    @property
+    def stores_energy(self) -> bool:
+        """Chapter 7: a locked stance knee stores energy in its IEHA when the case optimises C_s."""
+        return self.knee_locked and self.objective == "storage"
 
 
 @dataclass(frozen=True)
 class CosimSpec:
-    """The optional co-simulation of each optimum (issue #7): the actuator FMU and the number of steps."""
+    """The optional co-simulation of each (case, speed)'s best optimum (issue #7).
+
+    Attributes:
+        actuator: ``"ieha"``, ``"electric"`` or ``"ideal"`` (one instance per physical joint).
+        steps: walking steps from the optimised periodic state.
+        h: the communication step (s).
+    """
 
     actuator: str
     steps: int
+    h: float = 1e-3
+
+
+@dataclass(frozen=True)
+class KSweepSpec:
+    """Gait 3's preliminary study (§5.5): the basic optimum re-evaluated with springs, K swept, not re-optimised."""
+
+    case: str
+    speeds: tuple[float, ...]
+    joints: tuple[str, ...]
+    modes: tuple[int, ...]
+    stiffnesses: tuple[float, ...]
 
 
 @dataclass(frozen=True)
@@ -156,23 +188,13 @@ class StudySpec:
     cases: dict[str, CaseSpec]
     optimizer: dict[str, Any] = field(default_factory=dict)
     cosim: CosimSpec | None = None
+    k_sweep: KSweepSpec | None = None
     stick_speed: float | None = None
     title: str = ""
 
     def order(self) -> list[str]:
         """Case labels in an order where every case comes after the cases it derives from."""
         return _resolution_order(self.cases)
-
-    def unavailable(self) -> str | None:
-        """Why this study cannot run yet (a step not available), or None."""
-        if self.gait not in AVAILABLE_GAITS:
-            return f"{self.path}: gait {self.gait} (double support) is not available yet (issue #6); nothing was run"
-        if self.cosim is not None:
-            return (
-                f"{self.path}: the co-simulation ([cosim], actuator {self.cosim.actuator!r}) is not available "
-                "yet (issue #7); nothing was run"
-            )
-        return None
 
 
 class _Locator:
@@ -302,10 +324,15 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         actuator = _get(loc, ("cosim",), cosim_table, "actuator", str, required=True)
         if actuator not in ACTUATORS:
             raise loc.error(("cosim",), "actuator", f"must be one of {', '.join(ACTUATORS)}, got {actuator!r}")
-        steps = _get(loc, ("cosim",), cosim_table, "steps", int, default=10)
+        steps = _get(loc, ("cosim",), cosim_table, "steps", int, default=4)
         if steps < 1:
             raise loc.error(("cosim",), "steps", f"must be ≥ 1, got {steps}")
-        cosim = CosimSpec(actuator, steps)
+        h = _get(loc, ("cosim",), cosim_table, "h", float, default=1e-3)
+        if not 1e-5 <= h <= 1e-2:
+            raise loc.error(("cosim",), "h", f"must lie in [1e-5, 1e-2] s, got {h}")
+        cosim = CosimSpec(actuator, steps, h)
+
+    k_sweep = _k_sweep(loc, _table(loc, data, "k_sweep", required=False), gait, cases, reference, speeds)
 
     stick_speed = None
     report = _table(loc, data, "report", required=False)
@@ -329,9 +356,60 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         cases=cases,
         optimizer=optimizer,
         cosim=cosim,
+        k_sweep=k_sweep,
         stick_speed=stick_speed,
         title=title,
     )
+
+
+def _k_sweep(
+    loc: _Locator,
+    table: dict | None,
+    gait: int,
+    cases: dict[str, CaseSpec],
+    reference: str,
+    speeds: tuple[float, ...],
+) -> KSweepSpec | None:
+    if table is None:
+        return None
+    t = ("k_sweep",)
+    _unknown(loc, t, table, K_SWEEP_KEYS)
+    if gait != 3:
+        raise loc.error(t, None, f"the K sweep of the activation modes exists only for gait 3 (this is gait {gait})")
+    from studies.gait.cases import JOINTS
+
+    label = _get(loc, t, table, "case", str, default=reference)
+    if label not in cases:
+        raise loc.error(t, "case", f"unknown case {label!r}; the cases are {', '.join(cases)}")
+    if cases[label].case != "A":
+        raise loc.error(t, "case", f"case {label!r} is {cases[label].case}: the sweep re-evaluates a case-A optimum")
+
+    def listed(key: str, kind: type, default: list) -> list:
+        raw = table.get(key, default)
+        if not isinstance(raw, list) or not raw:
+            raise loc.error(t, key, f"must be a non-empty list, got {raw!r}")
+        for v in raw:
+            ok = isinstance(v, str) if kind is str else not isinstance(v, bool) and isinstance(v, kind)
+            if not ok:
+                raise loc.error(t, key, f"every entry must be {'a string' if kind is str else 'a number'}, got {v!r}")
+        return raw
+
+    at = [float(v) for v in listed("speeds", (int, float), [])]
+    for v in at:
+        if not any(math.isclose(v, s) for s in speeds):
+            raise loc.error(t, "speeds", f"{v} is not on the speed grid {list(speeds)}")
+    joints = listed("joints", str, list(JOINTS))
+    for j in joints:
+        if j not in JOINTS:
+            raise loc.error(t, "joints", f"must be among {', '.join(JOINTS)}, got {j!r}")
+    modes = listed("modes", int, list(SPRING_MODES))
+    for m in modes:
+        if m not in SPRING_MODES:
+            raise loc.error(t, "modes", f"must be among 1–6, got {m}")
+    ks = [float(k) for k in listed("stiffnesses", (int, float), [])]
+    if any(not math.isfinite(k) or k < 0 for k in ks):
+        raise loc.error(t, "stiffnesses", f"every K must be finite and ≥ 0 (N·m/rad), got {ks}")
+    return KSweepSpec(label, tuple(at), tuple(joints), tuple(int(m) for m in modes), tuple(ks))
 
 
 def _table(loc: _Locator, data: dict, key: str, required: bool) -> dict | None:

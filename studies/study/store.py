@@ -5,6 +5,8 @@ Layout under the study's output directory::
     units/<study>/<case>/v<speed>/s<start>-<hash>/unit.json       # key, status, reason, timing
                                                  result.json      # GaitResult (when it ran)
                                                  trajectory.csv
+    units/<study>/<case>/v<speed>/cosim-<hash>/unit.json          # the walk of the best optimum
+                                              summary.json, energy_joints.csv, timeseries.parquet, ...
 
 A unit is keyed by (study, case, speed, start, settings hash). The hash covers everything the
 optimisation depends on (gait, case options with derived values resolved, objective, optimiser
@@ -28,6 +30,8 @@ from typing import Any
 from studies.gait.result import GaitResult
 
 UNIT_FILE = "unit.json"
+#: The ``start`` of a co-simulation unit (studies.study.runner).
+COSIM_START = -1
 #: Unit statuses: the optimiser's (optimal, infeasible, not_converged) and "error" (an exception).
 FINISHED = ("optimal", "infeasible", "not_converged")
 
@@ -54,7 +58,8 @@ class UnitKey:
     digest: str
 
     def relative(self) -> Path:
-        return Path("units") / self.study / self.case / speed_tag(self.speed) / f"s{self.start}-{self.digest}"
+        leaf = f"cosim-{self.digest}" if self.start == COSIM_START else f"s{self.start}-{self.digest}"
+        return Path("units") / self.study / self.case / speed_tag(self.speed) / leaf
 
 
 @dataclass
@@ -74,6 +79,11 @@ class UnitRecord:
         if not (self.path / "result.json").is_file():
             return None
         return GaitResult.load(self.path)
+
+    def cosim_summary(self) -> dict | None:
+        """A co-simulation unit's ``summary.json`` (issue #7's keys), or None when it did not run."""
+        path = self.path / "summary.json"
+        return json.loads(path.read_text()) if path.is_file() else None
 
 
 class ResultStore:
@@ -107,13 +117,53 @@ class ResultStore:
         worker: str = "",
     ) -> UnitRecord:
         """Write one unit atomically: a temporary directory, then ``os.replace`` into place."""
+        return self._write(
+            key,
+            inputs,
+            (lambda tmp: result.save(tmp)) if result is not None else None,
+            status,
+            reason,
+            wall_time_s,
+            worker,
+        )
+
+    def put_cosim(
+        self,
+        key: UnitKey,
+        inputs: dict,
+        walk: Any,
+        status: str,
+        reason: str,
+        wall_time_s: float,
+        worker: str = "",
+    ) -> UnitRecord:
+        """Write one co-simulation unit atomically: :func:`cosim.output.save`'s files of ``walk`` (a
+        :class:`cosim.CoSimResult`, None when it did not run) and ``unit.json``."""
+
+        def write(tmp: Path) -> None:
+            from cosim.output import save
+
+            save(walk, tmp)
+
+        return self._write(key, inputs, write if walk is not None else None, status, reason, wall_time_s, worker)
+
+    def _write(
+        self,
+        key: UnitKey,
+        inputs: dict,
+        write: Any,
+        status: str,
+        reason: str,
+        wall_time_s: float,
+        worker: str,
+    ) -> UnitRecord:
         final = self.path(key)
         final.parent.mkdir(parents=True, exist_ok=True)
         tmp = final.parent / f".tmp-{final.name}-{uuid.uuid4().hex[:8]}"
         tmp.mkdir()
         try:
-            if result is not None:
-                result.save(tmp)
+            if write is not None:
+                write(tmp)
             meta = {
                 "key": {
                     "study": key.study,
