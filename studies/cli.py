@@ -87,6 +87,7 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--scheduler", help="a Dask scheduler address (tcp://host:8786): run the units there")
     run.add_argument("--out", type=Path, help="output directory (default results/<study name>)")
     run.add_argument("--quiet", action="store_true", help="no progress line")
+    run.add_argument("--reduced", action="store_true", help="run the file's [reduced] variant (1 start, its speeds)")
     rep = study_sub.add_parser("report", help="rebuild the table, figures and report.md of a study directory")
     rep.add_argument("dir", type=Path, help="the study's output directory")
 
@@ -169,6 +170,8 @@ def _study(args: argparse.Namespace) -> int:
         print(f"report: {path}")
         return 0
     spec = load_study(args.file)
+    if args.reduced:
+        spec = spec.reduced()
     if args.workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
     out = args.out if args.out is not None else Path("results") / spec.name

@@ -122,7 +122,13 @@ CRITERION_LABELS = {
     "hydraulic_physical": "C_hex physical (J/m)",
     "storage_physical": "C_s physical (J/m)",
     "cost_of_transport": "cost of transport (–)",
+    "objective": "each case's own objective criterion",
 }
+
+
+def saving_column(criterion: str) -> str:
+    """The table column savings are computed on: a criterion, or each case's own objective value."""
+    return "objective_value" if criterion == "objective" else criterion
 
 
 def write_manifest(spec: StudySpec, out: Path, records: list[UnitRecord]) -> Path:
@@ -131,6 +137,7 @@ def write_manifest(spec: StudySpec, out: Path, records: list[UnitRecord]) -> Pat
         "study": spec.name,
         "study_file": str(spec.path.resolve()),
         "study_text": spec.path.read_text(encoding="utf-8"),
+        "variant": spec.variant,
         "units": [str(r.path.relative_to(out)) for r in records],
     }
     path = out / MANIFEST
@@ -151,6 +158,8 @@ def read_manifest(out: Path) -> tuple[StudySpec, list[UnitRecord]]:
     tmp.write_text(data["study_text"], encoding="utf-8")
     os.replace(tmp, copy)
     spec = load_study(copy)
+    if data.get("variant", "full") == "reduced":
+        spec = spec.reduced()
     store = ResultStore(out)
     records = []
     for rel in data["units"]:
@@ -199,7 +208,7 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
             row: dict = {c: math.nan for c in columns}
             row.update(
                 study=spec.name,
-                gait=spec.gait,
+                gait=case.gait,
                 case=label,
                 thesis_case=case.case,
                 objective=case.objective,
@@ -252,9 +261,10 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
                 row.update(_walk_columns(walks.get((label, speed)), case.objective, row))
             rows.append(row)
     table = pd.DataFrame(rows, columns=columns)
-    ref = table[table["case"] == spec.reference].set_index("speed")[spec.saving_criterion]
+    column = saving_column(spec.saving_criterion)
+    ref = table[table["case"] == spec.reference].set_index("speed")[column]
     table["reference_value"] = table["speed"].map(ref).astype(float)
-    value = table[spec.saving_criterion].astype(float)
+    value = table[column].astype(float)
     table["saving_pct"] = 100.0 * (table["reference_value"] - value) / table["reference_value"]
     for col in ("best_start", "starts", "optimal_starts", "iterations", "gait"):
         table[col] = table[col].astype("Int64")
@@ -361,7 +371,8 @@ def figures(spec: StudySpec, table: pd.DataFrame, best: dict, out: Path, records
     fig, axes = plt.subplots(2, 2, figsize=(10, 7))
     for ax, c in zip(axes.ravel(), crits, strict=True):
         _per_case(ax, table, c, CRITERION_LABELS[c])
-    fig.suptitle(f"{spec.name}: criteria vs speed (gait {spec.gait})")
+    gaits = sorted({c.gait for c in spec.cases.values()})
+    fig.suptitle(f"{spec.name}: criteria vs speed (gait {', '.join(map(str, gaits))})")
     names.append(_save(fig, fig_dir / "criterion_vs_speed.png"))
 
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -580,14 +591,17 @@ def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) ->
     _atomic_df(units_table(records), out / UNITS_CSV, "csv")
     names = figures(spec, table, best, out, records)
     crit = spec.saving_criterion
+    crit_column = saving_column(crit)
     opt = [r for r in records if r.key.start != COSIM_START]
     walks = [r for r in records if r.key.start == COSIM_START]
+    gaits = ", ".join(str(g) for g in sorted({c.gait for c in spec.cases.values()}))
     lines = [
         f"# Study {spec.name}" + (f": {spec.title}" if spec.title else ""),
         "",
-        f"Gait {spec.gait}; speeds {', '.join(f'{v:g}' for v in spec.speeds)} m/s; "
+        f"Gait {gaits}; speeds {', '.join(f'{v:g}' for v in spec.speeds)} m/s; "
         f"{spec.starts} start(s) per case and speed (seed {spec.seed}); reference case {spec.reference}; "
-        f"savings in {CRITERION_LABELS[crit]}. Study file: `{spec.path.name}`.",
+        f"savings in {CRITERION_LABELS[crit]}. Study file: `{spec.path.name}`"
+        + (" (its reduced variant)." if spec.variant == "reduced" else "."),
         "",
         f"{len(opt)} optimisation units, {sum(r.status == 'optimal' for r in opt)} optimal"
         + (f"; {len(walks)} walks, {sum(r.status == 'completed' for r in walks)} completed" if walks else "")
@@ -599,7 +613,7 @@ def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) ->
     ]
     for row in table.itertuples(index=False):
         lines.append(
-            f"| {row.case} | {row.speed:g} | {row.status} | {row.objective} | {_fmt(getattr(row, crit))} | "
+            f"| {row.case} | {row.speed:g} | {row.status} | {row.objective} | {_fmt(getattr(row, crit_column))} | "
             f"{_fmt(row.saving_pct, 1)} | {_fmt(row.d)} | {_fmt(row.T)} | {_fmt(row.beta_deg, 2)} | {_fmt(row.K, 1)} |"
         )
     failed = table[table["status"] != "optimal"]

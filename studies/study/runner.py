@@ -155,7 +155,7 @@ def unit_payload(spec: StudySpec, unit: Unit, knee_angle: float | None, x0: list
     settings = settings_for(spec)
     payload = {
         "format": UNIT_FORMAT,
-        "gait": spec.gait,
+        "gait": case.gait,
         "speed": unit.speed,
         "case_options": asdict(options),
         "objective": case.objective,

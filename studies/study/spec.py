@@ -8,7 +8,7 @@ objective, the starts and seed, an optional co-simulation and the reference case
     gait = 2                 # 1, 2 or 3
     objective = "torque"     # torque | energy | hydraulic | storage (a case may override it)
     reference = "A"          # the case that savings are computed against, at the same speed
-    saving_criterion = "torque"  # optional; defaults to the objective
+    saving_criterion = "torque"  # optional; defaults to the objective; "objective": each case's own
     starts = 1               # work units per (case, speed); start 0 is the documented default guess
     seed = 0                 # seed of the starts k ≥ 1
     warm_start = false       # start 0 at the next speed from the optimum at the previous one
@@ -26,10 +26,18 @@ objective, the starts and seed, an optional co-simulation and the reference case
     case = "C2"
     knee_angle_from = "C1"   # β fixed at the mean β of case C1's optima (or knee_angle = 10.0 in degrees)
 
+    [cases.gait1-A]
+    case = "A"
+    gait = 1                 # a case may walk another gait than the study's (comparison of gaits)
+
     [cosim]                  # optional: walk each (case, speed)'s best optimum in co-simulation
     actuator = "ieha"        # ieha | electric | ideal
     steps = 4                # walking steps
     h = 1e-3                 # communication step (s)
+
+    [reduced]                # optional: the variant `hydroid study run FILE --reduced` runs (CI)
+    speeds = [0.4, 0.5]      # a subset of the grid (2 speeds); the variant has 1 start
+    steps = 2                # co-simulated steps of the variant
 
     [k_sweep]                # gait 3 only: the preliminary study of §5.5 on the basic optimum
     case = "A"               # the label of a case-A case (default: the reference)
@@ -43,6 +51,7 @@ Every error is one :class:`ValueError` naming the file, the line of the key, the
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import tomllib
@@ -79,6 +88,7 @@ STUDY_KEYS = {"name", "gait", "objective", "reference", "saving_criterion", "sta
 SPEED_KEYS = {"values", "start", "stop", "step"}
 CASE_KEYS = {
     "case",
+    "gait",
     "joint",
     "stiffness",
     "k_max",
@@ -90,7 +100,8 @@ CASE_KEYS = {
 }
 COSIM_KEYS = {"actuator", "steps", "h"}
 K_SWEEP_KEYS = {"case", "speeds", "joints", "modes", "stiffnesses"}
-TOP_KEYS = {"study", "speeds", "optimizer", "cases", "cosim", "k_sweep", "report"}
+REDUCED_KEYS = {"speeds", "steps"}
+TOP_KEYS = {"study", "speeds", "optimizer", "cases", "cosim", "k_sweep", "report", "reduced"}
 REPORT_KEYS = {"stick_speed"}
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
@@ -108,6 +119,7 @@ class CaseSpec:
         objective: the case's objective (the study's unless overridden).
         mode: gait-3 spring activation mode, or None.
         description: free text for the report.
+        gait: the case's gait (the study's unless overridden: a comparison of gaits).
     """
 
     label: str
@@ -120,6 +132,7 @@ class CaseSpec:
     objective: str = "torque"
     mode: int | None = None
     description: str = ""
+    gait: int = 2
 
     @property
     def knee_locked(self) -> bool:
@@ -191,6 +204,33 @@ class StudySpec:
     k_sweep: KSweepSpec | None = None
     stick_speed: float | None = None
     title: str = ""
+    reduced_speeds: tuple[float, ...] | None = None
+    reduced_steps: int = 2
+    variant: str = "full"
+
+    def reduced(self) -> StudySpec:
+        """The study's reduced variant (``[reduced]``): its speeds, one start, fewer walking steps; named
+        ``<name>-reduced`` so that its results never mix with the full study's."""
+        if self.reduced_speeds is None:
+            raise ValueError(f"{self.path}: no [reduced] table: the study has no reduced variant")
+        speeds = self.reduced_speeds
+        cosim = dataclasses.replace(self.cosim, steps=self.reduced_steps) if self.cosim is not None else None
+        sweep = self.k_sweep
+        if sweep is not None:
+            kept = tuple(v for v in sweep.speeds if any(math.isclose(v, s) for s in speeds)) or speeds[:1]
+            sweep = dataclasses.replace(sweep, speeds=kept)
+        stick = self.stick_speed if self.stick_speed in speeds else None
+        return dataclasses.replace(
+            self,
+            name=f"{self.name}-reduced",
+            speeds=speeds,
+            starts=1,
+            cosim=cosim,
+            k_sweep=sweep,
+            stick_speed=stick,
+            reduced_speeds=None,
+            variant="reduced",
+        )
 
     def order(self) -> list[str]:
         """Case labels in an order where every case comes after the cases it derives from."""
@@ -270,8 +310,10 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
     if objective not in OBJECTIVES:
         raise loc.error(("study",), "objective", f"must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
     saving = _get(loc, ("study",), study, "saving_criterion", str, default=objective)
-    if saving not in CRITERIA:
-        raise loc.error(("study",), "saving_criterion", f"must be one of {', '.join(CRITERIA)}, got {saving!r}")
+    if saving not in (*CRITERIA, "objective"):
+        raise loc.error(
+            ("study",), "saving_criterion", f"must be one of {', '.join(CRITERIA)} or objective, got {saving!r}"
+        )
     starts = _get(loc, ("study",), study, "starts", int, default=1)
     if starts < 1:
         raise loc.error(("study",), "starts", f"must be ≥ 1, got {starts}")
@@ -334,6 +376,26 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
 
     k_sweep = _k_sweep(loc, _table(loc, data, "k_sweep", required=False), gait, cases, reference, speeds)
 
+    reduced_speeds, reduced_steps = None, 2
+    reduced_table = _table(loc, data, "reduced", required=False)
+    if reduced_table is not None:
+        r = ("reduced",)
+        _unknown(loc, r, reduced_table, REDUCED_KEYS)
+        raw = reduced_table.get("speeds")
+        if (
+            not isinstance(raw, list)
+            or not raw
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in raw)
+        ):
+            raise loc.error(r, "speeds", f"must be a non-empty list of speeds (m/s), got {raw!r}")
+        for v in raw:
+            if not any(math.isclose(float(v), s) for s in speeds):
+                raise loc.error(r, "speeds", f"{v} is not on the speed grid {list(speeds)}")
+        reduced_speeds = tuple(sorted(min(speeds, key=lambda s, v=v: abs(s - v)) for v in raw))
+        reduced_steps = _get(loc, r, reduced_table, "steps", int, default=2)
+        if reduced_steps < 1:
+            raise loc.error(r, "steps", f"must be ≥ 1, got {reduced_steps}")
+
     stick_speed = None
     report = _table(loc, data, "report", required=False)
     if report is not None:
@@ -358,6 +420,8 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         cosim=cosim,
         k_sweep=k_sweep,
         stick_speed=stick_speed,
+        reduced_speeds=reduced_speeds,
+        reduced_steps=reduced_steps,
         title=title,
     )
 
@@ -528,13 +592,16 @@ def _case(loc: _Locator, label: str, raw: dict, gait: int, objective: str) -> Ca
     knee_from = _get(loc, t, raw, "knee_angle_from", str)
     if knee_deg is not None and knee_from is not None:
         raise loc.error(t, "knee_angle_from", "give either knee_angle (degrees) or knee_angle_from, not both")
+    gait = _get(loc, t, raw, "gait", int, default=gait)
+    if gait not in GAITS:
+        raise loc.error(t, "gait", f"must be 1, 2 or 3, got {gait}")
     obj = _get(loc, t, raw, "objective", str, default=objective)
     if obj not in OBJECTIVES:
         raise loc.error(t, "objective", f"must be one of {', '.join(OBJECTIVES)}, got {obj!r}")
     mode = _get(loc, t, raw, "mode", int)
     if mode is not None:
         if gait != 3:
-            raise loc.error(t, "mode", f"spring activation modes exist only for gait 3 (the study has gait {gait})")
+            raise loc.error(t, "mode", f"spring activation modes exist only for gait 3 (this case has gait {gait})")
         if mode not in SPRING_MODES:
             raise loc.error(t, "mode", f"must be one of 1–6, got {mode}")
     description = _get(loc, t, raw, "description", str, default="")
@@ -549,6 +616,7 @@ def _case(loc: _Locator, label: str, raw: dict, gait: int, objective: str) -> Ca
         objective=obj,
         mode=mode,
         description=description,
+        gait=gait,
     )
     # Let the optimiser's own checks speak, with a placeholder β where the value is derived later.
     placeholder = 0.1 if knee_from is not None else None
