@@ -1,6 +1,8 @@
 """The ``hydroid`` command line.
 
-``hydroid`` with no arguments runs the main job on the embedded defaults (the model summary).
+``hydroid`` with no arguments runs the main job on the embedded defaults: the study
+``studies/examples/main.toml`` (:data:`MAIN_STUDY`) into ``results/main``, ending with where the report
+is; ``hydroid summary`` prints the model summary.
 ``hydroid optimize ...`` finds an optimal gait; ``hydroid fmus build`` builds the actuator FMUs;
 ``hydroid study run FILE`` runs a study (``studies.study``) and ``hydroid study report DIR`` reports it.
 Bad arguments get a one-line error naming the argument and exit status 2; an infeasible
@@ -19,6 +21,9 @@ from pathlib import Path
 
 from .summary import model_summary
 
+#: The main job's study: gait 2, the basic robot against the knee locked with storage, 3 speeds, IEHA walks.
+MAIN_STUDY = Path(__file__).resolve().parent / "examples" / "main.toml"
+MAIN_OUT = Path("results") / "main"
 EXIT_INFEASIBLE = 1
 EXIT_USAGE = 2
 
@@ -47,7 +52,7 @@ def _positive_float(name: str):
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="hydroid", description="Energy-optimal walking gaits for the HYDROID biped.")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
-    sub.add_parser("summary", help="print the model summary (the default main job)")
+    sub.add_parser("summary", help="print the model summary: total mass, one inverse-dynamics evaluation")
 
     opt = sub.add_parser("optimize", help="optimise a gait-1 or gait-2 step")
     opt.add_argument(
@@ -160,6 +165,17 @@ def _k_sweep(text: str) -> list[float]:
     return [k_max_v * i / (n_v - 1) for i in range(n_v)]
 
 
+_MAIN_JOB = {
+    "study_command": "run",
+    "file": MAIN_STUDY,
+    "out": MAIN_OUT,
+    "workers": os.cpu_count() or 1,
+    "scheduler": None,
+    "quiet": False,
+    "reduced": False,
+}
+
+
 def _study(args: argparse.Namespace) -> int:
     from .study.report import report_dir, write_manifest, write_report
     from .study.runner import run_study
@@ -199,7 +215,9 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; the main job on the embedded defaults is ``hydroid`` with no arguments."""
     args = _build_parser().parse_args(argv)
     try:
-        if args.command in (None, "summary"):
+        if args.command is None:
+            return _study(argparse.Namespace(**_MAIN_JOB))
+        if args.command == "summary":
             print(model_summary())
             return 0
         if args.command == "optimize":

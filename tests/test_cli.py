@@ -1,4 +1,4 @@
-"""The main job on the embedded defaults: the model summary."""
+"""The command line: the main job on the embedded defaults, the model summary, one-line errors."""
 
 from __future__ import annotations
 
@@ -9,8 +9,25 @@ import pytest
 from studies.cli import main
 
 
-def test_main_job_prints_the_model_summary(capsys: pytest.CaptureFixture[str]) -> None:
+def test_main_job_runs_the_embedded_main_study(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``hydroid`` alone runs studies/examples/main.toml (issue #8's main job: gait 2, A against the knee
+    locked with storage, 3 speeds, walked with the IEHA) into results/main; its wall time is in the README."""
+    import studies.cli as cli
+    from studies.study.spec import load_study
+
+    seen = []
+    monkeypatch.setattr(cli, "_study", lambda args: seen.append(args) or 0)
     assert main([]) == 0
+    (args,) = seen
+    assert args.study_command == "run" and args.file == cli.MAIN_STUDY and args.out == cli.MAIN_OUT
+    spec = load_study(cli.MAIN_STUDY)
+    assert {c.gait for c in spec.cases.values()} == {2} and len(spec.speeds) == 3
+    assert spec.cosim is not None and spec.cosim.actuator == "ieha"
+    assert any(c.stores_energy for c in spec.cases.values()) and spec.cases[spec.reference].case == "A"
+
+
+def test_summary_prints_the_model_summary(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["summary"]) == 0
     out = capsys.readouterr().out
     assert "total mass 45.052 kg" in out
     r1y = float(re.search(r"R1 = \(([-\d.]+), ([-\d.]+)\) N", out).group(2))
