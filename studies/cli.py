@@ -95,6 +95,13 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--reduced", action="store_true", help="run the file's [reduced] variant (1 start, its speeds)")
     rep = study_sub.add_parser("report", help="rebuild the table, figures and report.md of a study directory")
     rep.add_argument("dir", type=Path, help="the study's output directory")
+    rep.add_argument(
+        "--publish",
+        type=Path,
+        metavar="DEST",
+        help="also copy report.md, the figures and results.csv with their provenance into DEST "
+        "(e.g. studies/reports/ch5-gait2)",
+    )
 
     fmus = sub.add_parser("fmus", help="actuator FMUs")
     fmus_sub = fmus.add_subparsers(dest="fmus_command", parser_class=_Parser, required=True)
@@ -184,6 +191,10 @@ def _study(args: argparse.Namespace) -> int:
     if args.study_command == "report":
         path = report_dir(args.dir)
         print(f"report: {path}")
+        if args.publish is not None:
+            from .study.publish import publish
+
+            print(f"published: {publish(args.dir, args.publish)}")
         return 0
     spec = load_study(args.file)
     if args.reduced:
@@ -192,7 +203,15 @@ def _study(args: argparse.Namespace) -> int:
         raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
     out = args.out if args.out is not None else Path("results") / spec.name
     summary = run_study(spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
-    write_manifest(spec, out, summary.records)
+    run = {
+        "workers": args.workers if args.scheduler is None else None,
+        "scheduler": args.scheduler,
+        "wall_time_s": summary.wall_time_s,
+        "computed": summary.computed,
+        "reused": summary.reused,
+        "cores": os.cpu_count(),
+    }
+    write_manifest(spec, out, summary.records, run)
     path = write_report(spec, summary.records, out)
     print(
         f"study {spec.name}: {summary.planned} units ({summary.computed} computed, {summary.reused} from the store, "

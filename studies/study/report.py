@@ -131,14 +131,16 @@ def saving_column(criterion: str) -> str:
     return "objective_value" if criterion == "objective" else criterion
 
 
-def write_manifest(spec: StudySpec, out: Path, records: list[UnitRecord]) -> Path:
-    """Record which stored units make up the study as last run (``report DIR`` reads it)."""
+def write_manifest(spec: StudySpec, out: Path, records: list[UnitRecord], run: dict | None = None) -> Path:
+    """Record which stored units make up the study as last run (``report DIR`` reads it), and how the
+    last run went (``run``: workers, wall time, units computed and reused)."""
     data = {
         "study": spec.name,
         "study_file": str(spec.path.resolve()),
         "study_text": spec.path.read_text(encoding="utf-8"),
         "variant": spec.variant,
         "units": [str(r.path.relative_to(out)) for r in records],
+        "run": run or {},
     }
     path = out / MANIFEST
     tmp = out / (MANIFEST + ".tmp")

@@ -1,0 +1,78 @@
+"""Publishing a study's report into the repository: ``studies/reports/<study>/`` (issue #9).
+
+What is committed: ``report.md``, its PNG figures, the tidy table as ``results.csv`` (plus
+``k_sweep.csv`` for gait 3's preliminary study), and ``provenance.json``: the study file's text, the
+git commit of the code that made the results, the run (workers, wall time) and the date. The results
+store itself stays out of the repository. ``tests/test_published_reports.py`` re-reads every
+published report and validates it against the current study files and table format.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from datetime import UTC, datetime
+from pathlib import Path
+
+from .report import FIGURES, K_SWEEP_CSV, MANIFEST, REPORT_MD, TABLE_CSV
+
+RESULTS_CSV = "results.csv"
+PROVENANCE = "provenance.json"
+
+
+def git_commit(path: Path) -> str:
+    """The commit checked out at ``path`` with ``-dirty`` when it has uncommitted changes, or "unknown"."""
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=path, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=path, capture_output=True, text=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return commit + ("-dirty" if dirty else "")
+
+
+def publish(out: str | Path, dest: str | Path) -> Path:
+    """Copy the report of the study run in ``out`` into ``dest`` (replaced whole); returns ``dest``."""
+    out, dest = Path(out), Path(dest)
+    manifest = json.loads((out / MANIFEST).read_text())
+    if not (out / REPORT_MD).is_file():
+        raise ValueError(f"{out}: no {REPORT_MD}; run `hydroid study report {out}` first")
+    tmp = dest.with_name(dest.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    (tmp / FIGURES).mkdir(parents=True)
+    shutil.copy2(out / REPORT_MD, tmp / REPORT_MD)
+    shutil.copy2(out / TABLE_CSV, tmp / RESULTS_CSV)
+    if (out / K_SWEEP_CSV).is_file():
+        shutil.copy2(out / K_SWEEP_CSV, tmp / K_SWEEP_CSV)
+    for png in sorted((out / FIGURES).glob("*.png")):
+        shutil.copy2(png, tmp / FIGURES / png.name)
+    code = Path(__file__).resolve().parents[2]
+    provenance = {
+        "study": manifest["study"],
+        "variant": manifest.get("variant", "full"),
+        "study_file": Path(manifest["study_file"]).name,
+        "study_text": manifest["study_text"],
+        "git_commit": git_commit(code),
+        "published_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "run": manifest.get("run", {}),
+    }
+    (tmp / PROVENANCE).write_text(json.dumps(provenance, indent=2) + "\n")
+    run = provenance["run"]
+    how = ""
+    if run.get("wall_time_s") is not None:
+        how = f"; last run: {run.get('workers')} worker(s) on {run.get('cores')} cores, {run['wall_time_s']:.0f} s wall"
+        how += f" ({run.get('computed')} units computed, {run.get('reused')} from the store)"
+    with (tmp / REPORT_MD).open("a", encoding="utf-8") as f:
+        f.write(
+            f"\n## Provenance\n\nStudy file `studies/thesis/{provenance['study_file']}` ({provenance['variant']}); "
+            f"code at commit `{provenance['git_commit']}`; published {provenance['published_utc']}{how}. "
+            f"The tidy table is `{RESULTS_CSV}`; `{PROVENANCE}` holds the study text.\n"
+        )
+    if dest.exists():
+        shutil.rmtree(dest)
+    tmp.rename(dest)
+    return dest

@@ -1,0 +1,102 @@
+"""The thesis studies (issue #9): every study file's reduced variant end to end, and every published report
+re-read and validated against the current study files and table format.
+
+The reduced variants (each file's ``[reduced]`` table: its speeds, 1 start, fewer walking steps) run
+the same pipeline as the full studies: optimisation, physics re-check, co-simulation, report.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from studies.cli import main
+from studies.study.publish import PROVENANCE, RESULTS_CSV
+from studies.study.report import COSIM_COLUMNS, REPORT_MD, TABLE_COLUMNS
+from studies.study.spec import StudySpec, load_study, parse_study
+
+ROOT = Path(__file__).resolve().parents[1]
+THESIS = ROOT / "studies" / "thesis"
+REPORTS = ROOT / "studies" / "reports"
+#: Issue #9: the six report folders.
+STUDIES = ("ch5-gait1", "ch5-gait2", "ch5-gait3", "gait-comparison", "ch7-gait2", "ch7-gait3")
+#: Row statuses a report may show (studies.study.report; studies.gait.optimize).
+ROW_STATUSES = {"optimal", "infeasible", "not_converged", "error", "missing", "recheck_failed"}
+
+
+def test_every_thesis_study_has_a_file_with_a_reduced_variant() -> None:
+    for name in STUDIES:
+        spec = load_study(THESIS / f"{name}.toml")
+        assert spec.name == name and spec.reduced_speeds is not None and len(spec.reduced_speeds) == 2
+        reduced = spec.reduced()
+        assert reduced.starts == 1 and reduced.name == f"{name}-reduced" and reduced.variant == "reduced"
+
+
+def _expected_columns(spec: StudySpec) -> list[str]:
+    return list(TABLE_COLUMNS) + (list(COSIM_COLUMNS) if spec.cosim is not None else [])
+
+
+def _check_table(spec: StudySpec, table: pd.DataFrame, report: str) -> None:
+    """One row per case × speed (nothing dropped), the documented columns, and every point that is not
+    optimal named in report.md with its speed."""
+    assert list(table.columns) == _expected_columns(spec)
+    keys = sorted(zip(table["case"], table["speed"], strict=True))
+    assert keys == sorted((c, v) for c in spec.cases for v in spec.speeds)
+    assert set(table["status"]) <= ROW_STATUSES, set(table["status"])
+    for row in table.itertuples(index=False):
+        if row.status != "optimal":
+            assert math.isnan(row.objective_value), f"{row.case} {row.speed}: a failed point has numbers"
+            assert f"- {row.case} at {row.speed:g} m/s: {row.status}" in report, (row.case, row.speed)
+        else:
+            assert row.max_violation <= 1e-6 and math.isfinite(row.objective_value)
+    if spec.cosim is not None:
+        for row in table.itertuples(index=False):
+            if row.cosim_status != "completed":
+                assert f"- {row.case} at {row.speed:g} m/s: {row.cosim_status}" in report, (row.case, row.speed)
+            elif abs(row.cosim_vs_criterion_pct) > 10.0:
+                assert f"- {row.case} at {row.speed:g} m/s: {row.cosim_vs_criterion_pct:+.1f} %" in report
+                assert "Reason:" in report
+
+
+@pytest.mark.parametrize("name", STUDIES)
+def test_reduced_variant_runs_end_to_end(name: str, tmp_path: Path) -> None:
+    out = tmp_path / name
+    args = ["study", "run", str(THESIS / f"{name}.toml"), "--reduced", "--out", str(out), "--workers", "2"]
+    assert main([*args, "--quiet"]) == 0
+    spec = load_study(THESIS / f"{name}.toml").reduced()
+    table = pd.read_csv(out / "table.csv")
+    report = (out / REPORT_MD).read_text()
+    _check_table(spec, table, report)
+    assert (table["status"] == "optimal").mean() >= 0.5, table[["case", "speed", "status", "reason"]]
+    for figure in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report):
+        assert (out / figure).is_file(), figure
+
+
+def _published() -> list[Path]:
+    return sorted(p for p in REPORTS.iterdir() if p.is_dir()) if REPORTS.is_dir() else []
+
+
+def test_published_report_folders_are_the_thesis_studies() -> None:
+    assert {p.name for p in _published()} <= set(STUDIES)
+
+
+@pytest.mark.parametrize("folder", _published(), ids=lambda p: p.name)
+def test_published_report_is_valid_for_the_current_study_file(folder: Path) -> None:
+    provenance = json.loads((folder / PROVENANCE).read_text())
+    assert provenance["study"] == folder.name and provenance["variant"] == "full"
+    assert re.fullmatch(r"[0-9a-f]{40}", provenance["git_commit"]), "published from a clean checkout"
+    current = THESIS / provenance["study_file"]
+    assert current.is_file() and provenance["study_text"] == current.read_text(encoding="utf-8")
+    import tomllib
+
+    spec = parse_study(tomllib.loads(provenance["study_text"]), current, provenance["study_text"])
+    table = pd.read_csv(folder / RESULTS_CSV)
+    report = (folder / REPORT_MD).read_text()
+    _check_table(spec, table, report)
+    for figure in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report):
+        assert (folder / figure).is_file(), figure
