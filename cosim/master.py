@@ -21,7 +21,30 @@ working mode, ω and θ, and returns the actuators' torque to Exudyn. Two scheme
   step later. Used automatically for an FMU without FMU-state support.
 
 The ideal built-in acts at once in both. Before t = 0 the FMUs are run for ``warmup`` with the first
-demand and the initial joint rates, so that a hydraulic actuator starts pressurised.
+demand and the initial joint rates (ramped up from rest), so that a hydraulic actuator starts pressurised, in
+the steady state of the periodic gait's initial torque and motion.
+
+Gait 3 (a reference with a double-support part, :class:`cosim.reference.DoubleSupportPart`): the walk starts
+in double support (``WalkSettings(gait="heel_toe")``), the legs are exchanged at every heel strike (4.12) and
+kept through the toe impact, and each support has its controller (:class:`Controller`); the single-support
+reference is resynchronised at the toe impact (its time starts at T_ds there). Gait 3 is walked without knee
+lock and springs so far. Measured with the ideal actuator on a gait-3 optimum (case A, 1.2 m/s): one step
+tracks within 3e-4 rad; over 4 steps (contact checks off) the error grows at each heel strike to 6e-3 rad,
+since the touchdown happens 0.5 ms early and the post-impact state starts off the reference. With the
+checks on, the walk stops at the first toe impact: the optimum's rear-toe reaction sits on the friction
+cone there (|R2x|/R2y = μ, an active constraint), and the held torques exceed it by 0.19 % at h = 1 ms.
+
+Actuator inertia (the FMUs' ``J_reflected``) is not added to the plant. The gaits are optimised with the
+links of Table 3.1 only (model.md §2–§3: (3.2)–(3.6), the impact maps (3.32)–(3.46)); adding a joint
+armature to Exudyn alone would make the tracked optimum dynamically inconsistent with the plant. The sizes
+(single-support M_θ at mid-step of the gait-2 optimum, swing roles): the electric drive's J_rotor·N² =
+0.1 kg·m² per joint is 0.07× the swing hip's diagonal inertia (1.38 kg·m²), 0.5× the swing knee's (0.21) and
+38× the swing foot's about the ankle (2.6e-3); the IEHA vane's 5e-4 kg·m² is 0.19× the foot's. So for the
+electric drive it changes the swing dynamics, the feed-forward (+J θ̈) and the energies at first order: it
+belongs in the optimiser's model (a model.md decision) before the plant. Doing it here would also need
+(not tried): a joint-space mass term on the kinematic tree (ObjectKinematicTree has no armature
+parameter; e.g. an ObjectGenericODE2 with mass matrix diag(J) on the tree's node), Tᵀ diag(J) T in the
+floating model's impact map, and ½ Σ J θ̇² in ``E_robot``.
 
 Stops are statuses, never exceptions: a walk ends ``"completed"`` after N steps, or with
 ``"fall"`` (no flat touchdown, a swing point through the ground, the hip below
@@ -43,7 +66,7 @@ import pandas as pd
 from multibody import HYDROID, Biped
 from multibody.exudyn_model import ExudynBiped, SolverSettings
 from multibody.exudyn_simulation import WalkSettings, simulate_walk
-from multibody.kinematics import GENERAL_COORDINATES
+from multibody.kinematics import B_DS, GENERAL_COORDINATES
 
 from .actuators import (
     PHYSICAL_JOINTS,
@@ -54,7 +77,7 @@ from .actuators import (
     role_maps,
     working_modes,
 )
-from .reference import ReferenceGait
+from .reference import ReferenceGait, theta_of
 
 STATUSES: tuple[str, ...] = (
     "completed",
@@ -71,6 +94,9 @@ STATUSES: tuple[str, ...] = (
 #: Largest 2 ζ ω_n h accepted: the explicit, held feedback of one step is stable for 2ζω_n h < 2 in the
 #: error dynamics; with the half-step lag of the trapezoidal mean (Controller) a factor 4 margin is kept.
 MAX_DAMPING_STEP = 0.5
+
+#: Fraction of the warm-up over which the joint rates ramp from 0 to the initial ones (_Law.warm_up).
+WARMUP_RAMP = 0.5
 
 
 @dataclass(frozen=True)
@@ -113,8 +139,9 @@ class CoSimSettings:
         min_hip_height: the hip below this height (m) is a fall (standing hip ≈ 0.84 m, l1 + l2 + h_p).
         check_contacts: check no take-off, friction cone, ZMP, impact conditions (multibody.exudyn_simulation).
         flat_landing_tolerance: largest |q_p2| (rad) of a flat touchdown.
-        warmup: the FMUs are first run this long (s) before t = 0 with the initial demand and joint rates,
-            so that their torque and pump flow start at those of the gait instead of 0 (the IEHA needs
+        warmup: the FMUs are first run this long (s) before t = 0 with the initial demand and joint rates
+            (the rates ramped up from 0 over the first half, :data:`WARMUP_RAMP`), so that they start the walk
+            in the steady state of the gait's initial torque and motion instead of at rest (the IEHA needs
             about 0.1 s to build its pressures); the energies are counted from t = 0.
         coupling: ``"lookahead"`` (default): at t_k every FMU is stepped over [t_k, t_k + h] with the demand and
             the joint state at t_k, and its end-of-step torque acts over the step; when an impact cuts the
@@ -213,32 +240,73 @@ class Controller:
     Sampling at τ_k + h makes that mean Γ_ff(τ_k + h/2) + O(h²), the midpoint value (measured: the
     tracking error of pure feed-forward over 20 ms drops from first to second order in h).
     Γ_ff is the inverse dynamics (3.9) of the reference; Γ2 is 0 while the stance knee is locked.
-    Everything that depends on τ only is tabulated once on the grid τ_k = k h (every step starts its
-    Exudyn steps at its own t0, so the grid is the same for every step).
+    Everything that depends on τ only is tabulated once on the grid τ_k = t0 + k h (every phase starts its
+    Exudyn steps at its own start, so the grid is the same for every step).
+
+    Gait 3 has one controller per support (:class:`_Law`): ``support="double"`` tracks the double-support
+    phase in q_ds (θ = T_ds q_ds, (3.28) with the front foot angle q_p1), its feed-forward is (3.15)–(3.20)
+    with R2x by annex D, as the optimiser; the single-support one starts its grid at t0 = T_ds. The
+    double-support gains are shaped by the single-support M_θ at the same link angles (q_p1 left out), which
+    only scales the feedback.
     """
 
     def __init__(
-        self, reference: ReferenceGait, h: float, gains: Gains, feedback: bool, horizon: float, lead: float = 0.0
+        self,
+        reference: ReferenceGait,
+        h: float,
+        gains: Gains,
+        feedback: bool,
+        horizon: float,
+        lead: float = 0.0,
+        support: str = "single",
     ) -> None:
         self.ref, self.h = reference, h
         biped = Biped()
         n = math.ceil(horizon / h) + 2
-        tau = np.arange(n) * h
+        t0 = reference.double_time if support == "single" else 0.0
+        tau = t0 + np.arange(n) * h
         mid = tau + h + lead  # see the class docstring; lead: the actuator's known delay
         ex = ExudynBiped("single")
-        self.T = ex.P @ ex.S  # θ = T q_ss (3.28)
-        q_k, dq_k, _ = reference.state(tau)
-        self.theta_ref = q_k @ self.T.T
-        self.dtheta_ref = dq_k @ self.T.T
-        self.ff = reference.feed_forward(mid, biped)
-        if feedback and (gains.omega_n > 0 or gains.zeta > 0):
+        T_ss = ex.P @ ex.S  # θ = T q_ss (3.28)
+        self.double = support == "double"
+        if self.double:
+            self.T = theta_of(np.eye(7)).T  # θ = T_ds q_ds
+            q_ds, dq_ds, _ = reference.double.state(tau)  # type: ignore[union-attr]
+            q_k = q_ds[:, 1:]
+            # The step that ends at the toe impact takes the feed-forward at T_ds, not extrapolated past it.
+            self.ff = reference.double_feed_forward(np.minimum(mid, reference.double_time), biped)
+        else:
+            self.T = T_ss
+            q_k, _, _ = reference.state(tau)
+            self.ff = reference.feed_forward(mid, biped)
+        self.theta_ref, self.dtheta_ref = reference.theta(tau, support)
+        if self.double:
+            self.q_ref, self.dq_ref = q_ds, dq_ds
+        if self.double and feedback and (gains.omega_n > 0 or gains.zeta > 0):
+            # The closed chain (rear toe on the ground) has 5 degrees of freedom for 6 joints: feedback on
+            # the θ errors would push against the toe constraint (measured: the reactions ring and the heel
+            # lifts within 4 ms). The errors are projected on the free motions N (null space of the toe
+            # Jacobian, orthonormal) and the torques solve Nᵀ B Γ = Nᵀ A N a, least norm, with a the
+            # critically damped correction of the free coordinates: every free mode gets ë + 2ζω ė + ω² e = 0.
+            A = biped.mass_matrix(q_ds, "double")  # (n, 7, 7)
+            J = biped.jacobian("toe2", q_ds, "double")  # (n, 2, 7)
+            self.P = np.empty((n, 5, 7))
+            self.G = np.empty((n, 6, 5))
+            for i in range(n):
+                N = np.linalg.svd(J[i])[2][2:].T  # (7, 5)
+                self.P[i] = N.T
+                self.G[i] = np.linalg.pinv(N.T @ B_DS) @ N.T @ A[i] @ N
+            self.w2, self.c = gains.omega_n**2, 2.0 * gains.zeta * gains.omega_n
+            self.Kp = self.Kd = None
+        elif feedback and (gains.omega_n > 0 or gains.zeta > 0):
             A = biped.mass_matrix(q_k, "single")  # (n, 6, 6) in q_ss
-            Tinv = np.linalg.inv(self.T)
+            Tinv = np.linalg.inv(T_ss)
             M = np.einsum("ji,njk,kl->nil", Tinv, A, Tinv)  # T⁻ᵀ A T⁻¹
             self.Kp = gains.omega_n**2 * M
             self.Kd = 2.0 * gains.zeta * gains.omega_n * M
         else:
             self.Kp = self.Kd = None
+        self.feedback_ds = self.double and feedback and (gains.omega_n > 0 or gains.zeta > 0)
         if reference.knee_locked:
             self.ff[:, 1] = 0.0
         self.n = n
@@ -247,12 +315,16 @@ class Controller:
         k = round(tau / self.h)
         return min(max(k, 0), self.n - 1)
 
-    def torque_ref(self, k: int, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+    def torque_ref(self, k: int, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Γ_ref at grid point k for the phase's coordinates q, q̇ (q_ss, or q_ds in double support)."""
         out = self.ff[k].copy()
         if self.Kp is not None:
-            e = self.theta_ref[k] - theta
-            de = self.dtheta_ref[k] - dtheta
+            e = self.theta_ref[k] - self.T @ q
+            de = self.dtheta_ref[k] - self.T @ dq
             out += self.Kp[k] @ e + self.Kd[k] @ de
+        elif self.feedback_ds:
+            a = self.P[k] @ (self.w2 * (self.q_ref[k] - q) + self.c * (self.dq_ref[k] - dq))
+            out += self.G[k] @ a
         return out
 
 
@@ -277,9 +349,13 @@ class _Law:
         lead = settings.feed_forward_lead
         if lead is None:
             lead = 0.0 if (self.ideal or self.lookahead) else settings.h
-        self.controller = Controller(
-            reference, settings.h, settings.gains, settings.feedback, settings.max_phase_duration, lead
-        )
+        self.controllers = {
+            support: Controller(
+                reference, settings.h, settings.gains, settings.feedback, settings.max_phase_duration, lead, support
+            )
+            for support in (("single", "double") if reference.double is not None else ("single",))
+        }
+        self.controller = self.controllers["double" if reference.double is not None else "single"]
         self.T = self.controller.T
         self.phase = -1
         self.t_phase = 0.0
@@ -303,10 +379,14 @@ class _Law:
         self.mode_codes = [self.mode_inputs[j][m] for j, m in enumerate(self.modes)]
 
     def start_phase(self, phase: int, support: str, t: float) -> None:
-        if self.phase >= 0:  # flat-foot gait: every touchdown exchanges the legs (3.47)
+        # Flat-foot gaits: every touchdown exchanges the legs (3.47). Gait 3: the heel strike does (4.12), so
+        # every double-support phase but the first; the toe impact keeps the labels.
+        if self.phase >= 0 and (self.ref.double is None or support == "double"):
             self.stance = "right" if self.stance == "left" else "left"
             self.steps += 1
             self.set_roles()
+        self.controller = self.controllers[support]
+        self.T = self.controller.T
         self.phase, self.t_phase, self.support, self.k = phase, t, support, 0
 
     def sync(self, t: float, theta_phys: np.ndarray, omega_phys: np.ndarray | None = None) -> None:
@@ -338,16 +418,24 @@ class _Law:
 
     def warm_up(self, t: float, theta_phys: np.ndarray, omega_phys: np.ndarray) -> None:
         """Run the actuators from t − warmup to t with the first demand and the initial joint rates
-        (settings.warmup): the FMUs see θ only as a range check (the IEHA's chamber volumes are
-        linearised), so a constant ω lets the pump settle to the flow of the initial motion."""
+        (settings.warmup), so that they start the walk in the steady state of the gait's initial
+        torque and motion (pressures built, pump flow matching the vane flow). The FMUs see θ only as
+        a range check (the IEHA's chamber volumes are linearised), so ω can be set freely: it ramps
+        from 0 to the initial rate over the first half of the warm-up (:data:`WARMUP_RAMP`) and is
+        held over the second half. Starting at the full rate would begin with the joint moving while
+        the distributor still blocks the chambers (the FMU starts at zero pressure, in S2), a hydraulic
+        lock the walk never sees; from rest the pressures build first, then the flow follows."""
         if self.ideal or self.s.warmup <= 0:
             return
         n = max(1, math.ceil(self.s.warmup / self.s.h - 1e-9))
         h = self.s.warmup / n
-        for j, act in enumerate(self.acts):
-            act.set_inputs(self.torque_ref_phys[j], float(omega_phys[j]), float(theta_phys[j]), self.held_codes[j])
+        n_ramp = WARMUP_RAMP * n
         for i in range(n):
-            for act in self.acts:
+            ramp = min(1.0, (i + 1) / n_ramp)
+            for j, act in enumerate(self.acts):
+                act.set_inputs(
+                    self.torque_ref_phys[j], ramp * float(omega_phys[j]), float(theta_phys[j]), self.held_codes[j]
+                )
                 act.step(t - self.s.warmup + i * h, h, 0.0)
 
     def snapshot(self, t: float, theta_phys: np.ndarray, modes: tuple[str, ...], torque_ref: np.ndarray) -> None:
@@ -361,7 +449,7 @@ class _Law:
         theta_phys = np.empty(6)
         theta_phys[:] = self.sign * theta[self.index]
         k = self.controller.index(t - self.t_phase)
-        ref = self.controller.torque_ref(k, theta, dtheta)
+        ref = self.controller.torque_ref(k, q, dq)
         if self.ref.knee_locked:
             ref[1] = 0.0  # the lock carries the stance knee (model.md §3); its actuator is asked for nothing
         if self.t_prev is None:  # the warm-up holds the first demand
@@ -453,7 +541,7 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
         return _empty_result(reference, settings, "actuator_failure", str(exc))
     law = _Law(reference, settings, actuators, mode_inputs)
     walk_settings = WalkSettings(
-        gait="flat",
+        gait="flat" if reference.double is None else "heel_toe",
         n_steps=settings.n_steps,
         max_phase_duration=settings.max_phase_duration,
         knee_lock=reference.knee_locked,
@@ -463,7 +551,7 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
         flat_landing_tolerance=settings.flat_landing_tolerance,
         check_contacts=settings.check_contacts,
     )
-    q0, dq0 = reference.q[0], reference.dq[0]
+    q0, dq0 = reference.initial_state()
     aborted = ""
     try:
         walk = simulate_walk(q0, dq0, law, walk_settings, HYDROID, reference.spring_model())
@@ -567,10 +655,13 @@ def _assemble(
     for i in range(6):
         frame[f"theta_{i + 1}"] = theta[:, i]
         frame = frame.rename(columns={f"Gamma{i + 1}": f"Gamma_{i + 1}"})
-    # Reference angles at each sample.
+    # Reference angles at each sample (gait 3: the single-support reference starts at T_ds).
     tau = frame["t"].to_numpy() - frame.groupby("phase")["t"].transform("first").to_numpy()
-    q_ref, _, _ = reference.state(tau)
-    theta_ref = q_ref @ law.T.T
+    single = frame["support"].to_numpy() == "single"
+    theta_ref = np.empty((len(frame), 6))
+    theta_ref[single] = reference.theta(tau[single] + reference.double_time, "single")[0]
+    if (~single).any():
+        theta_ref[~single] = reference.theta(tau[~single], "double")[0]
     for i in range(6):
         frame[f"theta_ref_{i + 1}"] = theta_ref[:, i]
     # Actuator outputs at every sample: the snapshots taken at each sync, matched by time.

@@ -13,6 +13,11 @@ arrays. One step of a periodic flat-foot gait (gaits 1 and 2, §4.4–§4.5) in 
 
 The state at t = 0 is the post-impact, leg-exchanged state of the periodic gait (4.5): the walk
 starts from it.
+
+Gait 3 (§4.6: a double-support phase after the heel strike, then single support after the toe impact)
+adds :class:`DoubleSupportPart`, the double-support phase on [0, T_ds] in ``q_ds = [q_p1, q_p2, q1..q5]``
+(front heel pinned, rear toe on the ground); the single-support arrays then cover [T_ds, T] and the walk
+starts from the double-support state at t = 0.
 """
 
 from __future__ import annotations
@@ -27,6 +32,86 @@ from multibody import Biped, Springs
 
 #: q_ss names, the column order of ``q``, ``dq``, ``ddq`` (model.md §1).
 COORDINATES: tuple[str, ...] = ("q_p2", "q1", "q2", "q3", "q4", "q5")
+#: q_ds names, the column order of the double-support arrays (model.md §1).
+DOUBLE_COORDINATES: tuple[str, ...] = ("q_p1", *COORDINATES)
+
+
+def theta_of(q: np.ndarray) -> np.ndarray:
+    """Role angles θ1..θ6 (3.28) ``(m, 6)`` from q_ss ``(m, 6)`` (q_p1 = 0) or q_ds ``(m, 7)``."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    if q.shape[1] == 6:
+        q = np.column_stack([np.zeros(q.shape[0]), q])
+    qp1, qp2, q1, q2, q3, q4, q5 = (q[:, i] for i in range(7))
+    return np.column_stack([q1 - qp1, q2 - q1, q5 - q2, q3 - q5, q4 - q3, qp2 - q4])
+
+
+@dataclass(frozen=True)
+class DoubleSupportPart:
+    """The double-support phase of a gait-3 step on [0, T_ds] (see the module docstring).
+
+    Attributes:
+        t: ``(m,)`` s, increasing from 0 to T_ds (the toe impact).
+        q, dq, ddq: ``(m, 7)`` in ``q_ds = [q_p1, q_p2, q1..q5]``.
+        torque: ``(m, 6)`` the optimal actuator torques Γ1..Γ6 (3.15)–(3.20), R2x by annex D.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    torque: np.ndarray
+    _splines: tuple = field(default=(), repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float)
+        if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0) or t[0] != 0.0:
+            raise ValueError("DoubleSupportPart.t must be an increasing 1-D array of times (s) starting at 0")
+        object.__setattr__(self, "t", t)
+        for name, width in (("q", 7), ("dq", 7), ("ddq", 7), ("torque", 6)):
+            a = np.asarray(getattr(self, name), dtype=float)
+            if a.shape != (t.size, width) or not np.all(np.isfinite(a)):
+                raise ValueError(f"DoubleSupportPart.{name} must be a finite ({t.size}, {width}) array")
+            object.__setattr__(self, name, a)
+        splines = (
+            CubicHermiteSpline(t, self.q, self.dq, axis=0, extrapolate=True),
+            CubicHermiteSpline(t, self.dq, self.ddq, axis=0, extrapolate=True),
+        )
+        object.__setattr__(self, "_splines", splines)
+
+    @property
+    def duration(self) -> float:
+        """T_ds (s)."""
+        return float(self.t[-1])
+
+    @property
+    def double_time(self) -> float:
+        """T_ds (s): 0 for gaits 1 and 2."""
+        return 0.0 if self.double is None else self.double.duration
+
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The state the walk starts from: q_ss, q̇_ss ``(6,)``, or for gait 3 q_ds, q̇_ds ``(7,)``."""
+        if self.double is not None:
+            return self.double.q[0], self.double.dq[0]
+        return self.q[0], self.dq[0]
+
+    def theta(self, tau: np.ndarray, support: str = "single") -> tuple[np.ndarray, np.ndarray]:
+        """Reference role angles θ and rates θ̇ ``(m, 6)`` at step times ``tau`` in a ``support`` phase."""
+        if support == "double":
+            if self.double is None:
+                raise ValueError("ReferenceGait.theta: this gait has no double-support phase")
+            q, dq, _ = self.double.state(tau)
+        else:
+            q, dq, _ = self.state(tau)
+        return theta_of(q), theta_of(dq)
+
+    def state(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q_ds, q̇_ds, q̈_ds ``(m, 7)`` at times ``tau`` from the heel strike."""
+        tau = np.asarray(tau, dtype=float)
+        q_spline, dq_spline = self._splines
+        return q_spline(tau), q_spline(tau, 1), dq_spline(tau, 1)
+
+    def scaled(self, factor: float) -> DoubleSupportPart:
+        return DoubleSupportPart(self.t / factor, self.q, self.dq * factor, self.ddq * factor**2, self.torque)
 
 
 @dataclass(frozen=True)
@@ -43,6 +128,7 @@ class ReferenceGait:
         springs: per-role parallel stiffness K1..K6 (N·m/rad), θ0 = 0 (3.21).
         knee_lock_torque: ``(n,)`` torque the lock carries (N·m), zeros when not locked.
         label: free text (gait, case, speed) for reports.
+        double: gait 3: the double-support phase on [0, T_ds]; the arrays above then start at t[0] = T_ds.
     """
 
     t: np.ndarray
@@ -56,12 +142,21 @@ class ReferenceGait:
     springs: tuple[float, ...] = (0.0,) * 6
     knee_lock_torque: np.ndarray | None = None
     label: str = ""
+    double: DoubleSupportPart | None = None
     _splines: tuple = field(default=(), repr=False, compare=False)
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t, dtype=float)
-        if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0) or t[0] != 0.0:
-            raise ValueError("ReferenceGait.t must be an increasing 1-D array of times (s) starting at 0")
+        if self.double is not None and not isinstance(self.double, DoubleSupportPart):
+            raise ValueError("ReferenceGait.double must be a DoubleSupportPart or None")
+        t0 = 0.0 if self.double is None else self.double.duration
+        if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0) or t[0] != t0:
+            raise ValueError(
+                f"ReferenceGait.t must be an increasing 1-D array of times (s) starting at {t0:g}"
+                + (" (the end of the double-support part)" if self.double is not None else "")
+            )
+        if self.double is not None and (self.knee_locked or any(self.springs)):
+            raise ValueError("ReferenceGait: gait 3 (double support) is walked without knee lock and springs only")
         arrays = {}
         for name in ("q", "dq", "ddq", "torque"):
             a = np.asarray(getattr(self, name), dtype=float)
@@ -105,6 +200,27 @@ class ReferenceGait:
             return None
         return Springs(stiffness=self.springs)
 
+    @property
+    def double_time(self) -> float:
+        """T_ds (s): 0 for gaits 1 and 2."""
+        return 0.0 if self.double is None else self.double.duration
+
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The state the walk starts from: q_ss, q̇_ss ``(6,)``, or for gait 3 q_ds, q̇_ds ``(7,)``."""
+        if self.double is not None:
+            return self.double.q[0], self.double.dq[0]
+        return self.q[0], self.dq[0]
+
+    def theta(self, tau: np.ndarray, support: str = "single") -> tuple[np.ndarray, np.ndarray]:
+        """Reference role angles θ and rates θ̇ ``(m, 6)`` at step times ``tau`` in a ``support`` phase."""
+        if support == "double":
+            if self.double is None:
+                raise ValueError("ReferenceGait.theta: this gait has no double-support phase")
+            q, dq, _ = self.double.state(tau)
+        else:
+            q, dq, _ = self.state(tau)
+        return theta_of(q), theta_of(dq)
+
     def state(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference q, q̇, q̈ ``(m, 6)`` at step times ``tau (m,)`` (extrapolated past T by the last piece)."""
         tau = np.asarray(tau, dtype=float)
@@ -120,6 +236,15 @@ class ReferenceGait:
         if self.knee_locked:
             torque[:, 1] = 0.0
         return torque
+
+    def double_feed_forward(self, tau: np.ndarray, biped: Biped | None = None) -> np.ndarray:
+        """Gait 3: feed-forward Γ ``(m, 6)`` at times ``tau`` of the double-support phase, the inverse dynamics
+        (3.15)–(3.20) of the interpolated reference with R2x by annex D (as the optimiser)."""
+        if self.double is None:
+            raise ValueError("ReferenceGait.double_feed_forward: this gait has no double-support phase")
+        biped = Biped() if biped is None else biped
+        q, dq, ddq = self.double.state(tau)
+        return np.array(biped.double_support(q, dq, ddq).torque)
 
     def time_scaled(self, factor: float) -> ReferenceGait:
         """The same path walked ``factor`` times faster (t → t/factor; q̇ ×factor, q̈ ×factor²).
@@ -140,6 +265,7 @@ class ReferenceGait:
             springs=self.springs,
             knee_lock_torque=self.knee_lock_torque,
             label=f"{self.label} ×{factor:g} speed",
+            double=None if self.double is None else self.double.scaled(factor),
         )
 
     @classmethod
@@ -153,7 +279,9 @@ class ReferenceGait:
         label: str = "",
     ) -> ReferenceGait:
         """From a trajectory table with columns ``t``, ``q_*``, ``dq_*``, ``ddq_*``, ``torque_1..6`` and
-        optionally ``knee_lock_torque`` (a pandas DataFrame, e.g. ``GaitResult.trajectory``)."""
+        optionally ``knee_lock_torque`` (a pandas DataFrame, e.g. ``GaitResult.trajectory``). A gait-3 table
+        (a ``phase`` column, "double" then "single", and ``q_p1`` with its rates) gives a reference with
+        its :class:`DoubleSupportPart`."""
         try:
             columns = set(trajectory.columns)  # type: ignore[attr-defined]
         except AttributeError:
@@ -168,18 +296,41 @@ class ReferenceGait:
         missing = [c for c in need if c not in columns]
         if missing:
             raise ValueError(f"trajectory: missing columns {missing}")
+        double = None
+        rows = np.ones(len(trajectory), dtype=bool)  # type: ignore[arg-type]
         if "phase" in columns:
-            raise ValueError("trajectory: gait 3 (double support) is not supported by the co-simulation yet")
+            phase = np.asarray(trajectory["phase"]).astype(str)  # type: ignore[index]
+            ds = phase == "double"
+            if not ds.any() or ds[~ds.cumsum().astype(bool)].any() or np.any(np.diff(ds.astype(int)) > 0):
+                raise ValueError("trajectory: a gait-3 table has its 'double' rows first, then 'single'")
+            missing = [c for c in ("q_p1", "dq_q_p1", "ddq_q_p1") if c not in columns]
+            if missing:
+                raise ValueError(f"trajectory: missing columns {missing}")
+            part = trajectory[ds]  # type: ignore[index]
+
+            def ds_block(names: list[str]) -> np.ndarray:
+                return np.column_stack([np.asarray(part[n], dtype=float) for n in names])
+
+            t_ds = np.asarray(part["t"], dtype=float)
+            double = DoubleSupportPart(
+                t=t_ds - t_ds[0],
+                q=ds_block(list(DOUBLE_COORDINATES)),
+                dq=ds_block([f"dq_{c}" for c in DOUBLE_COORDINATES]),
+                ddq=ds_block([f"ddq_{c}" for c in DOUBLE_COORDINATES]),
+                torque=ds_block([f"torque_{i}" for i in range(1, 7)]),
+            )
+            rows = ~ds
 
         def block(names: list[str]) -> np.ndarray:
-            return np.column_stack([np.asarray(trajectory[n], dtype=float) for n in names])  # type: ignore[index]
+            return np.column_stack([np.asarray(trajectory[n], dtype=float)[rows] for n in names])  # type: ignore[index]
 
-        t = np.asarray(trajectory["t"], dtype=float)  # type: ignore[index]
-        lock = np.asarray(trajectory["knee_lock_torque"], dtype=float) if "knee_lock_torque" in columns else None  # type: ignore[index]
+        t_all = np.asarray(trajectory["t"], dtype=float)  # type: ignore[index]
+        t = t_all[rows]
+        lock = np.asarray(trajectory["knee_lock_torque"], dtype=float)[rows] if "knee_lock_torque" in columns else None  # type: ignore[index]
         if lock is not None:
             lock = np.nan_to_num(lock)
         return cls(
-            t=t - t[0],
+            t=t - t_all[0],
             q=block(list(COORDINATES)),
             dq=block([f"dq_{c}" for c in COORDINATES]),
             ddq=block([f"ddq_{c}" for c in COORDINATES]),
@@ -190,4 +341,5 @@ class ReferenceGait:
             springs=tuple(float(k) for k in springs),
             knee_lock_torque=lock,
             label=label,
+            double=double,
         )

@@ -384,6 +384,32 @@ class _Walk:
             }
         )
 
+    def level_flat_landing(self, q_ss: np.ndarray) -> np.ndarray:
+        """The single-support state ``(q_p2, q1..q5)`` at a flat touchdown, levelled onto the ground.
+
+        The event fires when heel 2 or toe 2 reaches y = 0 (located to the event tolerance), with foot 2
+        inclined by q_p2 (at most ``flat_landing_tolerance``). The
+        flat impact (3.32)–(3.35) and the next single support, rooted at foot 2 flat, assume foot 2 flat
+        on the ground. Dropping q_p2 alone would shift the whole chain, and with it foot 1, which is
+        flat on the ground, by the height error of ankle 2 (0.3–1.4 µm were measured), and foot 1 would
+        start its swing below the ground. Here q_p2 is set to 0 and the link angles q1..q5 get the
+        least-norm correction (Newton steps on the one scalar constraint) that puts ankle 2 at the
+        height of a flat foot on the ground, y = h_p, foot 1 staying where it is: both feet are then flat
+        on the ground, and after the leg exchange foot 1 starts at y = 0 to rounding. The correction is of
+        the order of the touchdown tolerance (|q_p2| ≤ 2e-3 rad, sub-µm positions).
+        """
+        q = np.array(q_ss, dtype=float)
+        q[0] = 0.0
+        h_p = self.p.h_p
+        for _ in range(4):
+            y = float(self.biped.positions(q, "single", ("ankle2",))["ankle2"][1]) - h_p
+            if abs(y) < 1e-13:
+                break
+            row = self.biped.jacobian("ankle2", q, "single")[1].copy()
+            row[0] = 0.0  # q_p2 stays 0
+            q -= row * (y / float(row @ row))
+        return q
+
     def transition(self, support: str, rec: PhaseRecord) -> tuple[str, np.ndarray, np.ndarray] | str:
         """Impact and relabelling after a phase's event: the next phase, or a terminal status."""
         t, point = float(rec.t[-1]), rec.event
@@ -395,10 +421,12 @@ class _Walk:
                     self.violate(t, f"swing foot lands at q_p2 = {qg[1]:.4g} rad ({point} first), not flat")
                     return "violation"
                 kind = "flat_knee_locked" if self.s.knee_lock else "flat"
+                q_level = self.level_flat_landing(rec.q[-1])
+                qg, _ = model.general_state(q_level, rec.dq[-1])
                 dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
                 self.log_event(t, kind, point, qg, dqg, dq_plus, impulse, labels, diff)
                 ok = self.check_impact(t, kind, impulse, labels, qg, dq_plus)
-                ankle2 = model.point_positions(rec.q[-1], ("ankle2",))["ankle2"]
+                ankle2 = model.point_positions(q_level, ("ankle2",))["ankle2"]
                 q_next, dq_next = _E @ qg, _E @ dq_plus
                 self.x_origin += float(ankle2[0])
                 self.steps += 1

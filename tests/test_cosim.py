@@ -16,6 +16,7 @@ from cosim import ActuatorSpec, CoSimSettings, Gains, ReferenceGait, run_cosim
 from cosim.actuators import FMU_BUILD, PHYSICAL_JOINTS, ActuatorError, role_of, working_modes
 from cosim.energy import effective_torque, joint_mode_table, robot_balance
 from cosim.master import STATUSES
+from multibody import HYDROID
 
 #: Issue #7: the ideal actuator tracks the optimal trajectory within this over 4 steps (rad).
 TRACKING_TOLERANCE = 1e-3
@@ -134,6 +135,28 @@ def test_ideal_actuator_mechanical_balance_closes(ideal_walk) -> None:
     assert table.E_mech.sum() == pytest.approx(robot["W_actuators"], rel=ROBOT_BALANCE_TOLERANCE)
 
 
+def test_flat_touchdown_leaves_both_feet_on_the_ground(ideal_walk) -> None:
+    """After every flat touchdown the new swing foot (the old stance foot, flat on the ground) starts at
+    y = 0: the landing state is levelled onto the ground with both feet (multibody.exudyn_simulation,
+    ``level_flat_landing``). Dropping the new stance foot's small angle alone moved it 0.3–1.4 µm below the
+    ground, past the 1e-8 m lift-off check, so an actuator that lifts the foot a little late fell."""
+    from multibody import Biped
+    from multibody.exudyn_model import CONTACT_TOLERANCE
+
+    biped = Biped()
+    frame = ideal_walk.timeseries
+    starts = frame.groupby("phase").head(1).iloc[1:]  # the first sample of every phase after a touchdown
+    assert len(starts) == 3
+    q = starts[[f"q_{c}" for c in ("q_p2", "q1", "q2", "q3", "q4", "q5")]].to_numpy()
+    assert np.all(np.abs(q[:, 0]) < 1e-15), "the new swing foot starts flat (q_p2 = 0)"
+    pos = biped.positions(q, "single", ("heel2", "toe2"))
+    heights = np.abs(np.concatenate([pos["heel2"][:, 1], pos["toe2"][:, 1]]))
+    assert heights.max() < 1e-3 * CONTACT_TOLERANCE
+    events = ideal_walk.events
+    for q_minus in events["q_minus"]:  # the impact is taken at the levelled state: foot 2 flat
+        assert q_minus[1] == 0.0
+
+
 # ------------------------------------------------------------------ FMUs
 @needs_fmus
 def test_ieha_balances_close_per_joint_and_for_the_robot(gait2: ReferenceGait) -> None:
@@ -151,8 +174,11 @@ def test_ieha_balances_close_per_joint_and_for_the_robot(gait2: ReferenceGait) -
 @needs_fmus
 @pytest.mark.xfail(
     strict=True,
-    reason="the IEHA FMU cannot track the gait's small, sign-changing swing-leg torques (S2 dead band of the "
-    "passive distributor, D_a·dp_switch ≈ 2.6 N·m at the ankle): the swing foot touches the ground within 5 ms",
+    reason="the IEHA swing ankle cannot hold the 2.6e-3 kg·m² swing foot: its demands (0.1–0.8 N·m) lie below "
+    "its seal friction (1.57 N·m) and the distributor's S2 hold (D_a·dp_switch/10 = 0.26 N·m), and its torque "
+    "loop's output impedance (k_h/ω_c ≈ 140 N·m·s/rad) coupled through the held ω is unstable at h = 1 ms "
+    "(Z·h/J ≈ 56): the foot lands heel first at t = 10 ms (q_p2 = 0.028 rad); at h = 5e-5 s it still drifts "
+    "0.08 rad and lands at t = 0.27 s (fmus/README.md, co-simulation limits)",
 )
 def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGait) -> None:
     per_metre = []
@@ -190,6 +216,20 @@ def test_electric_and_a_third_fmu_swap_in(gait2: ReferenceGait, tmp_path: Path) 
     assert table.E_loss_gear.sum() > electric.E_loss_gear.sum(), "a worse gearbox loses more"
     delayed, _ = _electric_table(gait2, ActuatorSpec("electric"), coupling="delayed")
     assert delayed.E_el.sum() == pytest.approx(electric.E_el.sum(), rel=0.05), "both couplings: one physics"
+
+
+@needs_fmus
+def test_electric_drive_walks_through_the_touchdowns(gait2: ReferenceGait) -> None:
+    """The electric drive lags the demand by its current loop, so the new swing foot leaves the ground a
+    little late after a touchdown. Before the landing state was levelled onto both feet
+    (test_flat_touchdown_leaves_both_feet_on_the_ground) the foot started 1.4 µm below the ground and the
+    walk fell at the first touchdown ("heel2 went below the ground")."""
+    res = run_cosim(gait2, CoSimSettings(n_steps=2, actuator=ActuatorSpec("electric")))
+    assert res.status == "completed", res.reason
+    assert res.steps_completed == 2
+    table = joint_mode_table(res.actuator_log, res.output_names)
+    assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+    assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
 
 
 def test_missing_or_bad_actuator_is_a_status(gait2: ReferenceGait, tmp_path: Path) -> None:
@@ -242,18 +282,94 @@ def test_ieha_stance_knee_charges_its_accumulator_in_storage_mode(gait2_knee_loc
     assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
 
 
-@needs_fmus
-@pytest.mark.xfail(
-    strict=True,
-    reason="the IEHA swing knee does not track the swing torque: the swing foot lands early (toe first, "
-    "q_p2 ≈ −3e-3 rad at t ≈ 0.36 s), so the stored energy is never re-used in a next swing",
+#: The warm-up (CoSimSettings.warmup) ends with the IEHA on its first demand: its torque loop settles in about
+#: 20 ms (fmus/README.md), the warm-up lasts 0.3 s. Measured 3e-5 N·m; without warm-up 1.75 N·m.
+WARM_START_TOLERANCE = 0.01  # N·m
+
+#: As IEHA_KNEES, with the energy manager spending the accumulator first in normal mode (fmus/README.md,
+#: ``reuse_in_normal``): the swing knee of this gait needs about 20 W, mostly the pump's idle drag, so the
+#: deficit rule of (6.20) alone (storage motors only above P_limit) would never draw on the stored energy.
+IEHA_KNEES_REUSE = ActuatorSpec(
+    "ideal", joints={"knee": "ieha"}, parameters={"knee": {"P_limit": 60.0, "reuse_in_normal": 1}}
 )
+
+
+@needs_fmus
 def test_ieha_stance_knee_stores_then_reuses(gait2_knee_locked: ReferenceGait) -> None:
-    res = run_cosim(gait2_knee_locked, CoSimSettings(n_steps=2, actuator=IEHA_KNEES))
+    """Chapter 7, case B2: the left knee is the stance knee of step 1 (locked, its IEHA in storage mode: the
+    pump charges the accumulator) and the swing knee of step 2 (normal mode: the accumulator gives it back)."""
+    res = run_cosim(gait2_knee_locked, CoSimSettings(n_steps=2, actuator=IEHA_KNEES_REUSE))
     assert res.status == "completed", res.reason
-    table = joint_mode_table(res.actuator_log, res.output_names).set_index(["joint", "working_mode"])
-    assert table.loc[("left_knee", "storage"), "E_stored_in"] > 0
-    assert table.loc[("left_knee", "normal"), "E_reused"] > 0
+    first = res.timeseries.iloc[0]  # the warm-up starts the swing knee in the steady state of its first demand
+    assert abs(first["Gamma_cmd_5"] - first["Gamma_ref_5"]) < WARM_START_TOLERANCE
+    log = res.actuator_log
+    step1 = (log["t"] > 0) & (log["t"] <= res.events["t"].iloc[0])
+    assert (log.loc[step1, "left_knee.working_mode"] == "storage").all(), "storage through single support"
+    assert (log.loc[~step1 & (log["t"] > 0), "left_knee.working_mode"] == "normal").all()
+    table = joint_mode_table(log, res.output_names).set_index(["joint", "working_mode"])
+    stored = table.loc[("left_knee", "storage")]
+    assert stored.E_stored_in > 0 and stored.dE_stored > 0, "the accumulator charges while the knee is locked"
+    reused = table.loc[("left_knee", "normal")]
+    assert reused.E_reused > 0 and reused.dE_stored < 0, "and discharges in the next swing"
+    # The right knee swings first with an empty accumulator: the same swing costs it more electricity.
+    assert reused.E_el < table.loc[("right_knee", "normal"), "E_el"]
+    assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+    assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+
+
+@needs_fmus
+def test_ieha_knees_halving_h_keeps_the_energy_per_metre(gait2_knee_locked: ReferenceGait) -> None:
+    """Issue #7's step-size check on the walk the IEHA can do (knees, case B2): h = 1 ms → 0.5 ms moves the
+    electrical energy per metre by less than 1 % (measured 0.07 %)."""
+    per_metre = []
+    for h in (1e-3, 5e-4):
+        res = run_cosim(gait2_knee_locked, CoSimSettings(n_steps=2, h=h, actuator=IEHA_KNEES_REUSE))
+        assert res.status == "completed", res.reason
+        table = joint_mode_table(res.actuator_log, res.output_names)
+        assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+        per_metre.append(table.E_el.sum() / res.distance_m)
+    assert per_metre[1] == pytest.approx(per_metre[0], rel=1e-2)
+
+
+# ------------------------------------------------------------------ gait 3 (double support)
+@pytest.fixture(scope="module")
+def gait3() -> ReferenceGait:
+    """A gait-3 optimum (heel strike, double support, toe impact, single support), case A, 1.2 m/s."""
+    from studies.gait.cases import CaseOptions
+    from studies.gait.optimize import OptimizerSettings, optimize_gait
+
+    result = optimize_gait(3, 1.2, CaseOptions("A"), "torque", OptimizerSettings(starts=1))
+    assert result.ok, result.message
+    return ReferenceGait.from_trajectory(result.trajectory, result.step_length, label="gait 3 A")
+
+
+#: The optimum's rear-toe reaction reaches the friction cone at the toe impact (an active constraint,
+#: |R2x|/R2y = μ); the walk's held torques move it by O(h): measured 0.19 % over μ at h = 1 ms, 0.07 % at 0.5 ms.
+ACTIVE_CONE_EXCESS = 5e-3
+#: One communication step at the default settings (s): the toe impact is located within the step it falls in.
+STEP = CoSimSettings().h
+
+
+def test_ideal_actuator_walks_a_gait3_step(gait3: ReferenceGait) -> None:
+    """The walk starts in double support from the optimum's state after the heel strike, follows the
+    double-support reference (feed-forward (3.15)–(3.20) with annex D's R2x, feedback on the free motions of
+    the closed chain), then single support after the toe impact, and ends at the next heel strike."""
+    assert gait3.double is not None and 0 < gait3.double_time < gait3.step_time
+    res = run_cosim(gait3, CoSimSettings(n_steps=1, check_contacts=False))
+    assert res.status == "completed", res.reason
+    assert list(res.events["kind"]) == ["toe", "heel"]
+    assert res.timeseries.groupby("phase")["support"].first().tolist() == ["double", "single"]
+    assert res.events["t"].iloc[0] == pytest.approx(gait3.double_time, abs=STEP)
+    assert _tracking_error(res.timeseries) < TRACKING_TOLERANCE
+    assert res.distance_m == pytest.approx(gait3.step_length, rel=0.02)
+    assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    # With the contact checks on, the walk may stop at the toe impact: the rear toe sits on its friction cone.
+    checked = run_cosim(gait3, CoSimSettings(n_steps=1))
+    assert checked.status in ("completed", "slip"), checked.reason
+    if checked.status == "slip":
+        assert checked.t_status == pytest.approx(gait3.double_time, abs=STEP)
+        last = checked.timeseries.iloc[-1]
+        assert abs(last["R2x"]) / last["R2y"] < HYDROID.mu * (1 + ACTIVE_CONE_EXCESS)
 
 
 # ------------------------------------------------------------------ falls

@@ -104,6 +104,29 @@ def test_storage_mode_charges_the_accumulator_with_the_motor_power():
     s.free()
 
 
+def test_reuse_in_normal_spends_the_stored_energy_first():
+    """reuse_in_normal = 1: after storing, a demand well below P_limit (the drag-dominated swing of a knee) is
+    fed from the accumulator first, so it costs less electricity than with the deficit rule alone, which
+    never touches the accumulator below P_limit; same torque, balance closed."""
+    tau, w, t_move = 20.0, 1.0, 0.3  # 20 W, far below P_limit
+    results = {}
+    for reuse in (0, 1):
+        s = Slave(IEHA_FMU, params={"P_limit": 100.0, "reuse_in_normal": reuse})
+        hold_then_store(s, tau=tau, t_hold=0.2, t_store=0.5)
+        rec = run(s, H, round(t_move / H), lambda k, _t: {"torque_ref": tau, "omega": w, "mode": 0}, STORAGE_OUT)
+        results[reuse] = rec
+        scale = np.max(np.abs(rec["E_el"]) + np.abs(rec["E_mech"]) + rec["E_loss"] + np.abs(rec["E_stored"]))
+        assert np.max(np.abs(balance(rec) - balance(rec)[0])) <= BALANCE_REL_TOL * scale
+        s.free()
+    spend, keep = results[1], results[0]
+    assert keep["E_acc_out"][-1] == keep["E_acc_out"][0], "the deficit rule does not discharge below P_limit"
+    reused = spend["E_acc_out"][-1] - spend["E_acc_out"][0]
+    assert reused > 0.0
+    d_el = {r: rec["E_el"][-1] - rec["E_el"][0] for r, rec in results.items()}
+    assert d_el[1] < d_el[0] - 0.5 * reused, "the motor draws less while the accumulator feeds the shaft"
+    np.testing.assert_allclose(spend["torque"][10:], keep["torque"][10:], atol=0.05)
+
+
 def test_stored_energy_meets_a_later_demand_above_p_limit():
     """After storing, a demand of about twice P_limit is met, with the accumulator giving the difference;
     without the stored energy the same demand is not met (limited, warning, unmet work)."""

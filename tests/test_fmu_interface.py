@@ -190,6 +190,7 @@ INVALID_PARAMETERS = {
         ("p_acc_max", 20e6),
         ("h_sub_max", 0.0),
         ("theta_max", -2.0),
+        ("reuse_in_normal", 2),
     ],
     "ElectricDrive": [("R", -0.1), ("tau_i", 0.0), ("eta_gear", 0.0), ("K_t", 0.0), ("i_max", -1.0), ("regen", 2)],
 }

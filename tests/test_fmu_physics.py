@@ -118,7 +118,7 @@ def test_distributor_follows_the_line_pressures_with_non_symmetric_switching():
 # ---- torque tracking ------------------------------------------------------------------------------
 
 #: Stated tracking performance (fmus/README.md). IEHA: hydraulic pressure build-up through the valve
-#: (1 ms) and carriage (5 ms) lags, loop crossover 100 rad/s; electric: current loop 0.5 ms.
+#: (1 ms) and carriage (1 ms) lags, loop crossover 100 rad/s; electric: current loop 0.5 ms.
 TRACKING = {
     "IEHA": {"rise": 0.025, "overshoot": 0.10, "settled_err": 0.02, "sine_rms": 0.10, "sine_max": 0.20},
     "ElectricDrive": {"rise": 0.003, "overshoot": 0.01, "settled_err": 0.01, "sine_rms": 0.02, "sine_max": 0.20},
@@ -192,7 +192,7 @@ def test_ieha_torque_reverses_sign_with_the_reference():
 # ---- IEHA integrator: stable at h = 1 ms and convergent --------------------------------------------
 
 #: Sub-step refinement (10×) and a 4× smaller communication step move the torque by less than 0.1 pct of
-#: tau_max rms (measured 0.015 N.m and 0.003 N.m for the default parameters, 1e-3 N.m for the stiff ones).
+#: tau_max rms (measured 0.016 N.m and 0.004 N.m for the default parameters, 1e-3 N.m for the stiff ones).
 CONVERGENCE_RMS_FRACTION = 1e-3
 
 

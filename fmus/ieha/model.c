@@ -21,8 +21,9 @@
  *     e_τ = torque_ref − (D_a (p_1 − p_2) − friction): feedforward of the vane flow (ω led by the valve and
  *     carriage lags through a filtered derivative) and of the leakage, plus PI with conditional integration;
  *     in S2, or on the wrong side for the torque sign, it pumps towards the side the torque needs
- *   energy manager: keeps the motor at or below P_limit. Deficit → the storage unit motors from the
- *     accumulator; surplus (storage mode, or charge_in_normal) → it pumps into the accumulator; when
+ *   energy manager: keeps the motor at or below P_limit. Deficit (or, with reuse_in_normal, the whole shaft
+ *     demand in normal mode) → the storage unit motors from the accumulator; surplus (storage mode, or
+ *     charge_in_normal) → it pumps into the accumulator; when
  *     neither can cover the demand, a power regulator caps the pump displacement and the valve command
  *     (limited = 1, warning)
  *
@@ -128,12 +129,18 @@ static int distributor_of(ModelInstance* inst, double s) { return s > M(s_band) 
  * (p_A − p_B) exceeds the centring-spring preload dp_switch/10, i.e. by the sign of p_A − p_B as in §6.3.2.
  * The target is a discrete state: CS updates it at each sub-step, ME at the events of the indicators z3..z6
  * (no sliding mode: re-entering a side needs dp_switch again). */
-static double spool_target_update(ModelInstance* inst, double target, double dp) {
-    const double sw = M(dp_switch), hold = 0.1 * M(dp_switch);
+static double spool_target_update(ModelInstance* inst, double target, double dp, double eps) {
+    /* eps > 0 (ME event update only): every threshold is taken eps closer on the side it is crossed from, so
+     * an event located by the root finder a rounding short of its threshold still switches (otherwise the
+     * indicator has changed sign, no further crossing comes, and the spool would stay where it was) */
+    const double sw = M(dp_switch) - eps, hold = 0.1 * M(dp_switch) + eps;
     if (target > 0.5) return dp < -sw ? -1.0 : (dp < hold ? 0.0 : 1.0);
     if (target < -0.5) return dp > sw ? 1.0 : (dp > -hold ? 0.0 : -1.0);
     return dp > sw ? 1.0 : (dp < -sw ? -1.0 : 0.0);
 }
+
+/* ME: relaxation of the relay thresholds at an event (see spool_target_update). */
+#define EVENT_THRESHOLD_EPS 1e-6
 
 /* ds/dt: towards the target at most 2/T_31 upwards (S3 → S1) and 2/T_13 downwards (S1 → S3). */
 static double spool_rate(ModelInstance* inst, double s, double target) {
@@ -440,8 +447,12 @@ static double manager(ModelInstance* inst, const Inputs* in, double e_norm, doub
     const double shaft = machine_shaft(ideal, M(eta_hm_pump)) + M(T_drag) * M(Omega);
     const double deficit = shaft - M(P_limit) * M(eta_motor);
     const double full = M(D_s_max) * M(Omega) * pacc; /* ideal power of the unit at full displacement */
-    if (!in->storage && deficit > 0.0) /* the unit can give at most η_s·full, tapered over the last 1 pct of V0 */
-        return -fmin(deficit, M(eta_hm_storage) * full * clamp(V / (0.01 * M(V0_acc)), 0.0, 1.0)) /
+    /* normal mode: the unit motors from the accumulator and covers the deficit above P_limit, or with
+     * reuse_in_normal = 1 the whole shaft demand (the stored energy is spent first, in the next swing);
+     * it can give at most η_s·full, tapered over the last 1 pct of V0 */
+    const double cover = M(reuse_in_normal) ? shaft : deficit;
+    if (!in->storage && cover > 0.0)
+        return -fmin(cover, M(eta_hm_storage) * full * clamp(V / (0.01 * M(V0_acc)), 0.0, 1.0)) /
                (M(eta_hm_storage) * full);
     if ((in->storage || M(charge_in_normal)) && deficit < 0.0)
         return fmin(1.0, -deficit * M(eta_hm_storage) / full) *
@@ -472,6 +483,9 @@ static int check_tunables(ModelInstance* inst) {
     int bad = 0;
     NONNEG(P_limit);
     CHECK(M(charge_in_normal) == 0 || M(charge_in_normal) == 1, charge_in_normal, "must be 0 or 1");
+    CHECK(M(reuse_in_normal) == 0 || M(reuse_in_normal) == 1, reuse_in_normal, "must be 0 or 1");
+    CHECK(!(M(reuse_in_normal) && M(charge_in_normal)), reuse_in_normal,
+          "charge_in_normal and reuse_in_normal exclude each other (normal mode either charges or spends)");
     CHECK(M(control) == 0 || M(control) == 1, control, "must be 0 (torque control) or 1 (manual valve)");
     CHECK(fabs(M(valve_cmd_manual)) <= 1.0, valve_cmd_manual, "must be in [-1, 1]");
     return bad;
@@ -707,7 +721,7 @@ fmi2Status model_do_step(ModelInstance* inst, double h) {
         M(omega_f) = in.omega + (M(omega_f) - in.omega) * S(ew);
 
         /* spool: exact; the openings are frozen at its mid-sub-step position */
-        S(spool_target) = spool_target_update(inst, S(spool_target), pB - pA);
+        S(spool_target) = spool_target_update(inst, S(spool_target), pB - pA, 0.0);
         const double target = S(spool_target);
         const double s_mid = spool_advance(inst, M(spool), target, 0.5 * hs);
         M(spool) = spool_advance(inst, M(spool), target, hs);
@@ -865,7 +879,8 @@ int model_event_update(ModelInstance* inst) {
     Inputs in;
     (void)read_inputs(inst, &in);
     algebraic_outputs(inst, &in);
-    S(spool_target) = spool_target_update(inst, S(spool_target), M(p_B) - M(p_A));
+    S(spool_target) = spool_target_update(inst, S(spool_target), M(p_B) - M(p_A),
+                                          EVENT_THRESHOLD_EPS * M(dp_switch));
     M(distributor) = distributor_of(inst, M(spool));
     Control c;
     controller(inst, &in, M(p_1), M(p_2), M(p_A), M(p_B), M(spool), M(V_acc), M(p_acc), &c);
