@@ -375,6 +375,12 @@ def test_a_gait3_study_runs_with_its_k_sweep(tmp_path: Path) -> None:
         (GAIT3.replace("modes = [1, 3]", "modes = [7]"), "modes = [7]", "k_sweep.modes", "among 1–6"),
         (TINY + '\n[cosim]\nactuator = "hydrogen"\n', 'actuator = "hydrogen"', "cosim.actuator", "must be one of"),
         (TINY + '\n[cosim]\nactuator = "ieha"\nh = 1.0\n', "h = 1.0", "cosim.h", "must lie in"),
+        (
+            TINY + '\n[cosim]\nactuator = "ieha"\njoints = { toe = "ieha" }\n',
+            "joints = {",
+            "cosim.joints",
+            "joint kinds are",
+        ),
     ],
 )
 def test_bad_k_sweep_and_cosim_tables_are_named(text: str, needle: str, key: str, problem: str, tmp_path: Path) -> None:

@@ -434,7 +434,7 @@ def _cosim_figure(spec: StudySpec, table: pd.DataFrame, path: Path) -> str:
     ax.set_ylabel("energy per metre (J/m)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    ax.set_title(f"{spec.name}: co-simulation ({spec.cosim.actuator}) against the criterion")
+    ax.set_title(f"{spec.name}: co-simulation ({spec.cosim.label}) against the criterion")
     return _save(fig, path)
 
 
@@ -610,7 +610,8 @@ def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) ->
         + ". "
         f"Full table: `{TABLE_CSV}` / `{TABLE_PARQUET}`; every unit: `{UNITS_CSV}`.",
         "",
-        f"| case | v (m/s) | status | objective | {crit} | saving (%) | d (m) | T (s) | β (°) | K (N·m/rad) |",
+        f"| case | v (m/s) | status | objective | {'its value' if crit == 'objective' else crit} | saving (%) "
+        "| d (m) | T (s) | β (°) | K (N·m/rad) |",
         "|---|---:|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for row in table.itertuples(index=False):
@@ -725,11 +726,12 @@ def _cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord]
     assert spec.cosim is not None
     lines = [
         "",
-        f"## Co-simulation ({spec.cosim.actuator}, {spec.cosim.steps} steps, h = {spec.cosim.h:g} s)",
+        f"## Co-simulation ({spec.cosim.label}, {spec.cosim.steps} steps, h = {spec.cosim.h:g} s)",
         "",
         "Each (case, speed)'s best optimum walked by the Exudyn biped with one actuator per physical joint. "
         "E/m: measured electrical energy per metre; the criterion is the optimiser's estimate of the same "
-        "quantity; Δ = 100 (E/m − criterion) / criterion.",
+        "quantity; Δ = 100 (E/m − criterion) / criterion. E/m is given for completed walks only (the "
+        "table's cosim columns keep what a stopped walk measured).",
         "",
         "| case | v (m/s) | walk | steps | E/m (J/m) | criterion | value (J/m) | Δ (%) | tracking (rad) | balance |",
         "|---|---:|---|---:|---:|---|---:|---:|---:|---:|",
@@ -737,7 +739,8 @@ def _cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord]
     for row in table.itertuples(index=False):
         lines.append(
             f"| {row.case} | {row.speed:g} | {row.cosim_status} | {_fmt(row.cosim_steps)} | "
-            f"{_fmt(row.cosim_energy_per_metre)} | {row.cosim_criterion} | {_fmt(row.cosim_criterion_value)} | "
+            f"{_fmt(row.cosim_energy_per_metre if row.cosim_status == 'completed' else math.nan)} | "
+            f"{row.cosim_criterion} | {_fmt(row.cosim_criterion_value)} | "
             f"{_fmt(row.cosim_vs_criterion_pct, 1)} | {_fmt(row.cosim_tracking_error_max_rad)} | "
             f"{_fmt(row.cosim_balance_residual)} |"
         )

@@ -184,6 +184,8 @@ def cosim_payload(spec: StudySpec, unit: Unit, best: UnitRecord) -> tuple[dict, 
         "h": spec.cosim.h,
         "storage": case.stores_energy,
     }
+    if spec.cosim.joints:  # only when set: the keys of walks without per-joint actuators stay as they were
+        payload["joints"] = dict(spec.cosim.joints)
     key = UnitKey(spec.name, unit.case, unit.speed, COSIM_START, settings_hash(payload))
     return payload, key
 
@@ -250,7 +252,11 @@ def run_cosim_unit(payload: dict) -> dict:
         from studies.cosim_command import reference_gait
 
         reference = reference_gait(payload["result"], storage=payload["storage"])
-        settings = CoSimSettings(h=payload["h"], n_steps=payload["steps"], actuator=ActuatorSpec(payload["actuator"]))
+        settings = CoSimSettings(
+            h=payload["h"],
+            n_steps=payload["steps"],
+            actuator=ActuatorSpec(payload["actuator"], joints=payload.get("joints")),
+        )
         walk = run_cosim(reference, settings)
         return {
             "status": walk.status,

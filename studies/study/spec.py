@@ -32,6 +32,7 @@ objective, the starts and seed, an optional co-simulation and the reference case
 
     [cosim]                  # optional: walk each (case, speed)'s best optimum in co-simulation
     actuator = "ieha"        # ieha | electric | ideal
+    joints = { ankle = "electric" }   # optional: another actuator for a joint kind (ankle, knee, hip)
     steps = 4                # walking steps
     h = 1e-3                 # communication step (s)
 
@@ -98,7 +99,7 @@ CASE_KEYS = {
     "mode",
     "description",
 }
-COSIM_KEYS = {"actuator", "steps", "h"}
+COSIM_KEYS = {"actuator", "steps", "h", "joints"}
 K_SWEEP_KEYS = {"case", "speeds", "joints", "modes", "stiffnesses"}
 REDUCED_KEYS = {"speeds", "steps"}
 TOP_KEYS = {"study", "speeds", "optimizer", "cases", "cosim", "k_sweep", "report", "reduced"}
@@ -166,11 +167,18 @@ class CosimSpec:
         actuator: ``"ieha"``, ``"electric"`` or ``"ideal"`` (one instance per physical joint).
         steps: walking steps from the optimised periodic state.
         h: the communication step (s).
+        joints: per joint kind (``ankle``, ``knee``, ``hip``), another actuator than ``actuator``.
     """
 
     actuator: str
     steps: int
     h: float = 1e-3
+    joints: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def label(self) -> str:
+        """``ieha`` or e.g. ``ieha, ankle: electric``."""
+        return ", ".join([self.actuator, *(f"{kind}: {name}" for kind, name in self.joints)])
 
 
 @dataclass(frozen=True)
@@ -372,7 +380,15 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         h = _get(loc, ("cosim",), cosim_table, "h", float, default=1e-3)
         if not 1e-5 <= h <= 1e-2:
             raise loc.error(("cosim",), "h", f"must lie in [1e-5, 1e-2] s, got {h}")
-        cosim = CosimSpec(actuator, steps, h)
+        joints_raw = cosim_table.get("joints", {})
+        if not isinstance(joints_raw, dict):
+            raise loc.error(("cosim",), "joints", f'must be a table {{ knee = "ieha" }}, got {joints_raw!r}')
+        for kind, name in joints_raw.items():
+            if kind not in ("ankle", "knee", "hip"):
+                raise loc.error(("cosim",), "joints", f"joint kinds are ankle, knee, hip; got {kind!r}")
+            if name not in ACTUATORS:
+                raise loc.error(("cosim",), "joints", f"{kind}: must be one of {', '.join(ACTUATORS)}, got {name!r}")
+        cosim = CosimSpec(actuator, steps, h, tuple(sorted(joints_raw.items())))
 
     k_sweep = _k_sweep(loc, _table(loc, data, "k_sweep", required=False), gait, cases, reference, speeds)
 
