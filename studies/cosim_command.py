@@ -24,8 +24,8 @@ def add_parser(sub: argparse._SubParsersAction, positive_float) -> None:
     cos = sub.add_parser("cosim", help="walk an optimised gait in co-simulation with actuator FMUs")
     src = cos.add_mutually_exclusive_group(required=True)
     src.add_argument("--result", type=Path, help="a saved optimisation (result.json + trajectory.csv)")
-    src.add_argument("--gait", type=int, choices=(1, 2), help="optimise this gait first (with --case, --speed)")
-    cos.add_argument("--case", default="A", choices=("A", "B1", "B2", "C1", "C2", "D"))
+    src.add_argument("--gait", type=int, choices=(1, 2, 3), help="optimise this gait first (with --case, --speed)")
+    cos.add_argument("--case", default="A", choices=("A", "B1", "B2", "B3", "C1", "C2", "D"))
     cos.add_argument("--joint", choices=("ankle", "knee", "hip"), help="spring joint (cases B1, B2)")
     cos.add_argument("--speed", type=positive_float("--speed"), help="walking speed (m/s), with --gait")
     cos.add_argument("--objective", default="torque", choices=("torque", "energy", "hydraulic", "storage"))
@@ -93,8 +93,6 @@ def reference_gait(result, storage: bool | None = None):
 
     if not result.ok:
         raise ValueError(f"the gait is not optimal ({result.status}: {result.message}); nothing to walk")
-    if result.gait not in (1, 2):
-        raise ValueError(f"gait {result.gait}: the co-simulation walks gaits 1 and 2 so far")
     locked = result.knee_lock_angle is not None
     storage = (result.objective == "storage") if storage is None else bool(storage)
     return ReferenceGait.from_trajectory(
