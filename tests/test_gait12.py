@@ -247,3 +247,30 @@ def test_initial_points_are_checked_and_used() -> None:
         optimize_gait(2, 0.5, initial_points=[np.zeros(3)])
     with pytest.raises(ValueError, match="at least one start"):
         optimize_gait(2, 0.5, initial_points=[])
+
+
+def test_problems_of_one_structure_share_their_compiled_code(biped: Biped) -> None:
+    """The speed is traced (optimize._compiled_functions): a problem at another speed of the same case
+    reuses the compiled code, and its values and Jacobian equal a fresh compilation's exactly."""
+    import studies.gait.optimize as gopt
+
+    settings = OptimizerSettings(n_grid=21)
+    first = CompiledProblem(SingleSupportGait(2, 0.5, CaseOptions("C1"), "hydraulic", biped), settings)
+    x = default_guess(first.problem)
+    first.values(x)
+    other = SingleSupportGait(2, 0.8, CaseOptions("C1"), "hydraulic", biped)
+    reused = CompiledProblem(other, settings)
+    key = gopt._structure_key(other, settings)
+    assert key == gopt._structure_key(first.problem, settings) and key in gopt._COMPILED
+    values, jac = reused.values(x), reused.jacobian(x)
+    gopt._COMPILED.clear()
+    fresh = CompiledProblem(SingleSupportGait(2, 0.8, CaseOptions("C1"), "hydraulic", biped), settings)
+    np.testing.assert_array_equal(values, fresh.values(x))
+    np.testing.assert_array_equal(jac, fresh.jacobian(x))
+    assert not np.array_equal(values, first.values(x)), "the speed must change the values"
+    for changed in (
+        SingleSupportGait(2, 0.8, CaseOptions("C1"), "torque", biped),
+        SingleSupportGait(2, 0.8, CaseOptions("C2", knee_angle=0.2), "hydraulic", biped),
+        SingleSupportGait(1, 0.8, CaseOptions("C1"), "hydraulic", biped),
+    ):
+        assert gopt._structure_key(changed, settings) != key

@@ -96,8 +96,72 @@ class OptimizerSettings:
             raise ValueError("feasibility_tolerance must be > 0 and margin ≥ 0")
 
 
+#: Compiled (values, values + Jacobian) functions per problem structure, most recent last.
+_COMPILED: dict[tuple, tuple] = {}
+#: How many problem structures keep their compiled functions (a few MB of XLA code each).
+COMPILED_CACHE_SIZE = 16
+
+
+def _fingerprint(value: object) -> object:
+    """A hashable description of one attribute of a problem (arrays by content, the robot by its parameters)."""
+    if isinstance(value, np.ndarray):
+        return ("array", value.shape, str(value.dtype), value.tobytes())
+    if isinstance(value, Biped):
+        return ("biped", repr(value.params))
+    if isinstance(value, (list, tuple)):
+        return tuple(_fingerprint(v) for v in value)
+    if isinstance(value, dict):
+        return tuple(sorted((k, _fingerprint(v)) for k, v in value.items()))
+    return repr(value)
+
+
+def _structure_key(problem: GaitProblem, settings: OptimizerSettings) -> tuple:
+    """Everything a problem's trace depends on except its speed: its class and every attribute.
+
+    An attribute without a value-based ``repr`` shows its address, so such a problem simply gets
+    its own entry: the key can miss a reuse, never confuse two structures.
+    """
+    attributes = tuple((name, _fingerprint(value)) for name, value in sorted(vars(problem).items()) if name != "speed")
+    return (type(problem).__qualname__, attributes, settings.n_grid, settings.check_refinement)
+
+
+def _compiled_functions(problem: GaitProblem, settings: OptimizerSettings, basis: object) -> tuple:
+    """The jitted ``values(x, speed)`` and ``both(x, speed)`` of ``problem``'s structure.
+
+    The speed is a traced argument: the first problem of a structure is traced with its ``speed``
+    attribute set to the tracer (it enters the step only through T = d / v), so every other speed
+    of the same case reuses the compiled code instead of compiling again (≈ 2.6 s per problem,
+    ``benchmarks/study_speedup.md``). ``tests/test_gait12.py`` checks that a reused function gives
+    the values of a fresh compilation.
+    """
+    key = _structure_key(problem, settings)
+    if key in _COMPILED:
+        _COMPILED[key] = _COMPILED.pop(key)  # most recently used last
+        return _COMPILED[key]
+    template = problem
+
+    def stacked(x: jax.Array, speed: jax.Array) -> jax.Array:
+        saved = template.speed
+        template.speed = speed
+        try:
+            step = template.step(x, basis, jnp)
+            e, i = template.constraint_groups(x, step, jnp)
+            obj = template.objective_value(x, step, jnp)
+        finally:
+            template.speed = saved
+        return jnp.concatenate([jnp.reshape(obj, (1,)), *[a for _, a in e], *[a for _, a in i]])
+
+    values = jax.jit(stacked)
+    both = jax.jit(lambda x, speed: (stacked(x, speed), jax.jacfwd(stacked)(x, speed)))
+    _COMPILED[key] = (values, both)
+    while len(_COMPILED) > COMPILED_CACHE_SIZE:
+        _COMPILED.pop(next(iter(_COMPILED)))
+    return values, both
+
+
 class CompiledProblem:
-    """Objective, constraints and their exact Jacobians of one problem, compiled with JAX."""
+    """Objective, constraints and their exact Jacobians of one problem, compiled with JAX (once per
+    problem structure: see :func:`_compiled_functions`)."""
 
     def __init__(self, problem: GaitProblem, settings: OptimizerSettings) -> None:
         self.problem = problem
@@ -120,14 +184,10 @@ class CompiledProblem:
             [problem.margin_profile(name, a.size, profile_grid) for name, a in ineq]
         )
 
-        def stacked(x: jax.Array) -> jax.Array:
-            step = problem.step(x, self.basis, jnp)
-            e, i = problem.constraint_groups(x, step, jnp)
-            obj = problem.objective_value(x, step, jnp)
-            return jnp.concatenate([jnp.reshape(obj, (1,)), *[a for _, a in e], *[a for _, a in i]])
-
-        self._values = jax.jit(stacked)
-        self._both = jax.jit(lambda x: (stacked(x), jax.jacfwd(stacked)(x)))
+        values, both = _compiled_functions(problem, settings, self.basis)
+        speed = jnp.asarray(problem.speed)
+        self._values = lambda x: values(x, speed)
+        self._both = lambda x: both(x, speed)
         self._cache_x: np.ndarray | None = None
         self._cache: tuple[np.ndarray, np.ndarray] | None = None
         self.evaluations = 0
