@@ -346,7 +346,7 @@ def _plt():
 
 def _save(fig, path: Path) -> str:
     tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    fig.savefig(tmp, dpi=90, bbox_inches="tight")
     os.replace(tmp, path)
     _plt().close(fig)
     return path.name
@@ -358,6 +358,10 @@ def _per_case(ax, table: pd.DataFrame, column: str, ylabel: str) -> None:
     ax.set_xlabel("speed v (m/s)")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
+    values = table[column].to_numpy(dtype=float)
+    values = values[np.isfinite(values)]
+    if values.size and values.min() > 0 and values.max() / values.min() > 100:
+        ax.set_yscale("log")  # criteria spanning decades (e.g. gaits compared)
     if ax.get_lines():
         ax.legend(fontsize=8)
 
