@@ -10,7 +10,10 @@ Whole robot (:func:`robot_balance`): the change of mechanical energy E = T + V_g
 ((3.3), (3.5), (3.23)) equals the actuator work on the joints minus the kinetic energy lost in the
 impacts (3.35). The work uses the torque Exudyn's trapezoidal rule actually applied: a torque held
 over step k acts as (Γ_k−1 + Γ_k)/2, except on the first step of a phase and on the located last step,
-which start from freshly computed accelerations (:class:`cosim.master.Controller`).
+which start from freshly computed accelerations (:class:`cosim.master.Controller`). With the look-ahead
+coupling's interface damper (:mod:`cosim.master`, "Interface damping") the torque that acted is Γ + c (ω_k − θ̇)
+(:func:`applied_torque`); the FMUs' own E_mech integrate their held ω_k, and the difference per joint is the
+coupling residual (:func:`coupling_table`).
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .actuators import PHYSICAL_JOINTS
+from .actuators import PHYSICAL_JOINTS, role_maps
 
 #: Cumulative outputs summed per interval (J), when the actuator has them.
 ENERGY_OUTPUTS: tuple[str, ...] = ("E_el", "E_mech", "E_stored", "E_loss", "E_unmet", "E_acc_in", "E_acc_out")
@@ -103,6 +106,79 @@ def effective_torque(gamma_held: np.ndarray, phase: np.ndarray) -> np.ndarray:
     return out
 
 
+def applied_torque(timeseries: pd.DataFrame) -> np.ndarray:
+    """Torque (role 1..6) that acted on the plant over each sample interval ``(n − 1, 6)``.
+
+    Without the interface damper (no ``c_iface_i`` columns, or all 0) this is :func:`effective_torque` of the
+    held ``Gamma_i``. With it (:class:`cosim.master.CoSimSettings` ``interface_damping``), the torque at the
+    end of step k is F_k = Γ_k + c_k (ω_k − θ̇_k+1) (``c_iface_i``, ``omega_iface_i``, ``dtheta_i``), and the
+    trapezoidal rule applies ½ (start + F_k), the start being F_k−1 inside a phase and Γ_k (the damper is 0
+    at θ̇ = ω_k) on the first step of a phase and on the located last step (fresh accelerations), as in
+    :func:`effective_torque`.
+    """
+    gamma = timeseries[[f"Gamma_{i}" for i in range(1, 7)]].to_numpy(dtype=float)
+    phase = timeseries["phase"].to_numpy()
+    if "c_iface_1" not in timeseries:
+        return effective_torque(gamma, phase)
+    c = np.nan_to_num(timeseries[[f"c_iface_{i}" for i in range(1, 7)]].to_numpy(dtype=float))
+    if not np.any(c):
+        return effective_torque(gamma, phase)
+    w = np.nan_to_num(timeseries[[f"omega_iface_{i}" for i in range(1, 7)]].to_numpy(dtype=float))
+    rate = timeseries[[f"dtheta_{i}" for i in range(1, 7)]].to_numpy(dtype=float)
+    n = gamma.shape[0]
+    end = gamma[:-1] + c[:-1] * (w[:-1] - rate[1:])  # F_k, the torque at the end of step k
+    out = np.zeros((max(n - 1, 0), gamma.shape[1]))
+    for k in range(n - 1):
+        if phase[k + 1] != phase[k]:
+            continue
+        first = k == 0 or phase[k - 1] != phase[k]
+        last = k + 2 >= n or phase[k + 2] != phase[k]
+        start = gamma[k] if first or last else end[k - 1]
+        out[k] = 0.5 * (start + end[k])
+    return out
+
+
+def coupling_table(timeseries: pd.DataFrame, log: pd.DataFrame) -> pd.DataFrame:
+    """Per physical joint: the work the plant received against the FMU's own E_mech (J).
+
+    ``W_plant`` is Σ applied torque · Δθ (:func:`applied_torque`, the work used in :func:`robot_balance`),
+    ``W_damper`` the part of it due to the interface damper (W_plant − the work of the held FMU torques
+    alone), ``E_mech`` the FMU's cumulative output over the walk (∫ τ_fmu ω_k dt with its held ω_k, used in
+    :func:`joint_mode_table`); ``residual`` = W_plant − E_mech is the coupling residual (the energy the
+    discrete coupling created or removed at that joint), ``residual_rel`` = |residual| / Σ |interval work|.
+    """
+    theta = timeseries[[f"theta_{i}" for i in range(1, 7)]].to_numpy(dtype=float)
+    gamma = timeseries[[f"Gamma_{i}" for i in range(1, 7)]].to_numpy(dtype=float)
+    phase = timeseries["phase"].to_numpy()
+    same = (phase[1:] == phase[:-1])[:, None]
+    d_theta = np.diff(theta, axis=0) * same
+    work = applied_torque(timeseries) * d_theta
+    held = effective_torque(gamma, phase) * d_theta
+    # The physical stance leg of each interval (the master's record at its start sample).
+    stance = timeseries["stance_leg_phys"].ffill().to_numpy()[:-1]
+    rows = []
+    for j, joint in enumerate(PHYSICAL_JOINTS):
+        w_j = np.zeros(len(work))
+        h_j = np.zeros(len(work))
+        for leg in ("left", "right"):
+            sel = stance == leg
+            role = role_maps(leg)[0][j]
+            w_j[sel] = work[sel, role]
+            h_j[sel] = held[sel, role]
+        e_mech = log[f"{joint}.E_mech"].to_numpy(dtype=float) if f"{joint}.E_mech" in log else np.zeros(2)
+        row = {
+            "joint": joint,
+            "W_plant": float(w_j.sum()),
+            "W_damper": float(w_j.sum() - h_j.sum()),
+            "E_mech": float(e_mech[-1] - e_mech[0]) if len(e_mech) else 0.0,
+        }
+        row["residual"] = row["W_plant"] - row["E_mech"]
+        gross = float(np.abs(w_j).sum())
+        row["residual_rel"] = abs(row["residual"]) / gross if gross > 0 else 0.0
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, float]:
     """Whole-robot balance: ΔE = W_act − E_impact + residual (module docstring).
 
@@ -120,10 +196,9 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
             ("dE_robot", "W_actuators", "W_pos", "W_neg", "E_impact_loss", "residual", "residual_rel"), 0.0
         )
     theta = timeseries[[f"theta_{i}" for i in range(1, 7)]].to_numpy(dtype=float)
-    gamma = timeseries[[f"Gamma_{i}" for i in range(1, 7)]].to_numpy(dtype=float)
     phase = timeseries["phase"].to_numpy()
     same = phase[1:] == phase[:-1]
-    work = effective_torque(gamma, phase) * np.diff(theta, axis=0) * same[:, None]
+    work = applied_torque(timeseries) * np.diff(theta, axis=0) * same[:, None]
     t_last = float(timeseries["t"].iloc[-1])
     loss = 0.0
     if len(events):

@@ -20,6 +20,43 @@ working mode, ω and θ, and returns the actuators' torque to Exudyn. Two scheme
   ω = Δθ/Δt (their ∫ torque·ω dt is then the multibody work of that torque), and their torque acts one
   step later. Used automatically for an FMU without FMU-state support.
 
+Interface damping (look-ahead, :attr:`CoSimSettings.interface_damping`, on by default)
+---------------------------------------------------------------------------------------
+With ω held over the step the coupling is explicit in the joint rate: an FMU whose torque answers a change of ω
+within the step like a damper c acts on the plant a step late, which diverges when h c / J > 2 (J the joint's
+inertia). The IEHA swing ankle is the case (issue #7): near rest its vane-seal friction T_c tanh(ω/ω_s) has
+the slope T_c/ω_s = 157 N·m·s/rad, and its hydraulic spring 2β D_a²/V_c = 2.9e4 N·m/rad gives k h/2 = 14 N·m·s/rad
+over a step, on the 2.6e-3 kg·m² swing foot: h c / J ≈ 60 at h = 1 ms, the walk fell within 10 ms. So at each
+step the master measures every FMU's sensitivity over the coming step, c_j = −∂τ(t_k + h)/∂ω
+(:meth:`_Law.sensitivity`: central difference on copies of the FMU state, fmi2Get/SetFMUstate, with the rate
+perturbed over the second half of the step only, so that a response that integrates ω (the chambers' spring)
+is weighted as for the linear rate change the plant makes over the step (½ δ h) and a direct one (the friction)
+fully; the perturbation is the last step's change of ω, at least :data:`SENSITIVITY_DELTA`, a secant across
+the friction's kink rather than its tangent). Exudyn then applies over the step
+
+    τ_applied(ω) = τ_fmu(t_k + h) + c_j (ω_k − ω),
+
+the tree's own joint D-control with velocity offset ω_k (multibody.exudyn_model ``_PhaseRun.set_damping``):
+zero at the step's start, in the implicit solver's Jacobian, so the plant sees the actuator's damping
+implicitly and the loop is stable for any c h / J. It is applied only where it is needed: a joint whose held
+coupling is stable, h c_j ≤ MAX_DAMPING_STEP · J_j (J_j = diag M_θ, the same margin as the PD gains), keeps
+c_j = 0 (measured on the all-IEHA gait-2 walk: the stance joints and hips never need it, the swing ankle at
+every step, the swing knee at 5 % of them, inside its friction band). c_j < 0 is never applied. The FMU itself
+is not told of the correction (its inputs stay ω_k held).
+
+Energy accounting with the damper. The FMUs' balances (:func:`cosim.energy.joint_mode_table`) use their own
+cumulative outputs: E_mech = ∫ τ_fmu ω_k dt with their held ω_k, and they close to rounding. The whole-robot
+balance uses the torque that really acted on the plant, Γ_k + c_k (ω_k − θ̇) through the trapezoidal rule
+(:func:`cosim.energy.applied_torque`, from the ``c_iface_i``, ``omega_iface_i`` and ``dtheta_i`` columns). The
+difference between the two works per joint, W_plant − E_mech, is the coupling residual
+(:func:`cosim.energy.coupling_table`): energy the discrete coupling made or removed (the held ω, the damper's
+linearisation), reported per joint and kept below 1 % of the gross work in the tests (measured on the all-IEHA
+walk: 0.4 % at h = 1 ms, 0.25 % at 0.5 ms; the damper's own work is below 1e-4 J there).
+Measured: the all-IEHA gait-2 walk that fell at t = 10 ms now runs to t = 0.276 s at h = 1 ms, 0.5 ms and
+0.25 ms alike (the same heel-first landing, q_p2 = 0.060–0.063 rad): the coupling is converged and the fall is
+the actuator's tracking of the swing leg's small torques (fmus/README.md, limitations). The cost: two probe
+steps (four half steps) per damped FMU and step.
+
 The ideal built-in acts at once in both. Before t = 0 the FMUs are run for ``warmup`` with the first
 demand and the initial joint rates (ramped up from rest), so that a hydraulic actuator starts pressurised, in
 the steady state of the periodic gait's initial torque and motion.
@@ -98,6 +135,11 @@ MAX_DAMPING_STEP = 0.5
 #: Fraction of the warm-up over which the joint rates ramp from 0 to the initial ones (_Law.warm_up).
 WARMUP_RAMP = 0.5
 
+#: Rate perturbation of the interface Jacobian's central difference (rad/s, _Law.sensitivity): small against
+#: the IEHA's friction smoothing (omega_smooth = 0.01 rad/s), so the tanh is differenced to (δ/ω_s)² = 1e-6
+#: relative; the torques' rounding (1e-14 × 100 N·m) gives c to 1e-7 N·m·s/rad.
+SENSITIVITY_DELTA = 1e-5
+
 
 @dataclass(frozen=True)
 class Gains:
@@ -149,6 +191,9 @@ class CoSimSettings:
             step redone with τ. ``"delayed"``: the FMU follows the multibody step with its mean rate
             Δθ/Δt, and its torque acts one step later (for FMUs without FMU-state support, used
             automatically then). See the module docstring.
+        interface_damping: the look-ahead coupling's interface Jacobian (module docstring, "Interface
+            damping"): each FMU's c_j = −∂τ/∂ω over the step, applied in Exudyn as an implicit joint damper
+            c_j (ω_k − ω). False: the FMU torque alone, held over the step (explicit in ω).
         feed_forward_lead: extra lead (s) of the feed-forward over the actuator: None is 0 for the ideal
             actuator and the look-ahead coupling, h for the delayed one (its torque acts one step late).
         progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
@@ -165,6 +210,7 @@ class CoSimSettings:
     flat_landing_tolerance: float = 2e-3
     warmup: float = 0.3
     coupling: str = "lookahead"
+    interface_damping: bool = True
     feed_forward_lead: float | None = None
     progress: Callable[[float, int], None] | None = None
 
@@ -299,17 +345,25 @@ class Controller:
             self.w2, self.c = gains.omega_n**2, 2.0 * gains.zeta * gains.omega_n
             self.Kp = self.Kd = None
         elif feedback and (gains.omega_n > 0 or gains.zeta > 0):
-            A = biped.mass_matrix(q_k, "single")  # (n, 6, 6) in q_ss
-            Tinv = np.linalg.inv(T_ss)
-            M = np.einsum("ji,njk,kl->nil", Tinv, A, Tinv)  # T⁻ᵀ A T⁻¹
+            M = self._mass(biped, q_k, T_ss)
             self.Kp = gains.omega_n**2 * M
             self.Kd = 2.0 * gains.zeta * gains.omega_n * M
         else:
             self.Kp = self.Kd = None
+        #: each joint's own inertia on the grid (n, 6), diag M_θ (the interface damper's criterion, _Law); None in
+        #: double support, where every FMU's damper is applied
+        self.inertia = None if self.double else np.einsum("nii->ni", self._mass(biped, q_k, T_ss))
         self.feedback_ds = self.double and feedback and (gains.omega_n > 0 or gains.zeta > 0)
         if reference.knee_locked:
             self.ff[:, 1] = 0.0
         self.n = n
+
+    @staticmethod
+    def _mass(biped: Biped, q_k: np.ndarray, T_ss: np.ndarray) -> np.ndarray:
+        """M_θ = T⁻ᵀ A(q) T⁻¹ at the grid states (n, 6, 6), single support (3.28)."""
+        A = biped.mass_matrix(q_k, "single")  # (n, 6, 6) in q_ss
+        Tinv = np.linalg.inv(T_ss)
+        return np.einsum("ji,njk,kl->nil", Tinv, A, Tinv)
 
     def index(self, tau: float) -> int:
         k = round(tau / self.h)
@@ -345,6 +399,12 @@ class _Law:
             and all(getattr(a, "can_rollback", False) for a in actuators)
         )
         self.pending: list[tuple] = [()] * len(actuators)
+        #: joints whose FMU gets the interface damper (look-ahead coupling only)
+        self.damped = [self.lookahead and settings.interface_damping and not i for i in self.is_ideal]
+        self.c_role = np.zeros(6)
+        self.omega_role = np.zeros(6)
+        self.omega_prev = np.zeros(6)  # the physical rates at the previous call (the secant of sensitivity)
+
         self.h_pending = settings.h
         lead = settings.feed_forward_lead
         if lead is None:
@@ -443,6 +503,35 @@ class _Law:
         outputs = [act.outputs() for act in self.acts]
         self.snapshots.append((t, outputs, theta_phys.copy(), tuple(modes), np.array(torque_ref, dtype=float)))
 
+    def joint_damping(self) -> tuple[np.ndarray, np.ndarray]:
+        """The interface damper of the step just commanded, by role: (c, ω_k) (multibody.exudyn_model,
+        ``_PhaseRun.set_damping``; module docstring, "Interface damping")."""
+        return self.c_role, self.omega_role
+
+    def sensitivity(self, act: object, t: float, inputs: tuple, delta: float = 0.0) -> float:
+        """c = −∂τ(t + h)/∂ω of one FMU over the coming step, by central difference on copies of its state.
+
+        The FMU's state was just saved (``save_state``): for each sign it is stepped over [t, t + h/2] with ω and
+        over [t + h/2, t + h] with ω ± δ, then restored; its inputs are set back at the end. The late
+        perturbation weighs a response that integrates ω (the chambers' spring: ½ δ h) as the plant's linear
+        rate change over the step does, and a direct one (the friction) fully. δ = max(``delta``,
+        :data:`SENSITIVITY_DELTA`), ``delta`` being the joint's last change of rate (a secant across the
+        friction's kink). A negative value (the actuator pushing along an unexpected motion) is not applied:
+        returns max(c, 0)."""
+        torque_ref, omega, theta, code = inputs
+        h = self.s.h
+        tau = []
+        delta = max(SENSITIVITY_DELTA, delta)
+        for d in (delta, -delta):
+            act.set_inputs(torque_ref, omega, theta, code)  # type: ignore[attr-defined]
+            act.step(t, 0.5 * h, omega * 0.5 * h)  # type: ignore[attr-defined]
+            act.set_inputs(torque_ref, omega + d, theta, code)  # type: ignore[attr-defined]
+            act.step(t + 0.5 * h, 0.5 * h, (omega + d) * 0.5 * h)  # type: ignore[attr-defined]
+            tau.append(act.torque())  # type: ignore[attr-defined]
+            act.restore_state()  # type: ignore[attr-defined]
+        act.set_inputs(torque_ref, omega, theta, code)  # type: ignore[attr-defined]
+        return max(0.0, -(tau[0] - tau[1]) / (2.0 * delta))
+
     def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         theta = self.T @ q
         dtheta = self.T @ dq
@@ -460,6 +549,8 @@ class _Law:
             raise _AbortError(str(exc)) from None
         self.torque_ref_phys = self.sign * ref[self.index]
         self.held_modes, self.held_codes = self.modes, self.mode_codes
+        c_phys = np.zeros(6)
+        inertia = None if self.controller.inertia is None else self.controller.inertia[k]
         if self.lookahead:  # step the FMUs over [t, t + h] now; their end-of-step torque acts over the step
             omega_phys = self.sign * dtheta[self.index]
             try:
@@ -472,10 +563,16 @@ class _Law:
                     )
                     act.set_inputs(*self.pending[j])
                     act.save_state()
+                    if self.damped[j]:
+                        c_phys[j] = self.sensitivity(act, t, self.pending[j], abs(omega_phys[j] - self.omega_prev[j]))
+                        # Left explicit where the held coupling is stable (h c / J ≤ MAX_DAMPING_STEP, as the PD).
+                        if inertia is not None and c_phys[j] * self.s.h <= MAX_DAMPING_STEP * inertia[self.index[j]]:
+                            c_phys[j] = 0.0
                     act.step(t, self.s.h, self.pending[j][1] * self.s.h)
             except ActuatorError as exc:
                 raise _AbortError(str(exc)) from None
             self.h_pending = self.s.h
+            self.omega_prev = omega_phys
         else:  # delayed coupling (or all ideal): the ideal joints act at once
             for j, act in enumerate(self.acts):
                 if self.is_ideal[j]:
@@ -483,7 +580,27 @@ class _Law:
         phys = np.array([act.torque() for act in self.acts])
         gamma = np.empty(6)
         gamma[self.index] = self.sign * phys
-        self.records.append((self.phase, self.k, t, self.stance, ref.copy(), gamma.copy(), self.mode_codes, self.modes))
+        # The interface damper of this step, by role (Γ_role = s Γ_phys and ω_role = s ω_phys, so c is the same).
+        self.c_role = np.zeros(6)
+        self.c_role[self.index] = c_phys
+        if self.ref.knee_locked:
+            self.c_role[1] = 0.0  # the lock carries the stance knee (simulate_walk gives it no damper either)
+        self.omega_role = np.array(dtheta, dtype=float)
+
+        self.records.append(
+            (
+                self.phase,
+                self.k,
+                t,
+                self.stance,
+                ref.copy(),
+                gamma.copy(),
+                self.mode_codes,
+                self.modes,
+                self.c_role.copy(),
+                self.omega_role.copy(),
+            )
+        )
         self.k += 1
         if self.s.progress is not None and t >= self.next_progress:
             self.s.progress(t, self.steps)
@@ -524,7 +641,9 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
         sample on), ``theta_ref_i``, reactions ``R1x, R1y, M1``, ``zmp``, ``knee_lock_torque``, and per
         physical joint ``<joint>.<output>`` for every Real FMU output (cumulative energies at the sample),
         ``<joint>.theta`` (physical angle), ``<joint>.torque_ref``, ``<joint>.mode`` (FMU input) and
-        ``<joint>.working_mode``; ``E_robot`` the mechanical energy (kinetic + gravity + springs, J).
+        ``<joint>.working_mode``; ``E_robot`` the mechanical energy (kinetic + gravity + springs, J); ``dtheta_i``
+        the role rates, and per role the interface damper held from the sample on, ``c_iface_i`` (N·m·s/rad,
+        0 where none) and ``omega_iface_i`` (its velocity offset ω_k, rad/s) (module docstring).
 
     Raises:
         ValueError: bad arguments (a wrong type); everything that happens during the walk is a status.
@@ -649,11 +768,15 @@ def _assemble(
             "stance_leg_phys": [r[3] for r in law.records],
             **{f"Gamma_ref_{i + 1}": [r[4][i] for r in law.records] for i in range(6)},
             **{f"Gamma_cmd_{i + 1}": [r[5][i] for r in law.records] for i in range(6)},
+            **{f"c_iface_{i + 1}": [r[8][i] for r in law.records] for i in range(6)},
+            **{f"omega_iface_{i + 1}": [r[9][i] for r in law.records] for i in range(6)},
         }
     )
     frame = samples.merge(rec, on=["phase", "k"], how="left")
+    dtheta = _theta_general(samples[[f"d{c}" for c in GENERAL_COORDINATES]].to_numpy())  # linear in q
     for i in range(6):
         frame[f"theta_{i + 1}"] = theta[:, i]
+        frame[f"dtheta_{i + 1}"] = dtheta[:, i]
         frame = frame.rename(columns={f"Gamma{i + 1}": f"Gamma_{i + 1}"})
     # Reference angles at each sample (gait 3: the single-support reference starts at T_ds).
     tau = frame["t"].to_numpy() - frame.groupby("phase")["t"].transform("first").to_numpy()

@@ -480,7 +480,9 @@ class ExudynBiped:
                     jointType=joint_types[link.joint],
                     jointHT=ht,
                     parent=max(link.parent - first, -1),
-                    PDcontrol=(float(stiffness[j]), 0.0) if self.springs is not None else None,
+                    # Always a PD term (P = the spring or 0, D = 0): its D part is the co-simulation's interface
+                    # damper (_PhaseRun, ``joint_damping``), set per step; with P = D = 0 it adds nothing.
+                    PDcontrol=(float(stiffness[j]), 0.0),
                     graphicsDataList=[],
                 )
             )
@@ -490,8 +492,8 @@ class ExudynBiped:
             gravity=[0.0, -p.g, 0.0],
             baseOffset=[lay.base[0], lay.base[1], 0.0],
             jointForceVector=np.zeros(n),
-            jointPositionOffsetVector=offset[first:] if self.springs is not None else None,
-            jointVelocityOffsetVector=np.zeros(n) if self.springs is not None else None,
+            jointPositionOffsetVector=offset[first:],
+            jointVelocityOffsetVector=np.zeros(n),
             show=False,
         )
         node = mbs.GetObject(tree)["nodeNumber"]
@@ -1121,6 +1123,37 @@ class _PhaseRun:
             gamma[1] = 0.0
         return gamma
 
+    def set_damping(self, reset: bool = False) -> None:
+        """Step sampling: the interface damper of the step just commanded (co-simulation, issue #7).
+
+        A step law may have a method ``joint_damping() -> (c (6,), omega (6,))``, read right after the law's
+        call: over the step, joint i gets the extra torque c_i (omega_i − θ̇_i), c_i ≥ 0 (N·m·s/rad), omega_i
+        the rate the actuator was told (rad/s). It is the tree's own joint D-control, so the implicit solver
+        sees it in its Jacobian (the damping acts implicitly, stable for any c h / J); at the start of the
+        step (θ̇ = omega) it is 0. ``reset``: remove it (the end of a phase). Without the method nothing is
+        set. The stance knee under the knee lock gets none (the lock carries it; Γ2 = 0)."""
+        method = getattr(self.torque, "joint_damping", None)
+        if method is None or self.sampling != "step":
+            return
+        if reset:
+            c, w = np.zeros(N_JOINTS), np.zeros(N_JOINTS)
+        else:
+            c, w = (np.array(v, dtype=float).reshape(-1) for v in method())
+            if (
+                c.shape != (N_JOINTS,)
+                or w.shape != (N_JOINTS,)
+                or not (np.all(np.isfinite(c)) and np.all(np.isfinite(w)))
+            ):
+                raise ValueError(f"joint_damping must return two arrays of {N_JOINTS} finite values, got {c!r}, {w!r}")
+            if np.any(c < 0):
+                raise ValueError(f"joint_damping: the damping must be ≥ 0 (a negative damper is unstable), got {c!r}")
+            if self.knee_lock:
+                c[1] = 0.0
+        # Joint i is the tree coordinate z_j = s θ_i (P is a signed selection): D_j = c_i, offset s omega_i.
+        mbs, tree = self.sys.mbs, self.sys.tree
+        mbs.SetObjectParameter(tree, "jointDControlVector", np.abs(self.PT) @ c)
+        mbs.SetObjectParameter(tree, "jointVelocityOffsetVector", self.PT @ w)
+
     def force_function(self, mbs: exu.MainSystem, t: float, item: int, x: list, dx: list) -> np.ndarray:
         try:
             return self.PT @ self.law(self.t_solve + t, np.asarray(x), np.asarray(dx))
@@ -1143,6 +1176,7 @@ class _PhaseRun:
             if self.sampling == "step" and k > 0:  # step 0's torque was set before the solver started
                 self.held = self.law(t_start, x, dx)
                 mbs.SetObjectParameter(self.sys.tree, "jointForceVector", self.PT @ self.held)
+                self.set_damping()
                 self.samples[k] = (*self.samples[k][:5], self.held.copy())
             return True
         except BaseException as exc:
@@ -1226,6 +1260,7 @@ class _PhaseRun:
                 # Pitfall: the implicit solver computes the initial accelerations before the first
                 # PreStepUserFunction, so the first step's torque must already be in place.
                 self.held = self.law(self.t0, x0, dx0)
+                self.set_damping()
             mbs.SetObjectParameter(tree, "jointForceVector", self.PT @ self.held)
             ok = self.solve(x0, dx0, self.t0, n_steps, self.h)
             if not ok and self.stop is None:
@@ -1241,6 +1276,7 @@ class _PhaseRun:
             mbs.SetPreStepUserFunction(0)
             mbs.SetObjectParameter(tree, "forceUserFunction", 0)
             mbs.SetObjectParameter(tree, "jointForceVector", np.zeros(self.PT.shape[0]))
+            self.set_damping(reset=True)
         return self.result(event, status, reason)
 
     def locate_event(self, name: str) -> tuple[str, str]:
@@ -1254,6 +1290,8 @@ class _PhaseRun:
         self.held = held_a
         if self.sampling == "step":
             self.sys.mbs.SetObjectParameter(self.sys.tree, "jointForceVector", self.PT @ held_a)
+            # The interface damper (set_damping) is still that of the step from sample k − 1: the law was not
+            # called at sample k (check_points stopped first), so the located step keeps it.
 
         def height_after(tau: float) -> float:
             if not self.solve(x_a, dx_a, t_a, 1, tau):

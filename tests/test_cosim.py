@@ -14,7 +14,7 @@ import pytest
 
 from cosim import ActuatorSpec, CoSimSettings, Gains, ReferenceGait, run_cosim
 from cosim.actuators import FMU_BUILD, PHYSICAL_JOINTS, ActuatorError, role_of, working_modes
-from cosim.energy import effective_torque, joint_mode_table, robot_balance
+from cosim.energy import applied_torque, coupling_table, effective_torque, joint_mode_table, robot_balance
 from cosim.master import STATUSES
 from multibody import HYDROID
 
@@ -174,11 +174,12 @@ def test_ieha_balances_close_per_joint_and_for_the_robot(gait2: ReferenceGait) -
 @needs_fmus
 @pytest.mark.xfail(
     strict=True,
-    reason="the IEHA swing ankle cannot hold the 2.6e-3 kg·m² swing foot: its demands (0.1–0.8 N·m) lie below "
-    "its seal friction (1.57 N·m) and the distributor's S2 hold (D_a·dp_switch/10 = 0.26 N·m), and its torque "
-    "loop's output impedance (k_h/ω_c ≈ 140 N·m·s/rad) coupled through the held ω is unstable at h = 1 ms "
-    "(Z·h/J ≈ 56): the foot lands heel first at t = 10 ms (q_p2 = 0.028 rad); at h = 5e-5 s it still drifts "
-    "0.08 rad and lands at t = 0.27 s (fmus/README.md, co-simulation limits)",
+    reason="the coupling is stable and converged in h (interface damper, test_ieha_at_every_joint_is_stable_with_"
+    "the_interface_damper), but the IEHA does not track the swing leg's small torques: swing knee 2.0 N·m rms "
+    "(stuck in its seal friction, 1.08 N·m, while asked 2–3.8 N·m), swing ankle 0.19 N·m rms on 0.1–0.8 N·m "
+    "demands (below its seal friction, 1.57 N·m, and inside the controller's 0.79 N·m 'no torque' band where the "
+    "distributor S2 locks the vane); the foot drifts 0.078 rad and lands heel first at t = 0.276 s "
+    "(q_p2 = 0.061 rad) at h = 1 ms and 0.5 ms alike (fmus/README.md, co-simulation limits)",
 )
 def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGait) -> None:
     per_metre = []
@@ -188,6 +189,68 @@ def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGai
         table = joint_mode_table(res.actuator_log, res.output_names)
         per_metre.append(table.E_el.sum() / res.distance_m)
     assert per_metre[1] == pytest.approx(per_metre[0], rel=1e-2)
+
+
+#: The interface damper (cosim.master, "Interface damping") on the all-IEHA walk: the fall is the actuator's, not the
+#: coupling's, when halving h moves it by less than this (s); measured 0.1 ms between h = 1 ms and 0.5 ms.
+CONVERGED_FALL_TIME = 2e-3
+#: The coupling residual Σ_j (W_plant − E_mech) over the gross plant work (cosim.energy.coupling_table); measured
+#: 0.4 % at h = 1 ms, 0.25 % at 0.5 ms (first order in h: the FMUs integrate the held ω_k, the plant the trapezoid).
+COUPLING_RESIDUAL_TOLERANCE = 1e-2
+
+
+@needs_fmus
+def test_ieha_at_every_joint_is_stable_with_the_interface_damper(gait2: ReferenceGait) -> None:
+    """Issue #7: with ω held over the step the IEHA swing ankle (seal friction T_c/ω_s = 157 N·m·s/rad near rest,
+    hydraulic spring 2β D_a²/V_c = 2.9e4 N·m/rad) on the 2.6e-3 kg·m² foot is unstable at h = 1 ms (h c/J ≈ 60): the
+    walk falls within 20 ms. With the FMU's sensitivity c = −∂τ/∂ω applied as an implicit joint damper the coupling is
+    stable; what remains is the IEHA's own tracking (the strict xfail above), the same at h = 1 ms and 0.5 ms."""
+    explicit = run_cosim(gait2, CoSimSettings(n_steps=1, actuator=ActuatorSpec("ieha"), interface_damping=False))
+    assert explicit.status != "completed" and explicit.t_status < 0.02, (explicit.status, explicit.t_status)
+    runs = {}
+    for h in (1e-3, 5e-4):
+        res = run_cosim(gait2, CoSimSettings(n_steps=1, h=h, actuator=ActuatorSpec("ieha")))
+        assert res.status in STATUSES
+        assert res.t_status > 0.25, (res.status, res.reason, res.t_status)
+        frame = res.timeseries
+        assert (frame["c_iface_6"].dropna() > 0).mean() > 0.5, "the damper acts on the swing ankle"
+        assert (frame[["c_iface_1", "c_iface_2", "c_iface_3"]].fillna(0.0) == 0).all().all(), (
+            "the stance joints' held coupling is stable (h c / J ≤ MAX_DAMPING_STEP): left explicit"
+        )
+        table = joint_mode_table(res.actuator_log, res.output_names)
+        assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+        robot = robot_balance(frame, res.events)
+        assert robot["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+        coupling = coupling_table(frame, res.actuator_log)
+        assert coupling.W_plant.sum() == pytest.approx(robot["W_actuators"], rel=1e-12), "one work, two tables"
+        gross = robot["W_pos"] - robot["W_neg"]
+        assert abs(coupling.residual.sum()) < COUPLING_RESIDUAL_TOLERANCE * gross
+        runs[h] = res
+    assert runs[5e-4].t_status == pytest.approx(runs[1e-3].t_status, abs=CONVERGED_FALL_TIME)
+
+
+def test_applied_torque_adds_the_interface_damper() -> None:
+    """The torque that acted on the plant with the damper c (ω_k − θ̇): F_k = Γ_k + c_k (ω_k − θ̇_k+1) at the end of
+    step k, the trapezoidal mean ½ (F_k−1 + F_k) inside a phase, ½ (Γ_k + F_k) on its first and located last step."""
+    rng = np.random.default_rng(3)
+    n = 6
+    frame = pd.DataFrame({"phase": [0, 0, 0, 0, 1, 1]})
+    gamma, c, w, rate = (rng.normal(size=(n, 6)) for _ in range(4))
+    c = np.abs(c)
+    for i in range(6):
+        frame[f"Gamma_{i + 1}"] = gamma[:, i]
+        frame[f"c_iface_{i + 1}"] = c[:, i]
+        frame[f"omega_iface_{i + 1}"] = w[:, i]
+        frame[f"dtheta_{i + 1}"] = rate[:, i]
+    out = applied_torque(frame)
+    end = gamma[:-1] + c[:-1] * (w[:-1] - rate[1:])
+    np.testing.assert_allclose(out[0], 0.5 * (gamma[0] + end[0]))
+    np.testing.assert_allclose(out[1], 0.5 * (end[0] + end[1]))
+    np.testing.assert_allclose(out[2], 0.5 * (gamma[2] + end[2]))  # located last step
+    np.testing.assert_array_equal(out[3], 0.0)  # the impact
+    np.testing.assert_allclose(out[4], 0.5 * (gamma[4] + end[4]))
+    frame[[f"c_iface_{i + 1}" for i in range(6)]] = 0.0
+    np.testing.assert_array_equal(applied_torque(frame), effective_torque(gamma, frame["phase"].to_numpy()))
 
 
 def _electric_table(

@@ -257,6 +257,55 @@ def test_step_and_continuous_sampling_agree_for_a_constant_torque() -> None:
     assert np.all(runs[1].torque == torque)
 
 
+#: The step law's damper and the continuous law −c θ̇ are both solved by the implicit trapezoidal rule: they agree
+#: to the Newton tolerance (measured 1e-12 rad).
+DAMPER_AGREEMENT = 1e-8
+
+
+#: The damper's velocity offset (rad/s): the torque is c (offset − θ̇6).
+OFFSET_RATE = 0.3
+
+
+class _DampedStep:
+    """A step law (torque held over the step) with a joint damper c on the swing ankle, velocity offset fixed."""
+
+    def __init__(self, torque: np.ndarray, c: float) -> None:
+        self.torque, self.c = torque, c
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        return self.torque
+
+    def joint_damping(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.array([0, 0, 0, 0, 0, self.c]), np.array([0, 0, 0, 0, 0, OFFSET_RATE])
+
+
+def test_a_step_laws_joint_damper_is_implicit() -> None:
+    """The co-simulation's interface damper (cosim.master, "Interface damping"): ``joint_damping`` of a step law is
+    the tree's joint D-control, in the implicit solver. c = 157 N·m·s/rad on the swing ankle (the IEHA's seal
+    friction near rest) is c h / J ≈ 60 on the 2.6e-3 kg·m² foot: held explicitly (c (ω − θ̇_k) over the step) it
+    diverges at h = 1 ms; as the damper it equals the continuous law c (ω − θ̇6)."""
+    c = 157.0
+    torque = np.array([20.0, -10.0, 5.0, 3.0, -2.0, 0.5])
+    q0 = np.array([0.0, -0.05, 0.0, 0.1, 0.0, 0.02])
+    eb = ExudynBiped("single")
+    theta_rate = eb.P[5] @ eb.S  # θ̇6 = (P S) q̇
+    dq0 = np.linalg.solve(eb.P @ eb.S, np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]))  # the swing ankle at 1 rad/s
+
+    def continuous(t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        return torque + np.array([0, 0, 0, 0, 0, c]) * (OFFSET_RATE - theta_rate @ dq)
+
+    damped = eb.simulate(q0, dq0, 0.05, torque=_DampedStep(torque, c), sampling="step")
+    reference = eb.simulate(q0, dq0, 0.05, torque=continuous)
+    assert np.max(np.abs(damped.q - reference.q)) < DAMPER_AGREEMENT
+    assert np.all(damped.torque == torque), "the recorded torque is the held one; the damper is the law's to report"
+    held = eb.simulate(q0, dq0, 0.05, torque=continuous, sampling="step")
+    rates = np.abs(held.dq @ theta_rate)
+    assert held.status == "solver_failure" or rates.max() > 100.0 * rates[0], "the held damper diverges"
+    after = eb.simulate(q0, dq0, 0.05, torque=lambda t, q, dq: torque, sampling="step")
+    free = eb.simulate(q0, dq0, 0.05, torque=lambda t, q, dq: torque)
+    assert np.max(np.abs(after.q - free.q)) < 1e-12, "the damper is removed at the end of the phase"
+
+
 @pytest.mark.parametrize("sampling", ["continuous", "step"])
 def test_a_faulty_torque_law_raises_its_own_error_and_the_model_stays_usable(sampling: str) -> None:
     eb = ExudynBiped("single")
