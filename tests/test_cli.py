@@ -21,6 +21,7 @@ def test_main_job_runs_the_embedded_main_study(monkeypatch: pytest.MonkeyPatch) 
     (args,) = seen
     assert args.study_command == "run" and args.file == cli.MAIN_STUDY and args.out == cli.MAIN_OUT
     spec = load_study(cli.MAIN_STUDY)
+    assert spec.name == "main"
     assert {c.gait for c in spec.cases.values()} == {2} and len(spec.speeds) == 3
     assert spec.cosim is not None and spec.cosim.actuator == "ieha"
     assert any(c.stores_energy for c in spec.cases.values()) and spec.cases[spec.reference].case == "A"

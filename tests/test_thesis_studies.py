@@ -32,7 +32,8 @@ ROW_STATUSES = {"optimal", "infeasible", "not_converged", "error", "missing", "r
 def test_every_thesis_study_has_a_file_with_a_reduced_variant() -> None:
     for name in STUDIES:
         spec = load_study(THESIS / f"{name}.toml")
-        assert spec.name == name and spec.reduced_speeds is not None and len(spec.reduced_speeds) == 2
+        assert spec.name == name and (THESIS / f"{name}.toml").stem == spec.name
+        assert spec.reduced_speeds is not None and len(spec.reduced_speeds) == 2
         reduced = spec.reduced()
         assert reduced.starts == 1 and reduced.name == f"{name}-reduced" and reduced.variant == "reduced"
 

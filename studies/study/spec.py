@@ -383,11 +383,13 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         joints_raw = cosim_table.get("joints", {})
         if not isinstance(joints_raw, dict):
             raise loc.error(("cosim",), "joints", f'must be a table {{ knee = "ieha" }}, got {joints_raw!r}')
-        for kind, name in joints_raw.items():
+        for kind, joint_actuator in joints_raw.items():
             if kind not in ("ankle", "knee", "hip"):
                 raise loc.error(("cosim",), "joints", f"joint kinds are ankle, knee, hip; got {kind!r}")
-            if name not in ACTUATORS:
-                raise loc.error(("cosim",), "joints", f"{kind}: must be one of {', '.join(ACTUATORS)}, got {name!r}")
+            if joint_actuator not in ACTUATORS:
+                raise loc.error(
+                    ("cosim",), "joints", f"{kind}: must be one of {', '.join(ACTUATORS)}, got {joint_actuator!r}"
+                )
         cosim = CosimSpec(actuator, steps, h, tuple(sorted(joints_raw.items())))
 
     k_sweep = _k_sweep(loc, _table(loc, data, "k_sweep", required=False), gait, cases, reference, speeds)
