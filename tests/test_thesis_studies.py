@@ -91,6 +91,9 @@ def test_published_report_is_valid_for_the_current_study_file(folder: Path) -> N
     provenance = json.loads((folder / PROVENANCE).read_text())
     assert provenance["study"] == folder.name and provenance["variant"] == "full"
     assert re.fullmatch(r"[0-9a-f]{40}", provenance["git_commit"]), "published from a clean checkout"
+    assert provenance["results_git_commits"] and all(
+        re.fullmatch(r"[0-9a-f]{40}", c) for c in provenance["results_git_commits"]
+    ), "every optimisation made by committed code"
     current = THESIS / provenance["study_file"]
     assert current.is_file() and provenance["study_text"] == current.read_text(encoding="utf-8")
     import tomllib

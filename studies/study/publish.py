@@ -2,7 +2,8 @@
 
 What is committed: ``report.md``, its PNG figures, the tidy table as ``results.csv`` (plus
 ``k_sweep.csv`` for gait 3's preliminary study), and ``provenance.json``: the study file's text, the
-git commit of the code that made the results, the run (workers, wall time) and the date. The results
+git commits of the code that computed the optimisations (each result records its own) and of the
+code that wrote the report, the run (workers, wall time) and the date. The results
 store itself stays out of the repository. ``tests/test_published_reports.py`` re-reads every
 published report and validates it against the current study files and table format.
 """
@@ -51,12 +52,18 @@ def publish(out: str | Path, dest: str | Path) -> Path:
     for png in sorted((out / FIGURES).glob("*.png")):
         shutil.copy2(png, tmp / FIGURES / png.name)
     code = Path(__file__).resolve().parents[2]
+    made_by = set()
+    for rel in manifest["units"]:
+        result = out / rel / "result.json"
+        if result.is_file():
+            made_by.add(json.loads(result.read_text()).get("provenance", {}).get("git_commit", "unknown"))
     provenance = {
         "study": manifest["study"],
         "variant": manifest.get("variant", "full"),
         "study_file": Path(manifest["study_file"]).name,
         "study_text": manifest["study_text"],
         "git_commit": git_commit(code),
+        "results_git_commits": sorted(made_by),
         "published_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "run": manifest.get("run", {}),
     }
@@ -69,7 +76,8 @@ def publish(out: str | Path, dest: str | Path) -> Path:
     with (tmp / REPORT_MD).open("a", encoding="utf-8") as f:
         f.write(
             f"\n## Provenance\n\nStudy file `studies/thesis/{provenance['study_file']}` ({provenance['variant']}); "
-            f"code at commit `{provenance['git_commit']}`; published {provenance['published_utc']}{how}. "
+            f"optimisations computed by commit {', '.join(f'`{c}`' for c in provenance['results_git_commits'])}; "
+            f"report and walks by commit `{provenance['git_commit']}`; published {provenance['published_utc']}{how}. "
             f"The tidy table is `{RESULTS_CSV}`; `{PROVENANCE}` holds the study text.\n"
         )
     if dest.exists():
