@@ -27,8 +27,22 @@ Parametrisation (model.md §9, a regular one):
   τ = 0, ⅓, ⅔, 1 of the double support, in units of the weight: the 4 coefficients of §4.6.1 in a
   better-conditioned basis), ``peak_power`` (epigraph variables, as gaits 1/2).
 
+Units of the vector: every entry O(1), as SLSQP needs (model.md §9): K in units of ``Scales.stiffness``
+(100 N·m/rad) and the peak powers in units of ``Scales.power`` (100 W), unlike gaits 1/2, which hold
+them in N·m/rad and W. With them in SI, SLSQP's first steps (unit quasi-Newton matrix) moved the motion
+and hardly the peaks or K, and C_hex / C_s did not converge at 1.2 m/s. ``GaitResult.springs`` and the
+criteria are in SI; :meth:`DoubleSupportGait.peak_powers` gives the peaks in W.
+
 The free dimension is the thesis' 22 − 2 = 20 (the two heel-velocity conditions of the NOTE are solved,
 not counted); with the knee locked 17 (β optimised) or 16, the thesis' 19 / 18 − 2.
+
+Knee locked at 1.2 m/s (measured, C1, from the default start, warm from the case-A optimum and from
+five of six seeded starts; the sixth stalls higher): the elastic feasibility problem min s,
+g − margin + s ≥ 0 (see :meth:`~studies.gait.optimize.CompiledProblem.restore_feasibility`) ends
+at s ≈ 8.4e-4 with β = 0 (its bound, a straight locked knee), the rows at −s being joint-rate limits of
+the hips, the ankles and the rear knee, slip, ZMP and clearance: the gait exists with every rate within
+about 0.998 of its limit, but not within the optimiser's margin (|θ̇| ≤ 0.9975 of the limit for the
+default 5e-3), so the optimiser reports it infeasible. At 1.0 m/s it is feasible (s = 0).
 
 Double support in between is a closed chain: the spline runs on the independent coordinates
 (q_p1, q1, q2, q3, q5) and the rear leg's (q4, q_p2) follow from toe 2 held at (−d, 0) at every sample,
@@ -67,17 +81,15 @@ from .criteria import Criteria, compute_criteria
 from .layout import Block, ParameterLayout
 from .result import COORDINATES
 from .single_support_gait import (
-    _SPRING_ROLES,
     OBJECTIVES,
     SAMPLED_WITH_MARGIN,
-    GaitTuning,
-    Scales,
     flat_foot_conditions,
     flat_impulse_conditions,
     joint_limit_conditions,
     trapezoid_weights,
 )
 from .spline import SplineBasis, uniform_grid
+from .tuning import GAIT3_SCALES, SPRING_ROLES, GaitTuning
 
 _B_SS_INV = np.linalg.inv(B_SS)
 _E_DS = leg_exchange_matrix("double")
@@ -120,13 +132,13 @@ def spring_mask(mode: int, joint: str) -> dict[str, np.ndarray]:
     """Per-phase 0/1 masks ``(6,)`` over the joint roles (3.28) of ``joint``'s springs in ``mode``."""
     if mode not in SPRING_MODES:
         raise ValueError(f"mode must be one of 1..6, got {mode!r}")
-    if joint not in _SPRING_ROLES:
+    if joint not in SPRING_ROLES:
         raise ValueError(f"joint must be 'ankle', 'knee' or 'hip', got {joint!r}")
     out = {}
     for phase, legs in SPRING_MODES[mode].items():
         mask = np.zeros(6)
         for leg in legs:
-            mask[_SPRING_ROLES[joint][_LEG_SIDE[leg]]] = 1.0
+            mask[SPRING_ROLES[joint][_LEG_SIDE[leg]]] = 1.0
         out[phase] = mask
     return out
 
@@ -193,7 +205,7 @@ class DoubleSupportGait:
         self.objective = objective
         self.biped = biped
         self.tuning = tuning or GaitTuning()
-        self.scales = Scales()
+        self.scales = GAIT3_SCALES
         self.mode = None
         if case.has_springs:
             self.mode = case.mode if case.mode is not None else self.DEFAULT_MODES[case.case]
@@ -251,12 +263,17 @@ class DoubleSupportGait:
         blocks.append(block("via", ["via_q5"], -ang, ang, 0.05))
         blocks.append(Block("timing", ("ds_fraction",), (self.FRACTION_BOUNDS[0],), (self.FRACTION_BOUNDS[1],), 0.03))
         if self.case.optimise_stiffness:
-            blocks.append(Block("stiffness", ("K",), (0.0,), (self.case.k_max,), 20.0))
+            # In units of Scales.stiffness (100 N·m/rad), O(1) like the other parameters (model.md §9).
+            unit = self.scales.stiffness
+            blocks.append(Block("stiffness", ("K",), (0.0,), (self.case.k_max / unit,), 20.0 / unit))
         if not self.r2x_closed_form:
             blocks.append(block("r2x", [f"R2x_{i}" for i in range(4)], -1.0, 1.0, 0.02))
         if self.objective in ("hydraulic", "storage"):
             n_peak = 5 if (self.objective == "storage" and locked) else 6
-            blocks.append(block("peak_power", [f"P{i}" for i in range(n_peak)], 0.0, 5.0e3, 10.0))
+            # In units of Scales.power (100 W), O(1) like the angles and rates (model.md §9): in W, SLSQP's
+            # first steps (unit quasi-Newton matrix) moved the motion, not the peaks, and never recovered.
+            unit = self.scales.power
+            blocks.append(block("peak_power", [f"P{i}" for i in range(n_peak)], 0.0, 5.0e3 / unit, 10.0 / unit))
         return ParameterLayout(tuple(blocks))
 
     # ------------------------------------------------------------ unpacking
@@ -270,7 +287,10 @@ class DoubleSupportGait:
         """Per-role stiffness ``(6,)`` (N·m/rad) engaged in ``phase`` (``"double"`` or ``"single"``)."""
         if not self.case.has_springs:
             return xp.asarray(np.zeros(6))
-        value = self.layout.get(x, "stiffness")[0] if self.case.optimise_stiffness else self.case.stiffness
+        if self.case.optimise_stiffness:
+            value = self.layout.get(x, "stiffness")[0] * self.scales.stiffness
+        else:
+            value = self.case.stiffness
         return xp.asarray(self.masks[phase]) * value
 
     def ss_end_configuration(self, x: object, xp: ModuleType) -> object:
@@ -545,9 +565,13 @@ class DoubleSupportGait:
         """∫ over the step of per-sample values given on both grids (trapezoid per phase)."""
         return step["T_ds"] * (step["ds"]["weights"] @ ds_values) + step["T_ss"] * (step["ss"]["weights"] @ ss_values)
 
+    def peak_powers(self, x: object) -> object:
+        """The peak-power epigraph variables in W (the vector holds them in units of ``Scales.power``)."""
+        return self.layout.get(x, "peak_power") * self.scales.power
+
     def _peak_constraints(self, x: object, step: dict, xp: ModuleType) -> object:
         sc = self.scales
-        peak = self.layout.get(x, "peak_power")
+        peak = self.peak_powers(x)
         power = xp.concatenate([step["ds"]["power"], step["ss"]["power"]])
         if self.objective == "storage" and self.case.knee_locked:
             roles = [0, 2, 3, 5]
@@ -583,7 +607,7 @@ class DoubleSupportGait:
 
             value = self._integral(step, smooth(ds["power"]), smooth(ss["power"])) / d
         else:
-            peak = self.layout.get(x, "peak_power")
+            peak = self.peak_powers(x)
             if self.objective == "storage" and self.case.knee_locked:
                 value = duration * (xp.sum(peak[:4]) + 2.0 * peak[4]) / d
             else:
@@ -732,13 +756,20 @@ class DoubleSupportGait:
         if layout.has("peak_power"):
             n_peak = len(layout.get(np.zeros(layout.size), "peak_power"))
             values["peak_power"] = np.zeros(n_peak)
-            x = layout.pack(values)
-            st = self.step(x, self.grids(21), np)
-            peaks = np.abs(np.concatenate([st["ds"]["power"], st["ss"]["power"]])).max(axis=0)
-            if n_peak == 5:
-                peaks = np.array([peaks[0], peaks[2], peaks[3], peaks[5], max(peaks[1], peaks[4])])
-            values["peak_power"] = 1.1 * peaks + 1.0
+            return self.with_motion_peaks(np.clip(layout.pack(values), layout.lower, layout.upper))
         return np.clip(layout.pack(values), layout.lower, layout.upper)
+
+    def with_motion_peaks(self, x: np.ndarray, n_grid: int = 21) -> np.ndarray:
+        """``x`` with its peak-power variables just above its motion's own: 1.1 × the sampled peak + 1 W
+        per role (the knee of C_s with the knee locked: the larger of its two roles' peaks)."""
+        x = np.array(x, dtype=float)
+        st = self.step(x, self.grids(n_grid), np)
+        peaks = np.abs(np.concatenate([st["ds"]["power"], st["ss"]["power"]])).max(axis=0)
+        index = self.layout.index("peak_power")
+        if index.stop - index.start == 5:
+            peaks = np.array([peaks[0], peaks[2], peaks[3], peaks[5], max(peaks[1], peaks[4])])
+        x[index] = (1.1 * peaks + 1.0) / self.scales.power
+        return np.clip(x, self.layout.lower, self.layout.upper)
 
     # ------------------------------------------------------------ results
     def criteria(self, step: dict) -> Criteria:

@@ -233,12 +233,18 @@ class CompiledProblem:
         return fun, cons
 
     def restore_feasibility(
-        self, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray, iterations: int = 300
+        self, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray, iterations: int = 300, elastic: int = 200
     ) -> np.ndarray:
-        """A point near ``x0`` that (nearly) satisfies the constraints: min Σ h² + Σ min(0, g − margin)².
+        """A point near ``x0`` that (nearly) satisfies the constraints.
 
-        Bounded quasi-Newton (L-BFGS-B) with the exact Jacobian. Gait 3 uses it before SLSQP, whose
-        linearised subproblem is often incompatible at a start far from feasible.
+        First min Σ h² + Σ min(0, g − margin)² by bounded quasi-Newton (L-BFGS-B) with the exact
+        Jacobian; then, if that point still violates a row, the elastic ℓ∞ problem
+        min s subject to g − margin + s ≥ 0, |h| ≤ s, s ≥ 0 by SLSQP (at most ``elastic`` iterations;
+        0 skips it), kept only if it lowers the largest violation. Gait 3 uses it before SLSQP, whose
+        linearised subproblem is often incompatible at a start far from feasible. The squared penalty
+        stalls with many rows slightly violated (its gradient vanishes with the violations); the ℓ∞
+        phase moves them all at once and typically reaches s = 0 in a few iterations (measured at
+        1.2 m/s: gait-3 cases B1, B2 and the knee-locked C1, which the penalty alone left infeasible).
         """
         from scipy.optimize import minimize as _minimize
 
@@ -251,6 +257,16 @@ class CompiledProblem:
             grad = 2.0 * (h @ j[1 : 1 + n_eq] + g @ j[1 + n_eq :])
             return float(h @ h + g @ g), grad
 
+        def worst(x: np.ndarray) -> float:
+            v = self._eval(x)[0]
+            if not np.all(np.isfinite(v)):
+                return math.inf
+            return max(
+                0.0,
+                float(np.max(margin - v[1 + n_eq :], initial=0.0)),
+                float(np.max(np.abs(v[1 : 1 + n_eq]), initial=0.0)),
+            )
+
         with np.errstate(all="ignore"):
             res = _minimize(
                 penalty,
@@ -261,7 +277,39 @@ class CompiledProblem:
                 options={"maxiter": iterations},
             )
         x = np.asarray(res.x, dtype=float)
-        return x if np.all(np.isfinite(x)) else x0
+        x = x if np.all(np.isfinite(x)) else np.asarray(x0, dtype=float)
+        s0 = worst(x)
+        if elastic <= 0 or s0 == 0.0 or not math.isfinite(s0):
+            return x
+
+        def level(z: np.ndarray) -> tuple[float, np.ndarray]:
+            grad = np.zeros_like(z)
+            grad[-1] = 1.0
+            return float(z[-1]), grad
+
+        def rows(z: np.ndarray) -> np.ndarray:
+            v = self._eval(z[:-1])[0]
+            h = v[1 : 1 + n_eq]
+            return np.concatenate([v[1 + n_eq :] - margin + z[-1], z[-1] - h, z[-1] + h])
+
+        def rows_jac(z: np.ndarray) -> np.ndarray:
+            j = self._eval(z[:-1])[1]
+            jh = j[1 : 1 + n_eq]
+            jac = np.concatenate([j[1 + n_eq :], -jh, jh])
+            return np.concatenate([jac, np.ones((jac.shape[0], 1))], axis=1)
+
+        with np.errstate(all="ignore"):
+            res = _minimize(
+                level,
+                np.append(x, s0),
+                jac=True,
+                method="SLSQP",
+                bounds=[*zip(lower, upper, strict=True), (0.0, None)],
+                constraints=[{"type": "ineq", "fun": rows, "jac": rows_jac}],
+                options={"maxiter": elastic, "ftol": 1e-12},
+            )
+        candidate = np.clip(np.asarray(res.x[:-1], dtype=float), lower, upper)
+        return candidate if np.all(np.isfinite(candidate)) and worst(candidate) < s0 else x
 
     def kkt_residual(self, x: np.ndarray, lower: np.ndarray, upper: np.ndarray, active: float = 1e-6) -> float:
         """Relative first-order optimality residual at x (see ``OptimizerSettings.kkt_tolerance``).
@@ -388,7 +436,8 @@ def starting_points(problem: GaitProblem, settings: OptimizerSettings) -> list[n
         base = default_guess(problem, step_length=d, crouch=rng.uniform(0.94, 0.99))
         x = base + 0.5 * layout.spread * rng.standard_normal(layout.size)
         if layout.has("stiffness"):
-            x[layout.index("stiffness")] = rng.uniform(0.0, 0.2 * problem.case.k_max)
+            # A fifth of the bound: K up to 0.2 k_max (gait 3 holds K in units of Scales.stiffness).
+            x[layout.index("stiffness")] = rng.uniform(0.0, 0.2 * layout.upper[layout.index("stiffness")])
         points.append(np.clip(x, layout.lower, layout.upper))
     return points
 
@@ -479,9 +528,6 @@ def optimize_gait(
     if isinstance(problem, DoubleSupportGait) and objective == "torque":
         report = DoubleSupportGait(speed, case, objective, biped, r2x_closed_form=True)
         checker = CompiledProblem(report, settings)
-    restart_on = (8,) if isinstance(problem, SingleSupportGait) else (4, 8)
-    fun, cons = compiled.scipy_functions()
-    bounds = list(zip(problem.layout.lower, problem.layout.upper, strict=True))
     outcomes = []
     if initial_points is None:
         points = starting_points(problem, settings)
@@ -497,31 +543,17 @@ def optimize_gait(
             points.append(np.clip(arr, problem.layout.lower, problem.layout.upper))
         if not points:
             raise ValueError("initial_points: give at least one start, or None for the default starts")
-    for k, x0 in enumerate(points):
-        res, iterations = None, 0
-        start = x0
-        if not isinstance(problem, SingleSupportGait):
-            start = compiled.restore_feasibility(x0, problem.layout.lower, problem.layout.upper)
-        for _attempt in range(1 + settings.restarts):
-            with np.errstate(all="ignore"):
-                res = minimize(
-                    fun,
-                    start,
-                    jac=True,
-                    method="SLSQP",
-                    bounds=bounds,
-                    constraints=cons,
-                    options={"maxiter": settings.max_iterations, "ftol": settings.ftol},
-                )
-            iterations += int(res.nit)
-            # SLSQP's line search can stall near an optimum ("positive directional derivative",
-            # exit mode 8); a restart from where it stopped rebuilds its quasi-Newton matrix.
-            # Gait 3 also restarts after "inequality constraints incompatible" (exit mode 4), which
-            # its linearised subproblem reports near feasible points.
-            if res.success or res.status not in restart_on or not np.all(np.isfinite(res.x)):
-                break
-            start = res.x
-        res.nit = iterations
+    # Gait 3 with a peak criterion (C_hex, C_s): a start that SLSQP does not take to an accepted gait
+    # is run a second time through the C_Γ search problem of the same case, with the peaks then set
+    # just above that motion's own (:func:`_torque_prelude`); the better of the two outcomes counts.
+    # Measured at 1.0 m/s with the knee locked: from the default guess SLSQP on the epigraph
+    # formulation leaves the feasible region for good, from the C_Γ point it converges; for cases A,
+    # B1-B3 at 1.2 m/s the direct route converges (and from the C_Γ point B1 did not).
+    prelude = None
+    if isinstance(problem, DoubleSupportGait) and problem.layout.has("peak_power"):
+        prelude = CompiledProblem(DoubleSupportGait(speed, case, "torque", biped, r2x_closed_form=False), settings)
+
+    def outcome(res: object) -> tuple:
         x = np.clip(res.x, problem.layout.lower, problem.layout.upper)
         finite = bool(np.all(np.isfinite(compiled.values(x))))
         if finite and not res.success and res.status == 8:
@@ -538,7 +570,21 @@ def optimize_gait(
             else (math.inf, "non-finite model", ["non-finite"])
         )
         objective_value = float(compiled.values(x)[0]) if finite else math.inf
-        outcomes.append((res, x, worst, worst_name, violated, objective_value))
+        return (res, x, worst, worst_name, violated, objective_value)
+
+    for k, x0 in enumerate(points):
+        found = outcome(_solve_start(compiled, x0, settings))
+        if prelude is not None and not (found[0].success and not found[4]):
+            start, spent = _torque_prelude(problem, prelude, x0, settings)
+            res = _solve_start(compiled, start, settings)
+            total = spent + int(res.nit) + int(found[0].nit)
+            second = outcome(res)
+            if (second[0].success and not second[4]) or second[2] < found[2]:
+                res.message = f"{res.message} (second route, through the C_Γ search)"
+                found = second
+            found[0].nit = total
+        outcomes.append(found)
+        res, worst = found[0], found[2]
         if progress is not None:
             progress(k + 1, settings.starts, f"start {k + 1}: {res.message} (violation {worst:.1e})")
     wall = time.perf_counter() - t0
@@ -563,6 +609,56 @@ def optimize_gait(
         result.parameters = {**problem.layout.named(x), **result.parameters}
         result.message += "; R2x by annex D's closed form (searched as a cubic)"
     return result
+
+
+def _solve_start(compiled: CompiledProblem, x0: np.ndarray, settings: OptimizerSettings) -> object:
+    """One start: (gait 3) the restoration, then SLSQP with its restarts; SciPy's result, ``nit`` summed."""
+    problem = compiled.problem
+    lower, upper = problem.layout.lower, problem.layout.upper
+    gait3 = not isinstance(problem, SingleSupportGait)
+    restart_on = (4, 8) if gait3 else (8,)
+    fun, cons = compiled.scipy_functions()
+    bounds = list(zip(lower, upper, strict=True))
+    start = compiled.restore_feasibility(x0, lower, upper) if gait3 else x0
+    res, iterations = None, 0
+    for _attempt in range(1 + settings.restarts):
+        with np.errstate(all="ignore"):
+            res = minimize(
+                fun,
+                start,
+                jac=True,
+                method="SLSQP",
+                bounds=bounds,
+                constraints=cons,
+                options={"maxiter": settings.max_iterations, "ftol": settings.ftol},
+            )
+        iterations += int(res.nit)
+        # SLSQP's line search can stall near an optimum ("positive directional derivative",
+        # exit mode 8); a restart from where it stopped rebuilds its quasi-Newton matrix.
+        # Gait 3 also restarts after "inequality constraints incompatible" (exit mode 4), which
+        # its linearised subproblem reports near feasible points.
+        if res.success or res.status not in restart_on or not np.all(np.isfinite(res.x)):
+            break
+        start = res.x
+    res.nit = iterations
+    return res
+
+
+def _torque_prelude(
+    problem: DoubleSupportGait, prelude: CompiledProblem, x0: np.ndarray, settings: OptimizerSettings
+) -> tuple[np.ndarray, int]:
+    """``x0`` moved to where the C_Γ search (same case, R2x as a cubic) takes it, peaks set from that motion.
+
+    The C_Γ point need not be optimal, only a better start than ``x0``: one start of
+    :func:`_solve_start` on it. Returns the start for ``problem`` and the iterations spent.
+    """
+    torque = prelude.problem
+    named = problem.layout.named(x0)
+    lower, upper = torque.layout.lower, torque.layout.upper
+    res = _solve_start(prelude, np.array([named[n] for n in torque.layout.names]), settings)
+    if np.all(np.isfinite(res.x)):
+        named.update(torque.layout.named(np.clip(res.x, lower, upper)))
+    return problem.with_motion_peaks(np.array([named[n] for n in problem.layout.names])), int(res.nit)
 
 
 def _project(search: GaitProblem, report: GaitProblem, x: np.ndarray) -> np.ndarray:

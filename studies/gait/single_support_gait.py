@@ -27,7 +27,6 @@ construction. Every array expression runs with numpy (results) and JAX
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from types import ModuleType
 
 import numpy as np
@@ -40,12 +39,12 @@ from multibody.support_dynamics import zmp_moment
 from .cases import CaseOptions
 from .layout import Block, ParameterLayout
 from .spline import SplineBasis
+from .tuning import SPRING_ROLES, GaitTuning, Scales
 
 OBJECTIVES: tuple[str, ...] = ("torque", "energy", "hydraulic", "storage")
 _B_SS_INV = np.linalg.inv(B_SS)
 _E_SS = leg_exchange_matrix("single")
 _E_GENERAL = leg_exchange_matrix("general")
-_SPRING_ROLES = {"ankle": (0, 5), "knee": (1, 4), "hip": (2, 3)}
 
 #: Constraint groups sampled along the step that can dip between samples: the optimiser imposes them
 #: with a margin (``OptimizerSettings.margin``) so that they hold on the fine re-check grid; see
@@ -60,36 +59,6 @@ SAMPLED_WITH_MARGIN: frozenset[str] = frozenset(
         "ZMP in the foot (4.18)",
     }
 )
-
-
-@dataclass(frozen=True)
-class Scales:
-    """Scales that make constraints and objectives O(1) for the optimiser (model.md §9)."""
-
-    length: float = 0.1  # m: heights and distances in decimetres
-    speed: float = 1.0  # m/s: post-impact point velocities
-    power: float = 100.0  # W: peak-power epigraph variables
-
-    def objective_scale(self, objective: str) -> float:
-        return {"torque": 1.0e3, "energy": 1.0e2, "hydraulic": 1.0e2, "storage": 1.0e2}[objective]
-
-
-@dataclass(frozen=True)
-class GaitTuning:
-    """Numerical choices of the gait-1/2 formulation, each documented.
-
-    Attributes:
-        min_step_length: d ≥ this (m), keeps T = d / v away from 0.
-        knee_gap: gait 1 needs q3 ≠ q4 at landing (4.9); we ask q3 − q4 ≥ knee_gap (rad), a forward-bent knee.
-        power_smoothing: δ (W) of the smooth |p| ≈ √(p² + δ²) − δ in the energy objective (4.15); the
-            reported criteria are exact.
-        storage_smoothing: width (W) of the softplus standing for max(0, ·) in the storage constraint (6.20).
-    """
-
-    min_step_length: float = 0.05
-    knee_gap: float = 0.02
-    power_smoothing: float = 0.5
-    storage_smoothing: float = 0.5
 
 
 def joint_limit_conditions(
@@ -278,7 +247,7 @@ class SingleSupportGait:
         k = np.zeros(6)
         if not self.case.has_springs:
             return xp.asarray(k)
-        roles = _SPRING_ROLES[self.case.spring_joint]
+        roles = SPRING_ROLES[self.case.spring_joint]
         chosen = roles[:1] if self.case.spring_legs == "stance" else roles
         mask = np.zeros(6)
         mask[list(chosen)] = 1.0

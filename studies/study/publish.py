@@ -77,7 +77,8 @@ def publish(out: str | Path, dest: str | Path) -> Path:
         f.write(
             f"\n## Provenance\n\nStudy file `studies/thesis/{provenance['study_file']}` ({provenance['variant']}); "
             f"optimisations computed by commit {', '.join(f'`{c}`' for c in provenance['results_git_commits'])}; "
-            f"report and walks by commit `{provenance['git_commit']}`; published {provenance['published_utc']}{how}. "
+            f"last run (walks) by commit `{run.get('git_commit', 'unknown')}`; report by commit "
+            f"`{provenance['git_commit']}`; published {provenance['published_utc']}{how}. "
             f"The tidy table is `{RESULTS_CSV}`; `{PROVENANCE}` holds the study text.\n"
         )
     if dest.exists():
