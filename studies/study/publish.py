@@ -52,11 +52,13 @@ def publish(out: str | Path, dest: str | Path) -> Path:
     for png in sorted((out / FIGURES).glob("*.png")):
         shutil.copy2(png, tmp / FIGURES / png.name)
     code = Path(__file__).resolve().parents[2]
-    made_by = set()
+    made_by, walked_by = set(), set()
     for rel in manifest["units"]:
         result = out / rel / "result.json"
         if result.is_file():
             made_by.add(json.loads(result.read_text()).get("provenance", {}).get("git_commit", "unknown"))
+        elif (out / rel / "summary.json").is_file():  # a walk
+            walked_by.add(json.loads((out / rel / "unit.json").read_text())["inputs"].get("git_commit", "unknown"))
     provenance = {
         "study": manifest["study"],
         "variant": manifest.get("variant", "full"),
@@ -64,6 +66,7 @@ def publish(out: str | Path, dest: str | Path) -> Path:
         "study_text": manifest["study_text"],
         "git_commit": git_commit(code),
         "results_git_commits": sorted(made_by),
+        "walks_git_commits": sorted(walked_by),
         "published_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "run": manifest.get("run", {}),
     }
@@ -77,8 +80,8 @@ def publish(out: str | Path, dest: str | Path) -> Path:
         f.write(
             f"\n## Provenance\n\nStudy file `studies/thesis/{provenance['study_file']}` ({provenance['variant']}); "
             f"optimisations computed by commit {', '.join(f'`{c}`' for c in provenance['results_git_commits'])}; "
-            f"last run (walks) by commit `{run.get('git_commit', 'unknown')}`; report by commit "
-            f"`{provenance['git_commit']}`; published {provenance['published_utc']}{how}. "
+            + (f"walks by {', '.join(f'`{c}`' for c in provenance['walks_git_commits'])}; " if walked_by else "")
+            + f"report by commit `{provenance['git_commit']}`; published {provenance['published_utc']}{how}. "
             f"The tidy table is `{RESULTS_CSV}`; `{PROVENANCE}` holds the study text.\n"
         )
     if dest.exists():

@@ -258,10 +258,13 @@ def run_cosim_unit(payload: dict) -> dict:
             actuator=ActuatorSpec(payload["actuator"], joints=payload.get("joints")),
         )
         walk = run_cosim(reference, settings)
+        from studies.study.publish import git_commit
+
         return {
             "status": walk.status,
             "reason": walk.reason,
             "result": walk,
+            "git_commit": git_commit(Path(__file__).resolve().parents[2]),
             "wall_time_s": time.perf_counter() - t0,
             "worker": worker,
         }
@@ -434,6 +437,7 @@ def run_study(
         result = outcome["result"]
         if unit.is_cosim:
             inputs = {k: v for k, v in payload.items() if k != "result"}
+            inputs["git_commit"] = outcome.get("git_commit", "unknown")  # the walking code; not in the key
             return store.put_cosim(
                 key, inputs, result, outcome["status"], outcome["reason"], outcome["wall_time_s"], outcome["worker"]
             )
