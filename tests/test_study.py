@@ -29,6 +29,7 @@ from studies.study.report import (
 )
 from studies.study.runner import (
     SINGLE_THREAD_ENV,
+    WARM_START,
     Progress,
     Unit,
     derived_knee_angle,
@@ -404,21 +405,26 @@ def test_derived_cases_run_after_their_source(tmp_path: Path) -> None:
     assert "cycle" in message
 
 
-def test_warm_start_begins_at_the_previous_speeds_optimum(tiny: tuple[Path, Path], tmp_path: Path) -> None:
+def test_warm_start_adds_a_start_from_the_previous_speeds_optimum(tiny: tuple[Path, Path], tmp_path: Path) -> None:
     study, reference_out = tiny
     text = study.read_text().replace("seed = 3", "seed = 3\nwarm_start = true")
     text = text.replace('[cases.C1]\ncase = "C1"\n', "")
     spec = load_study(_write(tmp_path, text))
     out = tmp_path / "out"
     cold = ResultStore(reference_out)
-    first = next(r for r in cold.records("tiny") if r.key.case == "A" and r.key.speed == 0.4)
-    shutil.copytree(first.path, out / first.path.relative_to(reference_out))  # the same key: reused
+    for r in cold.records("tiny"):
+        if r.key.case == "A":  # the cold starts are the same units: reused
+            shutil.copytree(r.path, out / r.path.relative_to(reference_out))
     summary = run_study(spec, out, workers=1, progress=False)
-    assert summary.reused == 1 and summary.computed == 1
-    warm = next(r for r in summary.records if r.key.speed == 0.5)
-    assert warm.inputs["x0"] == first.inputs["x"]  # started from the optimum at 0.4 m/s
-    cold_05 = next(r for r in cold.records("tiny") if r.key.case == "A" and r.key.speed == 0.5)
-    assert warm.key.digest != cold_05.key.digest and warm.status == "optimal", warm.reason
+    assert summary.reused == 2 and summary.computed == 1
+    (warm,) = [r for r in summary.records if r.key.start == WARM_START]
+    first = next(r for r in summary.records if r.key.speed == 0.4)
+    assert warm.key.speed == 0.5 and warm.inputs["x0"] == first.inputs["x"]  # from the optimum at 0.4 m/s
+    assert warm.status == "optimal", warm.reason
+    table, _ = study_table(spec, summary.records)
+    row = table[table["speed"] == 0.5].iloc[0]
+    assert row["starts"] == 2 and row["best_start"] in (0, WARM_START)
+    assert row["objective_value"] == min(r.inputs["objective_value"] for r in summary.records if r.key.speed == 0.5)
 
 
 def test_derived_beta_is_the_mean_of_the_source_cases_best_optima(tiny: tuple[Path, Path]) -> None:
@@ -439,5 +445,6 @@ def test_example_study_files_are_valid(path: Path) -> None:
     spec = load_study(path)
     units = plan_units(spec)
     walks = len(spec.cases) * len(spec.speeds) if spec.cosim is not None else 0
-    assert len(units) == len(spec.cases) * len(spec.speeds) * spec.starts + walks
+    warm = len(spec.cases) * (len(spec.speeds) - 1) if spec.warm_start else 0
+    assert len(units) == len(spec.cases) * len(spec.speeds) * spec.starts + walks + warm
     assert spec.reference in spec.cases

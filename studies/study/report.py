@@ -35,7 +35,8 @@ FIGURES = "figures"
 
 #: The tidy table's columns, in order.
 #: study, gait, case (label), thesis_case, objective, speed (m/s), status, reason (failed rows),
-#: best_start, starts, optimal_starts; every criterion (studies.gait.criteria.Criteria: torque C_Γ,
+#: best_start (−2: the warm start from the previous speed), starts, optimal_starts; every criterion
+#: (studies.gait.criteria.Criteria: torque C_Γ,
 #: energy C_E, hydraulic C_hex, storage C_s, their physical versions, cost_of_transport);
 #: objective_value (the case's own criterion); d (m), T (s), T_ds (s, double support: gait 3 only,
 #: else NaN), K (N·m/rad, the spring stiffness; NaN without springs), beta (rad), beta_deg; the
@@ -205,7 +206,8 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
     for label in spec.cases:
         case = spec.cases[label]
         for speed in spec.speeds:
-            recs = sorted(groups.get((label, speed), []), key=lambda r: r.key.start)
+            # The cold starts first: a failed row reports its start 0, not the warm start (start −2).
+            recs = sorted(groups.get((label, speed), []), key=lambda r: (r.key.start < 0, r.key.start))
             ok = [r for r in recs if r.status == "optimal"]
             row: dict = {c: math.nan for c in columns}
             row.update(

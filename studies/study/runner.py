@@ -2,8 +2,10 @@
 
 * Units are planned from a :class:`~studies.study.spec.StudySpec`. A unit is *ready* when what it
   depends on is finished: a derived case (``knee_angle_from``) waits for every unit of its source
-  case; with ``warm_start`` the start-0 unit at a speed waits for the start-0 unit at the previous
-  speed of the same case and starts from its optimum.
+  case; with ``warm_start`` each speed after the first gets one more unit (start :data:`WARM_START`)
+  that waits for every start at the previous speed of the same case and starts from the best of
+  their optima: a continuation along the speed grid beside the cold starts, never instead of them.
+  Without an optimum at the previous speed it is recorded as ``skipped``.
 * Ready units already in the store (same key and settings hash) are not recomputed; the others
   are submitted to a local process pool (``spawn``, one JAX thread per process, processes reused
   across units) or, with ``scheduler``, to a ``distributed.Client``.
@@ -37,6 +39,11 @@ import numpy as np
 from .spec import StudySpec
 from .store import COSIM_START, ResultStore, UnitKey, UnitRecord, settings_hash
 
+#: The ``start`` of a warm-start unit's key (the previous speed's best optimum as its initial point).
+WARM_START = -2
+#: Status of a warm-start unit without an optimum at the previous speed to start from.
+SKIPPED = "skipped"
+
 #: Bump when the meaning of a unit's inputs changes: every stored unit is then recomputed.
 UNIT_FORMAT = 1
 #: Bump when the co-simulation's meaning changes (master, FMUs): every stored walk is then re-run.
@@ -60,7 +67,6 @@ class Unit:
     start: int
     depends_on: list[tuple[str, float, int]] = field(default_factory=list)
     needs_case: str | None = None
-    warm_from: tuple[str, float, int] | None = None
 
     @property
     def ident(self) -> tuple[str, float, int]:
@@ -71,7 +77,8 @@ class Unit:
         return self.start == COSIM_START
 
     def label(self) -> str:
-        return f"{self.case} v={self.speed:g} " + ("cosim" if self.is_cosim else f"s{self.start}")
+        tag = {COSIM_START: "cosim", WARM_START: "warm"}.get(self.start, f"s{self.start}")
+        return f"{self.case} v={self.speed:g} {tag}"
 
 
 @dataclass
@@ -95,6 +102,10 @@ class _NotWalkedError(ValueError):
     """A co-simulation unit has no optimum to walk."""
 
 
+class _SkippedError(ValueError):
+    """A warm-start unit has no optimum at the previous speed."""
+
+
 def _succeeded(record: UnitRecord) -> bool:
     """An optimisation that is optimal, or a walk that completed."""
     return record.status == ("completed" if record.key.start == COSIM_START else "optimal")
@@ -107,16 +118,21 @@ def plan_units(spec: StudySpec) -> list[Unit]:
     for label in spec.order():
         case = spec.cases[label]
         for i, speed in enumerate(spec.speeds):
-            for start in range(spec.starts):
+            starts = list(range(spec.starts))
+            for start in starts:
                 unit = Unit(label, speed, start)
                 if case.knee_angle_from is not None:
                     unit.needs_case = case.knee_angle_from
-                if spec.warm_start and start == 0 and i > 0:
-                    unit.warm_from = (label, spec.speeds[i - 1], 0)
-                    unit.depends_on.append(unit.warm_from)
                 units.append(unit)
+            if spec.warm_start and i > 0:
+                previous = [
+                    (label, spec.speeds[i - 1], k) for k in (*range(spec.starts), WARM_START) if k >= 0 or i > 1
+                ]
+                unit = Unit(label, speed, WARM_START, list(previous), case.knee_angle_from)
+                units.append(unit)
+                starts.append(WARM_START)
             if spec.cosim is not None:
-                units.append(Unit(label, speed, COSIM_START, [(label, speed, k) for k in range(spec.starts)]))
+                units.append(Unit(label, speed, COSIM_START, [(label, speed, k) for k in starts]))
     return units
 
 
@@ -427,10 +443,11 @@ def run_study(
             if knee is None:
                 raise ValueError(f"case {unit.case} takes β from case {unit.needs_case}, which has no optimal result")
         x0 = None
-        if unit.warm_from is not None:
-            prev = finished[unit.warm_from]
-            if prev.status == "optimal":
-                x0 = [float(v) for v in prev.inputs["x"]]
+        if unit.start == WARM_START:
+            prev = best_record([finished[d] for d in unit.depends_on])
+            if prev is None:
+                raise _SkippedError(f"no optimum at {unit.depends_on[0][1]:g} m/s to warm-start from")
+            x0 = [float(v) for v in prev.inputs["x"]]
         return unit_payload(spec, unit, knee, x0)
 
     def record(unit: Unit, key: UnitKey, payload: dict, outcome: dict) -> UnitRecord:
@@ -464,6 +481,12 @@ def run_study(
                 progressed = True
                 try:
                     payload, key = resolve(unit)
+                except _SkippedError as exc:
+                    key = UnitKey(spec.name, unit.case, unit.speed, unit.start, "skipped")
+                    outcome = {"status": SKIPPED, "reason": str(exc), "result": None, "wall_time_s": 0.0, "worker": ""}
+                    finished[unit.ident] = record(unit, key, {"objective": spec.cases[unit.case].objective}, outcome)
+                    bar.step(f"{unit.label()} {SKIPPED}")
+                    continue
                 except _NotWalkedError as exc:
                     key = UnitKey(spec.name, unit.case, unit.speed, unit.start, "not-walked")
                     outcome = {"status": NOT_WALKED, "reason": str(exc), "result": None, "wall_time_s": 0.0}
