@@ -15,6 +15,7 @@ import pytest
 from multibody import Biped, Springs, leg_exchange_matrix
 from multibody.support_dynamics import double_support_terms, optimal_r2x
 from studies.gait.cases import CaseOptions
+from studies.gait.criteria import compute_criteria
 from studies.gait.double_support_gait import SPRING_MODES, DoubleSupportGait, spring_mask
 from studies.gait.optimize import (
     CompiledProblem,
@@ -51,6 +52,19 @@ def optimum(tmp_path_factory: pytest.TempPathFactory) -> tuple[GaitResult, GaitR
     """The gait-3 optimum at 1.2 m/s (case A, C_Γ, R2x by annex D), and the same reloaded from disk."""
     result = optimize_gait(3, SPEED, CaseOptions(), "torque", ONE)
     out = result.save(tmp_path_factory.mktemp("gait3"))
+    return result, GaitResult.load(out)
+
+
+#: The knee-locked gait at 1.0 m/s: at 1.2 m/s it needs the joint rates within 0.998 of their limits, closer
+#: than the optimiser's margin (the module docstring of studies/gait/double_support_gait.py).
+KNEE_LOCKED_SPEED = 1.0
+
+
+@pytest.fixture(scope="module")
+def knee_locked(tmp_path_factory: pytest.TempPathFactory) -> tuple[GaitResult, GaitResult]:
+    """Stance knee locked through single support, β optimised, objective C_s (chapter 7's case B2), reloaded."""
+    result = optimize_gait(3, KNEE_LOCKED_SPEED, CaseOptions("C1"), "storage", ONE)
+    out = result.save(tmp_path_factory.mktemp("gait3_knee_locked"))
     return result, GaitResult.load(out)
 
 
@@ -173,9 +187,8 @@ def test_gait3_optimum_is_optimal(optimum: tuple[GaitResult, GaitResult]) -> Non
     assert 0.0 < result.double_support_time < result.step_time
 
 
-def test_gait3_constraints_hold_on_the_stored_fine_grid(biped: Biped, optimum: tuple[GaitResult, GaitResult]) -> None:
+def _check_stored_constraints(biped: Biped, loaded: GaitResult) -> None:
     """Both phases, from trajectory.csv with the limits (not the optimiser's code)."""
-    _, loaded = optimum
     df = loaded.trajectory
     assert set(TRAJECTORY_COLUMNS) <= set(df.columns) and set(GAIT3_COLUMNS) <= set(df.columns)
     assert set(df.phase) == {"double", "single"}
@@ -196,11 +209,8 @@ def test_gait3_constraints_hold_on_the_stored_fine_grid(biped: Biped, optimum: t
     assert imp["I1y"] > -FEASIBLE and abs(imp["I1x"]) <= p.mu * imp["I1y"] + FEASIBLE
 
 
-def test_gait3_heel_contact_and_leg_exchange_close_the_cycle(
-    biped: Biped, optimum: tuple[GaitResult, GaitResult]
-) -> None:
+def _check_cycle(biped: Biped, loaded: GaitResult) -> None:
     """SS end → heel contact (zero heel velocity, so no impulse) → E = the DS start, to 1e-8."""
-    _, loaded = optimum
     df = loaded.trajectory
     ss, ds = _phase(df, "single"), _phase(df, "double")
     q_end, dq_end = _q(ss, single=True)[-1], _q(ss, "dq_", single=True)[-1]
@@ -215,18 +225,32 @@ def test_gait3_heel_contact_and_leg_exchange_close_the_cycle(
     assert np.max(np.abs(after.dq_plus - start_dq)) < CYCLIC
 
 
-def test_gait3_toe_impact_satisfies_3_42(biped: Biped, optimum: tuple[GaitResult, GaitResult]) -> None:
-    _, loaded = optimum
+def _check_toe_impact(biped: Biped, loaded: GaitResult, kind: str) -> None:
+    """The stored pre-impact state through ``kind``'s impact map gives the stored single-support start."""
     df = loaded.trajectory
     ds, ss = _phase(df, "double"), _phase(df, "single")
     q_gen, dq_gen = biped.to_general(_q(ds)[-1], _q(ds, "dq_")[-1], support="double")
-    after = biped.impact("toe", q_gen, dq_gen)
+    after = biped.impact(kind, q_gen, dq_gen)
     foot = biped.general.velocities(q_gen[None], after.dq_plus[None], [biped.general.point_index("sole1")])[0, 0]
     assert np.max(np.abs(foot)) <= STILL and abs(after.dq_plus[0]) <= STILL
     assert after.kinetic_energy_after <= after.kinetic_energy_before
     start_q, start_dq = biped.to_general(_q(ss, single=True)[0], _q(ss, "dq_", single=True)[0], support="single")
     assert np.max(np.abs(after.dq_plus - start_dq)) < CYCLIC and np.max(np.abs(q_gen[:7] - start_q[:7])) < CYCLIC
     assert dict(zip(after.labels, after.impulse, strict=True)) == pytest.approx(loaded.impact, abs=1e-8)
+
+
+def test_gait3_constraints_hold_on_the_stored_fine_grid(biped: Biped, optimum: tuple[GaitResult, GaitResult]) -> None:
+    _check_stored_constraints(biped, optimum[1])
+
+
+def test_gait3_heel_contact_and_leg_exchange_close_the_cycle(
+    biped: Biped, optimum: tuple[GaitResult, GaitResult]
+) -> None:
+    _check_cycle(biped, optimum[1])
+
+
+def test_gait3_toe_impact_satisfies_3_42(biped: Biped, optimum: tuple[GaitResult, GaitResult]) -> None:
+    _check_toe_impact(biped, optimum[1], "toe")
 
 
 def test_gait3_stored_torques_equal_both_inverse_dynamics(biped: Biped, optimum: tuple[GaitResult, GaitResult]) -> None:
@@ -295,3 +319,66 @@ def test_spring_torque_matches_the_springs_model(biped: Biped) -> None:
     springs = Springs(stiffness=tuple(np.asarray(problem.stiffness(x, np, "double"))))
     expected = springs.torque(biped.joint_angles(step["ds"]["q"], "double"))
     assert np.max(np.abs(step["ds"]["spring_torque"] - expected)) < 1e-12
+
+
+def test_knee_locked_layouts_count_the_thesis_parameters(biped: Biped) -> None:
+    """22 (basic), 19 (knee locked, β optimised) and 18 (β fixed) parameters (model.md §5), less the two
+    heel-velocity conditions the layout solves (the NOTE of §4.6.2) and the one equality it imposes."""
+    for case, thesis in ((CaseOptions(), 22), (CaseOptions("C1"), 19), (CaseOptions("C2", knee_angle=0.2), 18)):
+        problem = DoubleSupportGait(SPEED, case, "torque", biped, r2x_closed_form=True)
+        assert problem.layout.size - 1 == thesis - 2, case.case
+
+
+def test_straight_locked_knee_has_a_default_guess(biped: Biped) -> None:
+    """β = 0 (C2 at the straight knee C1 reaches at 1.0 m/s): the guess' hip stays within the legs' reach."""
+    problem = DoubleSupportGait(KNEE_LOCKED_SPEED, CaseOptions("C2", knee_angle=0.0), "storage", biped)
+    assert np.all(np.isfinite(default_guess(problem)))
+
+
+def test_knee_locked_optimum_is_optimal_with_a_still_stance_knee(
+    biped: Biped, knee_locked: tuple[GaitResult, GaitResult]
+) -> None:
+    """Locked at the toe impact (3.46), θ2 = β and θ̇2 = 0 through single support, released at the heel contact."""
+    result, loaded = knee_locked
+    assert result.status == "optimal", result.message
+    assert result.converged and result.max_violation <= FEASIBLE
+    beta = result.knee_lock_angle
+    assert beta is not None and 0.0 <= beta <= 1.2
+    df = loaded.trajectory
+    ds, ss = _phase(df, "double"), _phase(df, "single")
+    assert np.max(np.abs(ss.dtheta_2)) < STILL and np.max(np.abs(ss.theta_2 - beta)) < STILL
+    # The knee arrives at β and still at the toe impact; it moves in the double support (free).
+    assert abs(ds.theta_2.iloc[-1] - beta) < STILL and abs(ds.dtheta_2.iloc[-1]) < STILL
+    assert np.ptp(ds.dtheta_2) > 0
+    # The lock, not the actuator, carries the stance knee: the inverse dynamics' knee torque is the lock's.
+    assert np.all(ss.torque_2 == 0.0)
+    res = biped.single_support(_q(ss, single=True), _q(ss, "dq_", single=True), _q(ss, "ddq_", single=True))
+    assert np.max(np.abs(res.torque[:, 1] - ss.knee_lock_torque)) < DYNAMICS
+    others = [0, 2, 3, 4, 5]
+    assert np.max(np.abs(res.torque[:, others] - _cols(ss, "torque")[:, others])) < DYNAMICS
+    assert set(loaded.impact) == {"I1x", "I1y", "M1", "Ik1"}
+    _check_toe_impact(biped, loaded, "toe_knee_locked")
+    _check_cycle(biped, loaded)
+    _check_stored_constraints(biped, loaded)
+
+
+def test_knee_locked_storage_criterion_equals_its_definition(
+    biped: Biped, knee_locked: tuple[GaitResult, GaitResult]
+) -> None:
+    """C_s (6.19)–(6.20) re-integrated from trajectory.csv: the physical knee stores while locked
+    (T_is = T_ss) and spends as the front knee and the swing knee (model.md §6)."""
+    result, loaded = knee_locked
+    df = loaded.trajectory
+    t, torque, rate = df.t.to_numpy(), _cols(df, "torque"), _cols(df, "dtheta")
+    t_ss = loaded.step_time - loaded.double_support_time
+    again = compute_criteria(t, torque, rate, loaded.step_length, biped.params.weight, True, knee_storing_time=t_ss)
+    for name, value in again.as_dict().items():
+        assert loaded.criteria[name] == pytest.approx(value, rel=CRITERIA_RTOL), name
+    assert loaded.criteria == result.criteria
+    # The epigraph variables (held in units of Scales.power) bound the role powers on the optimisation grid.
+    problem = make_problem(3, KNEE_LOCKED_SPEED, CaseOptions("C1"), "storage", biped)
+    x = np.array([loaded.parameters[n] for n in problem.layout.names])
+    step = problem.step(x, problem.grids(ONE.n_grid), np)
+    sampled = np.abs(np.concatenate([step["ds"]["power"], step["ss"]["power"]])).max(axis=0)[[0, 2, 3, 5]]
+    slack = FEASIBLE * problem.scales.power
+    assert np.all(np.asarray(problem.peak_powers(x))[:4] >= sampled - slack)

@@ -659,7 +659,9 @@ class DoubleSupportGait:
             named = free.layout.named(free.default_guess(step_length, crouch / 1.0))
             beta = 0.5 * (named["ds_q2"] - named["ds_q1"] + named["ss_q2"] - named["ss_q1"])
         reach = 0.999 * (p.l1 + p.l2)
-        locked_length = math.sqrt(p.l1**2 + p.l2**2 + 2 * p.l1 * p.l2 * math.cos(beta))
+        # Capped at ``reach``: with β = 0 (C2 at a straight knee) the exact length puts the hip at the
+        # straight leg's reach, where the guess' differentiated inverse geometry has no solution.
+        locked_length = min(math.sqrt(p.l1**2 + p.l2**2 + 2 * p.l1 * p.l2 * math.cos(beta)), reach)
 
         def ankle_from_heel(heel: np.ndarray, angle: float) -> np.ndarray:
             c, s = math.cos(angle), math.sin(angle)
