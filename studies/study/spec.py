@@ -39,6 +39,7 @@ objective, the starts and seed, an optional co-simulation and the reference case
     [reduced]                # optional: the variant `hydroid study run FILE --reduced` runs (CI)
     speeds = [0.4, 0.5]      # a subset of the grid (2 speeds); the variant has 1 start
     steps = 2                # co-simulated steps of the variant
+    n_grid = 21              # optional: a coarser optimisation grid for the variant
 
     [k_sweep]                # gait 3 only: the preliminary study of §5.5 on the basic optimum
     case = "A"               # the label of a case-A case (default: the reference)
@@ -101,7 +102,7 @@ CASE_KEYS = {
 }
 COSIM_KEYS = {"actuator", "steps", "h", "joints"}
 K_SWEEP_KEYS = {"case", "speeds", "joints", "modes", "stiffnesses"}
-REDUCED_KEYS = {"speeds", "steps"}
+REDUCED_KEYS = {"speeds", "steps", "n_grid"}
 TOP_KEYS = {"study", "speeds", "optimizer", "cases", "cosim", "k_sweep", "report", "reduced"}
 REPORT_KEYS = {"stick_speed"}
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
@@ -214,11 +215,13 @@ class StudySpec:
     title: str = ""
     reduced_speeds: tuple[float, ...] | None = None
     reduced_steps: int = 2
+    reduced_n_grid: int | None = None
     variant: str = "full"
 
     def reduced(self) -> StudySpec:
-        """The study's reduced variant (``[reduced]``): its speeds, one start, fewer walking steps; named
-        ``<name>-reduced`` so that its results never mix with the full study's."""
+        """The study's reduced variant (``[reduced]``): its speeds, one start and no warm start, fewer
+        walking steps, optionally a coarser grid; named ``<name>-reduced`` so that its results never mix
+        with the full study's."""
         if self.reduced_speeds is None:
             raise ValueError(f"{self.path}: no [reduced] table: the study has no reduced variant")
         speeds = self.reduced_speeds
@@ -233,6 +236,8 @@ class StudySpec:
             name=f"{self.name}-reduced",
             speeds=speeds,
             starts=1,
+            warm_start=False,
+            optimizer={**self.optimizer, "n_grid": self.reduced_n_grid} if self.reduced_n_grid else self.optimizer,
             cosim=cosim,
             k_sweep=sweep,
             stick_speed=stick,
@@ -394,7 +399,7 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
 
     k_sweep = _k_sweep(loc, _table(loc, data, "k_sweep", required=False), gait, cases, reference, speeds)
 
-    reduced_speeds, reduced_steps = None, 2
+    reduced_speeds, reduced_steps, reduced_n_grid = None, 2, None
     reduced_table = _table(loc, data, "reduced", required=False)
     if reduced_table is not None:
         r = ("reduced",)
@@ -413,6 +418,14 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         reduced_steps = _get(loc, r, reduced_table, "steps", int, default=2)
         if reduced_steps < 1:
             raise loc.error(r, "steps", f"must be ≥ 1, got {reduced_steps}")
+        reduced_n_grid = _get(loc, r, reduced_table, "n_grid", int, default=None)
+        if reduced_n_grid is not None:
+            from studies.gait.optimize import OptimizerSettings
+
+            try:
+                OptimizerSettings(n_grid=reduced_n_grid)
+            except ValueError as exc:
+                raise loc.error(r, "n_grid", str(exc)) from None
 
     stick_speed = None
     report = _table(loc, data, "report", required=False)
@@ -440,6 +453,7 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         stick_speed=stick_speed,
         reduced_speeds=reduced_speeds,
         reduced_steps=reduced_steps,
+        reduced_n_grid=reduced_n_grid,
         title=title,
     )
 
