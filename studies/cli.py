@@ -54,7 +54,7 @@ def _build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
     sub.add_parser("summary", help="print the model summary: total mass, one inverse-dynamics evaluation")
 
-    opt = sub.add_parser("optimize", help="optimise a gait-1 or gait-2 step")
+    opt = sub.add_parser("optimize", help="optimise one step of gait 1, 2 or 3")
     opt.add_argument(
         "--gait", type=int, choices=(1, 2, 3), required=True, help="1 impactless, 2 flat-foot impact, 3 double support"
     )
