@@ -73,7 +73,7 @@ def publish(out: str | Path, dest: str | Path) -> Path:
     (tmp / PROVENANCE).write_text(json.dumps(provenance, indent=2) + "\n")
     run = provenance["run"]
     how = ""
-    if run.get("wall_time_s") is not None:
+    if run.get("wall_time_s") is not None and run.get("computed"):
         how = f"; last run: {run.get('workers')} worker(s) on {run.get('cores')} cores, {run['wall_time_s']:.0f} s wall"
         how += f" ({run.get('computed')} units computed, {run.get('reused')} from the store)"
     with (tmp / REPORT_MD).open("a", encoding="utf-8") as f:

@@ -135,6 +135,9 @@ def saving_column(criterion: str) -> str:
 def write_manifest(spec: StudySpec, out: Path, records: list[UnitRecord], run: dict | None = None) -> Path:
     """Record which stored units make up the study as last run (``report DIR`` reads it), and how the
     last run went (``run``: workers, wall time, units computed and reused)."""
+    previous = json.loads((out / MANIFEST).read_text()).get("run", {}) if (out / MANIFEST).is_file() else {}
+    if run is not None and not run.get("computed") and previous.get("computed"):
+        run = {**previous, "later_runs_reused_everything": True}  # keep the run that did the work
     data = {
         "study": spec.name,
         "study_file": str(spec.path.resolve()),
