@@ -26,6 +26,7 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import studies.study.runner as runner
 from studies.study.report import study_table
 from studies.study.runner import run_study
 from studies.study.spec import load_study
@@ -91,6 +92,8 @@ def main() -> None:
             for workers in (1, 2):
                 out = Path(tmp) / f"r{r}-w{workers}"
                 load_before = wait_idle(args.idle_load, args.patience)
+                # A cold compilation cache for every run: no run profits from the one before.
+                runner.COMPILATION_CACHE = Path(tmp) / f"jax-cache-r{r}-w{workers}"
                 summary = run_study(spec, out, workers=workers, progress=False)
                 assert summary.computed == 16, summary
                 tables[workers], _ = study_table(spec, summary.records)

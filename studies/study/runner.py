@@ -111,6 +111,22 @@ def _succeeded(record: UnitRecord) -> bool:
     return record.status == ("completed" if record.key.start == COSIM_START else "optimal")
 
 
+def _interleaved(units: list[Unit]) -> list[Unit]:
+    """``units`` round-robin over their cases (first unit of each case, then the second, ...).
+
+    Units of one case share a problem structure, compiled once per process (studies.gait.optimize)
+    and, through the shared persistent compilation cache, once per machine: submitted this way the
+    workers start on different structures instead of compiling the same one side by side.
+    """
+    by_case: dict[str, list[Unit]] = {}
+    for u in units:
+        by_case.setdefault(u.case, []).append(u)
+    out: list[Unit] = []
+    for rank in range(max((len(v) for v in by_case.values()), default=0)):
+        out.extend(v[rank] for v in by_case.values() if rank < len(v))
+    return out
+
+
 def plan_units(spec: StudySpec) -> list[Unit]:
     """Every unit of the study, in resolution order of the cases, speeds ascending, starts ascending;
     with ``[cosim]`` a walk after the starts of each (case, speed)."""
@@ -207,9 +223,19 @@ def cosim_payload(spec: StudySpec, unit: Unit, best: UnitRecord) -> tuple[dict, 
 
 
 # ------------------------------------------------------------------------------------------ worker side
-def init_worker() -> None:
-    """Local worker process start-up: one compute thread (before JAX is imported)."""
+#: JAX's persistent compilation cache, shared by the local workers: the second worker of a run loads
+#: the XLA code the first one compiled for a problem structure instead of compiling it again.
+COMPILATION_CACHE = Path.home() / ".cache" / "hydroid" / "jax"
+
+
+def init_worker(cache_dir: str | None = None) -> None:
+    """Local worker process start-up: one compute thread (before JAX is imported) and, with
+    ``cache_dir``, JAX's persistent compilation cache there."""
     os.environ.update(SINGLE_THREAD_ENV)
+    if cache_dir is not None:
+        os.environ["JAX_COMPILATION_CACHE_DIR"] = cache_dir
+        os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+        os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "0"
 
 
 def run_unit(payload: dict) -> dict:
@@ -302,7 +328,13 @@ def _dispatch(payload: dict) -> dict:
 # ------------------------------------------------------------------------------------------ executors
 class _LocalExecutor:
     def __init__(self, workers: int) -> None:
-        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=init_worker)
+        COMPILATION_CACHE.mkdir(parents=True, exist_ok=True)
+        self.pool = ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=get_context("spawn"),
+            initializer=init_worker,
+            initargs=(str(COMPILATION_CACHE),),
+        )
 
     def submit(self, payload: dict) -> Any:
         return self.pool.submit(_dispatch, payload)
@@ -474,9 +506,7 @@ def run_study(
     try:
         while waiting or pending:
             progressed = False
-            for unit in list(waiting):
-                if not ready(unit):
-                    continue
+            for unit in _interleaved([u for u in waiting if ready(u)]):
                 waiting.remove(unit)
                 progressed = True
                 try:
