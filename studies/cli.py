@@ -184,7 +184,7 @@ _MAIN_JOB = {
 
 
 def _study(args: argparse.Namespace) -> int:
-    from .study.publish import git_commit
+    from ._git import git_commit
     from .study.report import report_dir, write_manifest, write_report
     from .study.runner import run_study
     from .study.spec import load_study
@@ -211,7 +211,7 @@ def _study(args: argparse.Namespace) -> int:
         "computed": summary.computed,
         "reused": summary.reused,
         "cores": os.cpu_count(),
-        "git_commit": git_commit(Path(__file__).resolve().parents[1]),
+        "git_commit": git_commit(),
     }
     write_manifest(spec, out, summary.records, run)
     path = write_report(spec, summary.records, out)

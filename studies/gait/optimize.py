@@ -15,10 +15,8 @@ from __future__ import annotations
 
 import math
 import platform
-import subprocess
 import time
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -443,17 +441,12 @@ def starting_points(problem: GaitProblem, settings: OptimizerSettings) -> list[n
 
 
 def _provenance(settings: OptimizerSettings) -> dict:
-    root = Path(__file__).resolve().parents[2]
-    try:
-        commit = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=False
-        ).stdout.strip()
-    except OSError:
-        commit = ""
     import scipy
 
+    from studies._git import git_commit
+
     return {
-        "git_commit": commit or "unknown",
+        "git_commit": git_commit(),
         "python": platform.python_version(),
         "numpy": np.__version__,
         "scipy": scipy.__version__,

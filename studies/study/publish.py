@@ -12,28 +12,15 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
 from datetime import UTC, datetime
 from pathlib import Path
+
+from studies._git import git_commit
 
 from .report import FIGURES, K_SWEEP_CSV, MANIFEST, REPORT_MD, TABLE_CSV
 
 RESULTS_CSV = "results.csv"
 PROVENANCE = "provenance.json"
-
-
-def git_commit(path: Path) -> str:
-    """The commit checked out at ``path`` with ``-dirty`` when it has uncommitted changes, or "unknown"."""
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=path, capture_output=True, text=True, check=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=path, capture_output=True, text=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return commit + ("-dirty" if dirty else "")
 
 
 def publish(out: str | Path, dest: str | Path) -> Path:
@@ -51,7 +38,6 @@ def publish(out: str | Path, dest: str | Path) -> Path:
         shutil.copy2(out / K_SWEEP_CSV, tmp / K_SWEEP_CSV)
     for png in sorted((out / FIGURES).glob("*.png")):
         shutil.copy2(png, tmp / FIGURES / png.name)
-    code = Path(__file__).resolve().parents[2]
     made_by, walked_by = set(), set()
     for rel in manifest["units"]:
         result = out / rel / "result.json"
@@ -64,7 +50,7 @@ def publish(out: str | Path, dest: str | Path) -> Path:
         "variant": manifest.get("variant", "full"),
         "study_file": Path(manifest["study_file"]).name,
         "study_text": manifest["study_text"],
-        "git_commit": git_commit(code),
+        "git_commit": git_commit(),
         "results_git_commits": sorted(made_by),
         "walks_git_commits": sorted(walked_by),
         "published_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),

@@ -300,13 +300,13 @@ def run_cosim_unit(payload: dict) -> dict:
             actuator=ActuatorSpec(payload["actuator"], joints=payload.get("joints")),
         )
         walk = run_cosim(reference, settings)
-        from studies.study.publish import git_commit
+        from studies._git import git_commit
 
         return {
             "status": walk.status,
             "reason": walk.reason,
             "result": walk,
-            "git_commit": git_commit(Path(__file__).resolve().parents[2]),
+            "git_commit": git_commit(),
             "wall_time_s": time.perf_counter() - t0,
             "worker": worker,
         }
