@@ -45,6 +45,13 @@ def theta_of(q: np.ndarray) -> np.ndarray:
     return np.column_stack([q1 - qp1, q2 - q1, q5 - q2, q3 - q5, q4 - q3, qp2 - q4])
 
 
+def _spline_state(splines: tuple, tau: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """q, q̇, q̈ at ``tau`` from the Hermite splines (q with q̇ as slopes, q̇ with q̈ as slopes)."""
+    tau = np.asarray(tau, dtype=float)
+    q_spline, dq_spline = splines
+    return q_spline(tau), q_spline(tau, 1), dq_spline(tau, 1)
+
+
 @dataclass(frozen=True)
 class DoubleSupportPart:
     """The double-support phase of a gait-3 step on [0, T_ds] (see the module docstring).
@@ -83,32 +90,9 @@ class DoubleSupportPart:
         """T_ds (s)."""
         return float(self.t[-1])
 
-    @property
-    def double_time(self) -> float:
-        """T_ds (s): 0 for gaits 1 and 2."""
-        return 0.0 if self.double is None else self.double.duration
-
-    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """The state the walk starts from: q_ss, q̇_ss ``(6,)``, or for gait 3 q_ds, q̇_ds ``(7,)``."""
-        if self.double is not None:
-            return self.double.q[0], self.double.dq[0]
-        return self.q[0], self.dq[0]
-
-    def theta(self, tau: np.ndarray, support: str = "single") -> tuple[np.ndarray, np.ndarray]:
-        """Reference role angles θ and rates θ̇ ``(m, 6)`` at step times ``tau`` in a ``support`` phase."""
-        if support == "double":
-            if self.double is None:
-                raise ValueError("ReferenceGait.theta: this gait has no double-support phase")
-            q, dq, _ = self.double.state(tau)
-        else:
-            q, dq, _ = self.state(tau)
-        return theta_of(q), theta_of(dq)
-
     def state(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q_ds, q̇_ds, q̈_ds ``(m, 7)`` at times ``tau`` from the heel strike."""
-        tau = np.asarray(tau, dtype=float)
-        q_spline, dq_spline = self._splines
-        return q_spline(tau), q_spline(tau, 1), dq_spline(tau, 1)
+        return _spline_state(self._splines, tau)
 
     def scaled(self, factor: float) -> DoubleSupportPart:
         return DoubleSupportPart(self.t / factor, self.q, self.dq * factor, self.ddq * factor**2, self.torque)
@@ -223,9 +207,7 @@ class ReferenceGait:
 
     def state(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference q, q̇, q̈ ``(m, 6)`` at step times ``tau (m,)`` (extrapolated past T by the last piece)."""
-        tau = np.asarray(tau, dtype=float)
-        q_spline, dq_spline = self._splines
-        return q_spline(tau), q_spline(tau, 1), dq_spline(tau, 1)
+        return _spline_state(self._splines, tau)
 
     def feed_forward(self, tau: np.ndarray, biped: Biped | None = None) -> np.ndarray:
         """Feed-forward Γ ``(m, 6)`` at step times ``tau``: the single-support inverse dynamics (3.9) of the
