@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import subprocess
 from pathlib import Path
 
@@ -9,9 +10,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@functools.cache
 def git_commit(path: Path = ROOT) -> str:
     """The commit checked out at ``path``, with ``-dirty`` when tracked files have uncommitted changes;
-    ``"unknown"`` outside a git checkout."""
+    ``"unknown"`` outside a git checkout. Asked once per process: the code a process imported does
+    not change under it, so every optimisation and walk it makes shares the answer."""
     try:
         commit = subprocess.run(
             ["git", "-C", str(path), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=True

@@ -238,6 +238,17 @@ def init_worker(cache_dir: str | None = None) -> None:
         os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "0"
 
 
+def _error_outcome(exc: Exception, t0: float, worker: str) -> dict:
+    """A worker's outcome for a unit that raised: status ``error``, the exception and its traceback."""
+    return {
+        "status": "error",
+        "reason": f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}",
+        "result": None,
+        "wall_time_s": time.perf_counter() - t0,
+        "worker": worker,
+    }
+
+
 def run_unit(payload: dict) -> dict:
     """Run one unit in a worker; never raises: an exception becomes ``status = "error"`` with its reason.
 
@@ -274,15 +285,7 @@ def run_unit(payload: dict) -> dict:
             "worker": worker,
         }
     except Exception as exc:  # a failed unit is recorded, the sweep goes on
-        reason = f"{type(exc).__name__}: {exc}"
-        tb = traceback.format_exc(limit=4)
-        return {
-            "status": "error",
-            "reason": f"{reason}\n{tb}",
-            "result": None,
-            "wall_time_s": time.perf_counter() - t0,
-            "worker": worker,
-        }
+        return _error_outcome(exc, t0, worker)
 
 
 def run_cosim_unit(payload: dict) -> dict:
@@ -310,15 +313,8 @@ def run_cosim_unit(payload: dict) -> dict:
             "wall_time_s": time.perf_counter() - t0,
             "worker": worker,
         }
-    except Exception as exc:  # recorded, the sweep goes on
-        tb = traceback.format_exc(limit=4)
-        return {
-            "status": "error",
-            "reason": f"{type(exc).__name__}: {exc}\n{tb}",
-            "result": None,
-            "wall_time_s": time.perf_counter() - t0,
-            "worker": worker,
-        }
+    except Exception as exc:  # a failed unit is recorded, the sweep goes on
+        return _error_outcome(exc, t0, worker)
 
 
 def _dispatch(payload: dict) -> dict:
