@@ -24,6 +24,20 @@ def trapezoid(values: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.tensordot(dt, 0.5 * (values[1:] + values[:-1]), axes=(0, 0))
 
 
+def smooth_abs(power: object, delta: float, xp: object = np) -> object:
+    """|p| smoothed to √(p² + δ²) − δ (W): the differentiable surrogate of C_E's integrand (4.15)."""
+    return xp.sqrt(power**2 + delta**2) - delta
+
+
+def peak_power_cost(peak: object, duration: object, step_length: object, knee_stores: bool, xp: object = np) -> object:
+    """The surrogate of C_hex (6.18) or C_s (6.19)–(6.20) that the optimisers minimise, T Σ_i P_i / d, from
+    the peak-power variables P (one per joint role); with the stance knee locked and storing (C_s), the
+    fifth variable is the one motor of both knee roles and counts for both knees."""
+    if knee_stores:
+        return duration * (xp.sum(peak[:4]) + 2.0 * peak[4]) / step_length
+    return duration * xp.sum(peak) / step_length
+
+
 def storage_power(power: np.ndarray, t: np.ndarray, storing_time: float) -> float:
     """The smallest constant motor power P with P·T_is = ∫ max(0, |p(t)| − P) dt, (6.20).
 

@@ -77,7 +77,7 @@ from multibody.kinematics import B_DS, B_SS
 from multibody.support_dynamics import double_support_terms, optimal_r2x, zmp_moment
 
 from .cases import CaseOptions
-from .criteria import Criteria, compute_criteria
+from .criteria import Criteria, compute_criteria, peak_power_cost, smooth_abs
 from .layout import Block, ParameterLayout
 from .result import COORDINATES
 from .single_support_gait import (
@@ -603,15 +603,12 @@ class DoubleSupportGait:
             delta = self.tuning.power_smoothing
 
             def smooth(pw: object) -> object:
-                return xp.sum(xp.sqrt(pw**2 + delta**2) - delta, axis=1)
+                return xp.sum(smooth_abs(pw, delta, xp), axis=1)
 
             value = self._integral(step, smooth(ds["power"]), smooth(ss["power"])) / d
         else:
-            peak = self.peak_powers(x)
-            if self.objective == "storage" and self.case.knee_locked:
-                value = duration * (xp.sum(peak[:4]) + 2.0 * peak[4]) / d
-            else:
-                value = duration * xp.sum(peak) / d
+            knee_stores = self.objective == "storage" and self.case.knee_locked
+            value = peak_power_cost(self.peak_powers(x), duration, d, knee_stores, xp)
         return value / self.scales.objective_scale(self.objective)
 
     # ------------------------------------------------------------ guesses

@@ -37,6 +37,7 @@ from multibody.kinematics import B_DS, B_SS
 from multibody.support_dynamics import zmp_moment
 
 from .cases import CaseOptions
+from .criteria import peak_power_cost, smooth_abs
 from .layout import Block, ParameterLayout
 from .spline import SplineBasis
 from .tuning import SPRING_ROLES, GaitTuning, Scales
@@ -408,13 +409,9 @@ class SingleSupportGait:
         if self.objective == "torque":
             value = duration * (w @ xp.sum(step["torque"] ** 2, axis=1)) / d
         elif self.objective == "energy":
-            delta = self.tuning.power_smoothing
-            smooth_abs = xp.sqrt(step["power"] ** 2 + delta**2) - delta
-            value = duration * (w @ xp.sum(smooth_abs, axis=1)) / d
+            smoothed = smooth_abs(step["power"], self.tuning.power_smoothing, xp)
+            value = duration * (w @ xp.sum(smoothed, axis=1)) / d
         else:
-            peak = self._peak_variables(x)
-            if self.objective == "storage" and self.case.knee_locked:
-                value = duration * (xp.sum(peak[:4]) + 2.0 * peak[4]) / d
-            else:
-                value = duration * xp.sum(peak) / d
+            knee_stores = self.objective == "storage" and self.case.knee_locked
+            value = peak_power_cost(self._peak_variables(x), duration, d, knee_stores, xp)
         return value / self.scales.objective_scale(self.objective)
