@@ -189,6 +189,33 @@ def test_ieha_torque_reverses_sign_with_the_reference():
     assert {1, 3} <= set(rec["distributor"].astype(int))
 
 
+#: Break-away compensation: at rest the hydraulic torque settles on τ_ref + T_c tanh(τ_ref/τ_direction) to this
+#: (relative; measured 0.3 % after 0.2 s with the torque loop's integral).
+BREAKAWAY_REL_TOL = 2e-2
+
+
+@pytest.mark.parametrize("tau_ref", [0.5, -0.3])
+@pytest.mark.parametrize("tau_direction", [0.1, 0.0])
+def test_ieha_demand_below_the_seal_friction_starts_the_motion_it_asks_for(tau_ref, tau_direction):
+    """A demand smaller than the seal friction T_c on a joint at rest (the swing foot, fmus/README.md): with the
+    break-away compensation the pressure difference is raised by T_c in the demand's direction, so the joint
+    starts the motion the demand asks for; with tau_direction = 0 the controller compensates the friction at the
+    measured ω = 0 only (none) and the hydraulic torque stays at or below τ_ref, under the break-away torque."""
+    s = Slave(IEHA_FMU, params={"tau_direction": tau_direction})
+    T_c, D_a = s.get("T_coulomb", "D_a")
+    rec = run(s, H, 300, lambda k, t: {"torque_ref": tau_ref, "omega": 0.0}, ["p_1", "p_2", "torque"])
+    s.free()
+    hydraulic = D_a * (rec["p_1"] - rec["p_2"])
+    settled = rec["time"] > 0.2
+    np.testing.assert_allclose(rec["torque"][settled], hydraulic[settled], rtol=1e-12)  # ω = 0: no friction yet
+    if tau_direction > 0:
+        expected = tau_ref + T_c * np.tanh(tau_ref / tau_direction)
+        np.testing.assert_allclose(hydraulic[settled], expected, rtol=BREAKAWAY_REL_TOL)
+        assert abs(expected) > T_c, "the joint breaks away"
+    else:  # at most the demand (inside the 'no torque' band even nothing): the seal holds the joint
+        assert np.all(np.abs(hydraulic[settled]) <= abs(tau_ref) * (1 + BREAKAWAY_REL_TOL))
+
+
 # ---- IEHA integrator: stable at h = 1 ms and convergent --------------------------------------------
 
 #: Sub-step refinement (10×) and a 4× smaller communication step move the torque by less than 0.1 pct of

@@ -368,6 +368,21 @@ static double friction_torque(ModelInstance* inst, double omega) {
     return M(b_visc) * omega + M(T_coulomb) * tanh(omega / M(omega_smooth));
 }
 
+/* The friction the torque controller compensates. Moving, it is the seal friction at omega. Near rest the
+ * smoothed friction T_c tanh(omega/omega_s) is not yet developed, and compensating it at the measured omega
+ * leaves the vane stuck: a demand below T_c then never starts the motion it asks for (the seal acts as a
+ * damper T_c/omega_s, e.g. 157 N.m.s/rad at the ankle, against which the joint creeps at omega ~ tau_ref omega_s/T_c).
+ * So, blended in over |omega| <~ 2 omega_s by w = exp(-(omega/(2 omega_s))^2), the controller expects the
+ * friction of the motion the demand starts, T_c tanh(tau_ref/tau_direction) (break-away compensation). The
+ * plant's friction is unchanged (friction_torque); tau_direction = 0 turns the compensation off. */
+static double friction_compensation(ModelInstance* inst, double omega, double tau_ref) {
+    const double moving = friction_torque(inst, omega);
+    if (M(tau_direction) <= 0.0) return moving;
+    const double r = omega / (2.0 * M(omega_smooth));
+    const double w = exp(-r * r);
+    return (1.0 - w) * moving + w * (M(b_visc) * omega + M(T_coulomb) * tanh(tau_ref / M(tau_direction)));
+}
+
 /* ---- shaft powers (ideal hydraulic → shaft) ---- */
 
 static double machine_shaft(double ideal, double eta) { return ideal >= 0.0 ? ideal / eta : ideal * eta; }
@@ -386,9 +401,10 @@ static void controller(ModelInstance* inst, const Inputs* in, double p1, double 
     if (in->storage) u = 0.0; /* joint held: the pump idles */
     else if (M(control) == 1) u = M(valve_cmd_manual);
     else {
-        c->err = in->tau_ref - (M(D_a) * (p1 - p2) - in->tau_f); /* on the joint torque */
+        const double tau_f_hat = friction_compensation(inst, in->omega, in->tau_ref);
+        c->err = in->tau_ref - (M(D_a) * (p1 - p2) - tau_f_hat); /* on the joint torque */
         const int d = distributor_of(inst, s);
-        const double tau_h_ref = in->tau_ref + in->tau_f; /* hydraulic torque needed */
+        const double tau_h_ref = in->tau_ref + tau_f_hat; /* hydraulic torque needed */
         const int want = fabs(tau_h_ref) > 0.005 * M(tau_max) ? (tau_h_ref > 0.0 ? 1 : 3) : d;
         /* vane flow feedforward, led by the valve and carriage lags with the filtered derivative of omega */
         const double omega_dot = (in->omega - M(omega_f)) / M(tau_omega_filter);
@@ -518,6 +534,7 @@ int model_check_parameters(ModelInstance* inst) {
     NONNEG(G_leak_act);
     NONNEG(b_visc);
     NONNEG(T_coulomb);
+    NONNEG(tau_direction);
     POSITIVE(omega_smooth);
     NONNEG(J_act);
     POSITIVE(p_relief);
