@@ -9,7 +9,8 @@ what a worker process reuses between units: the JAX trace-and-compile time of th
 problems of the same structure in one process. The 1-minute load average after each run is
 printed, and each run first waits (``--patience`` s at most) for a 1-minute load below
 ``--idle-load``: on a shared machine other jobs distort the speed-up. ``efficiency`` is the
-sum of the unit times over (workers × wall time): how busy the runner keeps its workers.
+sum of the unit times over (workers × wall time): how busy the runner keeps its workers;
+``traces`` the number of (worker process, case) pairs: how many times a structure was traced.
 """
 
 from __future__ import annotations
@@ -105,6 +106,8 @@ def main() -> None:
                         "wall_s": summary.wall_time_s,
                         "sum_unit_s": unit_sum,
                         "optimal": sum(rec.status == "optimal" for rec in summary.records),
+                        # (worker process, case) pairs: how often a structure was traced (2 at best)
+                        "traces": len({(rec.worker, rec.key.case) for rec in summary.records}),
                         "efficiency": unit_sum / (workers * summary.wall_time_s),
                         "load_before": load_before,
                         "load_after": os.getloadavg()[0],

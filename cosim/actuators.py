@@ -29,10 +29,13 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import hashlib
 import shutil
 import tempfile
 import tomllib
+import zipfile
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import ClassVar
 
@@ -215,6 +218,39 @@ def load_presets(model_identifier: str, path: Path = PRESETS) -> dict[str, dict[
         return {}
     data = tomllib.loads(path.read_text())
     return {kind: dict(values) for kind, values in data.get(model_identifier, {}).items()}
+
+
+@lru_cache(maxsize=32)
+def _fmu_digest(path: Path, mtime_ns: int, size: int) -> str:
+    """sha256 of an FMU archive's members (names and bytes; not the zip's dates, which change with every build)."""
+    digest = hashlib.sha256()
+    try:
+        with zipfile.ZipFile(path) as archive:
+            for name in sorted(archive.namelist()):
+                digest.update(name.encode() + b"\0" + archive.read(name) + b"\0")
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise ActuatorError(f"actuator: cannot read the FMU {path}: {exc}") from None
+    return digest.hexdigest()
+
+
+def build_digest(names: list[str] | tuple[str, ...], presets: Path = PRESETS) -> str:
+    """One digest of what the named actuators compute with: each FMU's content and the preset tables.
+
+    A study's walks are keyed by it, so rebuilding an FMU from changed sources, or changing the sizing
+    rules behind ``fmus/presets.toml``, re-runs the walks instead of reusing results of another actuator
+    (the ideal actuator contributes its name only). A missing FMU gets the clear error of
+    :meth:`ActuatorSpec.resolve`.
+    """
+    digest = hashlib.sha256()
+    for name in sorted(set(names)):
+        path = ActuatorSpec(name).resolve()
+        if path is None:
+            digest.update(f"{name}\0".encode())
+            continue
+        stat = path.stat()
+        digest.update(f"{name}\0{_fmu_digest(path.resolve(), stat.st_mtime_ns, stat.st_size)}\0".encode())
+    digest.update(presets.read_bytes() if presets.is_file() else b"no presets")
+    return digest.hexdigest()[:16]
 
 
 class FMUActuator:

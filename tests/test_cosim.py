@@ -526,3 +526,41 @@ def test_lookahead_rollback_equals_a_direct_short_step(fmu: Path) -> None:
     finally:
         a.close()
         b.close()
+
+
+@needs_fmus
+def test_build_digest_follows_the_fmu_content_not_its_zip_dates(tmp_path: Path) -> None:
+    """The study runner keys walks by cosim.actuators.build_digest: an FMU rebuilt from changed sources re-runs its
+    walks, one re-packed with the same content (new zip dates) does not."""
+    import time
+    import zipfile
+
+    from cosim.actuators import build_digest
+
+    def repack(dest: Path, change: bytes = b"") -> Path:
+        with zipfile.ZipFile(ELECTRIC) as src, zipfile.ZipFile(dest, "w") as out:
+            for info in src.infolist():
+                data = src.read(info.filename)
+                if info.filename == "modelDescription.xml":
+                    data += change
+                out.writestr(zipfile.ZipInfo(info.filename, date_time=time.localtime()[:6]), data)
+        return dest
+
+    same = repack(tmp_path / "same.fmu")
+    changed = repack(tmp_path / "changed.fmu", b"<!-- changed -->")
+    assert build_digest([str(same)]) != build_digest([str(changed)])
+    time.sleep(1.1)  # another zip date
+    again = repack(tmp_path / "again.fmu")
+    assert _digest_of(again) == _digest_of(same)
+    assert build_digest(["ideal"]) == build_digest(["ideal"])
+    assert build_digest(["ideal", "electric"]) != build_digest(["ideal", "ieha"])
+    presets = tmp_path / "presets.toml"
+    presets.write_text("# another sizing\n")
+    assert build_digest(["electric"], presets) != build_digest(["electric"])
+
+
+def _digest_of(path: Path) -> str:
+    from cosim.actuators import _fmu_digest
+
+    stat = path.stat()
+    return _fmu_digest(path.resolve(), stat.st_mtime_ns, stat.st_size)

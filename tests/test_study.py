@@ -30,12 +30,14 @@ from studies.study.report import (
 from studies.study.runner import (
     SINGLE_THREAD_ENV,
     WARM_START,
+    AffinityLanes,
     Progress,
     Unit,
     derived_knee_angle,
     plan_units,
     run_study,
     run_unit,
+    structure_of,
     unit_payload,
 )
 from studies.study.spec import load_study
@@ -235,6 +237,43 @@ def test_progress_line_has_an_eta() -> None:
     bar.step()
     line = bar.line("A v=0.4 s0 optimal")
     assert re.search(r"2/4 units\s+50%.*ETA \d+:\d\d", line) and line.endswith("A v=0.4 s0 optimal")
+
+
+def test_units_of_one_case_share_a_structure_and_cases_do_not(tmp_path: Path) -> None:
+    spec = load_study(_write(tmp_path, TINY))
+    units = plan_units(spec)
+    structures = {u.ident: structure_of(unit_payload(spec, u, None, None if u.start == 0 else [0.0])[0]) for u in units}
+    assert len(set(structures.values())) == 2
+    for ident, structure in structures.items():
+        assert all((structure == other) == (ident[0] == i[0]) for i, other in structures.items())
+
+
+def test_affinity_lanes_balance_structures_and_steal_when_idle() -> None:
+    lanes: AffinityLanes[str] = AffinityLanes(2)
+    # Four structures, 3 units each, added as the run loop submits them (round-robin over the cases).
+    homes = {s: lanes.add(s, f"{s}{k}") for k in range(3) for s in "ABCD"}
+    assert homes == {"A": 0, "B": 1, "C": 0, "D": 1}  # two structures, six units a lane
+    assert [len(q) for q in lanes.queues] == [6, 6]
+    # Each lane runs its own units, oldest first, one at a time.
+    assert (lanes.take(0), lanes.take(1)) == ("A0", "B0") and lanes.idle() == []
+    for _ in range(5):  # lane 0 finishes the rest of its six (A and C) while lane 1 is still on B0
+        lanes.free(0)
+        lanes.take(0)
+    lanes.free(0)
+    # Lane 0 is out of work: it steals the newest of lane 1's units, not waiting for lane 1 to finish.
+    assert lanes.take(0) == "D2" and lanes.queues[1][-1][1] == "B2"
+    lanes.free(0)
+    assert lanes.take(0) == "D1"  # a structure it has already run comes first (no second trace) ...
+    lanes.free(0)
+    assert lanes.take(0) == "D0"
+    lanes.free(0)
+    assert lanes.take(0) == "B2"  # ... then the newest
+    lanes.free(0)
+    lanes.free(1)
+    assert lanes.take(1) == "B1" and lanes.take(0) is None  # nothing left to steal: idle, not an error
+    assert lanes.idle() == [0]
+    # A structure first seen later goes to the lane with the least work (queued + running).
+    assert lanes.add("E", "E0") == 0
 
 
 def _bad(text: str, tmp_path: Path) -> str:

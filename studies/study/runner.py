@@ -7,8 +7,10 @@
   their optima: a continuation along the speed grid beside the cold starts, never instead of them.
   Without an optimum at the previous speed it is recorded as ``skipped``.
 * Ready units already in the store (same key and settings hash) are not recomputed; the others
-  are submitted to a local process pool (``spawn``, one JAX thread per process, processes reused
-  across units) or, with ``scheduler``, to a ``distributed.Client``.
+  are submitted to local worker processes (``spawn``, one JAX thread per process, processes reused
+  across units) or, with ``scheduler``, to a ``distributed.Client``. Locally each worker is an
+  *affinity lane*: the units of one problem structure go to one lane, so a structure is traced in
+  as few processes as possible; a lane out of units of its own steals ready ones (:class:`AffinityLanes`).
 * Every finished unit is written to the store atomically, failed ones with their reason
   (infeasible, not converged, or the exception); the sweep goes on.
 * With ``[cosim]``, each (case, speed) gets one more unit once all its starts are done: its best
@@ -20,19 +22,22 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import socket
 import sys
 import time
 import traceback
-from collections.abc import Callable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
+from collections import deque
+from collections.abc import Callable, Hashable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor
 from concurrent.futures import wait as futures_wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
@@ -116,7 +121,8 @@ def _interleaved(units: list[Unit]) -> list[Unit]:
 
     Units of one case share a problem structure, compiled once per process (studies.gait.optimize)
     and, through the shared persistent compilation cache, once per machine: submitted this way the
-    workers start on different structures instead of compiling the same one side by side.
+    workers start on different structures instead of compiling the same one side by side (on Dask;
+    the local lanes keep each structure to one worker anyway, :class:`AffinityLanes`).
     """
     by_case: dict[str, list[Unit]] = {}
     for u in units:
@@ -202,9 +208,12 @@ def unit_payload(spec: StudySpec, unit: Unit, knee_angle: float | None, x0: list
 def cosim_payload(spec: StudySpec, unit: Unit, best: UnitRecord) -> tuple[dict, UnitKey]:
     """The co-simulation worker's input (the walked optimum itself travels along as ``optimum``) and its key.
 
-    The hash covers the optimum (its unit's digest and start) and the walk's settings, so a new optimum
-    or another actuator, step count or h re-runs exactly that walk.
+    The hash covers the optimum (its unit's digest and start), the walk's settings and the actuators' build
+    (:func:`cosim.actuators.build_digest`: the FMUs' content and presets), so a new optimum, another actuator,
+    step count or h, or an FMU rebuilt from changed sources re-runs exactly that walk.
     """
+    from cosim.actuators import build_digest
+
     assert spec.cosim is not None
     case = spec.cases[unit.case]
     payload = {
@@ -218,6 +227,7 @@ def cosim_payload(spec: StudySpec, unit: Unit, best: UnitRecord) -> tuple[dict, 
     }
     if spec.cosim.joints:  # only when set: the keys of walks without per-joint actuators stay as they were
         payload["joints"] = dict(spec.cosim.joints)
+    payload["build"] = build_digest([spec.cosim.actuator, *dict(spec.cosim.joints or ()).values()])
     key = UnitKey(spec.name, unit.case, unit.speed, COSIM_START, settings_hash(payload))
     return payload, key
 
@@ -322,25 +332,135 @@ def _dispatch(payload: dict) -> dict:
 
 
 # ------------------------------------------------------------------------------------------ executors
+#: What varies between the units of one problem structure: not part of :func:`structure_of`.
+_PER_UNIT = frozenset({"speed", "start", "x0", "optimum", "result"})
+
+T = TypeVar("T")
+
+
+def structure_of(payload: dict) -> str:
+    """A cheap proxy of the problem structure of a unit's payload (the optimiser's ``_structure_key``).
+
+    An optimisation's structure is everything in its payload but the speed (traced), start and initial
+    point: its gait, case options, objective and settings. All of a study's units share its settings,
+    so within a study this is 1:1 with ``_structure_key``. A walk's is its actuator and walk settings.
+    """
+    return json.dumps({k: v for k, v in payload.items() if k not in _PER_UNIT}, sort_keys=True, default=repr)
+
+
+class AffinityLanes(Generic[T]):
+    """Which worker ("lane") runs which ready unit: pure bookkeeping, no processes.
+
+    Each structure gets a home lane when its first unit is added: the lane with the least work
+    (queued plus running), lowest index on ties. A lane takes the oldest unit of its own queue; one
+    whose queue is empty steals from the lane with the most queued, the newest unit of a structure
+    it has already run if there is one (no new trace), else the newest unit. So a structure is traced
+    in one process unless another would idle, and no lane idles while units are queued.
+    """
+
+    def __init__(self, lanes: int) -> None:
+        self.queues: list[deque[tuple[Hashable, T]]] = [deque() for _ in range(lanes)]
+        self.home: dict[Hashable, int] = {}
+        self.busy: set[int] = set()
+        self.ran: list[set[Hashable]] = [set() for _ in range(lanes)]
+
+    def add(self, structure: Hashable, item: T) -> int:
+        """Queue ``item`` on the home lane of ``structure`` (chosen now if it has none); returns that lane."""
+        if structure not in self.home:
+            load = [len(q) + (i in self.busy) for i, q in enumerate(self.queues)]
+            self.home[structure] = load.index(min(load))
+        self.queues[self.home[structure]].append((structure, item))
+        return self.home[structure]
+
+    def take(self, lane: int) -> T | None:
+        """The next item for the idle ``lane`` (now busy), stolen if its own queue is empty; None if none is queued."""
+        queue = self.queues[lane]
+        if queue:
+            structure, item = queue.popleft()
+        else:
+            victim = max(self.queues, key=len)
+            if not victim:
+                return None
+            known = [k for k, (s, _) in enumerate(victim) if s in self.ran[lane]]
+            index = known[-1] if known else -1
+            structure, item = victim[index]
+            del victim[index]
+        self.busy.add(lane)
+        self.ran[lane].add(structure)
+        return item
+
+    def free(self, lane: int) -> None:
+        """``lane`` finished its item."""
+        self.busy.discard(lane)
+
+    def idle(self) -> list[int]:
+        """The lanes not running anything."""
+        return [i for i in range(len(self.queues)) if i not in self.busy]
+
+
 class _LocalExecutor:
+    """Local spawned worker processes, one single-process pool per :class:`AffinityLanes` lane.
+
+    :meth:`submit` only queues (it returns a future of our own); :meth:`wait` hands queued units to
+    idle lanes, once the run loop has submitted every ready unit, so that all of them are assigned.
+    A lane whose process died gets a new one (its unit is recorded as an error, the sweep goes on).
+    """
+
     def __init__(self, workers: int) -> None:
         COMPILATION_CACHE.mkdir(parents=True, exist_ok=True)
-        self.pool = ProcessPoolExecutor(
-            max_workers=workers,
+        self.pools = [self._pool() for _ in range(workers)]
+        self.lanes: AffinityLanes[tuple[dict, Future]] = AffinityLanes(workers)
+        self.running: dict[Future, tuple[int, Future]] = {}  # a lane's future → (lane, the run loop's future)
+
+    @staticmethod
+    def _pool() -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(
+            max_workers=1,
             mp_context=get_context("spawn"),
             initializer=init_worker,
             initargs=(str(COMPILATION_CACHE),),
         )
 
-    def submit(self, payload: dict) -> Any:
-        return self.pool.submit(_dispatch, payload)
+    def submit(self, payload: dict) -> Future:
+        future: Future = Future()
+        self.lanes.add(structure_of(payload), (payload, future))
+        return future
+
+    def _start(self, lane: int, payload: dict) -> Future:
+        try:
+            return self.pools[lane].submit(_dispatch, payload)
+        except BrokenProcessPool:  # its process died while idle
+            self.pools[lane] = self._pool()
+            return self.pools[lane].submit(_dispatch, payload)
+
+    def _fill(self) -> None:
+        for lane in self.lanes.idle():
+            item = self.lanes.take(lane)
+            if item is None:
+                return
+            payload, future = item
+            self.running[self._start(lane, payload)] = (lane, future)
 
     def wait(self, pending: set) -> set:
-        done, _ = futures_wait(pending, return_when=FIRST_COMPLETED)
+        self._fill()
+        while not (done := {f for f in pending if f.done()}):
+            assert self.running, "units pending but none queued or running"
+            for fut in futures_wait(set(self.running), return_when=FIRST_COMPLETED).done:
+                lane, future = self.running.pop(fut)
+                self.lanes.free(lane)
+                if (exc := fut.exception()) is None:
+                    future.set_result(fut.result())
+                else:
+                    future.set_exception(exc)
+                    if isinstance(exc, BrokenProcessPool):
+                        self.pools[lane].shutdown(wait=False)
+                        self.pools[lane] = self._pool()
+            self._fill()
         return done
 
     def close(self) -> None:
-        self.pool.shutdown(wait=True, cancel_futures=True)
+        for pool in self.pools:
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 class _DaskExecutor:
