@@ -804,9 +804,31 @@ def _assemble(
         t_status = float(frame["t"].iloc[-1])
         reason = f"hip below {settings.min_hip_height} m at t = {t_status:.4f} s"
     frame["t_rel"] = tau[: len(frame)]
+    if reason.startswith("swing foot lands at") and len(frame):
+        reason += _touchdown_context(reference, float(frame["t_rel"].iloc[-1]))
     t_last = float(frame["t"].iloc[-1]) if len(frame) else 0.0
     log = log[log["t"] <= t_last + 1e-12].reset_index(drop=True)
     return frame, log, status, reason, t_status
+
+
+#: A touchdown before this share of the reference's single support is a scuff, not a landing.
+SCUFF_FRACTION = 0.9
+
+
+def _touchdown_context(reference: ReferenceGait, tau: float) -> str:
+    """Where in the reference's swing an unexpected touchdown happened, ``tau`` (s) into single support: a scuff
+    mid-swing (with the optimum's own clearance at that instant, min(y_heel2, y_toe2) of (4.20)) or a landing
+    early or late, so that a reader of the status can tell an untracked swing from an off-flat landing."""
+    T_ss = reference.step_time - reference.double_time
+    if tau < SCUFF_FRACTION * T_ss:
+        q, _, _ = reference.state(np.array([tau + reference.double_time]))
+        feet = Biped().positions(q, "single", ("heel2", "toe2"))
+        clearance = float(min(feet["heel2"][0, 1], feet["toe2"][0, 1]))
+        return (
+            f"; mid-swing, {tau:.3f} s into the {T_ss:.3f} s single support ({100 * tau / T_ss:.0f} %), where the "
+            f"optimum clears the ground by {1e3 * clearance:.2g} mm (4.20): a scuff"
+        )
+    return f"; {abs(T_ss - tau) * 1e3:.1f} ms {'before' if tau < T_ss else 'after'} the reference's touchdown"
 
 
 def actuator_log(law: _Law) -> pd.DataFrame:

@@ -16,7 +16,7 @@ from cosim import ActuatorSpec, CoSimSettings, Gains, ReferenceGait, run_cosim
 from cosim.actuators import FMU_BUILD, PHYSICAL_JOINTS, ActuatorError, role_of, working_modes
 from cosim.energy import applied_torque, coupling_table, effective_torque, joint_mode_table, robot_balance
 from cosim.master import STATUSES
-from multibody import HYDROID
+from multibody import HYDROID, Biped
 
 #: Issue #7: the ideal actuator tracks the optimal trajectory within this over 4 steps (rad).
 TRACKING_TOLERANCE = 1e-3
@@ -140,7 +140,6 @@ def test_flat_touchdown_leaves_both_feet_on_the_ground(ideal_walk) -> None:
     y = 0: the landing state is levelled onto the ground with both feet (multibody.exudyn_simulation,
     ``level_flat_landing``). Dropping the new stance foot's small angle alone moved it 0.3–1.4 µm below the
     ground, past the 1e-8 m lift-off check, so an actuator that lifts the foot a little late fell."""
-    from multibody import Biped
     from multibody.exudyn_model import CONTACT_TOLERANCE
 
     biped = Biped()
@@ -178,8 +177,9 @@ def test_ieha_balances_close_per_joint_and_for_the_robot(gait2: ReferenceGait) -
     "the_interface_damper), but the IEHA does not track the swing leg's small torques: swing knee 2.0 N·m rms "
     "(stuck in its seal friction, 1.08 N·m, while asked 2–3.8 N·m), swing ankle 0.19 N·m rms on 0.1–0.8 N·m "
     "demands (below its seal friction, 1.57 N·m, and inside the controller's 0.79 N·m 'no torque' band where the "
-    "distributor S2 locks the vane); the foot drifts 0.078 rad and lands heel first at t = 0.276 s "
-    "(q_p2 = 0.061 rad) at h = 1 ms and 0.5 ms alike (fmus/README.md, co-simulation limits)",
+    "distributor S2 locks the vane); the foot drifts 0.078 rad and its heel scuffs the ground mid-swing at t = 0.276 s "
+    "(52 % of the swing, where the optimum clears it by 4 mm; q_p2 = 0.061 rad) at h = 1 ms and 0.5 ms alike "
+    "(fmus/README.md, co-simulation limits)",
 )
 def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGait) -> None:
     per_metre = []
@@ -564,3 +564,21 @@ def _digest_of(path: Path) -> str:
 
     stat = path.stat()
     return _fmu_digest(path.resolve(), stat.st_mtime_ns, stat.st_size)
+
+
+def test_an_early_touchdown_is_reported_as_a_scuff_with_the_optimum_clearance(gait2: ReferenceGait) -> None:
+    """The walk's "swing foot lands at q_p2 = …, not flat" says where in the reference's swing it happened: mid-swing
+    (before SCUFF_FRACTION of single support) it is a scuff, given with the optimum's own clearance there."""
+    from cosim.master import SCUFF_FRACTION, _touchdown_context
+
+    T = gait2.step_time
+    tau = 0.3 * T
+    q, _, _ = gait2.state(np.array([tau]))
+    feet = Biped().positions(q, "single", ("heel2", "toe2"))
+    clearance = min(feet["heel2"][0, 1], feet["toe2"][0, 1])
+    note = _touchdown_context(gait2, tau)
+    assert "mid-swing" in note and "(30 %)" in note and note.endswith("a scuff")
+    assert f"{1e3 * clearance:.2g} mm" in note
+    assert _touchdown_context(gait2, T - 2e-3) == "; 2.0 ms before the reference's touchdown"
+    assert _touchdown_context(gait2, T + 1e-3) == "; 1.0 ms after the reference's touchdown"
+    assert "scuff" not in _touchdown_context(gait2, SCUFF_FRACTION * T + 1e-9)
