@@ -2,7 +2,7 @@
 
 Run: ``cd /work/main && PYTHONPATH=. .venv/bin/python benchmarks/study_speedup.py [--repeats 1]``.
 
-The sweep: cases A and C1 (criterion C_Γ) × 8 speeds 0.3–1.0 m/s × 1 start, the optimiser's
+The sweep: cases A and C1 (criterion C_Γ, or ``--objective``) × 8 speeds 0.3–1.0 m/s × 1 start, the optimiser's
 default settings (41-sample grid). Each repetition runs 1 worker, then 2 workers, each into a
 fresh results store (nothing reused), and checks that both give the same table. It also measures
 what a worker process reuses between units: the JAX trace-and-compile time of three successive
@@ -36,7 +36,7 @@ STUDY = """\
 [study]
 name = "speedup"
 gait = 2
-objective = "torque"
+objective = "{objective}"
 reference = "A"
 starts = 1
 seed = 0
@@ -52,8 +52,9 @@ case = "C1"
 """
 
 
-def compile_times(n: int = 3) -> list[float]:
-    """Trace + compile time of the first evaluation of ``n`` same-structure problems in this process."""
+def compile_times(n: int = 3) -> list[tuple[float, float]]:
+    """(wall, CPU) time of the trace + compile of the first evaluation of ``n`` same-structure problems in this
+    process: CPU above wall means the compilation runs on more than one thread."""
     from multibody import Biped
     from studies.gait.cases import CaseOptions
     from studies.gait.optimize import CompiledProblem, OptimizerSettings, default_guess
@@ -63,9 +64,9 @@ def compile_times(n: int = 3) -> list[float]:
     for k in range(n):
         problem = SingleSupportGait(2, 0.4 + 0.1 * k, CaseOptions("A"), "torque", biped)
         compiled = CompiledProblem(problem, OptimizerSettings())
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         compiled.jacobian(default_guess(problem))
-        out.append(time.perf_counter() - t0)
+        out.append((time.perf_counter() - t0, time.process_time() - c0))
     return out
 
 
@@ -82,10 +83,16 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--idle-load", type=float, default=0.8, help="wait for a 1-min load below this before a run")
     parser.add_argument("--patience", type=float, default=600.0, help="longest wait for an idle machine (s)")
+    parser.add_argument(
+        "--objective",
+        default="torque",
+        choices=("torque", "energy", "hydraulic", "storage"),
+        help="the sweep's criterion: torque (C_Γ, chapter 5; default) or e.g. hydraulic (C_hex, chapter 7)",
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "speedup.toml"
-        path.write_text(STUDY)
+        path.write_text(STUDY.format(objective=args.objective))
         spec = load_study(path)
         rows = []
         for r in range(args.repeats):
@@ -120,7 +127,8 @@ def main() -> None:
         speedup = wall[1] / wall[2]
         print(df.to_string(index=False))
         print(f"speed-up 2 workers vs 1: {', '.join(f'{s:.2f}×' for s in speedup)} (mean {speedup.mean():.2f}×)")
-    print("trace + compile per problem in one process:", ", ".join(f"{t:.2f} s" for t in compile_times()))
+    times = ", ".join(f"{w:.2f} s (CPU {c:.2f} s)" for w, c in compile_times())
+    print("trace + compile per problem in one process:", times)
     print(f"python {platform.python_version()}, {platform.machine()}")
 
 
