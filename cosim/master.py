@@ -64,8 +64,11 @@ the steady state of the periodic gait's initial torque and motion.
 Gait 3 (a reference with a double-support part, :class:`cosim.reference.DoubleSupportPart`): the walk starts
 in double support (``WalkSettings(gait="heel_toe")``), the legs are exchanged at every heel strike (4.12) and
 kept through the toe impact, and each support has its controller (:class:`Controller`); the single-support
-reference is resynchronised at the toe impact (its time starts at T_ds there). Gait 3 is walked without knee
-lock and springs so far. Measured with the ideal actuator on a gait-3 optimum (case A, 1.2 m/s): one step
+reference is resynchronised at the toe impact (its time starts at T_ds there). With the knee lock (chapter 7's
+B cases) the stance knee is locked from the toe impact ((3.46), ``toe_knee_locked``) to the heel strike, so its
+actuator is in normal mode in double support and held or storing in single support (:attr:`_Law.knee_held`).
+Gait 3 with springs is not walked yet (its springs act by phase and leg, spring modes 1–6).
+Measured with the ideal actuator on a gait-3 optimum (case A, 1.2 m/s): one step
 tracks within 3e-4 rad; over 4 steps (contact checks off) the error grows at each heel strike to 6e-3 rad,
 since the touchdown happens 0.5 ms early and the post-impact state starts off the reference. With the
 checks on, the walk stops at the first toe impact: the optimum's rear-toe reaction sits on the friction
@@ -354,7 +357,7 @@ class Controller:
         #: double support, where every FMU's damper is applied
         self.inertia = None if self.double else np.einsum("nii->ni", self._mass(biped, q_k, T_ss))
         self.feedback_ds = self.double and feedback and (gains.omega_n > 0 or gains.zeta > 0)
-        if reference.knee_locked:
+        if reference.knee_locked and not self.double:  # gait 3 locks the stance knee in single support only
             self.ff[:, 1] = 0.0
         self.n = n
 
@@ -433,9 +436,16 @@ class _Law:
         self.held_modes = self.modes
         self.held_codes = self.mode_codes
 
+    @property
+    def knee_held(self) -> bool:
+        """The stance knee is locked now: in every phase of a knee-locked flat-foot gait, in single support only
+        for gait 3 (locked from the toe impact (3.46) to the heel strike)."""
+        support = self.support or ("double" if self.ref.double is not None else "single")
+        return self.ref.knee_locked and support == "single"
+
     def set_roles(self) -> None:
         self.index, self.sign = role_maps(self.stance)
-        self.modes = working_modes(self.stance, self.ref.knee_locked, self.ref.storage)
+        self.modes = working_modes(self.stance, self.knee_held, self.ref.storage)
         self.mode_codes = [self.mode_inputs[j][m] for j, m in enumerate(self.modes)]
 
     def start_phase(self, phase: int, support: str, t: float) -> None:
@@ -444,7 +454,8 @@ class _Law:
         if self.phase >= 0 and (self.ref.double is None or support == "double"):
             self.stance = "right" if self.stance == "left" else "left"
             self.steps += 1
-            self.set_roles()
+        self.support = support
+        self.set_roles()  # the legs, and for gait 3 the knee lock, change with the phase
         self.controller = self.controllers[support]
         self.T = self.controller.T
         self.phase, self.t_phase, self.support, self.k = phase, t, support, 0
@@ -539,7 +550,7 @@ class _Law:
         theta_phys[:] = self.sign * theta[self.index]
         k = self.controller.index(t - self.t_phase)
         ref = self.controller.torque_ref(k, q, dq)
-        if self.ref.knee_locked:
+        if self.knee_held:
             ref[1] = 0.0  # the lock carries the stance knee (model.md §3); its actuator is asked for nothing
         if self.t_prev is None:  # the warm-up holds the first demand
             self.torque_ref_phys = self.sign * ref[self.index]
@@ -583,7 +594,7 @@ class _Law:
         # The interface damper of this step, by role (Γ_role = s Γ_phys and ω_role = s ω_phys, so c is the same).
         self.c_role = np.zeros(6)
         self.c_role[self.index] = c_phys
-        if self.ref.knee_locked:
+        if self.knee_held:
             self.c_role[1] = 0.0  # the lock carries the stance knee (simulate_walk gives it no damper either)
         self.omega_role = np.array(dtheta, dtype=float)
 

@@ -139,8 +139,8 @@ class ReferenceGait:
                 f"ReferenceGait.t must be an increasing 1-D array of times (s) starting at {t0:g}"
                 + (" (the end of the double-support part)" if self.double is not None else "")
             )
-        if self.double is not None and (self.knee_locked or any(self.springs)):
-            raise ValueError("ReferenceGait: gait 3 (double support) is walked without knee lock and springs only")
+        if self.double is not None and any(self.springs):
+            raise ValueError("ReferenceGait: gait 3 (double support) is walked without springs only")
         arrays = {}
         for name in ("q", "dq", "ddq", "torque"):
             a = np.asarray(getattr(self, name), dtype=float)

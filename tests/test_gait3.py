@@ -382,3 +382,33 @@ def test_knee_locked_storage_criterion_equals_its_definition(
     sampled = np.abs(np.concatenate([step["ds"]["power"], step["ss"]["power"]])).max(axis=0)[[0, 2, 3, 5]]
     slack = FEASIBLE * problem.scales.power
     assert np.all(np.asarray(problem.peak_powers(x))[:4] >= sampled - slack)
+
+
+#: The lock is a constraint of the implicit solver: the stance knee's rate in single support, rounding only (rad/s).
+LOCKED_KNEE_RATE = 1e-9
+
+
+def test_knee_locked_gait3_walks_with_the_knee_locked_in_single_support_only(
+    knee_locked: tuple[GaitResult, GaitResult],
+) -> None:
+    """Issue #7 on gait 3 with the knee lock (chapter 7, B2): the co-simulation walks the double support with the
+    stance knee free and in normal mode, the knee-locked toe impact (3.46), then single support with the knee
+    held by the lock (θ̇2 = 0, the lock torque reported) and its actuator in storage mode."""
+    from cosim import CoSimSettings, run_cosim
+    from studies.cosim_command import reference_gait
+
+    _, loaded = knee_locked
+    res = run_cosim(reference_gait(loaded), CoSimSettings(n_steps=1))
+    assert list(res.events["kind"])[:1] == ["toe_knee_locked"], (res.status, res.reason)
+    frame = res.timeseries
+    double, single = frame[frame.support == "double"], frame[frame.support == "single"]
+    assert len(single) > 100, f"single support walked for {len(single)} steps only ({res.status}: {res.reason})"
+    assert np.abs(single["dtheta_2"]).max() < LOCKED_KNEE_RATE
+    assert np.abs(double["dtheta_2"]).max() > 0.1, "the knee moves in double support"
+    assert double["knee_lock_torque"].isna().all() and np.isfinite(single["knee_lock_torque"]).all()
+
+    def stance_knee_mode(rows: pd.DataFrame) -> set[str]:
+        return {row[f"{row.stance_leg_phys}_knee.working_mode"] for _, row in rows.iterrows()}
+
+    assert stance_knee_mode(double.dropna(subset=["stance_leg_phys"])) == {"normal"}
+    assert stance_knee_mode(single.dropna(subset=["stance_leg_phys"])) == {"storage"}
