@@ -815,7 +815,7 @@ def _assemble(
         t_status = float(frame["t"].iloc[-1])
         reason = f"hip below {settings.min_hip_height} m at t = {t_status:.4f} s"
     frame["t_rel"] = tau[: len(frame)]
-    if reason.startswith("swing foot lands at") and len(frame):
+    if reason.startswith(("swing foot lands at", "gait 3 expects a heel strike")) and len(frame):
         reason += _touchdown_context(reference, float(frame["t_rel"].iloc[-1]))
     t_last = float(frame["t"].iloc[-1]) if len(frame) else 0.0
     log = log[log["t"] <= t_last + 1e-12].reset_index(drop=True)
