@@ -53,7 +53,7 @@ difference between the two works per joint, W_plant − E_mech, is the coupling 
 linearisation), reported per joint and kept below 1 % of the gross work in the tests (measured on the all-IEHA
 walk: 0.4 % at h = 1 ms, 0.25 % at 0.5 ms; the damper's own work is below 1e-4 J there).
 Measured: the all-IEHA gait-2 walk that fell at t = 10 ms now runs to t = 0.276 s at h = 1 ms, 0.5 ms and
-0.25 ms alike (the same heel-first landing, q_p2 = 0.060–0.063 rad): the coupling is converged and the fall is
+0.25 ms alike (the same mid-swing heel scuff, q_p2 = 0.060–0.063 rad): the coupling is converged and the fall is
 the actuator's tracking of the swing leg's small torques (fmus/README.md, limitations). The cost: two probe
 steps (four half steps) per damped FMU and step.
 
