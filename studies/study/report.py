@@ -593,6 +593,13 @@ def _fmt(value: object, digits: int = 3) -> str:
     return str(value)
 
 
+def _fmt_count(value: object) -> str:
+    """A count that pandas may hold as a float (a column with missing values): ``2``, not ``2.000``."""
+    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+        return str(int(value))
+    return _fmt(value)
+
+
 def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) -> Path:
     """Write table.csv, table.parquet, units.csv, the figures and report.md under ``out``; returns report.md."""
     out = Path(out)
@@ -747,7 +754,7 @@ def _cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord]
     ]
     for row in table.itertuples(index=False):
         lines.append(
-            f"| {row.case} | {row.speed:g} | {row.cosim_status} | {_fmt(row.cosim_steps)} | "
+            f"| {row.case} | {row.speed:g} | {row.cosim_status} | {_fmt_count(row.cosim_steps)} | "
             f"{_fmt(row.cosim_energy_per_metre if row.cosim_status == 'completed' else math.nan)} | "
             f"{row.cosim_criterion} | {_fmt(row.cosim_criterion_value)} | "
             f"{_fmt(row.cosim_vs_criterion_pct, 1)} | {_fmt(row.cosim_tracking_error_max_rad)} | "
