@@ -89,19 +89,29 @@ def main() -> None:
         choices=("torque", "energy", "hydraulic", "storage"),
         help="the sweep's criterion: torque (C_Γ, chapter 5; default) or e.g. hydraulic (C_hex, chapter 7)",
     )
+    parser.add_argument(
+        "--warm-cache",
+        action="store_true",
+        help="measure with JAX's compilation cache already holding the sweep's structures (filled by one unmeasured "
+        "1-worker run first): the steady state of a machine that has compiled them once; default: a cold cache per run",
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "speedup.toml"
         path.write_text(STUDY.format(objective=args.objective))
         spec = load_study(path)
         rows = []
+        warm_cache = Path(tmp) / "jax-cache-warm"
+        if args.warm_cache:  # one unmeasured run fills the cache that every measured run then shares
+            runner.COMPILATION_CACHE = warm_cache
+            run_study(spec, Path(tmp) / "warm-up", workers=1, progress=False)
         for r in range(args.repeats):
             tables = {}
             for workers in (1, 2):
                 out = Path(tmp) / f"r{r}-w{workers}"
                 load_before = wait_idle(args.idle_load, args.patience)
-                # A cold compilation cache for every run: no run profits from the one before.
-                runner.COMPILATION_CACHE = Path(tmp) / f"jax-cache-r{r}-w{workers}"
+                # A cold compilation cache for every run (no run profits from the one before), or the warm one.
+                runner.COMPILATION_CACHE = warm_cache if args.warm_cache else Path(tmp) / f"jax-cache-r{r}-w{workers}"
                 summary = run_study(spec, out, workers=workers, progress=False)
                 assert summary.computed == 16, summary
                 tables[workers], _ = study_table(spec, summary.records)
