@@ -324,7 +324,9 @@ def test_bad_study_files_get_one_clear_error(
     assert key in message and problem in message, message
 
 
-def test_cosim_step_walks_each_best_optimum_and_resumes(tiny: tuple[Path, Path], tmp_path: Path) -> None:
+def test_cosim_step_walks_each_best_optimum_and_resumes(
+    tiny: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     study, reference_out = tiny
     text = study.read_text() + '\n[cosim]\nactuator = "ideal"\nsteps = 1\n'
     spec = load_study(_write(tmp_path, text))
@@ -349,6 +351,13 @@ def test_cosim_step_walks_each_best_optimum_and_resumes(tiny: tuple[Path, Path],
     assert (out / "figures" / "cosim_energy.png").is_file() and (out / "figures" / "cosim_working_modes.png").is_file()
     again = run_study(spec, out, workers=1, progress=False)
     assert again.computed == 0 and again.reused == 2 * N_UNITS
+    # An actuator rebuilt from changed sources (cosim.actuators.build_digest) re-runs the walks, and only them.
+    import cosim.actuators
+
+    monkeypatch.setattr(cosim.actuators, "build_digest", lambda names, presets=None: "another build")
+    rebuilt = run_study(spec, out, workers=1, progress=False)
+    assert rebuilt.computed == N_UNITS and rebuilt.reused == N_UNITS
+    assert all(r.inputs["build"] == "another build" for r in rebuilt.records if r.key.start == COSIM_START)
 
 
 def test_a_tampered_optimum_fails_the_recheck_and_is_not_reported(tiny: tuple[Path, Path], tmp_path: Path) -> None:
