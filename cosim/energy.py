@@ -23,6 +23,30 @@ import pandas as pd
 
 from .actuators import PHYSICAL_JOINTS, role_maps
 
+#: Issue #7: every actuator's balance E_el − E_mech − ΔE_stored − E_loss closes per joint × mode row to this
+#: (relative); the FMUs close it to ≤ 2e-13 per step (fmus/README.md), so 10³ steps stay far below.
+JOINT_BALANCE_TOLERANCE = 1e-6
+#: Issue #7: the whole-robot balance ΔE = W − E_impact closes to this share of the gross work.
+ROBOT_BALANCE_TOLERANCE = 1e-2
+
+
+def balance_failure(summary: dict) -> str:
+    """Why a walk's energy balances do not close (empty if they do), from its ``summary.json`` record
+    (:func:`cosim.output.summary`): a joint × mode row over :data:`JOINT_BALANCE_TOLERANCE`, or the robot over
+    :data:`ROBOT_BALANCE_TOLERANCE`. The study report marks such a walk ``recheck_failed`` (issue #9)."""
+    rows = [j for j in summary.get("joints") or [] if isinstance(j.get("residual_rel"), (int, float))]
+    worst = max(rows, key=lambda j: abs(j["residual_rel"]), default=None)
+    if worst is not None and not abs(worst["residual_rel"]) <= JOINT_BALANCE_TOLERANCE:
+        return (
+            f"energy balance of {worst.get('joint')} ({worst.get('working_mode')}) does not close: "
+            f"{worst['residual_rel']:.2e} > {JOINT_BALANCE_TOLERANCE:g} (relative)"
+        )
+    robot = (summary.get("robot") or {}).get("residual_rel")
+    if not isinstance(robot, (int, float)) or not abs(robot) <= ROBOT_BALANCE_TOLERANCE:
+        return f"robot energy balance does not close: residual {robot} > {ROBOT_BALANCE_TOLERANCE:g} of the gross work"
+    return ""
+
+
 #: Cumulative outputs summed per interval (J), when the actuator has them.
 ENERGY_OUTPUTS: tuple[str, ...] = ("E_el", "E_mech", "E_stored", "E_loss", "E_unmet", "E_acc_in", "E_acc_out")
 

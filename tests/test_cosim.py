@@ -14,17 +14,21 @@ import pytest
 
 from cosim import ActuatorSpec, CoSimSettings, Gains, ReferenceGait, run_cosim
 from cosim.actuators import FMU_BUILD, PHYSICAL_JOINTS, ActuatorError, role_of, working_modes
-from cosim.energy import applied_torque, coupling_table, effective_torque, joint_mode_table, robot_balance
+from cosim.energy import (
+    JOINT_BALANCE_TOLERANCE,
+    ROBOT_BALANCE_TOLERANCE,
+    applied_torque,
+    balance_failure,
+    coupling_table,
+    effective_torque,
+    joint_mode_table,
+    robot_balance,
+)
 from cosim.master import STATUSES
 from multibody import HYDROID, Biped
 
 #: Issue #7: the ideal actuator tracks the optimal trajectory within this over 4 steps (rad).
 TRACKING_TOLERANCE = 1e-3
-#: Issue #7: the whole-robot balance ΔE = W − E_impact closes to 1 % of the gross work.
-ROBOT_BALANCE_TOLERANCE = 1e-2
-#: Issue #7: every FMU's balance E_el − E_mech − ΔE_stored − E_loss closes per row to this (relative);
-#: the FMUs close it to ≤ 2e-13 per step (fmus/README.md), summing 10³ steps keeps it far below.
-JOINT_BALANCE_TOLERANCE = 1e-6
 
 IEHA = FMU_BUILD / "IEHA.fmu"
 ELECTRIC = FMU_BUILD / "ElectricDrive.fmu"
@@ -582,3 +586,19 @@ def test_an_early_touchdown_is_reported_as_a_scuff_with_the_optimum_clearance(ga
     assert _touchdown_context(gait2, T - 2e-3) == "; 2.0 ms before the reference's touchdown"
     assert _touchdown_context(gait2, T + 1e-3) == "; 1.0 ms after the reference's touchdown"
     assert "scuff" not in _touchdown_context(gait2, SCUFF_FRACTION * T + 1e-9)
+
+
+def test_balance_failure_names_the_row_that_does_not_close() -> None:
+    """The study report's physics check of a walk (issue #9): the issue's tolerances, per joint × mode and robot."""
+    good = {
+        "joints": [{"joint": "left_knee", "working_mode": "storage", "residual_rel": 1e-12}],
+        "robot": {"residual_rel": 3e-3},
+    }
+    assert balance_failure(good) == ""
+    bad_joint = {
+        **good,
+        "joints": [*good["joints"], {"joint": "right_hip", "working_mode": "normal", "residual_rel": 2e-6}],
+    }
+    assert "right_hip (normal)" in balance_failure(bad_joint) and "> 1e-06" in balance_failure(bad_joint)
+    assert "robot energy balance" in balance_failure({**good, "robot": {"residual_rel": 2e-2}})
+    assert "robot energy balance" in balance_failure({**good, "robot": {}}), "a missing residual is not a pass"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import re
 import shutil
@@ -351,6 +352,16 @@ def test_cosim_step_walks_each_best_optimum_and_resumes(
     assert (out / "figures" / "cosim_energy.png").is_file() and (out / "figures" / "cosim_working_modes.png").is_file()
     again = run_study(spec, out, workers=1, progress=False)
     assert again.computed == 0 and again.reused == 2 * N_UNITS
+    # The co-simulation's physics check (issue #9): a walk whose robot balance does not close is not reported.
+    walk = next(r for r in again.records if r.key.start == COSIM_START)
+    summary_path = walk.path / "summary.json"
+    data = json.loads(summary_path.read_text())
+    data["robot"]["residual_rel"] = 0.5
+    summary_path.write_text(json.dumps(data))
+    table, _ = study_table(spec, again.records)
+    row = table[(table.case == walk.key.case) & (table.speed == walk.key.speed)].iloc[0]
+    assert row.cosim_status == "recheck_failed" and "robot energy balance" in row.cosim_reason
+    assert math.isnan(row.cosim_vs_criterion_pct)
     # An actuator rebuilt from changed sources (cosim.actuators.build_digest) re-runs the walks, and only them.
     import cosim.actuators
 

@@ -3,7 +3,9 @@
 The table has one row per case × speed: the best start (least objective among the optimal ones).
 A (case, speed) with no optimal start keeps its row, with the status and reason of its best
 attempt and NaN numbers. Every optimum is re-checked from its stored numbers first
-(:mod:`studies.study.verify`); one that fails is a ``recheck_failed`` row, its numbers left out.
+(:mod:`studies.study.verify`); one that fails is a ``recheck_failed`` row, its numbers left out. Likewise a
+completed walk whose energy balances do not close (:func:`cosim.energy.balance_failure`: per joint × mode to
+1e-6, the robot to 1 %) gets the walk status ``recheck_failed`` and is not set beside the criterion.
 Columns: :data:`TABLE_COLUMNS` (documented there).
 """
 
@@ -17,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cosim.energy import balance_failure
 from studies.gait.result import GaitResult
 
 from .spec import CRITERIA, StudySpec, load_study
@@ -313,6 +316,10 @@ def _walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
         cosim_balance_residual=float(robot.get("residual_rel", math.nan) or math.nan),
         cosim_E_impact_J=float(robot.get("E_impact_loss", math.nan) or math.nan),
     )
+    if walk.status == "completed" and (problem := balance_failure(summary)):
+        # the co-simulation's physics check (issue #9): a walk whose balances do not close is not reported
+        out.update(cosim_status=RECHECK_FAILED, cosim_reason=problem)
+        return out
     ref = out["cosim_criterion_value"]
     if walk.status == "completed" and isinstance(ref, float) and math.isfinite(ref) and ref != 0:
         out["cosim_vs_criterion_pct"] = 100.0 * (out["cosim_energy_per_metre"] - ref) / ref
