@@ -211,14 +211,20 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
             ``Gamma_i``, ``E_robot``).
         events: the impacts (``t``, ``ke_minus``, ``ke_plus``); only those up to the last sample count.
 
+    Springs whose stiffness differs between the stance and swing roles (case B1: a spring on the support leg only,
+    engaged through single support) change the stored energy (3.23) at every leg exchange: the spring that leaves
+    the stance role is released with its deflection, the one that takes it is engaged at the new stance joint's
+    angle. No actuator supplies that energy; it is ``E_spring_switch`` = Σ over the exchanges of
+    V_springs(after) − V_springs(before), from the ``E_springs`` column, and the balance reads
+    ΔE = W_act − E_impact + E_spring_switch + residual.
+
     Returns:
-        ``dE_robot``, ``W_actuators``, ``W_pos``, ``W_neg``, ``E_impact_loss``, ``residual`` (J) and
-        ``residual_rel`` = |residual| / (W_pos − W_neg + E_impact_loss).
+        ``dE_robot``, ``W_actuators``, ``W_pos``, ``W_neg``, ``E_impact_loss``, ``E_spring_switch``, ``residual``
+        (J) and ``residual_rel`` = |residual| / (W_pos − W_neg + E_impact_loss + |E_spring_switch|).
     """
+    keys = ("dE_robot", "W_actuators", "W_pos", "W_neg", "E_impact_loss", "E_spring_switch", "residual", "residual_rel")
     if len(timeseries) < 2:
-        return dict.fromkeys(
-            ("dE_robot", "W_actuators", "W_pos", "W_neg", "E_impact_loss", "residual", "residual_rel"), 0.0
-        )
+        return dict.fromkeys(keys, 0.0)
     theta = timeseries[[f"theta_{i}" for i in range(1, 7)]].to_numpy(dtype=float)
     phase = timeseries["phase"].to_numpy()
     same = phase[1:] == phase[:-1]
@@ -235,17 +241,19 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
     d_e = float(energy[-1] - energy[0])
     w = float(work.sum())
     w_pos, w_neg = float(work[work > 0].sum()), float(work[work < 0].sum())
-    residual = d_e - (w - loss)
-    scale = w_pos - w_neg + loss
-    return {
-        "dE_robot": d_e,
-        "W_actuators": w,
-        "W_pos": w_pos,
-        "W_neg": w_neg,
-        "E_impact_loss": loss,
-        "residual": residual,
-        "residual_rel": abs(residual) / scale if scale > 0 else 0.0,
-    }
+    switch = 0.0
+    if "E_springs" in timeseries:
+        springs = timeseries["E_springs"].to_numpy(dtype=float)
+        switch = float(np.diff(springs)[~same].sum())  # the jumps across the phase boundaries
+    residual = d_e - (w - loss + switch)
+    scale = w_pos - w_neg + loss + abs(switch)
+    return dict(
+        zip(
+            keys,
+            (d_e, w, w_pos, w_neg, loss, switch, residual, abs(residual) / scale if scale > 0 else 0.0),
+            strict=True,
+        )
+    )
 
 
 def totals(table: pd.DataFrame, robot: dict[str, float], steps: int, distance: float, weight: float) -> dict:

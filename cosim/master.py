@@ -652,7 +652,8 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
         sample on), ``theta_ref_i``, reactions ``R1x, R1y, M1``, ``zmp``, ``knee_lock_torque``, and per
         physical joint ``<joint>.<output>`` for every Real FMU output (cumulative energies at the sample),
         ``<joint>.theta`` (physical angle), ``<joint>.torque_ref``, ``<joint>.mode`` (FMU input) and
-        ``<joint>.working_mode``; ``E_robot`` the mechanical energy (kinetic + gravity + springs, J); ``dtheta_i``
+        ``<joint>.working_mode``; ``E_robot`` the mechanical energy (kinetic + gravity + springs, J), ``E_springs``
+        its springs' part; ``dtheta_i``
         the role rates, and per role the interface damper held from the sample on, ``c_iface_i`` (N·m·s/rad,
         0 where none) and ``omega_iface_i`` (its velocity offset ω_k, rad/s) (module docstring).
 
@@ -804,6 +805,10 @@ def _assemble(
     # Mechanical energy of the robot (kinetic + gravity + springs), frame-independent in y.
     dqg = frame[[f"d{c}" for c in GENERAL_COORDINATES]].to_numpy()
     frame["E_robot"] = Biped().energy(qg, dqg, support="general", springs=reference.spring_model())
+    # The springs' share of it (3.23), by role: it jumps at a leg exchange when the springs differ between the
+    # roles (case B1: a spring on the support leg only), see cosim.energy.robot_balance.
+    springs = reference.spring_model()
+    frame["E_springs"] = springs.energy(theta) if springs is not None else 0.0
     rename = {c: f"q_{c}" for c in GENERAL_COORDINATES} | {f"d{c}": f"dq_{c}" for c in GENERAL_COORDINATES}
     frame = frame.rename(columns=rename)
     # A fall without a contact violation: the hip too low.

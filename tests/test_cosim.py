@@ -602,3 +602,30 @@ def test_balance_failure_names_the_row_that_does_not_close() -> None:
     assert "right_hip (normal)" in balance_failure(bad_joint) and "> 1e-06" in balance_failure(bad_joint)
     assert "robot energy balance" in balance_failure({**good, "robot": {"residual_rel": 2e-2}})
     assert "robot energy balance" in balance_failure({**good, "robot": {}}), "a missing residual is not a pass"
+
+
+def test_support_leg_spring_engagement_is_booked_in_the_robot_balance() -> None:
+    """Case B1 (a spring on the support ankle only): at every leg exchange the spring is released with its
+    deflection and engaged on the new stance ankle at its angle, so the stored energy (3.23) jumps. The robot
+    balance books that as E_spring_switch, the jumps of ½ K (θ1 − θ0)², and then closes; without it the
+    residual is the jumps themselves."""
+    from studies.gait.cases import CaseOptions
+    from studies.gait.optimize import OptimizerSettings, optimize_gait
+
+    result = optimize_gait(2, 0.5, CaseOptions("B1", joint="ankle"), "torque", OptimizerSettings(starts=2))
+    assert result.ok, result.message
+    reference = _reference(result)
+    K = reference.springs[0]
+    assert K > 0 and not any(reference.springs[1:]), reference.springs
+    res = run_cosim(reference, CoSimSettings(n_steps=3))
+    assert res.status == "completed", res.reason
+    frame = res.timeseries
+    robot = robot_balance(frame, res.events)
+    assert robot["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    theta0 = reference.spring_model().theta0[0]
+    stored = 0.5 * K * (frame["theta_1"].to_numpy() - theta0) ** 2
+    np.testing.assert_allclose(frame["E_springs"], stored, rtol=1e-12, atol=1e-12)
+    boundary = np.flatnonzero(frame["phase"].to_numpy()[1:] != frame["phase"].to_numpy()[:-1])
+    jumps = stored[boundary + 1] - stored[boundary]
+    assert len(boundary) >= 2 and robot["E_spring_switch"] == pytest.approx(jumps.sum(), rel=1e-12)
+    assert abs(robot["E_spring_switch"]) > 10 * abs(robot["residual"]), "the term is what closes the balance"

@@ -84,7 +84,8 @@ TABLE_COLUMNS: tuple[str, ...] = (
 #: the six actuators), cosim_E_mech_J, cosim_E_loss_J, cosim_E_stored_delta_J, cosim_E_unmet_J (motoring
 #: work demanded but not delivered), cosim_energy_per_metre (J/m), cosim_cost_of_transport,
 #: cosim_tracking_error_max_rad, cosim_balance_residual (whole robot, relative), cosim_E_impact_J
-#: (kinetic energy lost in the impacts), cosim_criterion (the criterion the walk is compared with,
+#: (kinetic energy lost in the impacts), cosim_E_spring_switch_J (spring energy gained at the leg exchanges,
+#: :func:`cosim.energy.robot_balance`), cosim_criterion (the criterion the walk is compared with,
 #: :data:`COSIM_COMPARISON`), cosim_criterion_value (its value, J/m) and cosim_vs_criterion_pct =
 #: 100 (E/m co-simulated − criterion) / criterion.
 COSIM_COLUMNS: tuple[str, ...] = (
@@ -102,6 +103,7 @@ COSIM_COLUMNS: tuple[str, ...] = (
     "cosim_tracking_error_max_rad",
     "cosim_balance_residual",
     "cosim_E_impact_J",
+    "cosim_E_spring_switch_J",
     "cosim_criterion",
     "cosim_criterion_value",
     "cosim_vs_criterion_pct",
@@ -315,6 +317,7 @@ def _walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
         cosim_tracking_error_max_rad=num("tracking_error_max_rad"),
         cosim_balance_residual=float(robot.get("residual_rel", math.nan) or math.nan),
         cosim_E_impact_J=float(robot.get("E_impact_loss", math.nan) or math.nan),
+        cosim_E_spring_switch_J=float(robot.get("E_spring_switch", 0.0) or 0.0),
     )
     if walk.status == "completed" and (problem := balance_failure(summary)):
         # the co-simulation's physics check (issue #9): a walk whose balances do not close is not reported
@@ -788,6 +791,8 @@ def _disagreement(row, walk: UnitRecord | None) -> str:
     dist = row.cosim_distance_m
     gap = (row.cosim_energy_per_metre - row.cosim_criterion_value) * dist
     parts = {"actuator losses": row.cosim_E_loss_J, "impacts": row.cosim_E_impact_J}
+    if row.cosim_E_spring_switch_J:  # energy no actuator supplied: the support-leg spring engaged deflected
+        parts["spring engagement at the leg exchanges"] = row.cosim_E_spring_switch_J
     losses: dict[str, float] = {}
     if walk is not None and (walk.path / "energy_joints.csv").is_file():
         joints = pd.read_csv(walk.path / "energy_joints.csv")

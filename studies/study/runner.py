@@ -52,7 +52,8 @@ SKIPPED = "skipped"
 #: Bump when the meaning of a unit's inputs changes: every stored unit is then recomputed.
 UNIT_FORMAT = 1
 #: Bump when the co-simulation's meaning changes (master, FMUs): every stored walk is then re-run.
-COSIM_FORMAT = 1
+#: 2: the robot balance books the spring energy gained at the leg exchanges (E_spring_switch).
+COSIM_FORMAT = 2
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
