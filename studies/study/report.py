@@ -808,7 +808,13 @@ def _disagreement(row, walk: UnitRecord | None) -> str:
         text += f"; tracking effort: the joints left the plan by up to {row.cosim_tracking_error_max_rad:.3g} rad"
     if math.isfinite(row.cosim_E_unmet_J) and row.cosim_E_unmet_J > 0:
         text += f"; {row.cosim_E_unmet_J / dist:.3g} J/m demanded but not delivered (power limit)"
-    if gap > 0 and math.isfinite(row.cosim_E_loss_J) and row.cosim_E_loss_J >= 0.5 * gap:
+    spring = row.cosim_E_spring_switch_J if math.isfinite(row.cosim_E_spring_switch_J) else 0.0
+    if gap < 0 and spring >= 0.5 * -gap:
+        text += (
+            ". Reason: the spring engaged deflected at every leg exchange gives energy no actuator supplies "
+            "(E_spring_switch), which the criterion does not see"
+        )
+    elif gap > 0 and math.isfinite(row.cosim_E_loss_J) and row.cosim_E_loss_J >= 0.5 * gap:
         text += ". Reason: actuator losses the criterion does not count"
     elif math.isfinite(row.cosim_tracking_error_max_rad) and row.cosim_tracking_error_max_rad > 1e-2:
         text += ". Reason: tracking effort"
