@@ -184,6 +184,18 @@ class CoSimSettings:
         min_hip_height: the hip below this height (m) is a fall (standing hip ≈ 0.84 m, l1 + l2 + h_p).
         check_contacts: check no take-off, friction cone, ZMP, impact conditions (multibody.exudyn_simulation).
         flat_landing_tolerance: largest |q_p2| (rad) of a flat touchdown.
+        tangential_touchdown: a swing foot that comes down to within this height (m) of the ground and turns up
+            again touches down there (``WalkSettings.tangential_touchdown``), for a reference whose swing foot
+            lands at rest only (:func:`_lands_at_rest`; a foot skimming the ground mid-swing in another gait is
+            no landing): gait 1 lands with zero velocity
+            (model.md §5), tangentially, and a foot tracked to 1e-5 rad skims 1e-6–1e-5 m above the ground
+            instead of crossing it. 0.1 mm is the default: a fifth of the optimiser's clearance margin (0.5 mm)
+            and far below a walk's tracking errors.
+        impulse_tolerance: a normal impact impulse within ± this (N·s) is a touchdown without impact
+            (``WalkSettings.impulse_tolerance``): gait 1's zero-velocity landing, taken at the sample of the
+            foot's lowest height, leaves a few 0.01 N·s of sampling and tracking (measured −0.031 N·s on the
+            gait-1 optimum at 0.5 m/s), whose sign says nothing. 0.05 N·s is the default: 1–2.5 % of gait 2's
+            landing impulses (2–5 N·s), an approach speed of a few mm/s.
         warmup: the FMUs are first run this long (s) before t = 0 with the initial demand and joint rates
             (the rates ramped up from 0 over the first half, :data:`WARMUP_RAMP`), so that they start the walk
             in the steady state of the gait's initial torque and motion instead of at rest (the IEHA needs
@@ -211,6 +223,8 @@ class CoSimSettings:
     min_hip_height: float = 0.5
     check_contacts: bool = True
     flat_landing_tolerance: float = 2e-3
+    tangential_touchdown: float = 1e-4
+    impulse_tolerance: float = 5e-2
     warmup: float = 0.3
     coupling: str = "lookahead"
     interface_damping: bool = True
@@ -681,6 +695,8 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
         solver=SolverSettings(step=settings.h),
         flat_landing_tolerance=settings.flat_landing_tolerance,
         check_contacts=settings.check_contacts,
+        tangential_touchdown=settings.tangential_touchdown if _lands_at_rest(reference) else 0.0,
+        impulse_tolerance=settings.impulse_tolerance,
     )
     q0, dq0 = reference.initial_state()
     aborted = ""
@@ -825,6 +841,22 @@ def _assemble(
     t_last = float(frame["t"].iloc[-1]) if len(frame) else 0.0
     log = log[log["t"] <= t_last + 1e-12].reset_index(drop=True)
     return frame, log, status, reason, t_status
+
+
+#: The reference's swing foot arrives at rest when its heel and toe move slower than this at the touchdown (m/s).
+AT_REST_SPEED = 1e-6
+
+
+def _lands_at_rest(reference: ReferenceGait) -> bool:
+    """Whether the reference's swing foot lands with zero velocity (gait 1, (4.9)): only then is a tangential
+    touchdown (CoSimSettings.tangential_touchdown) looked for, so that a foot skimming the ground mid-swing in
+    another gait is not taken for a landing."""
+    if reference.double is not None:
+        return False
+    q, dq, _ = reference.state(np.array([reference.step_time]))
+    biped = Biped()
+    speeds = [np.abs(biped.jacobian(point, q, "single")[0] @ dq[0]).max() for point in ("heel2", "toe2")]
+    return max(speeds) < AT_REST_SPEED
 
 
 #: A touchdown before this share of the reference's single support is a scuff, not a landing.

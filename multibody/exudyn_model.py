@@ -896,6 +896,7 @@ class ExudynBiped:
         watch: tuple[str, ...] = (),
         knee_lock: bool = False,
         ground_check: bool = True,
+        tangential_touchdown: float = 0.0,
     ) -> PhaseRecord:
         """Integrate one contact phase with Exudyn's implicit solver from (q0, q̇0) for ``duration`` or until an event.
 
@@ -921,6 +922,11 @@ class ExudynBiped:
                 (the lock, not the actuator, carries the knee torque; model.md §3).
             ground_check: report points of ``events`` that sink without having left the ground and ``watch``
                 points that reach it (below); False disables both (events still end the phase).
+            tangential_touchdown: 0: an event point must cross y = 0. h > 0 (m): also a point of ``events`` that
+                comes down to within h of the ground and turns up again there ends the phase, at the sample of
+                its lowest height (no secant refinement). This is the zero-velocity landing of gait 1 and of
+                gait 3's heel (model.md §4–§5): the foot meets the ground tangentially, and with any tracking
+                error it can pass just above it and never cross y = 0. The caller puts it on the ground.
 
         Returns:
             A :class:`PhaseRecord`: every step plus the event state. A point of ``events`` that starts on the
@@ -948,7 +954,10 @@ class ExudynBiped:
                 "double support and the knee lock need method 'trapezoidal'"
             )
         watched = tuple(watch) if ground_check else ()
+        if not (isinstance(tangential_touchdown, (int, float)) and 0.0 <= tangential_touchdown < 0.01):
+            raise ValueError(f"tangential_touchdown must be a height in [0, 0.01) m, got {tangential_touchdown!r}")
         run = _PhaseRun(self, torque, sampling, float(t0), tuple(events), watched, knee_lock, bool(ground_check))
+        run.tangential = float(tangential_touchdown)
         embed = run.sys.embed.T  # tree coordinates → coordinates of the integrated system
         return run.execute(embed @ z0, embed @ dz0, float(duration))
 
@@ -1103,6 +1112,8 @@ class _PhaseRun:
         self.held = np.zeros(N_JOINTS)  # step mode: the torque held over the running step
         self.error: BaseException | None = None
         self.armed = dict.fromkeys(events, False)
+        #: see ExudynBiped.simulate(tangential_touchdown=…); 0 disables the tangential event
+        self.tangential = 0.0
         self.heights: list[np.ndarray] = []
         self.stop: tuple[str, str] | None = None  # ("event", point) or ("violation", reason)
         self.recording = True
@@ -1203,6 +1214,16 @@ class _PhaseRun:
         """Continue (True) or stop (False) after sample k; sets ``self.stop``."""
         heights = self.heights[k]
         for i, name in enumerate(self.events):
+            if (
+                self.tangential > 0.0
+                and self.armed[name]
+                and k >= 2
+                and self.heights[k - 1][i] <= self.tangential
+                and self.heights[k - 1][i] < heights[i]
+                and self.heights[k - 1][i] <= self.heights[k - 2][i]
+            ):  # sample k − 1 was the lowest point of a descent that ends within the tangential height
+                self.stop = ("tangential", name)
+                return False
             if heights[i] > EVENT_ARM_HEIGHT:
                 self.armed[name] = True
             elif self.armed[name] and heights[i] <= 0.0:
@@ -1269,6 +1290,10 @@ class _PhaseRun:
                 self.record(self.t0 + n_steps * self.h, *self.current())
             elif self.stop[0] == "violation":
                 status, reason = "violation", self.stop[1]
+            elif self.stop[0] == "tangential":  # the phase ends at its lowest sample, the one before the last
+                event = self.stop[1]
+                self.samples.pop()
+                self.heights.pop()
             else:
                 event = self.stop[1]
                 status, reason = self.locate_event(event)

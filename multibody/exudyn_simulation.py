@@ -73,6 +73,13 @@ class WalkSettings:
             stance foot is then taken as flat (its angle set to 0).
         check_contacts: check the ground-contact conditions listed in the module docstring.
         stop_on_violation: end the walk at the first violation (else collect them all).
+        tangential_touchdown: gait "flat": 0, or a height h (m): a swing foot that comes down to within h of the
+            ground and turns up again touches down there (:meth:`ExudynBiped.simulate`), for the zero-velocity
+            landing of gait 1 (model.md §5), which meets the ground tangentially and, with any tracking error,
+            can skim just above it; the landing is then levelled onto the ground like any flat landing.
+        impulse_tolerance: an impact whose normal impulse lies within ± this (N·s) is a touchdown without
+            impact (the zero-velocity landing): the sign of its normal impulse and its friction cone and centre
+            of pressure are not checked, (4.21)–(4.22) being conditions on an impulse that is not there.
     """
 
     gait: str = "flat"
@@ -86,6 +93,8 @@ class WalkSettings:
     flat_landing_tolerance: float = 1e-3
     check_contacts: bool = True
     stop_on_violation: bool = True
+    tangential_touchdown: float = 0.0
+    impulse_tolerance: float = 0.0
 
     def __post_init__(self) -> None:
         choice("WalkSettings.gait", self.gait, GAITS)
@@ -99,6 +108,12 @@ class WalkSettings:
             raise ValueError(f"WalkSettings.max_phase_duration must be positive, got {self.max_phase_duration!r}")
         if not self.flat_landing_tolerance >= 0:
             raise ValueError(f"WalkSettings.flat_landing_tolerance must be ≥ 0, got {self.flat_landing_tolerance!r}")
+        if not (0.0 <= self.tangential_touchdown < 0.01):
+            raise ValueError(
+                f"WalkSettings.tangential_touchdown must be in [0, 0.01) m, got {self.tangential_touchdown!r}"
+            )
+        if not (math.isfinite(self.impulse_tolerance) and self.impulse_tolerance >= 0):
+            raise ValueError(f"WalkSettings.impulse_tolerance must be ≥ 0 N·s, got {self.impulse_tolerance!r}")
         if not isinstance(self.solver, SolverSettings):
             raise ValueError(f"WalkSettings.solver must be a SolverSettings, got {type(self.solver).__name__}")
         if self.solver.method == "rk44" and self.knee_lock:
@@ -257,15 +272,19 @@ class _Walk:
         if not self.s.check_contacts:
             return True
         mu, found = self.p.mu, []
+        impactless = False
         for fx_label, fy_label in (("I2x", "I2y"), ("I1x", "I1y"), ("I1x_heel", "I1y_heel"), ("I2x_toe", "I2y_toe")):
             if fy_label in labels:
                 ix, iy = impulse[labels.index(fx_label)], impulse[labels.index(fy_label)]
+                if self.s.impulse_tolerance > 0 and abs(iy) <= self.s.impulse_tolerance:
+                    impactless = True
+                    continue  # a touchdown without impact: no impulse to check
                 if iy <= 0.0:
                     found.append(f"{kind} impact: normal impulse {fy_label} = {iy:.4g} N·s ≤ 0 (4.21)")
                 elif abs(ix) > mu * iy:
                     found.append(f"{kind} impact: impulse {fx_label}, {fy_label} outside the friction cone (4.21)")
         for m_label, fy_label in (("M2", "I2y"), ("M1", "I1y")):
-            if m_label in labels and impulse[labels.index(fy_label)] > 0:
+            if m_label in labels and impulse[labels.index(fy_label)] > self.s.impulse_tolerance:
                 cop = impulse[labels.index(m_label)] / impulse[labels.index(fy_label)]
                 if not -self.p.l_p <= cop <= self.p.toe_length:
                     found.append(f"{kind} impact: impulse centre of pressure {cop:.4f} m outside the foot (4.22)")
@@ -273,8 +292,20 @@ class _Walk:
         if leaving is not None:
             points = (f"heel{leaving}", f"toe{leaving}")
             vel = self.models["floating"].point_velocities(qg, dq_plus, points)
-            if min(vel[p][1] for p in points) < -CONTACT_TOLERANCE:
-                found.append(f"{kind} impact: foot {leaving} does not leave the ground upward (4.23)")
+            v_min = min(vel[p][1] for p in points)
+            # After a touchdown without impact the old stance foot leaves with the velocity that impulse gives the
+            # robot at most, impulse_tolerance / total mass (1.1 mm/s at 0.05 N·s), of either sign: gait 1's
+            # lift-off starts from rest, (4.9), and is made by the next phase's acceleration.
+            v_tol = (
+                max(CONTACT_TOLERANCE, self.s.impulse_tolerance / self.p.total_mass)
+                if impactless
+                else CONTACT_TOLERANCE
+            )
+            if v_min < -v_tol:
+                found.append(
+                    f"{kind} impact: foot {leaving} does not leave the ground upward (4.23): "
+                    f"its heel or toe moves at {v_min:.3g} m/s"
+                )
         for reason in found:
             self.violate(t, reason)
         return not found
@@ -326,8 +357,19 @@ class _Walk:
             events, watch = ("toe1",), ("heel2",)
         duration = min(self.s.max_phase_duration, self.s.t_end - t)
         knee = self.s.knee_lock and support == "single"
+        tangential = self.s.tangential_touchdown if (support == "single" and self.s.gait == "flat") else 0.0
         rec = model.simulate(
-            q, dq, duration, self.torque, self.s.sampling, t, events, watch, knee, ground_check=self.s.check_contacts
+            q,
+            dq,
+            duration,
+            self.torque,
+            self.s.sampling,
+            t,
+            events,
+            watch,
+            knee,
+            ground_check=self.s.check_contacts,
+            tangential_touchdown=tangential,
         )
         forces, toe_x = self.record(support, rec)
         first = self.check_samples(support, rec, forces, toe_x)

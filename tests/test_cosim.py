@@ -629,3 +629,35 @@ def test_support_leg_spring_engagement_is_booked_in_the_robot_balance() -> None:
     jumps = stored[boundary + 1] - stored[boundary]
     assert len(boundary) >= 2 and robot["E_spring_switch"] == pytest.approx(jumps.sum(), rel=1e-12)
     assert abs(robot["E_spring_switch"]) > 10 * abs(robot["residual"]), "the term is what closes the balance"
+
+
+def test_gait1_lands_at_rest_by_the_tangential_touchdown() -> None:
+    """Gait 1 lands with zero foot velocity ((4.9), model.md §5): the foot meets the ground tangentially, and a walk
+    that tracks it to 1e-5 rad skims 1e-6 m above the ground without crossing it. The co-simulation looks for the
+    tangential touchdown (CoSimSettings.tangential_touchdown) for such references only; the first landing is then
+    an impact without impulse (−0.03 N·s measured, within CoSimSettings.impulse_tolerance), and the walk goes on."""
+    from cosim.master import _lands_at_rest
+
+    reference = _reference(_optimum(1, "A", "torque"))
+    assert _lands_at_rest(reference)
+    res = run_cosim(reference, CoSimSettings(n_steps=2))
+    assert res.status == "completed", res.reason
+    settings = CoSimSettings()
+    touchdowns = res.events["t"].to_numpy()
+    assert len(touchdowns) == 2
+    assert abs(touchdowns[0] - reference.step_time) < 2 * settings.h, "it lands when the reference does"
+    first = res.events["impulse"].iloc[0]  # by label: I2x, I2y, M2 of the landing foot
+    assert abs(first["I2y"]) <= settings.impulse_tolerance, ("the first landing is without impact", first)
+    # (later landings come with the walk's own tracking errors and may be small impacts: 0.36 N·s measured)
+    robot = robot_balance(res.timeseries, res.events)
+    assert robot["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    missed = run_cosim(reference, CoSimSettings(n_steps=2, tangential_touchdown=0.0))
+    assert missed.status != "completed" and missed.t_status > reference.step_time + 2 * settings.h, (
+        "without it the foot passes its landing"
+    )
+
+
+def test_a_gait2_reference_does_not_land_at_rest(gait2: ReferenceGait) -> None:
+    from cosim.master import _lands_at_rest
+
+    assert not _lands_at_rest(gait2)
