@@ -187,7 +187,7 @@ class CoSimSettings:
         tangential_touchdown: a swing foot that comes down to within this height (m) of the ground and turns up
             again touches down there (``WalkSettings.tangential_touchdown``), for a reference whose swing foot
             lands at rest only (:func:`_lands_at_rest`; a foot skimming the ground mid-swing in another gait is
-            no landing): gait 1 lands with zero velocity
+            no landing; gait 3's heel strike, at zero heel velocity, likewise): gait 1 lands with zero velocity
             (model.md §5), tangentially, and a foot tracked to 1e-5 rad skims 1e-6–1e-5 m above the ground
             instead of crossing it. 0.1 mm is the default: a fifth of the optimiser's clearance margin (0.5 mm)
             and far below a walk's tracking errors.
@@ -848,15 +848,16 @@ AT_REST_SPEED = 1e-6
 
 
 def _lands_at_rest(reference: ReferenceGait) -> bool:
-    """Whether the reference's swing foot lands with zero velocity (gait 1, (4.9)): only then is a tangential
-    touchdown (CoSimSettings.tangential_touchdown) looked for, so that a foot skimming the ground mid-swing in
-    another gait is not taken for a landing."""
-    if reference.double is not None:
-        return False
+    """Whether the reference's swing foot touches down with its contact point at rest: gait 1's whole foot
+    ((4.9)), gait 3's heel (its null heel velocity, model.md §4). Only then is a tangential touchdown
+    (CoSimSettings.tangential_touchdown) looked for, so that a foot skimming the ground mid-swing in gait 2 is
+    not taken for a landing."""
     q, dq, _ = reference.state(np.array([reference.step_time]))
     biped = Biped()
-    speeds = [np.abs(biped.jacobian(point, q, "single")[0] @ dq[0]).max() for point in ("heel2", "toe2")]
-    return max(speeds) < AT_REST_SPEED
+    speeds = {point: np.abs(biped.jacobian(point, q, "single")[0] @ dq[0]).max() for point in ("heel2", "toe2")}
+    if reference.double is not None:  # gait 3 strikes with the heel
+        return speeds["heel2"] < AT_REST_SPEED
+    return max(speeds.values()) < AT_REST_SPEED
 
 
 #: A touchdown before this share of the reference's single support is a scuff, not a landing.

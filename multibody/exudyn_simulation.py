@@ -73,10 +73,11 @@ class WalkSettings:
             stance foot is then taken as flat (its angle set to 0).
         check_contacts: check the ground-contact conditions listed in the module docstring.
         stop_on_violation: end the walk at the first violation (else collect them all).
-        tangential_touchdown: gait "flat": 0, or a height h (m): a swing foot that comes down to within h of the
-            ground and turns up again touches down there (:meth:`ExudynBiped.simulate`), for the zero-velocity
-            landing of gait 1 (model.md §5), which meets the ground tangentially and, with any tracking error,
-            can skim just above it; the landing is then levelled onto the ground like any flat landing.
+        tangential_touchdown: 0, or a height h (m): a swing foot that comes down to within h of the ground and
+            turns up again touches down there (:meth:`ExudynBiped.simulate`), for the zero-velocity landings of
+            gait 1 (model.md §5) and of gait 3's heel (model.md §4), which meet the ground tangentially and,
+            with any tracking error, can skim just above it; a flat landing is then levelled onto the ground,
+            a heel strike put on it (:meth:`_Walk.level_heel_strike`).
         impulse_tolerance: an impact whose normal impulse lies within ± this (N·s) is a touchdown without
             impact (the zero-velocity landing): the sign of its normal impulse and its friction cone and centre
             of pressure are not checked, (4.21)–(4.22) being conditions on an impulse that is not there.
@@ -357,7 +358,7 @@ class _Walk:
             events, watch = ("toe1",), ("heel2",)
         duration = min(self.s.max_phase_duration, self.s.t_end - t)
         knee = self.s.knee_lock and support == "single"
-        tangential = self.s.tangential_touchdown if (support == "single" and self.s.gait == "flat") else 0.0
+        tangential = self.s.tangential_touchdown if support == "single" else 0.0
         rec = model.simulate(
             q,
             dq,
@@ -442,13 +443,24 @@ class _Walk:
         """
         q = np.array(q_ss, dtype=float)
         q[0] = 0.0
-        h_p = self.p.h_p
+        return self._put_at_height(q, "ankle2", self.p.h_p, keep_foot_angle=True)
+
+    def level_heel_strike(self, q_ss: np.ndarray) -> np.ndarray:
+        """Gait 3: the single-support state at a tangential heel strike (``tangential_touchdown``), heel 2 put on
+        the ground. The heel arrives at zero velocity, its lowest point found within the tangential height of
+        the ground; the double support that follows pivots on it at y = 0, so the link angles get the least-norm
+        correction (as :meth:`level_flat_landing`) that puts it there, foot 1 staying where it is."""
+        return self._put_at_height(np.array(q_ss, dtype=float), "heel2", 0.0, keep_foot_angle=False)
+
+    def _put_at_height(self, q: np.ndarray, point: str, height: float, keep_foot_angle: bool) -> np.ndarray:
+        """Newton steps on the one scalar constraint y_point(q) = height, least norm in q (q_p2 frozen if asked)."""
         for _ in range(4):
-            y = float(self.biped.positions(q, "single", ("ankle2",))["ankle2"][1]) - h_p
+            y = float(self.biped.positions(q, "single", (point,))[point][1]) - height
             if abs(y) < 1e-13:
                 break
-            row = self.biped.jacobian("ankle2", q, "single")[1].copy()
-            row[0] = 0.0  # q_p2 stays 0
+            row = self.biped.jacobian(point, q, "single")[1].copy()
+            if keep_foot_angle:
+                row[0] = 0.0  # q_p2 stays as it is
             q -= row * (y / float(row @ row))
         return q
 
@@ -478,7 +490,11 @@ class _Walk:
                 if point != "heel2":
                     self.violate(t, f"gait 3 expects a heel strike, but {point} reached the ground first")
                     return "violation"
-                heel2 = model.point_positions(rec.q[-1], ("heel2",))["heel2"]
+                q_ss = rec.q[-1]
+                if self.s.tangential_touchdown > 0:  # a tangential strike leaves the heel up to that high
+                    q_ss = self.level_heel_strike(q_ss)
+                    qg, _ = model.general_state(q_ss, rec.dq[-1])
+                heel2 = model.point_positions(q_ss, ("heel2",))["heel2"]
                 q_ex, dq_ex = _E @ qg, _E @ dqg  # relabel before the heel impact (4.12)
                 dq_plus, impulse, labels, diff = self.impact("heel", q_ex, dq_ex)
                 self.log_event(t, "heel", point, q_ex, dq_ex, dq_plus, impulse, labels, diff)

@@ -393,13 +393,22 @@ def test_knee_locked_gait3_walks_with_the_knee_locked_in_single_support_only(
 ) -> None:
     """Issue #7 on gait 3 with the knee lock (chapter 7, B2): the co-simulation walks the double support with the
     stance knee free and in normal mode, the knee-locked toe impact (3.46), then single support with the knee
-    held by the lock (θ̇2 = 0, the lock torque reported) and its actuator in storage mode."""
+    held by the lock (θ̇2 = 0, the lock torque reported) and its actuator in storage mode, and the heel strike
+    into the next step."""
     from cosim import CoSimSettings, run_cosim
+    from cosim.energy import ROBOT_BALANCE_TOLERANCE, robot_balance
     from studies.cosim_command import reference_gait
 
     _, loaded = knee_locked
-    res = run_cosim(reference_gait(loaded), CoSimSettings(n_steps=1))
-    assert list(res.events["kind"])[:1] == ["toe_knee_locked"], (res.status, res.reason)
+    settings = CoSimSettings(n_steps=2)
+    res = run_cosim(reference_gait(loaded), settings)
+    # Two whole steps: the heel arrives at rest ((4.12) with a null heel velocity) and is found as a tangential
+    # touchdown (CoSimSettings.tangential_touchdown), an impact without impulse.
+    assert res.status == "completed", res.reason
+    assert list(res.events["kind"]) == ["toe_knee_locked", "heel"] * 2
+    for impulse in res.events["impulse"][res.events["kind"] == "heel"]:
+        assert abs(impulse["I1y_heel"]) <= settings.impulse_tolerance, impulse
+    assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
     frame = res.timeseries
     double, single = frame[frame.support == "double"], frame[frame.support == "single"]
     assert len(single) > 100, f"single support walked for {len(single)} steps only ({res.status}: {res.reason})"
