@@ -110,6 +110,20 @@ def joint_mode_table(log: pd.DataFrame, output_names: tuple[str, ...]) -> pd.Dat
     return pd.DataFrame(rows)
 
 
+def _trapezoid_intervals(phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Over each sample interval k ``(n − 1,)``: ``inside`` (both ends in one phase; the impact between two
+    phases carries no torque) and ``fresh`` (the first interval of a phase or its located last one, which
+    start from freshly computed accelerations and so carry their own start torque)."""
+    phase = np.asarray(phase)
+    n = phase.shape[0]
+    if n < 2:
+        return np.zeros(0, dtype=bool), np.zeros(0, dtype=bool)
+    inside = phase[1:] == phase[:-1]
+    first = np.concatenate(([True], phase[1 : n - 1] != phase[: n - 2]))
+    last = np.concatenate((phase[2:] != phase[: n - 2], [True]))
+    return inside, first | last
+
+
 def effective_torque(gamma_held: np.ndarray, phase: np.ndarray) -> np.ndarray:
     """Torque acting over each sample interval ``(n − 1, 6)`` under Exudyn's trapezoidal rule.
 
@@ -119,15 +133,11 @@ def effective_torque(gamma_held: np.ndarray, phase: np.ndarray) -> np.ndarray:
             torque. Within a phase of m samples: interval 0 and the last (located) interval carry
             their own held torque, interval k in between (Γ_k−1 + Γ_k)/2 (module docstring).
     """
-    n = gamma_held.shape[0]
-    out = np.zeros((max(n - 1, 0), gamma_held.shape[1]))
-    for k in range(n - 1):
-        if phase[k + 1] != phase[k]:
-            continue
-        first = k == 0 or phase[k - 1] != phase[k]
-        last = k + 2 >= n or phase[k + 2] != phase[k]
-        out[k] = gamma_held[k] if first or last else 0.5 * (gamma_held[k - 1] + gamma_held[k])
-    return out
+    inside, fresh = _trapezoid_intervals(phase)
+    start = gamma_held[:-1]
+    previous = np.concatenate((start[:1], start[:-1]))  # Γ_k−1 (row 0 is fresh, its value unused)
+    out = np.where(fresh[:, None], start, 0.5 * (previous + start))
+    return np.where(inside[:, None], out, 0.0)
 
 
 def applied_torque(timeseries: pd.DataFrame) -> np.ndarray:
@@ -149,17 +159,11 @@ def applied_torque(timeseries: pd.DataFrame) -> np.ndarray:
         return effective_torque(gamma, phase)
     w = np.nan_to_num(timeseries[[f"omega_iface_{i}" for i in range(1, 7)]].to_numpy(dtype=float))
     rate = timeseries[[f"dtheta_{i}" for i in range(1, 7)]].to_numpy(dtype=float)
-    n = gamma.shape[0]
+    inside, fresh = _trapezoid_intervals(phase)
     end = gamma[:-1] + c[:-1] * (w[:-1] - rate[1:])  # F_k, the torque at the end of step k
-    out = np.zeros((max(n - 1, 0), gamma.shape[1]))
-    for k in range(n - 1):
-        if phase[k + 1] != phase[k]:
-            continue
-        first = k == 0 or phase[k - 1] != phase[k]
-        last = k + 2 >= n or phase[k + 2] != phase[k]
-        start = gamma[k] if first or last else end[k - 1]
-        out[k] = 0.5 * (start + end[k])
-    return out
+    previous = np.concatenate((end[:1], end[:-1]))  # F_k−1 (row 0 is fresh, its value unused)
+    start = np.where(fresh[:, None], gamma[:-1], previous)
+    return np.where(inside[:, None], 0.5 * (start + end), 0.0)
 
 
 def coupling_table(timeseries: pd.DataFrame, log: pd.DataFrame) -> pd.DataFrame:
