@@ -371,6 +371,8 @@ class PhaseRecord:
 EVENT_HEIGHT_TOLERANCE = 1e-12
 #: A point of ``events`` counts as having left the ground once this high (m); before that it may not go down.
 EVENT_ARM_HEIGHT = 1e-6
+#: Largest tangential-touchdown height (m, exclusive): beyond a centimetre a "touchdown" is no contact.
+MAX_TANGENTIAL_TOUCHDOWN = 0.01
 #: A contact that a phase starts from must hold to this (m, m/s, rad/s), and no point may sink deeper (m).
 CONTACT_TOLERANCE = 1e-8
 #: At most this many secant iterations to locate an event inside a step.
@@ -954,10 +956,24 @@ class ExudynBiped:
                 "double support and the knee lock need method 'trapezoidal'"
             )
         watched = tuple(watch) if ground_check else ()
-        if not (isinstance(tangential_touchdown, (int, float)) and 0.0 <= tangential_touchdown < 0.01):
-            raise ValueError(f"tangential_touchdown must be a height in [0, 0.01) m, got {tangential_touchdown!r}")
-        run = _PhaseRun(self, torque, sampling, float(t0), tuple(events), watched, knee_lock, bool(ground_check))
-        run.tangential = float(tangential_touchdown)
+        if not (
+            isinstance(tangential_touchdown, (int, float)) and 0.0 <= tangential_touchdown < MAX_TANGENTIAL_TOUCHDOWN
+        ):
+            raise ValueError(
+                f"tangential_touchdown must be a height in [0, {MAX_TANGENTIAL_TOUCHDOWN:g}) m, "
+                f"got {tangential_touchdown!r}"
+            )
+        run = _PhaseRun(
+            self,
+            torque,
+            sampling,
+            float(t0),
+            tuple(events),
+            watched,
+            knee_lock,
+            bool(ground_check),
+            float(tangential_touchdown),
+        )
         embed = run.sys.embed.T  # tree coordinates → coordinates of the integrated system
         return run.execute(embed @ z0, embed @ dz0, float(duration))
 
@@ -1099,9 +1115,12 @@ class _PhaseRun:
         watch: tuple[str, ...],
         knee_lock: bool,
         ground_check: bool,
+        tangential: float = 0.0,
     ) -> None:
         self.model, self.torque, self.sampling, self.t0 = model, torque, sampling, t0
         self.events, self.watch, self.knee_lock, self.ground_check = events, watch, knee_lock, ground_check
+        #: see ExudynBiped.simulate(tangential_touchdown=…); 0 disables the tangential event
+        self.tangential = tangential
         self.explicit = model.settings.method == "rk44"
         self.sys = model._rooted if self.explicit else model._main
         self.h = model.settings.step
@@ -1112,8 +1131,6 @@ class _PhaseRun:
         self.held = np.zeros(N_JOINTS)  # step mode: the torque held over the running step
         self.error: BaseException | None = None
         self.armed = dict.fromkeys(events, False)
-        #: see ExudynBiped.simulate(tangential_touchdown=…); 0 disables the tangential event
-        self.tangential = 0.0
         self.heights: list[np.ndarray] = []
         self.stop: tuple[str, str] | None = None  # ("event", point) or ("violation", reason)
         self.recording = True

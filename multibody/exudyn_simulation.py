@@ -45,7 +45,14 @@ import pandas as pd
 
 from ._checks import as_samples, choice
 from .biped import Biped
-from .exudyn_model import CONTACT_TOLERANCE, ExudynBiped, PhaseRecord, SolverSettings, TorqueLaw
+from .exudyn_model import (
+    CONTACT_TOLERANCE,
+    MAX_TANGENTIAL_TOUCHDOWN,
+    ExudynBiped,
+    PhaseRecord,
+    SolverSettings,
+    TorqueLaw,
+)
 from .kinematics import GENERAL_COORDINATES, leg_exchange_matrix
 from .parameters import HYDROID, JOINT_NAMES, BipedParameters
 from .springs import Springs
@@ -109,9 +116,10 @@ class WalkSettings:
             raise ValueError(f"WalkSettings.max_phase_duration must be positive, got {self.max_phase_duration!r}")
         if not self.flat_landing_tolerance >= 0:
             raise ValueError(f"WalkSettings.flat_landing_tolerance must be ≥ 0, got {self.flat_landing_tolerance!r}")
-        if not (0.0 <= self.tangential_touchdown < 0.01):
+        if not (0.0 <= self.tangential_touchdown < MAX_TANGENTIAL_TOUCHDOWN):
             raise ValueError(
-                f"WalkSettings.tangential_touchdown must be in [0, 0.01) m, got {self.tangential_touchdown!r}"
+                f"WalkSettings.tangential_touchdown must be in [0, {MAX_TANGENTIAL_TOUCHDOWN:g}) m, "
+                f"got {self.tangential_touchdown!r}"
             )
         if not (math.isfinite(self.impulse_tolerance) and self.impulse_tolerance >= 0):
             raise ValueError(f"WalkSettings.impulse_tolerance must be ≥ 0 N·s, got {self.impulse_tolerance!r}")
