@@ -86,6 +86,13 @@ belongs in the optimiser's model (a model.md decision) before the plant. Doing i
 parameter; e.g. an ObjectGenericODE2 with mass matrix diag(J) on the tree's node), Tᵀ diag(J) T in the
 floating model's impact map, and ½ Σ J θ̇² in ``E_robot``.
 
+ZMP guard (:attr:`CoSimSettings.zmp_guard`, on by default): in single support the stance ankle's demand is
+limited so that the ZMP predicted at the sample's state from the demanded torques stays 5 mm inside the foot
+(:mod:`cosim.zmp_guard`). An early or late touchdown starts the next step off the reference, and the feedback
+would otherwise ask the stance ankle for more than the foot can carry at once. Measured with the electric drive
+on chapter-5 gait-2 optima that stopped on (4.18) right after a touchdown (A at 1.1 m/s, B2-ankle at 0.9, B2-knee
+at 0.7, C2 at 1.1): all four now walk 4 steps; the ideal actuator's walks of the same optima never trigger it.
+
 Stops are statuses, never exceptions: a walk ends ``"completed"`` after N steps, or with
 ``"fall"`` (no flat touchdown, a swing point through the ground, the hip below
 ``CoSimSettings.min_hip_height``), ``"lift_off"`` (4.17), ``"slip"`` (4.19), ``"zmp"`` (4.18),
@@ -118,6 +125,7 @@ from .actuators import (
     working_modes,
 )
 from .reference import ReferenceGait, theta_of
+from .zmp_guard import ZMP_GUARD_MARGIN, ZmpGuard
 
 STATUSES: tuple[str, ...] = (
     "completed",
@@ -211,6 +219,11 @@ class CoSimSettings:
             c_j (ω_k − ω). False: the FMU torque alone, held over the step (explicit in ω).
         feed_forward_lead: extra lead (s) of the feed-forward over the actuator: None is 0 for the ideal
             actuator and the look-ahead coupling, h for the delayed one (its torque acts one step late).
+        zmp_guard: the margin (m) from the heel and toe edges inside which the stance ankle's demand keeps the
+            predicted ZMP (:mod:`cosim.zmp_guard`, single support); None switches the limit off. Default
+            :data:`cosim.zmp_guard.ZMP_GUARD_MARGIN` (5 mm). The walk's ZMP check (4.18) is unchanged: the
+            guard acts on the demand, so an actuator that does not deliver it can still tip the foot. The
+            timeseries column ``zmp_guard`` is the change made to the stance ankle's demand (N·m, 0 where none).
         progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
     """
 
@@ -229,6 +242,7 @@ class CoSimSettings:
     coupling: str = "lookahead"
     interface_damping: bool = True
     feed_forward_lead: float | None = None
+    zmp_guard: float | None = ZMP_GUARD_MARGIN
     progress: Callable[[float, int], None] | None = None
 
     def __post_init__(self) -> None:
@@ -255,6 +269,13 @@ class CoSimSettings:
             raise ValueError(f"CoSimSettings.feed_forward_lead must be in [0, 0.05] s, got {self.feed_forward_lead!r}")
         if not (math.isfinite(self.max_phase_duration) and self.max_phase_duration > 0):
             raise ValueError(f"CoSimSettings.max_phase_duration must be positive, got {self.max_phase_duration!r}")
+        if self.zmp_guard is not None and not (
+            isinstance(self.zmp_guard, (int, float)) and 0.0 <= self.zmp_guard < 0.5 * HYDROID.L_p
+        ):
+            raise ValueError(
+                f"CoSimSettings.zmp_guard must be None or a margin in [0, {0.5 * HYDROID.L_p:.4f}) m, "
+                f"got {self.zmp_guard!r}"
+            )
 
 
 @dataclass
@@ -433,6 +454,10 @@ class _Law:
             for support in (("single", "double") if reference.double is not None else ("single",))
         }
         self.controller = self.controllers["double" if reference.double is not None else "single"]
+        #: the stance-ankle limit that keeps the ZMP in the foot (cosim.zmp_guard), single support; None: off
+        self.guard = (
+            None if settings.zmp_guard is None else ZmpGuard(settings.zmp_guard, reference.spring_model(), HYDROID)
+        )
         self.T = self.controller.T
         self.phase = -1
         self.t_phase = 0.0
@@ -566,6 +591,10 @@ class _Law:
         ref = self.controller.torque_ref(k, q, dq)
         if self.knee_held:
             ref[1] = 0.0  # the lock carries the stance knee (model.md §3); its actuator is asked for nothing
+        guard_change = 0.0
+        if self.guard is not None and not self.controller.double:
+            limited = self.guard.limit(q, dq, ref, self.knee_held)
+            ref, guard_change = limited.torque, limited.change
         if self.t_prev is None:  # the warm-up holds the first demand
             self.torque_ref_phys = self.sign * ref[self.index]
         try:
@@ -624,6 +653,7 @@ class _Law:
                 self.modes,
                 self.c_role.copy(),
                 self.omega_role.copy(),
+                guard_change,
             )
         )
         self.k += 1
@@ -798,6 +828,7 @@ def _assemble(
             **{f"Gamma_cmd_{i + 1}": [r[5][i] for r in law.records] for i in range(6)},
             **{f"c_iface_{i + 1}": [r[8][i] for r in law.records] for i in range(6)},
             **{f"omega_iface_{i + 1}": [r[9][i] for r in law.records] for i in range(6)},
+            "zmp_guard": [r[10] for r in law.records],
         }
     )
     frame = samples.merge(rec, on=["phase", "k"], how="left")

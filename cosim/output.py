@@ -47,6 +47,7 @@ def summarise(result: CoSimResult) -> tuple[dict, pd.DataFrame, dict]:
         "actuator": result.actuator,
         "h_s": result.settings.h,
         "tracking_error_max_rad": err,
+        "zmp_guard_steps": int((frame["zmp_guard"].fillna(0.0) != 0.0).sum()) if "zmp_guard" in frame else 0,
         **tot,
         "robot": robot,
         "wall_time_s": result.wall_time_s,

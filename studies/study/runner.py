@@ -55,7 +55,8 @@ UNIT_FORMAT = 1
 #: 2: the robot balance books the spring energy gained at the leg exchanges (E_spring_switch).
 #: 3: gait 1's zero-velocity landing is found as a tangential touchdown (CoSimSettings.tangential_touchdown).
 #: 4: so is gait 3's zero-velocity heel strike.
-COSIM_FORMAT = 4
+#: 5: the controller limits the stance ankle's demand to keep the ZMP in the foot (CoSimSettings.zmp_guard).
+COSIM_FORMAT = 5
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",

@@ -1,0 +1,117 @@
+"""The stance-ankle torque limit that keeps the ZMP inside the stance foot (4.18) while a walk is tracked.
+
+Why
+---
+The optimum keeps its ZMP inside the foot, but a walk is not the optimum: after a touchdown that came a few
+ms early or late (a real actuator's tracking errors move the swing foot by tens of µm near the ground), the
+next step starts 10–20 mrad and some 0.1 rad/s off the reference, and the tracking feedback asks the stance
+ankle for tens of N·m more at once (measured with the electric drive on the chapter-5 gait-2 optimum, case
+B2-knee at 0.7 m/s: +69 N·m instead of the reference's −5 N·m, the ZMP at 0.186 m beyond the toe edge at
+0.117 m). A foot cannot take that: it would tip about its toe. A walking controller therefore limits the
+stance-ankle torque to what the foot can carry, and lets the other joints correct the posture.
+
+How (single support, stance foot flat)
+--------------------------------------
+At the sample's state (q, q̇) the joint torques and the ground reaction are affine in the accelerations
+(the inverse dynamics (3.9) and the centre-of-mass balance (3.11)): Γ_joint = L_Γ + K_Γ q̈ and
+R1 = L_R + K_R q̈, evaluated in one batch of 7 accelerations (0 and the unit vectors) with the analytic
+chain. With q̈ = K_Γ⁻¹ (Γ_joint − L_Γ) the reaction is affine in the torques, R1 = L_R + D (Γ_joint − L_Γ),
+D = K_R K_Γ⁻¹, and so is the ZMP condition (3.14), (4.18) with a margin m:
+
+    (−l_p + m) R1y ≤ Γ1 + S_px m_p g − h_p R1x ≤ (L_p − l_p − m) R1y.
+
+Where the demand violates it, only the stance ankle's demand Γ1 is moved, to the nearest bound (each side
+is affine in Γ1 with the other torques fixed). Γ_joint is the actuator torque less the K (θ − θ0) the
+parallel springs spare it (3.21), (3.24). With the stance knee locked (chapter 7) the motion keeps θ̈2 = 0
+and Γ2 is the lock's reaction: the map is taken on the 5 free accelerations and without the knee row.
+The guard acts on the demand; the actuators' own torque errors are what the margin is for.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from multibody import HYDROID, Biped, BipedParameters, Springs
+from multibody.kinematics import B_SS
+
+#: Default margin (m) kept from the heel and toe edges: 2.5 % of the foot's 0.207 m length (Table 3.1).
+ZMP_GUARD_MARGIN = 0.005
+
+_BATCH_DDQ = np.vstack([np.zeros(6), np.eye(6)])
+#: Joint torques from the chain's generalised forces in single support, Γ = B_ss⁻¹ Q (3.9).
+_B_SS_INV = np.linalg.inv(B_SS)
+
+
+@dataclass
+class GuardResult:
+    """The limited demand and how much the stance ankle's demand was moved (N·m, 0 when the ZMP was inside)."""
+
+    torque: np.ndarray
+    change: float
+
+
+class ZmpGuard:
+    """Limits the stance ankle's demand so that the predicted ZMP stays inside the stance foot (module docstring).
+
+    Args:
+        margin: distance (m) kept from the heel and toe edges, ≥ 0 and less than half the foot.
+        springs: the walk's parallel springs (their torque is part of the ankle's), or None.
+        params: the robot.
+    """
+
+    def __init__(self, margin: float, springs: Springs | None = None, params: BipedParameters = HYDROID) -> None:
+        foot = params.L_p
+        if not (np.isfinite(margin) and 0.0 <= margin < 0.5 * foot):
+            raise ValueError(f"ZMP guard margin must be in [0, {0.5 * foot:.4f}) m (half the foot), got {margin!r}")
+        self.p = params
+        self.springs = springs
+        self.biped = Biped(params)
+        self.chain = self.biped.chain("single")
+        self.lo = -params.l_p + margin
+        self.hi = params.L_p - params.l_p - margin
+        self.c = params.S_px * params.m_p * params.g
+        # θ = T q_ss (3.28): the knee lock keeps θ̈2 = T[1] q̈ = 0; its null space holds the free accelerations.
+        ex_T = np.array(self.biped.joint_angles(np.eye(6), "single"))  # rows: θ of each unit q_ss
+        self.T = ex_T.T
+        row = self.T[1]
+        self.N_lock = np.linalg.svd(row[None, :])[2][1:].T  # (6, 5)
+
+    def limit(self, q: np.ndarray, dq: np.ndarray, torque: np.ndarray, knee_locked: bool = False) -> GuardResult:
+        """The demand ``torque`` (6 role torques, actuators only) limited at the state ``q, dq`` (q_ss)."""
+        q7 = np.broadcast_to(q, (7, 6))
+        dq7 = np.broadcast_to(dq, (7, 6))
+        jt, reaction = self.chain.link_forces(q7, dq7, _BATCH_DDQ, transform=_B_SS_INV)
+        L_G, L_R = jt[0], reaction[0]
+        K_G, K_R = (jt[1:] - jt[0]).T, (reaction[1:] - reaction[0]).T  # (6, 6), (2, 6)
+        gamma = np.array(torque, dtype=float)
+        joint = gamma.copy()
+        if self.springs is not None:
+            joint -= self.springs.torque((self.T @ q)[None, :])[0]  # the springs spare K (θ − θ0), (3.24)
+        if knee_locked:
+            free = [0, 2, 3, 4, 5]
+            K_f = K_G[free] @ self.N_lock  # (5, 5)
+            D = K_R @ self.N_lock @ np.linalg.inv(K_f)  # (2, 5) on the free rows
+            R = L_R + D @ (joint[free] - L_G[free])
+            d_ankle = D[:, 0]
+        else:
+            D = K_R @ np.linalg.inv(K_G)
+            R = L_R + D @ (joint - L_G)
+            d_ankle = D[:, 0]
+        moment = joint[0] + self.c - self.p.h_p * R[0]
+        # Each side as a + b Γ1 ≥ 0, b the derivative in Γ1 with the other torques fixed.
+        f_lo, b_lo = moment - self.lo * R[1], 1.0 - self.p.h_p * d_ankle[0] - self.lo * d_ankle[1]
+        f_hi, b_hi = self.hi * R[1] - moment, -1.0 + self.p.h_p * d_ankle[0] + self.hi * d_ankle[1]
+        change = 0.0
+        if R[1] <= 0.0:  # the foot lifts off whatever the ankle does: that is (4.17)'s failure, not the ZMP's
+            return GuardResult(gamma, 0.0)
+        if f_lo < 0.0 and b_lo > 0.0:
+            change = -f_lo / b_lo
+        elif f_hi < 0.0 and b_hi < 0.0:
+            change = -f_hi / b_hi
+        gamma[0] += change
+        return GuardResult(gamma, float(change))
+
+
+__all__ = ["ZMP_GUARD_MARGIN", "GuardResult", "ZmpGuard"]
