@@ -87,7 +87,10 @@ class WalkSettings:
             a heel strike put on it (:meth:`_Walk.level_heel_strike`).
         impulse_tolerance: an impact whose normal impulse lies within ± this (N·s) is a touchdown without
             impact (the zero-velocity landing): the sign of its normal impulse and its friction cone and centre
-            of pressure are not checked, (4.21)–(4.22) being conditions on an impulse that is not there.
+            of pressure are not checked, (4.21)–(4.22) being conditions on an impulse that is not there. The
+            old stance foot's lift-off velocity (4.23) is checked to within the velocity such an impulse gives
+            the robot (impulse_tolerance / total mass), after any impact; whether the foot then leaves is the
+            next phase's ground check.
     """
 
     gait: str = "flat"
@@ -281,12 +284,10 @@ class _Walk:
         if not self.s.check_contacts:
             return True
         mu, found = self.p.mu, []
-        impactless = False
         for fx_label, fy_label in (("I2x", "I2y"), ("I1x", "I1y"), ("I1x_heel", "I1y_heel"), ("I2x_toe", "I2y_toe")):
             if fy_label in labels:
                 ix, iy = impulse[labels.index(fx_label)], impulse[labels.index(fy_label)]
                 if self.s.impulse_tolerance > 0 and abs(iy) <= self.s.impulse_tolerance:
-                    impactless = True
                     continue  # a touchdown without impact: no impulse to check
                 if iy <= 0.0:
                     found.append(f"{kind} impact: normal impulse {fy_label} = {iy:.4g} N·s ≤ 0 (4.21)")
@@ -302,14 +303,14 @@ class _Walk:
             points = (f"heel{leaving}", f"toe{leaving}")
             vel = self.models["floating"].point_velocities(qg, dq_plus, points)
             v_min = min(vel[p][1] for p in points)
-            # After a touchdown without impact the old stance foot leaves with the velocity that impulse gives the
-            # robot at most, impulse_tolerance / total mass (1.1 mm/s at 0.05 N·s), of either sign: gait 1's
-            # lift-off starts from rest, (4.9), and is made by the next phase's acceleration.
-            v_tol = (
-                max(CONTACT_TOLERANCE, self.s.impulse_tolerance / self.p.total_mass)
-                if impactless
-                else CONTACT_TOLERANCE
-            )
+            # The old stance foot's lift-off velocity is checked to within the velocity an impulse of impulse_tolerance
+            # gives the robot, impulse_tolerance / total mass (1.1 mm/s at 0.05 N·s). After a touchdown without
+            # impact it leaves from rest, (4.9), and the next phase's acceleration makes the lift-off. After an
+            # impact whose optimum leaves (4.23) active (the rear foot leaving at 0 m/s), a walk's tracking errors
+            # give a few µm/s of either sign; a downward one of that size would, in the rigid model, take a
+            # rear-foot impulse of the same tolerance. Whether the foot then really leaves is the next phase's
+            # ground check: a point that goes below the ground before it has left it ends the walk.
+            v_tol = max(CONTACT_TOLERANCE, self.s.impulse_tolerance / self.p.total_mass)
             if v_min < -v_tol:
                 found.append(
                     f"{kind} impact: foot {leaving} does not leave the ground upward (4.23): "

@@ -493,3 +493,24 @@ def test_a_violation_in_double_support_matches_the_recorded_reactions(biped: Bip
 def test_bad_walk_input_is_a_value_error(call, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         call()
+
+
+@pytest.mark.parametrize("impulse_tolerance", [0.0, 0.05])
+def test_lift_off_velocity_4_23_is_checked_to_the_speed_of_the_impulse_tolerance(impulse_tolerance: float) -> None:
+    """(4.23) after a real flat impact (I2y = 3 N·s): the old stance foot may leave at −v only for
+    v ≤ impulse_tolerance / total mass (1.1 mm/s at 0.05 N·s; 1e-8 m/s with no tolerance)."""
+    from multibody import GENERAL_COORDINATES, HYDROID
+    from multibody.exudyn_simulation import CONTACT_TOLERANCE, _Walk
+
+    walk = _Walk(WalkSettings(impulse_tolerance=impulse_tolerance), HYDROID, None, None)
+    q_ss = Biped().flat_feet_configuration(0.1, 0.7, 0.0, 0.3)[0]
+    qg, _ = walk.models["single"].general_state(q_ss, np.zeros(6))
+    v_tol = max(CONTACT_TOLERANCE, impulse_tolerance / HYDROID.total_mass)
+    labels, impulse = ("I2x", "I2y", "M2"), np.array([0.0, 3.0, 0.0])
+    for factor, accepted in ((0.5, True), (2.0, False)):
+        dq_plus = np.zeros(9)
+        dq_plus[GENERAL_COORDINATES.index("y_h")] = -factor * v_tol  # every point, foot 1 too, moves down at v
+        walk.violations.clear()
+        assert walk.check_impact(0.0, "flat", impulse, labels, qg, dq_plus) is accepted
+        if not accepted:
+            assert "(4.23)" in walk.violations[-1].reason
