@@ -203,7 +203,10 @@ class CoSimSettings:
             (``WalkSettings.impulse_tolerance``): gait 1's zero-velocity landing, taken at the sample of the
             foot's lowest height, leaves a few 0.01 N·s of sampling and tracking (measured −0.031 N·s on the
             gait-1 optimum at 0.5 m/s), whose sign says nothing. 0.05 N·s is the default: 1–2.5 % of gait 2's
-            landing impulses (2–5 N·s), an approach speed of a few mm/s.
+            landing impulses (2–5 N·s), an approach speed of a few mm/s. The old stance foot's lift-off
+            velocity (4.23) is checked to within impulse_tolerance / total mass (1.1 mm/s) after every impact:
+            the knee-locked gait-2 optima leave (4.23) active (the rear foot leaves at 0 m/s), and a walk
+            leaves them at −0.3 to −100 µm/s; the next phase's ground check decides whether the foot leaves.
         warmup: the FMUs are first run this long (s) before t = 0 with the initial demand and joint rates
             (the rates ramped up from 0 over the first half, :data:`WARMUP_RAMP`), so that they start the walk
             in the steady state of the gait's initial torque and motion instead of at rest (the IEHA needs

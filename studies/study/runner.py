@@ -56,7 +56,8 @@ UNIT_FORMAT = 1
 #: 3: gait 1's zero-velocity landing is found as a tangential touchdown (CoSimSettings.tangential_touchdown).
 #: 4: so is gait 3's zero-velocity heel strike.
 #: 5: the controller limits the stance ankle's demand to keep the ZMP in the foot (CoSimSettings.zmp_guard).
-COSIM_FORMAT = 5
+#: 6: (4.23) is checked to within the impulse tolerance's speed after every impact (WalkSettings.impulse_tolerance).
+COSIM_FORMAT = 6
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
