@@ -77,28 +77,34 @@ class ZmpGuard:
         self.T = ex_T.T
         row = self.T[1]
         self.N_lock = np.linalg.svd(row[None, :])[2][1:].T  # (6, 5)
+        self._free = [0, 2, 3, 4, 5]  # the joint rows without the locked knee
+        self._rhs6, self._rhs5 = np.zeros((6, 2)), np.zeros((5, 2))
+        self._rhs6[0, 1] = self._rhs5[0, 1] = 1.0  # the second column: ∂/∂Γ1
+        self._q7, self._dq7 = np.empty((7, 6)), np.empty((7, 6))
 
     def limit(self, q: np.ndarray, dq: np.ndarray, torque: np.ndarray, knee_locked: bool = False) -> GuardResult:
         """The demand ``torque`` (6 role torques, actuators only) limited at the state ``q, dq`` (q_ss)."""
-        q7 = np.broadcast_to(q, (7, 6))
-        dq7 = np.broadcast_to(dq, (7, 6))
-        jt, reaction = self.chain.link_forces(q7, dq7, _BATCH_DDQ, transform=_B_SS_INV)
+        self._q7[:] = q
+        self._dq7[:] = dq
+        jt, reaction = self.chain.link_forces(self._q7, self._dq7, _BATCH_DDQ, transform=_B_SS_INV)
         L_G, L_R = jt[0], reaction[0]
-        K_G, K_R = (jt[1:] - jt[0]).T, (reaction[1:] - reaction[0]).T  # (6, 6), (2, 6)
+        K_G, K_R = (jt[1:] - L_G).T, (reaction[1:] - L_R).T  # (6, 6), (2, 6)
         gamma = np.array(torque, dtype=float)
         joint = gamma.copy()
         if self.springs is not None:
             joint -= self.springs.torque((self.T @ q)[None, :])[0]  # the springs spare K (θ − θ0), (3.24)
+        # The accelerations the torques make and their derivative in Γ1: K x = [Γ − L, e_1] (one solve).
         if knee_locked:
-            free = [0, 2, 3, 4, 5]
-            K_f = K_G[free] @ self.N_lock  # (5, 5)
-            D = K_R @ self.N_lock @ np.linalg.inv(K_f)  # (2, 5) on the free rows
-            R = L_R + D @ (joint[free] - L_G[free])
-            d_ankle = D[:, 0]
+            free = self._free
+            rhs = self._rhs5
+            rhs[:, 0] = joint[free] - L_G[free]
+            x = self.N_lock @ np.linalg.solve(K_G[free] @ self.N_lock, rhs)
         else:
-            D = K_R @ np.linalg.inv(K_G)
-            R = L_R + D @ (joint - L_G)
-            d_ankle = D[:, 0]
+            rhs = self._rhs6
+            rhs[:, 0] = joint - L_G
+            x = np.linalg.solve(K_G, rhs)
+        R = L_R + K_R @ x[:, 0]
+        d_ankle = K_R @ x[:, 1]
         moment = joint[0] + self.c - self.p.h_p * R[0]
         # Each side as a + b Γ1 ≥ 0, b the derivative in Γ1 with the other torques fixed.
         f_lo, b_lo = moment - self.lo * R[1], 1.0 - self.p.h_p * d_ankle[0] - self.lo * d_ankle[1]

@@ -127,6 +127,8 @@ def test_ideal_actuator_tracks_gait2_over_four_steps(ideal_walk) -> None:
     assert ideal_walk.steps_completed == 4
     assert _tracking_error(ideal_walk.timeseries) < TRACKING_TOLERANCE
     assert ideal_walk.distance_m == pytest.approx(4 * ideal_walk.reference.step_length, rel=0.02)
+    # A walk that tracks its optimum never asks the stance ankle for more than the foot carries (cosim.zmp_guard).
+    assert (ideal_walk.timeseries["zmp_guard"].fillna(0.0) == 0.0).all()
 
 
 def test_ideal_actuator_mechanical_balance_closes(ideal_walk) -> None:
