@@ -816,10 +816,13 @@ def _disagreement(row, walk: UnitRecord | None) -> str:
         )
     elif gap > 0 and math.isfinite(row.cosim_E_loss_J) and row.cosim_E_loss_J >= 0.5 * gap:
         text += ". Reason: actuator losses the criterion does not count"
-    elif math.isfinite(row.cosim_tracking_error_max_rad) and row.cosim_tracking_error_max_rad > 1e-2:
+    elif gap > 0 and math.isfinite(row.cosim_tracking_error_max_rad) and row.cosim_tracking_error_max_rad > 1e-2:
         text += ". Reason: tracking effort"
     elif gap < 0 and parts.get("braking work |W−|", 0.0) >= 0.5 * -gap:
-        text += ". Reason: the criterion counts braking work as spent; the actuator's signed E_el recovers it"
+        text += (
+            ". Reason: the criterion counts braking work as spent (C_E = ∫ Σ |Γ θ̇| dt / d, (4.15)); the drive draws"
+            " little or no electrical energy while it brakes (its chopper burns, or regeneration returns, that work)"
+        )
     else:
         text += ". Reason: impacts and the difference of the walked gait from the plan"
     return text + "."
