@@ -87,8 +87,9 @@ parameter; e.g. an ObjectGenericODE2 with mass matrix diag(J) on the tree's node
 floating model's impact map, and ½ Σ J θ̇² in ``E_robot``.
 
 ZMP guard (:attr:`CoSimSettings.zmp_guard`, on by default): in single support the stance ankle's demand is
-limited so that the ZMP predicted at the sample's state from the demanded torques stays 5 mm inside the foot
-(:mod:`cosim.zmp_guard`). An early or late touchdown starts the next step off the reference, and the feedback
+limited so that the ZMP predicted at the sample's state from the demanded torques stays 5 mm inside the foot,
+or, where the optimum's own ZMP comes nearer an edge, within 5 mm beyond the optimum's and never past the
+edge (:mod:`cosim.zmp_guard`). An early or late touchdown starts the next step off the reference, and the feedback
 would otherwise ask the stance ankle for more than the foot can carry at once. Measured with the electric drive
 on chapter-5 gait-2 optima that stopped on (4.18) right after a touchdown (A at 1.1 m/s, B2-ankle at 0.9, B2-knee
 at 0.7, C2 at 1.1): all four now walk 4 steps; the ideal actuator's walks of the same optima never trigger it.
@@ -394,6 +395,14 @@ class Controller:
         #: each joint's own inertia on the grid (n, 6), diag M_θ (the interface damper's criterion, _Law); None in
         #: double support, where every FMU's damper is applied
         self.inertia = None if self.double else np.einsum("nii->ni", self._mass(biped, q_k, T_ss))
+        #: the reference's own ZMP on the grid (n,), single support (3.14): the ZMP guard never holds the walk
+        #: tighter than the optimum itself goes (cosim.zmp_guard); None in double support
+        self.zmp_ref = None
+        if not self.double:
+            q_r, dq_r, ddq_r = reference.state(tau)
+            self.zmp_ref = np.asarray(
+                biped.single_support(q_r, dq_r, ddq_r, springs=reference.spring_model()).zmp, dtype=float
+            )
         self.feedback_ds = self.double and feedback and (gains.omega_n > 0 or gains.zeta > 0)
         if reference.knee_locked and not self.double:  # gait 3 locks the stance knee in single support only
             self.ff[:, 1] = 0.0
@@ -596,7 +605,7 @@ class _Law:
             ref[1] = 0.0  # the lock carries the stance knee (model.md §3); its actuator is asked for nothing
         guard_change = 0.0
         if self.guard is not None and not self.controller.double:
-            limited = self.guard.limit(q, dq, ref, self.knee_held)
+            limited = self.guard.limit(q, dq, ref, self.knee_held, float(self.controller.zmp_ref[k]))
             ref, guard_change = limited.torque, limited.change
         if self.t_prev is None:  # the warm-up holds the first demand
             self.torque_ref_phys = self.sign * ref[self.index]

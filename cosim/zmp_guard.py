@@ -20,7 +20,12 @@ D = K_R K_Γ⁻¹, and so is the ZMP condition (3.14), (4.18) with a margin m:
 
     (−l_p + m) R1y ≤ Γ1 + S_px m_p g − h_p R1x ≤ (L_p − l_p − m) R1y.
 
-Where the demand violates it, only the stance ankle's demand Γ1 is moved, to the nearest bound (each side
+Where the reference's own ZMP comes nearer an edge than m (the optimum may press it against the toe), that
+side's bound moves out to the reference's ZMP plus m, at most to the edge itself: the guard then only cuts
+what would tip the foot, and never trims an optimum that uses its foot to the edge (measured: a 5 mm bound on
+the chapter-7 gait-3 optimum A at 1.2 m/s, whose ZMP runs along the toe, trimmed 74 samples of the ideal
+actuator's walk and it missed its heel strike; it walks 4 steps untouched). Where the
+demand violates the bounds, only the stance ankle's demand Γ1 is moved, to the nearest bound (each side
 is affine in Γ1 with the other torques fixed). Γ_joint is the actuator torque less the K (θ − θ0) the
 parallel springs spare it (3.21), (3.24). With the stance knee locked (chapter 7) the motion keeps θ̈2 = 0
 and Γ2 is the lock's reaction: the map is taken on the 5 free accelerations and without the knee row.
@@ -69,8 +74,9 @@ class ZmpGuard:
         self.springs = springs
         self.biped = Biped(params)
         self.chain = self.biped.chain("single")
-        self.lo = -params.l_p + margin
-        self.hi = params.L_p - params.l_p - margin
+        self.heel, self.toe = -params.l_p, params.L_p - params.l_p  # the foot's edges from the ankle (4.18)
+        self.margin = margin
+        self.lo, self.hi = self.heel + margin, self.toe - margin
         self.c = params.S_px * params.m_p * params.g
         # θ = T q_ss (3.28): the knee lock keeps θ̈2 = T[1] q̈ = 0; its null space holds the free accelerations.
         ex_T = np.array(self.biped.joint_angles(np.eye(6), "single"))  # rows: θ of each unit q_ss
@@ -82,8 +88,19 @@ class ZmpGuard:
         self._rhs6[0, 1] = self._rhs5[0, 1] = 1.0  # the second column: ∂/∂Γ1
         self._q7, self._dq7 = np.empty((7, 6)), np.empty((7, 6))
 
-    def limit(self, q: np.ndarray, dq: np.ndarray, torque: np.ndarray, knee_locked: bool = False) -> GuardResult:
-        """The demand ``torque`` (6 role torques, actuators only) limited at the state ``q, dq`` (q_ss)."""
+    def limit(
+        self,
+        q: np.ndarray,
+        dq: np.ndarray,
+        torque: np.ndarray,
+        knee_locked: bool = False,
+        zmp_ref: float | None = None,
+    ) -> GuardResult:
+        """The demand ``torque`` (6 role torques, actuators only) limited at the state ``q, dq`` (q_ss).
+
+        ``zmp_ref``: the reference's own ZMP at this instant (m from the ankle); where the optimum goes nearer
+        an edge than the margin, the bound on that side is moved out to it plus the margin, never past the
+        edge (module docstring)."""
         self._q7[:] = q
         self._dq7[:] = dq
         jt, reaction = self.chain.link_forces(self._q7, self._dq7, _BATCH_DDQ, transform=_B_SS_INV)
@@ -105,10 +122,14 @@ class ZmpGuard:
             x = np.linalg.solve(K_G, rhs)
         R = L_R + K_R @ x[:, 0]
         d_ankle = K_R @ x[:, 1]
+        lo, hi = self.lo, self.hi
+        if zmp_ref is not None and np.isfinite(zmp_ref):
+            lo = max(min(lo, zmp_ref - self.margin), self.heel)
+            hi = min(max(hi, zmp_ref + self.margin), self.toe)
         moment = joint[0] + self.c - self.p.h_p * R[0]
         # Each side as a + b Γ1 ≥ 0, b the derivative in Γ1 with the other torques fixed.
-        f_lo, b_lo = moment - self.lo * R[1], 1.0 - self.p.h_p * d_ankle[0] - self.lo * d_ankle[1]
-        f_hi, b_hi = self.hi * R[1] - moment, -1.0 + self.p.h_p * d_ankle[0] + self.hi * d_ankle[1]
+        f_lo, b_lo = moment - lo * R[1], 1.0 - self.p.h_p * d_ankle[0] - lo * d_ankle[1]
+        f_hi, b_hi = hi * R[1] - moment, -1.0 + self.p.h_p * d_ankle[0] + hi * d_ankle[1]
         change = 0.0
         if R[1] <= 0.0:  # the foot lifts off whatever the ankle does: that is (4.17)'s failure, not the ZMP's
             return GuardResult(gamma, 0.0)

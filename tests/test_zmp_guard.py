@@ -95,3 +95,28 @@ def test_bad_margins_are_refused_with_the_setting_named() -> None:
     with pytest.raises(ValueError, match="half the foot"):
         ZmpGuard(0.5)
     assert CoSimSettings(zmp_guard=None).zmp_guard is None
+
+
+def test_guard_never_holds_the_zmp_tighter_than_the_reference_goes() -> None:
+    """Where the optimum's own ZMP runs along the toe (1 mm from it), a demand 2 mm from the toe is left as it
+    is, and one beyond the toe is cut back to the toe itself, not to the 5 mm margin."""
+    biped, guard = Biped(), ZmpGuard(0.005)
+    base = biped.single_support(Q0, DQ0, np.zeros(6)).torque
+
+    def demand_at(zmp: float) -> np.ndarray:  # the ankle demand that puts the ZMP at ``zmp`` (bisection)
+        lo, hi = -200.0, 200.0
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            torque = base.copy()
+            torque[0] += mid
+            lo, hi = (mid, hi) if _zmp_free(biped, Q0, DQ0, torque) < zmp else (lo, mid)
+        torque = base.copy()
+        torque[0] += 0.5 * (lo + hi)
+        return torque
+
+    inside = demand_at(TOE - 0.002)
+    assert guard.limit(Q0, DQ0, inside).change != 0.0  # without the reference: held to the 5 mm margin
+    assert guard.limit(Q0, DQ0, inside, zmp_ref=TOE - 0.001).change == 0.0
+    beyond = demand_at(TOE + 0.01)
+    out = guard.limit(Q0, DQ0, beyond, zmp_ref=TOE - 0.001)
+    assert _zmp_free(biped, Q0, DQ0, out.torque) == pytest.approx(TOE, abs=1e-9)

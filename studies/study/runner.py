@@ -57,7 +57,8 @@ UNIT_FORMAT = 1
 #: 4: so is gait 3's zero-velocity heel strike.
 #: 5: the controller limits the stance ankle's demand to keep the ZMP in the foot (CoSimSettings.zmp_guard).
 #: 6: (4.23) is checked to within the impulse tolerance's speed after every impact (WalkSettings.impulse_tolerance).
-COSIM_FORMAT = 6
+#: 7: the ZMP guard's bound follows the reference's own ZMP where the optimum goes nearer an edge than its margin.
+COSIM_FORMAT = 7
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
