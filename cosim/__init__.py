@@ -3,6 +3,7 @@
 * :mod:`cosim.reference` — :class:`ReferenceGait`, the tracked gait as plain arrays;
 * :mod:`cosim.actuators` — one actuator per physical joint (FMU via fmpy, or ideal), role mapping;
 * :mod:`cosim.master` — :class:`CoSimSettings`, :class:`Gains`, the controller and :func:`run_cosim`;
+* :mod:`cosim.zmp_guard` — the stance-ankle limit that keeps the controller's ZMP inside the foot (4.18);
 * :mod:`cosim.energy` — energy balances per physical joint × working mode and for the whole robot;
 * :mod:`cosim.output` — CSV/Parquet/PNG files and the JSON summary.
 """
