@@ -550,3 +550,31 @@ def test_example_study_files_are_valid(path: Path) -> None:
     warm = len(spec.cases) * (len(spec.speeds) - 1) if spec.warm_start else 0
     assert len(units) == len(spec.cases) * len(spec.speeds) * spec.starts + walks + warm
     assert spec.reference in spec.cases
+
+
+def _initial_environment(_payload: object = None) -> dict[str, str]:
+    """The environment this process was started with (Linux: /proc/self/environ), not what it set later."""
+    raw = Path("/proc/self/environ").read_bytes().split(b"\0")
+    return dict(item.decode().split("=", 1) for item in raw if b"=" in item)
+
+
+@pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs /proc")
+def test_a_local_worker_starts_with_one_compute_thread(tmp_path: Path) -> None:
+    """The lanes' workers inherit the one-thread environment when they are spawned, before any import: set
+    only by their initializer it came after numpy's OpenBLAS had started its threads, and two workers then ran
+    3–4× slower side by side (runner._spawning_with). The main process's environment is left as it was."""
+    from studies.study import runner
+
+    before = {k: os.environ.get(k) for k in runner.SINGLE_THREAD_ENV}
+    old = runner.COMPILATION_CACHE
+    runner.COMPILATION_CACHE = tmp_path / "cache"
+    try:
+        executor = runner._LocalExecutor(1)
+        env = executor._start(0, None, task=_initial_environment).result(timeout=120)
+        executor.close()
+    finally:
+        runner.COMPILATION_CACHE = old
+    for key, value in runner.SINGLE_THREAD_ENV.items():
+        assert env.get(key) == value, key
+    assert env.get("JAX_COMPILATION_CACHE_DIR") == str(tmp_path / "cache")
+    assert {k: os.environ.get(k) for k in runner.SINGLE_THREAD_ENV} == before

@@ -30,10 +30,11 @@ import sys
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor
 from concurrent.futures import wait as futures_wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -244,14 +245,44 @@ def cosim_payload(spec: StudySpec, unit: Unit, best: UnitRecord) -> tuple[dict, 
 COMPILATION_CACHE = Path.home() / ".cache" / "hydroid" / "jax"
 
 
-def init_worker(cache_dir: str | None = None) -> None:
-    """Local worker process start-up: one compute thread (before JAX is imported) and, with
-    ``cache_dir``, JAX's persistent compilation cache there."""
-    os.environ.update(SINGLE_THREAD_ENV)
+def worker_environment(cache_dir: str | None = None) -> dict[str, str]:
+    """The environment of a local worker process: one compute thread and, with ``cache_dir``, JAX's
+    persistent compilation cache there."""
+    env = dict(SINGLE_THREAD_ENV)
     if cache_dir is not None:
-        os.environ["JAX_COMPILATION_CACHE_DIR"] = cache_dir
-        os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
-        os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "0"
+        env["JAX_COMPILATION_CACHE_DIR"] = cache_dir
+        env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+        env["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "0"
+    return env
+
+
+@contextmanager
+def _spawning_with(env: dict[str, str]) -> Iterator[None]:
+    """Set ``env`` in this process while a worker is spawned (it inherits the environment at its start), and
+    restore the previous values after.
+
+    Why not only in the worker's initializer: the spawned interpreter imports the initializer's module, and
+    with it numpy, before the initializer runs; OpenBLAS then starts its threads with the default count, and
+    XLA likewise reads its flags at import. Measured on this 2-core machine (2026-12-14): two such workers
+    ran each unit of the 16-unit C_hex sweep 3–4× slower than one alone, half of their CPU time in the
+    kernel (futex), and the 2-worker sweep took longer than the 1-worker one (0.6–0.8×); with the
+    environment set at spawn they run as fast side by side as alone."""
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def init_worker(cache_dir: str | None = None) -> None:
+    """Local worker process start-up: the worker environment (:func:`worker_environment`; already
+    inherited when spawned through :func:`_spawning_with`, set again for other process starters)."""
+    os.environ.update(worker_environment(cache_dir))
 
 
 def _error_outcome(exc: Exception, t0: float, worker: str) -> dict:
@@ -466,12 +497,14 @@ class _LocalExecutor:
         self.lanes.add(structure_of(payload), (payload, future))
         return future
 
-    def _start(self, lane: int, payload: dict) -> Future:
-        try:
-            return self.pools[lane].submit(_dispatch, payload)
-        except BrokenProcessPool:  # its process died while idle
-            self.pools[lane] = self._pool()
-            return self.pools[lane].submit(_dispatch, payload)
+    def _start(self, lane: int, payload: Any, task: Callable[[Any], Any] = _dispatch) -> Future:
+        # A pool spawns its process at its first submit: the worker environment must be in place then.
+        with _spawning_with(worker_environment(str(COMPILATION_CACHE))):
+            try:
+                return self.pools[lane].submit(task, payload)
+            except BrokenProcessPool:  # its process died while idle
+                self.pools[lane] = self._pool()
+                return self.pools[lane].submit(task, payload)
 
     def _fill(self) -> None:
         for lane in self.lanes.idle():
