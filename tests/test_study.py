@@ -277,49 +277,6 @@ def test_affinity_lanes_balance_structures_and_steal_when_idle() -> None:
     assert lanes.add("E", "E0") == 0
 
 
-def test_affinity_lanes_decline_a_steal_whose_trace_costs_more_than_it_saves() -> None:
-    """Timed structures: A traces in 3 s then runs 1 s units. A lane that has never run A steals one of
-    the victim's n queued A units only if the trace overhead (2 s) is below (n − ½) × 1 s."""
-    lanes: AffinityLanes[str] = AffinityLanes(2)
-    for k in range(6):
-        lanes.add("A", f"A{k}")
-    lanes.add("B", "B0")
-    assert lanes.home == {"A": 0, "B": 1}
-    assert lanes.take(0) == "A0"
-    lanes.finished(0, 3.0)  # the first A unit on lane 0: trace + unit
-    assert lanes.take(0) == "A1"
-    lanes.finished(0, 1.0)
-    assert lanes.take(0) == "A2"  # lane 0 busy with A2; A3, A4, A5 queued
-    assert lanes.take(1) == "B0"
-    lanes.finished(1, 1.0)
-    assert lanes.worth_stealing("A", 3) and not lanes.worth_stealing("A", 2)
-    assert lanes.take(1) == "A5"  # 3 queued: 2 s of trace < 2.5 s that lane 0 would still need
-    lanes.finished(1, 3.0)
-    assert lanes.take(1) == "A4"  # lane 1 has traced A now: it takes the rest without asking
-    lanes.finished(0, 1.0)
-    assert lanes.take(0) == "A3" and lanes.take(1) is None
-    # A structure not timed yet is stolen as before.
-    lanes.finished(0, 1.0)
-    lanes.finished(1, 1.0)
-    lanes.add("C", "C0")
-    lanes.add("C", "C1")
-    home = lanes.home["C"]
-    assert lanes.take(home) == "C0" and lanes.take(1 - home) == "C1"
-    # Timed and not worth it: one queued unit whose trace costs more than half a unit waits for its lane.
-    lanes.finished(home, 3.0)
-    lanes.finished(1 - home, 3.0)
-    for k in range(4):
-        lanes.add("D", f"D{k}")
-    d = lanes.home["D"]
-    assert lanes.take(d) == "D0"
-    lanes.finished(d, 3.0)
-    assert lanes.take(d) == "D1"
-    lanes.finished(d, 1.0)
-    assert lanes.take(d) == "D2"  # lane d busy, D3 queued alone
-    assert lanes.take(1 - d) is None, "a 2 s trace to save one 1 s unit is declined"
-    assert lanes.queues[d][0][1] == "D3"
-
-
 def _bad(text: str, tmp_path: Path) -> str:
     path = _write(tmp_path, text)
     with pytest.raises(ValueError) as exc:

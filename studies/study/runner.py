@@ -392,15 +392,7 @@ class AffinityLanes(Generic[T]):
     (queued plus running), lowest index on ties. A lane takes the oldest unit of its own queue; one
     whose queue is empty steals from the lane with the most queued, the newest unit of a structure
     it has already run if there is one (no new trace), else the newest unit. So a structure is traced
-    in one process unless another would idle.
-
-    A steal that would trace a structure anew is declined when it cannot pay (:meth:`worth_stealing`):
-    once the lanes have timed that structure (:meth:`finished`: a first unit on a lane, with its trace,
-    and later units without), the thief would spend the trace overhead c plus one unit time u, while the
-    victim, left alone, finishes its n queued units in about (n − ½) u after the one it runs (half done on
-    average). So the thief waits when c ≥ (n − ½) u: measured on the 16-unit C_hex sweep, the last unit stolen
-    from the other structure's lane cost a third trace (a few s) to save one unit (about 1.4 s).
-    Without timings yet, a lane steals as before.
+    in one process unless another would idle, and no lane idles while units are queued.
     """
 
     def __init__(self, lanes: int) -> None:
@@ -408,10 +400,6 @@ class AffinityLanes(Generic[T]):
         self.home: dict[Hashable, int] = {}
         self.busy: set[int] = set()
         self.ran: list[set[Hashable]] = [set() for _ in range(lanes)]
-        #: per lane, the structure it runs now and whether that unit is its first of the structure (a trace)
-        self.running: dict[int, tuple[Hashable, bool]] = {}
-        self.first_times: dict[Hashable, list[float]] = {}
-        self.unit_times: dict[Hashable, list[float]] = {}
 
     def add(self, structure: Hashable, item: T) -> int:
         """Queue ``item`` on the home lane of ``structure`` (chosen now if it has none); returns that lane."""
@@ -433,35 +421,14 @@ class AffinityLanes(Generic[T]):
             known = [k for k, (s, _) in enumerate(victim) if s in self.ran[lane]]
             index = known[-1] if known else -1
             structure, item = victim[index]
-            if not known and not self.worth_stealing(structure, len(victim)):
-                return None
             del victim[index]
         self.busy.add(lane)
-        self.running[lane] = (structure, structure not in self.ran[lane])
         self.ran[lane].add(structure)
         return item
 
-    def worth_stealing(self, structure: Hashable, queued: int) -> bool:
-        """Whether tracing ``structure`` anew to take one of the victim's ``queued`` units saves time (class
-        docstring); True while the structure has not been timed both with and without its trace."""
-        firsts, units = self.first_times.get(structure), self.unit_times.get(structure)
-        if not firsts or not units:
-            return True
-        u = sum(units) / len(units)
-        overhead = max(min(firsts) - u, 0.0)
-        return overhead < (queued - 0.5) * u
-
-    def finished(self, lane: int, seconds: float) -> None:
-        """``lane`` finished its item after ``seconds``: frees it and times its structure."""
-        structure, first = self.running.pop(lane, (None, False))
-        if structure is not None:
-            (self.first_times if first else self.unit_times).setdefault(structure, []).append(seconds)
-        self.free(lane)
-
     def free(self, lane: int) -> None:
-        """``lane`` finished its item (untimed)."""
+        """``lane`` finished its item."""
         self.busy.discard(lane)
-        self.running.pop(lane, None)
 
     def idle(self) -> list[int]:
         """The lanes not running anything."""
@@ -481,7 +448,6 @@ class _LocalExecutor:
         self.pools = [self._pool() for _ in range(workers)]
         self.lanes: AffinityLanes[tuple[dict, Future]] = AffinityLanes(workers)
         self.running: dict[Future, tuple[int, Future]] = {}  # a lane's future → (lane, the run loop's future)
-        self.started: dict[int, float] = {}  # lane → perf_counter at its unit's start
 
     @staticmethod
     def _pool() -> ProcessPoolExecutor:
@@ -509,10 +475,9 @@ class _LocalExecutor:
     def _fill(self) -> None:
         for lane in self.lanes.idle():
             item = self.lanes.take(lane)
-            if item is None:  # nothing queued, or a steal that would not pay: the next idle lane may still take
-                continue
+            if item is None:
+                return
             payload, future = item
-            self.started[lane] = time.perf_counter()
             self.running[self._start(lane, payload)] = (lane, future)
 
     def wait(self, pending: set) -> set:
@@ -521,7 +486,7 @@ class _LocalExecutor:
             assert self.running, "units pending but none queued or running"
             for fut in futures_wait(set(self.running), return_when=FIRST_COMPLETED).done:
                 lane, future = self.running.pop(fut)
-                self.lanes.finished(lane, time.perf_counter() - self.started.pop(lane, time.perf_counter()))
+                self.lanes.free(lane)
                 if (exc := fut.exception()) is None:
                     future.set_result(fut.result())
                 else:
