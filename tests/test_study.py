@@ -31,6 +31,7 @@ from studies.study.report import (
 from studies.study.runner import (
     SINGLE_THREAD_ENV,
     WARM_START,
+    WARM_START_DOWN,
     AffinityLanes,
     Progress,
     Unit,
@@ -486,6 +487,34 @@ def test_warm_start_adds_a_start_from_the_previous_speeds_optimum(tiny: tuple[Pa
     assert row["objective_value"] == min(r.inputs["objective_value"] for r in summary.records if r.key.speed == 0.5)
 
 
+def test_downward_warm_start_starts_from_the_next_speeds_best_optimum(tiny: tuple[Path, Path], tmp_path: Path) -> None:
+    """``warm_start_down``: one more start at every speed but the last, from the best optimum at the next speed
+    (its upward warm start included); the upward chain never waits for it."""
+    study, reference_out = tiny
+    text = study.read_text().replace("seed = 3", "seed = 3\nwarm_start = true\nwarm_start_down = true")
+    text = text.replace('[cases.C1]\ncase = "C1"\n', "")
+    spec = load_study(_write(tmp_path, text))
+    units = {u.ident: u for u in plan_units(spec)}
+    down = units[("A", 0.4, WARM_START_DOWN)]
+    assert set(down.depends_on) == {("A", 0.5, 0), ("A", 0.5, WARM_START)}
+    assert ("A", 0.5, WARM_START_DOWN) not in units  # nothing above the last speed to come down from
+    assert all(d[2] != WARM_START_DOWN for d in units[("A", 0.5, WARM_START)].depends_on)
+    out = tmp_path / "out"
+    for r in ResultStore(reference_out).records("tiny"):
+        if r.key.case == "A":
+            shutil.copytree(r.path, out / r.path.relative_to(reference_out))
+    summary = run_study(spec, out, workers=1, progress=False)
+    assert summary.computed == 2  # the upward warm start at 0.5 m/s, then the downward one at 0.4 m/s
+    at_05 = [r for r in summary.records if r.key.speed == 0.5 and r.key.start != COSIM_START]
+    best = min((r for r in at_05 if r.status == "optimal"), key=lambda r: r.inputs["objective_value"])
+    (warm_down,) = [r for r in summary.records if r.key.start == WARM_START_DOWN]
+    assert warm_down.key.speed == 0.4 and warm_down.inputs["x0"] == best.inputs["x"]
+    table, _ = study_table(spec, summary.records)
+    assert table[table["speed"] == 0.4].iloc[0]["starts"] == 2
+    bad = _bad(text.replace("warm_start_down = true", 'warm_start_down = "yes"'), tmp_path)
+    assert "warm_start_down" in bad
+
+
 def test_derived_beta_is_the_mean_of_the_source_cases_best_optima(tiny: tuple[Path, Path]) -> None:
     _, out = tiny
     spec, records = read_manifest(out)
@@ -504,7 +533,7 @@ def test_example_study_files_are_valid(path: Path) -> None:
     spec = load_study(path)
     units = plan_units(spec)
     walks = len(spec.cases) * len(spec.speeds) if spec.cosim is not None else 0
-    warm = len(spec.cases) * (len(spec.speeds) - 1) if spec.warm_start else 0
+    warm = len(spec.cases) * (len(spec.speeds) - 1) * (int(spec.warm_start) + int(spec.warm_start_down))
     assert len(units) == len(spec.cases) * len(spec.speeds) * spec.starts + walks + warm
     assert spec.reference in spec.cases
 

@@ -5,7 +5,10 @@
   case; with ``warm_start`` each speed after the first gets one more unit (start :data:`WARM_START`)
   that waits for every start at the previous speed of the same case and starts from the best of
   their optima: a continuation along the speed grid beside the cold starts, never instead of them.
-  Without an optimum at the previous speed it is recorded as ``skipped``.
+  Without an optimum at the previous speed it is recorded as ``skipped``. With ``warm_start_down`` each
+  speed but the last gets one more (start :data:`WARM_START_DOWN`) from the best optimum at the next speed,
+  the downward warm starts included: a family of optima found only at higher speeds (a spring the cold
+  starts leave unused at low speed) is followed down the grid.
 * Ready units already in the store (same key and settings hash) are not recomputed; the others
   are submitted to local worker processes (``spawn``, one JAX thread per process, processes reused
   across units) or, with ``scheduler``, to a ``distributed.Client``. Locally each worker is an
@@ -47,6 +50,8 @@ from .store import COSIM_START, ResultStore, UnitKey, UnitRecord, settings_hash
 
 #: The ``start`` of a warm-start unit's key (the previous speed's best optimum as its initial point).
 WARM_START = -2
+#: The ``start`` of a downward warm-start unit (``warm_start_down``: from the next speed's best optimum).
+WARM_START_DOWN = -3
 #: Status of a warm-start unit without an optimum at the previous speed to start from.
 SKIPPED = "skipped"
 
@@ -89,7 +94,7 @@ class Unit:
         return self.start == COSIM_START
 
     def label(self) -> str:
-        tag = {COSIM_START: "cosim", WARM_START: "warm"}.get(self.start, f"s{self.start}")
+        tag = {COSIM_START: "cosim", WARM_START: "warm", WARM_START_DOWN: "warm-down"}.get(self.start, f"s{self.start}")
         return f"{self.case} v={self.speed:g} {tag}"
 
 
@@ -115,7 +120,7 @@ class _NotWalkedError(ValueError):
 
 
 class _SkippedError(ValueError):
-    """A warm-start unit has no optimum at the previous speed."""
+    """A warm-start unit has no optimum at the neighbouring speed to start from."""
 
 
 def _succeeded(record: UnitRecord) -> bool:
@@ -160,6 +165,17 @@ def plan_units(spec: StudySpec) -> list[Unit]:
                 unit = Unit(label, speed, WARM_START, list(previous), case.knee_angle_from)
                 units.append(unit)
                 starts.append(WARM_START)
+            last = len(spec.speeds) - 1
+            if spec.warm_start_down and i < last:
+                # From every start at the next speed: its cold ones, its upward warm start, and its own downward
+                # one (the chain runs from the top speed down). The upward warm starts never wait for these,
+                # so the two chains cannot wait on each other.
+                up = spec.warm_start and i + 1 > 0
+                nxt = [(label, spec.speeds[i + 1], k) for k in range(spec.starts)]
+                nxt += [(label, spec.speeds[i + 1], WARM_START)] if up else []
+                nxt += [(label, spec.speeds[i + 1], WARM_START_DOWN)] if i + 1 < last else []
+                units.append(Unit(label, speed, WARM_START_DOWN, nxt, case.knee_angle_from))
+                starts.append(WARM_START_DOWN)
             if spec.cosim is not None:
                 units.append(Unit(label, speed, COSIM_START, [(label, speed, k) for k in starts]))
     return units
@@ -630,7 +646,7 @@ def run_study(
             if knee is None:
                 raise ValueError(f"case {unit.case} takes β from case {unit.needs_case}, which has no optimal result")
         x0 = None
-        if unit.start == WARM_START:
+        if unit.start in (WARM_START, WARM_START_DOWN):
             prev = best_record([finished[d] for d in unit.depends_on])
             if prev is None:
                 raise _SkippedError(f"no optimum at {unit.depends_on[0][1]:g} m/s to warm-start from")

@@ -12,6 +12,7 @@ objective, the starts and seed, an optional co-simulation and the reference case
     starts = 1               # work units per (case, speed); start 0 is the documented default guess
     seed = 0                 # seed of the starts k ≥ 1
     warm_start = false       # start 0 at the next speed from the optimum at the previous one
+    warm_start_down = false  # and one more start at each speed from the best optimum at the next one
 
     [speeds]                 # either values = [...] or start/stop/step (stop included)
     values = [0.4, 0.5]
@@ -86,7 +87,18 @@ OPTIMIZER_KEYS: dict[str, type] = {
     "restarts": int,
     "kkt_tolerance": float,
 }
-STUDY_KEYS = {"name", "gait", "objective", "reference", "saving_criterion", "starts", "seed", "warm_start", "title"}
+STUDY_KEYS = {
+    "name",
+    "gait",
+    "objective",
+    "reference",
+    "saving_criterion",
+    "starts",
+    "seed",
+    "warm_start",
+    "warm_start_down",
+    "title",
+}
 SPEED_KEYS = {"values", "start", "stop", "step"}
 CASE_KEYS = {
     "case",
@@ -217,6 +229,7 @@ class StudySpec:
     reduced_steps: int = 2
     reduced_n_grid: int | None = None
     variant: str = "full"
+    warm_start_down: bool = False
 
     def reduced(self) -> StudySpec:
         """The study's reduced variant (``[reduced]``): its speeds, one start and no warm start, fewer
@@ -237,6 +250,7 @@ class StudySpec:
             speeds=speeds,
             starts=1,
             warm_start=False,
+            warm_start_down=False,
             optimizer={**self.optimizer, "n_grid": self.reduced_n_grid} if self.reduced_n_grid else self.optimizer,
             cosim=cosim,
             k_sweep=sweep,
@@ -334,6 +348,7 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
     if seed < 0:
         raise loc.error(("study",), "seed", f"must be ≥ 0, got {seed}")
     warm = _get(loc, ("study",), study, "warm_start", bool, default=False)
+    warm_down = _get(loc, ("study",), study, "warm_start_down", bool, default=False)
     title = _get(loc, ("study",), study, "title", str, default="")
 
     speeds = _speeds(loc, _table(loc, data, "speeds", required=True))
@@ -445,6 +460,7 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         starts=starts,
         seed=seed,
         warm_start=warm,
+        warm_start_down=warm_down,
         speeds=speeds,
         cases=cases,
         optimizer=optimizer,
