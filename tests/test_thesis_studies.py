@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 
 from studies.cli import main
+from studies.gait.optimize import OptimizerSettings
 from studies.study.publish import PROVENANCE, RESULTS_CSV
 from studies.study.report import COSIM_COLUMNS, REPORT_MD, TABLE_COLUMNS
 from studies.study.spec import StudySpec, load_study, parse_study
@@ -53,8 +54,9 @@ def _check_table(spec: StudySpec, table: pd.DataFrame, report: str) -> None:
         if row.status != "optimal":
             assert math.isnan(row.objective_value), f"{row.case} {row.speed}: a failed point has numbers"
             assert f"- {row.case} at {row.speed:g} m/s: {row.status}" in report, (row.case, row.speed)
-        else:
-            assert row.max_violation <= 1e-6 and math.isfinite(row.objective_value)
+        else:  # optimal means: every constraint holds on the fine grid within the optimiser's tolerance
+            tolerance = spec.optimizer.get("feasibility_tolerance", OptimizerSettings().feasibility_tolerance)
+            assert row.max_violation <= tolerance and math.isfinite(row.objective_value), (row.case, row.speed)
     if spec.cosim is not None:
         for row in table.itertuples(index=False):
             if row.cosim_status != "completed":
