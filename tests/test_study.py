@@ -442,12 +442,42 @@ def test_a_gait3_study_runs_with_its_k_sweep(tmp_path: Path) -> None:
             "cosim.joints",
             "joint kinds are",
         ),
+        (
+            TINY + '\n[cosim]\nactuator = "ieha"\nparameters = { toe = { tau_direction = 0.1 } }\n',
+            "parameters = {",
+            "cosim.parameters",
+            "joint kinds are",
+        ),
+        (
+            TINY + '\n[cosim]\nactuator = "ieha"\nparameters = { knee = { tau_direction = "yes" } }\n',
+            "parameters = {",
+            "cosim.parameters",
+            "a table of numbers",
+        ),
     ],
 )
 def test_bad_k_sweep_and_cosim_tables_are_named(text: str, needle: str, key: str, problem: str, tmp_path: Path) -> None:
     message = _bad(text, tmp_path)
     assert f":{_line_of(text, needle)}:" in message, message
     assert key in message and problem in message, message
+
+
+def test_cosim_parameters_reach_the_walk_and_its_key(tmp_path: Path) -> None:
+    """``[cosim] parameters``: FMU parameters over the presets per joint kind, in the walk's payload (so in its
+    key: another value re-runs the walk) and in the report's label."""
+    from studies.study.runner import cosim_payload
+    from studies.study.store import UnitKey, UnitRecord
+
+    text = TINY + '\n[cosim]\nactuator = "ieha"\nparameters = { knee = { tau_direction = 0.1 } }\n'
+    spec = load_study(_write(tmp_path, text))
+    assert spec.cosim.parameters == (("knee", (("tau_direction", 0.1),)),)
+    assert "knee tau_direction = 0.1" in spec.cosim.label
+    best = UnitRecord(UnitKey(spec.name, "A", 0.4, 0, "d0"), "optimal", "", 0.0, "", tmp_path, {})
+    walk = Unit("A", 0.4, COSIM_START, [("A", 0.4, 0)])
+    payload, key = cosim_payload(spec, walk, best)
+    assert payload["parameters"] == {"knee": {"tau_direction": 0.1}}
+    other = load_study(_write(tmp_path, text.replace("0.1", "0.2")))
+    assert cosim_payload(other, walk, best)[1].digest != key.digest
 
 
 def test_derived_cases_run_after_their_source(tmp_path: Path) -> None:

@@ -250,6 +250,8 @@ def cosim_payload(spec: StudySpec, unit: Unit, best: UnitRecord) -> tuple[dict, 
     }
     if spec.cosim.joints:  # only when set: the keys of walks without per-joint actuators stay as they were
         payload["joints"] = dict(spec.cosim.joints)
+    if spec.cosim.parameters:  # likewise: FMU parameters over the presets, per joint kind
+        payload["parameters"] = {kind: dict(values) for kind, values in spec.cosim.parameters}
     payload["build"] = build_digest([spec.cosim.actuator, *dict(spec.cosim.joints or ()).values()])
     key = UnitKey(spec.name, unit.case, unit.speed, COSIM_START, settings_hash(payload))
     return payload, key
@@ -363,7 +365,9 @@ def run_cosim_unit(payload: dict) -> dict:
         settings = CoSimSettings(
             h=payload["h"],
             n_steps=payload["steps"],
-            actuator=ActuatorSpec(payload["actuator"], joints=payload.get("joints")),
+            actuator=ActuatorSpec(
+                payload["actuator"], joints=payload.get("joints"), parameters=payload.get("parameters")
+            ),
         )
         walk = run_cosim(reference, settings)
         from studies._git import git_commit

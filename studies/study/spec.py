@@ -112,7 +112,7 @@ CASE_KEYS = {
     "mode",
     "description",
 }
-COSIM_KEYS = {"actuator", "steps", "h", "joints"}
+COSIM_KEYS = {"actuator", "steps", "h", "joints", "parameters"}
 K_SWEEP_KEYS = {"case", "speeds", "joints", "modes", "stiffnesses"}
 REDUCED_KEYS = {"speeds", "steps", "n_grid"}
 TOP_KEYS = {"study", "speeds", "optimizer", "cases", "cosim", "k_sweep", "report", "reduced"}
@@ -181,17 +181,21 @@ class CosimSpec:
         steps: walking steps from the optimised periodic state.
         h: the communication step (s).
         joints: per joint kind (``ankle``, ``knee``, ``hip``), another actuator than ``actuator``.
+        parameters: per joint kind, FMU parameter values set after the presets (``cosim.ActuatorSpec``), e.g.
+            ``{ knee = { tau_direction = 0.1 } }``.
     """
 
     actuator: str
     steps: int
     h: float = 1e-3
     joints: tuple[tuple[str, str], ...] = ()
+    parameters: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = ()
 
     @property
     def label(self) -> str:
-        """``ieha`` or e.g. ``ieha, ankle: electric``."""
-        return ", ".join([self.actuator, *(f"{kind}: {name}" for kind, name in self.joints)])
+        """``ieha`` or e.g. ``ieha, ankle: electric, knee tau_direction = 0.1``."""
+        params = [f"{kind} {name} = {value:g}" for kind, values in self.parameters for name, value in values]
+        return ", ".join([self.actuator, *(f"{kind}: {name}" for kind, name in self.joints), *params])
 
 
 @dataclass(frozen=True)
@@ -410,7 +414,21 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
                 raise loc.error(
                     ("cosim",), "joints", f"{kind}: must be one of {', '.join(ACTUATORS)}, got {joint_actuator!r}"
                 )
-        cosim = CosimSpec(actuator, steps, h, tuple(sorted(joints_raw.items())))
+        params_raw = cosim_table.get("parameters", {})
+        if not isinstance(params_raw, dict):
+            raise loc.error(
+                ("cosim",), "parameters", f"must be a table {{ knee = {{ name = value }} }}, got {params_raw!r}"
+            )
+        params: list[tuple[str, tuple[tuple[str, float], ...]]] = []
+        for kind, values in sorted(params_raw.items()):
+            if kind not in ("ankle", "knee", "hip"):
+                raise loc.error(("cosim",), "parameters", f"joint kinds are ankle, knee, hip; got {kind!r}")
+            if not isinstance(values, dict) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in values.values()
+            ):
+                raise loc.error(("cosim",), "parameters", f"{kind}: must be a table of numbers, got {values!r}")
+            params.append((kind, tuple(sorted((k, float(v)) for k, v in values.items()))))
+        cosim = CosimSpec(actuator, steps, h, tuple(sorted(joints_raw.items())), tuple(params))
 
     k_sweep = _k_sweep(loc, _table(loc, data, "k_sweep", required=False), gait, cases, reference, speeds)
 
