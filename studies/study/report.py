@@ -793,6 +793,10 @@ def _disagreement(row, walk: UnitRecord | None) -> str:
     parts = {"actuator losses": row.cosim_E_loss_J, "impacts": row.cosim_E_impact_J}
     if row.cosim_E_spring_switch_J:  # energy no actuator supplied: the support-leg spring engaged deflected
         parts["spring engagement at the leg exchanges"] = row.cosim_E_spring_switch_J
+    stored = row.cosim_E_stored_delta_J
+    if math.isfinite(stored) and abs(stored) > 1e-3 * max(abs(row.cosim_E_el_J), 1e-9):
+        # E_el counts what charged the IEHA accumulators; what is still in them at the end was bought, not spent
+        parts["left in the accumulators (ΔE_stored)"] = stored
     losses: dict[str, float] = {}
     if walk is not None and (walk.path / "energy_joints.csv").is_file():
         joints = pd.read_csv(walk.path / "energy_joints.csv")
