@@ -594,3 +594,33 @@ def test_a_local_worker_starts_with_one_compute_thread(tmp_path: Path) -> None:
         assert env.get(key) == value, key
     assert env.get("JAX_COMPILATION_CACHE_DIR") == str(tmp_path / "cache")
     assert {k: os.environ.get(k) for k in runner.SINGLE_THREAD_ENV} == before
+
+
+def test_disagreement_reasons_follow_the_sign_of_the_gap() -> None:
+    """The report's reason for a walk that differs from its criterion: losses explain a walk that spends more,
+    never "tracking effort" one that spends less; energy left in the accumulators is listed."""
+    from types import SimpleNamespace
+
+    from studies.study.report import _disagreement
+
+    def row(measured: float, **extra: float) -> SimpleNamespace:
+        base = dict(
+            cosim_distance_m=1.0,
+            cosim_energy_per_metre=measured,
+            cosim_criterion_value=10.0,
+            cosim_vs_criterion_pct=10.0 * (measured - 10.0),
+            cosim_E_loss_J=8.0,
+            cosim_E_impact_J=0.5,
+            cosim_E_spring_switch_J=0.0,
+            cosim_E_stored_delta_J=0.0,
+            cosim_E_el_J=measured,
+            cosim_tracking_error_max_rad=0.02,
+            cosim_E_unmet_J=0.0,
+        )
+        return SimpleNamespace(**(base | extra))
+
+    assert "Reason: actuator losses" in _disagreement(row(20.0), None)
+    less = _disagreement(row(5.0, cosim_E_loss_J=0.0), None)
+    assert "Reason: tracking effort" not in less and "tracking effort: the joints left the plan" in less
+    stored = _disagreement(row(20.0, cosim_E_stored_delta_J=4.0), None)
+    assert "left in the accumulators (ΔE_stored) 4" in stored
