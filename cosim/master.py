@@ -365,7 +365,7 @@ class Controller:
             self.ff = reference.double_feed_forward(np.minimum(mid, reference.double_time), biped)
         else:
             self.T = T_ss
-            q_k, _, _ = reference.state(tau)
+            q_k, dq_k, ddq_k = reference.state(tau)
             self.ff = reference.feed_forward(mid, biped)
         self.theta_ref, self.dtheta_ref = reference.theta(tau, support)
         if self.double:
@@ -399,9 +399,8 @@ class Controller:
         #: tighter than the optimum itself goes (cosim.zmp_guard); None in double support
         self.zmp_ref = None
         if not self.double:
-            q_r, dq_r, ddq_r = reference.state(tau)
             self.zmp_ref = np.asarray(
-                biped.single_support(q_r, dq_r, ddq_r, springs=reference.spring_model()).zmp, dtype=float
+                biped.single_support(q_k, dq_k, ddq_k, springs=reference.spring_model()).zmp, dtype=float
             )
         self.feedback_ds = self.double and feedback and (gains.omega_n > 0 or gains.zeta > 0)
         if reference.knee_locked and not self.double:  # gait 3 locks the stance knee in single support only
@@ -863,10 +862,10 @@ def _assemble(
     frame = _attach_outputs(frame, log, law)
     # Mechanical energy of the robot (kinetic + gravity + springs), frame-independent in y.
     dqg = frame[[f"d{c}" for c in GENERAL_COORDINATES]].to_numpy()
-    frame["E_robot"] = Biped().energy(qg, dqg, support="general", springs=reference.spring_model())
+    springs = reference.spring_model()
+    frame["E_robot"] = Biped().energy(qg, dqg, support="general", springs=springs)
     # The springs' share of it (3.23), by role: it jumps at a leg exchange when the springs differ between the
     # roles (case B1: a spring on the support leg only), see cosim.energy.robot_balance.
-    springs = reference.spring_model()
     frame["E_springs"] = springs.energy(theta) if springs is not None else 0.0
     rename = {c: f"q_{c}" for c in GENERAL_COORDINATES} | {f"d{c}": f"dq_{c}" for c in GENERAL_COORDINATES}
     frame = frame.rename(columns=rename)

@@ -121,6 +121,8 @@ class ZmpGuard:
             rhs[:, 0] = joint - L_G
             x = np.linalg.solve(K_G, rhs)
         R = L_R + K_R @ x[:, 0]
+        if R[1] <= 0.0:  # the foot lifts off whatever the ankle does: that is (4.17)'s failure, not the ZMP's
+            return GuardResult(gamma, 0.0)
         d_ankle = K_R @ x[:, 1]
         lo, hi = self.lo, self.hi
         if zmp_ref is not None and np.isfinite(zmp_ref):
@@ -131,8 +133,6 @@ class ZmpGuard:
         f_lo, b_lo = moment - lo * R[1], 1.0 - self.p.h_p * d_ankle[0] - lo * d_ankle[1]
         f_hi, b_hi = hi * R[1] - moment, -1.0 + self.p.h_p * d_ankle[0] + hi * d_ankle[1]
         change = 0.0
-        if R[1] <= 0.0:  # the foot lifts off whatever the ankle does: that is (4.17)'s failure, not the ZMP's
-            return GuardResult(gamma, 0.0)
         if f_lo < 0.0 and b_lo > 0.0:
             change = -f_lo / b_lo
         elif f_hi < 0.0 and b_hi < 0.0:

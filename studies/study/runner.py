@@ -170,9 +170,8 @@ def plan_units(spec: StudySpec) -> list[Unit]:
                 # From every start at the next speed: its cold ones, its upward warm start, and its own downward
                 # one (the chain runs from the top speed down). The upward warm starts never wait for these,
                 # so the two chains cannot wait on each other.
-                up = spec.warm_start and i + 1 > 0
                 nxt = [(label, spec.speeds[i + 1], k) for k in range(spec.starts)]
-                nxt += [(label, spec.speeds[i + 1], WARM_START)] if up else []
+                nxt += [(label, spec.speeds[i + 1], WARM_START)] if spec.warm_start else []
                 nxt += [(label, spec.speeds[i + 1], WARM_START_DOWN)] if i + 1 < last else []
                 units.append(Unit(label, speed, WARM_START_DOWN, nxt, case.knee_angle_from))
                 starts.append(WARM_START_DOWN)

@@ -62,6 +62,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from studies.gait.cases import JOINTS as JOINT_KINDS
+
 OBJECTIVES: tuple[str, ...] = ("torque", "energy", "hydraulic", "storage")
 CRITERIA: tuple[str, ...] = (
     "torque",
@@ -408,7 +410,7 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         if not isinstance(joints_raw, dict):
             raise loc.error(("cosim",), "joints", f'must be a table {{ knee = "ieha" }}, got {joints_raw!r}')
         for kind, joint_actuator in joints_raw.items():
-            if kind not in ("ankle", "knee", "hip"):
+            if kind not in JOINT_KINDS:
                 raise loc.error(("cosim",), "joints", f"joint kinds are ankle, knee, hip; got {kind!r}")
             if joint_actuator not in ACTUATORS:
                 raise loc.error(
@@ -421,7 +423,7 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
             )
         params: list[tuple[str, tuple[tuple[str, float], ...]]] = []
         for kind, values in sorted(params_raw.items()):
-            if kind not in ("ankle", "knee", "hip"):
+            if kind not in JOINT_KINDS:
                 raise loc.error(("cosim",), "parameters", f"joint kinds are ankle, knee, hip; got {kind!r}")
             if not isinstance(values, dict) or not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) for v in values.values()
