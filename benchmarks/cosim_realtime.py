@@ -3,9 +3,15 @@ with 6 IEHA FMUs, 6 electric FMUs, the ideal actuator, and the Exudyn walk alone
 tabulated torque law, no master): ``python benchmarks/cosim_realtime.py [--repeat N]``.
 
 Real-time factor = simulated time / wall time of ``run_cosim`` (best of N, set-up included); µs per step =
-wall time / communication steps. The timing runs switch the contact checks off and accept any touchdown
-(``check_contacts=False``, ``flat_landing_tolerance=0.5``), so every actuator walks the same 4 steps
-whether or not it tracks the gait; the status of a normal run (checks on) is printed beside.
+wall time / communication steps. "loop µs/step" is the walk loop alone: the wall time between the first and the
+last progress callback (from t = 0, after the FMUs' instantiation and warm-up, to the last 0.05 s mark) over the
+communication steps between them, without the set-up and the assembly of the tables. The FMU coupling cost is
+given both ways: a walk that stops early (the IEHA) spreads its fixed set-up over fewer steps.
+The timing runs switch the contact checks off and accept any touchdown
+(``check_contacts=False``, ``flat_landing_tolerance=0.5``), so that an actuator walks on through a scuff or an
+off-flat landing; the status of a normal run (checks on) is printed beside. The IEHA's timing walk still stops
+(its swing foot lands 0.56 rad off flat, then the robot falls), so its whole-run figure spreads the set-up over
+fewer steps than the others'.
 Results and method: ``benchmarks/cosim_realtime.md``.
 """
 
@@ -36,29 +42,35 @@ def main() -> None:
     print(
         f"gait 2, case A, v = 0.5 m/s, T = {ref.step_time:.4f} s, {args.steps} steps, h = 1 ms, best of {args.repeat}"
     )
-    print(f"{'actuator':<22} {'checked':<10} {'sim s':>7} {'wall s':>7} {'RTF':>7} {'µs/step':>8}")
+    print(f"{'actuator':<22} {'checked':<10} {'sim s':>7} {'wall s':>7} {'RTF':>7} {'µs/step':>8} {'loop µs/step':>13}")
 
     rows = {}
     for name in ("ideal", "electric", "ieha"):
         best = None
         checked = run_cosim(ref, CoSimSettings(n_steps=args.steps, actuator=ActuatorSpec(name))).status
+        marks: list[tuple[float, float]] = []  # (wall, simulated) time at each progress callback
         timing = CoSimSettings(
             n_steps=args.steps,
             actuator=ActuatorSpec(name),
             check_contacts=False,
             flat_landing_tolerance=0.5,
             min_hip_height=0.0,
+            progress=lambda t, steps, marks=marks: marks.append((time.perf_counter(), t)),
         )
+        loop = np.inf
         for _ in range(args.repeat):
+            marks.clear()
             res = run_cosim(ref, timing)
             if best is None or res.wall_time_s < best.wall_time_s:
                 best = res
+            (w0, t0), (w1, t1) = marks[0], marks[-1]
+            loop = min(loop, 1e6 * (w1 - w0) / max(round((t1 - t0) / timing.h), 1))
         sim = best.t_status
         n = len(best.actuator_log)
-        rows[name] = (checked, sim, best.wall_time_s, sim / best.wall_time_s, 1e6 * best.wall_time_s / max(n, 1))
+        rows[name] = (checked, sim, best.wall_time_s, sim / best.wall_time_s, 1e6 * best.wall_time_s / max(n, 1), loop)
         print(
             f"{name:<22} {rows[name][0]:<10} {sim:7.3f} {best.wall_time_s:7.3f} "
-            f"{rows[name][3]:7.2f} {rows[name][4]:8.1f}"
+            f"{rows[name][3]:7.2f} {rows[name][4]:8.1f} {loop:13.1f}"
         )
 
     # The plant alone: simulate_walk with a torque law that only looks up the tabulated feed-forward.
@@ -94,7 +106,10 @@ def main() -> None:
     )
     ideal = rows["ideal"][4]
     for name in ("electric", "ieha"):
-        print(f"FMU coupling cost per step, {name}: {rows[name][4] / ideal:.2f}× the ideal actuator")
+        print(
+            f"FMU coupling cost per step, {name}: {rows[name][4] / ideal:.2f}× the ideal actuator "
+            f"(walk loop alone: {rows[name][5] / rows['ideal'][5]:.2f}×)"
+        )
 
 
 if __name__ == "__main__":

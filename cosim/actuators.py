@@ -337,6 +337,7 @@ class FMUActuator:
         #: the FMU can roll back a step (needed by the look-ahead coupling of cosim.master)
         self.can_rollback = bool(md.coSimulation.canGetAndSetFMUstate)
         self._state = ctypes.c_void_p()
+        self._probe_state = ctypes.c_void_p()  # a second slot, for the interface damper's probe (cosim.master)
         # Raw FMI calls (the shared library's functions, typed by fmpy): fmpy's wrappers raise on a bad
         # status, these return it, so a failed step becomes a status of the walk.
         dll = self.fmu.dll
@@ -375,16 +376,19 @@ class FMUActuator:
             )
         self._get_outputs()
 
-    def save_state(self) -> None:
-        """Keep the FMU state (fmi2GetFMUstate into one reused buffer)."""
-        if self._get_state(self._c, ctypes.byref(self._state)) > 1:
+    def save_state(self, slot: int = 0) -> None:
+        """Keep the FMU state (fmi2GetFMUstate into one reused buffer per slot: 0 for the step's rollback, 1 for
+        the interface damper's probe)."""
+        if self._get_state(self._c, ctypes.byref(self._probe_state if slot else self._state)) > 1:
             raise ActuatorError(f"actuator {self.path.name}, joint {self.joint}: fmi2GetFMUstate failed")
 
-    def restore_state(self) -> None:
-        """Go back to the state kept by :meth:`save_state`."""
-        if self._set_state(self._c, self._state) > 1:
+    def restore_state(self, slot: int = 0, read_outputs: bool = True) -> None:
+        """Go back to the state kept by :meth:`save_state` in ``slot``; ``read_outputs=False`` skips reading the
+        outputs back (the caller steps the FMU next)."""
+        if self._set_state(self._c, self._probe_state if slot else self._state) > 1:
             raise ActuatorError(f"actuator {self.path.name}, joint {self.joint}: fmi2SetFMUstate failed")
-        self._get_outputs()
+        if read_outputs:
+            self._get_outputs()
 
     def _get_outputs(self) -> None:
         self._get_real(self._c, self._vr_out, len(self.output_names), self._out)
@@ -403,8 +407,9 @@ class FMUActuator:
 
     def close(self) -> None:
         try:
-            if self._state:
-                self._free_state(self._c, ctypes.byref(self._state))
+            for state in (self._state, self._probe_state):
+                if state:
+                    self._free_state(self._c, ctypes.byref(state))
             self.fmu.terminate()
             self.fmu.freeInstance()
         except Exception:  # already freed or failed: nothing left to release

@@ -452,7 +452,7 @@ class _Law:
         self.damped = [self.lookahead and settings.interface_damping and not i for i in self.is_ideal]
         self.c_role = np.zeros(6)
         self.omega_role = np.zeros(6)
-        self.omega_prev = np.zeros(6)  # the physical rates at the previous call (the secant of sensitivity)
+        self.omega_prev = [0.0] * 6  # the physical rates at the previous call (the secant of sensitivity)
 
         self.h_pending = settings.h
         lead = settings.feed_forward_lead
@@ -572,26 +572,28 @@ class _Law:
     def sensitivity(self, act: object, t: float, inputs: tuple, delta: float = 0.0) -> float:
         """c = −∂τ(t + h)/∂ω of one FMU over the coming step, by central difference on copies of its state.
 
-        The FMU's state was just saved (``save_state``): for each sign it is stepped over [t, t + h/2] with ω and
-        over [t + h/2, t + h] with ω ± δ, then restored; its inputs are set back at the end. The late
-        perturbation weighs a response that integrates ω (the chambers' spring: ½ δ h) as the plant's linear
-        rate change over the step does, and a direct one (the friction) fully. δ = max(``delta``,
-        :data:`SENSITIVITY_DELTA`), ``delta`` being the joint's last change of rate (a secant across the
-        friction's kink). A negative value (the actuator pushing along an unexpected motion) is not applied:
-        returns max(c, 0)."""
+        The FMU's state was just saved (``save_state``) with ``inputs`` set: it is stepped over [t, t + h/2] with ω
+        and that state kept in the probe slot; from there, for each sign, over [t + h/2, t + h] with ω ± δ, then
+        back to the probe slot; finally back to the saved state, inputs set again. The late perturbation weighs a
+        response that integrates ω (the chambers' spring: ½ δ h) as the plant's linear rate change over the step
+        does, and a direct one (the friction) fully. δ = max(``delta``, :data:`SENSITIVITY_DELTA`), ``delta``
+        being the joint's last change of rate (a secant across the friction's kink). A negative value (the
+        actuator pushing along an unexpected motion) is not applied: returns max(c, 0)."""
         torque_ref, omega, theta, code = inputs
         h = self.s.h
-        tau = []
         delta = max(SENSITIVITY_DELTA, delta)
-        for d in (delta, -delta):
-            act.set_inputs(torque_ref, omega, theta, code)  # type: ignore[attr-defined]
-            act.step(t, 0.5 * h, omega * 0.5 * h)  # type: ignore[attr-defined]
-            act.set_inputs(torque_ref, omega + d, theta, code)  # type: ignore[attr-defined]
-            act.step(t + 0.5 * h, 0.5 * h, (omega + d) * 0.5 * h)  # type: ignore[attr-defined]
-            tau.append(act.torque())  # type: ignore[attr-defined]
-            act.restore_state()  # type: ignore[attr-defined]
+        act.step(t, 0.5 * h, omega * 0.5 * h)  # type: ignore[attr-defined]
+        act.save_state(1)  # type: ignore[attr-defined]
+        act.set_inputs(torque_ref, omega + delta, theta, code)  # type: ignore[attr-defined]
+        act.step(t + 0.5 * h, 0.5 * h, (omega + delta) * 0.5 * h)  # type: ignore[attr-defined]
+        tau_plus = act.torque()  # type: ignore[attr-defined]
+        act.restore_state(1, read_outputs=False)  # type: ignore[attr-defined]
+        act.set_inputs(torque_ref, omega - delta, theta, code)  # type: ignore[attr-defined]
+        act.step(t + 0.5 * h, 0.5 * h, (omega - delta) * 0.5 * h)  # type: ignore[attr-defined]
+        tau_minus = act.torque()  # type: ignore[attr-defined]
+        act.restore_state(0, read_outputs=False)  # type: ignore[attr-defined]
         act.set_inputs(torque_ref, omega, theta, code)  # type: ignore[attr-defined]
-        return max(0.0, -(tau[0] - tau[1]) / (2.0 * delta))
+        return max(0.0, -(tau_plus - tau_minus) / (2.0 * delta))
 
     def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         theta = self.T @ q
@@ -617,23 +619,22 @@ class _Law:
         c_phys = np.zeros(6)
         inertia = None if self.controller.inertia is None else self.controller.inertia[k]
         if self.lookahead:  # step the FMUs over [t, t + h] now; their end-of-step torque acts over the step
-            omega_phys = self.sign * dtheta[self.index]
+            # Python floats for the per-joint FMI calls (one conversion each, not one per call).
+            omega_phys = (self.sign * dtheta[self.index]).tolist()
+            torque_phys, angle_phys = self.torque_ref_phys.tolist(), theta_phys.tolist()
+            h = self.s.h
+            # Left explicit where the held coupling is stable (h c / J ≤ MAX_DAMPING_STEP, as the PD).
+            c_limit = None if inertia is None else (MAX_DAMPING_STEP * inertia[self.index] / h).tolist()
             try:
                 for j, act in enumerate(self.acts):
-                    self.pending[j] = (
-                        float(self.torque_ref_phys[j]),
-                        float(omega_phys[j]),
-                        float(theta_phys[j]),
-                        self.held_codes[j],
-                    )
-                    act.set_inputs(*self.pending[j])
+                    pending = (torque_phys[j], omega_phys[j], angle_phys[j], self.held_codes[j])
+                    self.pending[j] = pending
+                    act.set_inputs(*pending)
                     act.save_state()
                     if self.damped[j]:
-                        c_phys[j] = self.sensitivity(act, t, self.pending[j], abs(omega_phys[j] - self.omega_prev[j]))
-                        # Left explicit where the held coupling is stable (h c / J ≤ MAX_DAMPING_STEP, as the PD).
-                        if inertia is not None and c_phys[j] * self.s.h <= MAX_DAMPING_STEP * inertia[self.index[j]]:
-                            c_phys[j] = 0.0
-                    act.step(t, self.s.h, self.pending[j][1] * self.s.h)
+                        c = self.sensitivity(act, t, pending, abs(omega_phys[j] - self.omega_prev[j]))
+                        c_phys[j] = 0.0 if c_limit is not None and c <= c_limit[j] else c
+                    act.step(t, h, omega_phys[j] * h)
             except ActuatorError as exc:
                 raise _AbortError(str(exc)) from None
             self.h_pending = self.s.h
@@ -948,24 +949,31 @@ def _attach_outputs(frame: pd.DataFrame, log: pd.DataFrame, law: _Law) -> pd.Dat
     for j, joint in enumerate(PHYSICAL_JOINTS):
         for name in (*law.acts[j].output_names, "theta"):
             cols[f"{joint}.{name}"] = log[f"{joint}.{name}"].to_numpy()[idx]
-    by_key = {(r[0], r[1]): r for r in law.records}
+    # The record held at each sample: its own call, or at a touchdown row the phase's last call (k − 1).
+    row_of = {(r[0], r[1]): i for i, r in enumerate(law.records)}
+    rows = np.array(
+        [row_of.get((p, k), row_of.get((p, k - 1), -1)) for p, k in zip(frame["phase"], frame["k"], strict=True)],
+        dtype=int,
+    )
+    held = rows >= 0
+    at = np.where(held, rows, 0)
+    n_rec = len(law.records)
+    codes = np.array([r[6] for r in law.records], dtype=int).reshape(n_rec, 6)
+    modes = np.array([r[7] for r in law.records], dtype=object).reshape(n_rec, 6)
+    role_ref = np.array([r[4] for r in law.records], dtype=float).reshape(n_rec, 6)
+    # Γ_phys = s Γ_role[index] with the record's stance leg (actuators.role_maps).
     maps = {leg: role_maps(leg) for leg in ("left", "right")}
+    left = np.array([r[3] == "left" for r in law.records], dtype=bool)
+    index = np.where(left[:, None], maps["left"][0], maps["right"][0])
+    sign = np.where(left[:, None], maps["left"][1], maps["right"][1])
+    phys_ref = sign * np.take_along_axis(role_ref, index, axis=1) if n_rec else np.zeros((0, 6))
     for j, joint in enumerate(PHYSICAL_JOINTS):
-        codes, modes, refs = [], [], []
-        for phase, k in zip(frame["phase"], frame["k"], strict=True):
-            r = by_key.get((phase, k))
-            if r is None:  # a touchdown row: the last command of the phase is still held
-                r = by_key.get((phase, k - 1))
-            if r is None:
-                codes.append(-1)
-                modes.append("")
-                refs.append(np.nan)
-                continue
-            index, sign = maps[r[3]]
-            codes.append(r[6][j])
-            modes.append(r[7][j])
-            refs.append(sign[j] * r[4][index[j]])
-        cols[f"{joint}.torque_ref"] = np.array(refs)
-        cols[f"{joint}.mode"] = np.array(codes)
-        cols[f"{joint}.working_mode"] = modes
+        if n_rec:
+            cols[f"{joint}.torque_ref"] = np.where(held, phys_ref[at, j], np.nan)
+            cols[f"{joint}.mode"] = np.where(held, codes[at, j], -1)
+            cols[f"{joint}.working_mode"] = np.where(held, modes[at, j], "").tolist()
+        else:
+            cols[f"{joint}.torque_ref"] = np.full(len(frame), np.nan)
+            cols[f"{joint}.mode"] = np.full(len(frame), -1)
+            cols[f"{joint}.working_mode"] = [""] * len(frame)
     return pd.concat([frame, pd.DataFrame(cols, index=frame.index)], axis=1)
