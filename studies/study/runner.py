@@ -517,8 +517,12 @@ class _LocalExecutor:
         return done
 
     def close(self) -> None:
+        # Every worker is told to stop first, then waited for: their interpreters (JAX loaded) exit side by side,
+        # not one after the other.
         for pool in self.pools:
-            pool.shutdown(wait=True, cancel_futures=True)
+            pool.shutdown(wait=False, cancel_futures=True)
+        for pool in self.pools:
+            pool.shutdown(wait=True)
 
 
 class _DaskExecutor:
