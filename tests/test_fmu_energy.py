@@ -104,6 +104,30 @@ def test_storage_mode_charges_the_accumulator_with_the_motor_power():
     s.free()
 
 
+def test_a_full_accumulator_is_held_without_topping_up_its_leak():
+    """Storage mode at the rated P_limit fills the accumulator within about 0.4 s; then the storage unit stays
+    disconnected (min_storage_efficiency): V_acc stays put and the motor only turns the pump against its idle drag,
+    P_el = T_drag Ω / η_motor. With the threshold at 0 the taper holds the unit connected at zero net flow, feeding
+    its leak (G_leak_storage p_acc ≈ 135 W at 14 MPa with the default sizing) through the motor."""
+    tail = slice(-300, None)  # the last 0.3 s of 1.2 s in storage mode
+    held = {}
+    for threshold in (0.5, 0.0):
+        s = Slave(IEHA_FMU, params={"min_storage_efficiency": threshold})
+        rec = hold_then_store(s, tau=0.0, t_hold=0.05, t_store=1.2)
+        T_drag, Omega, eta_m, p_max = s.get("T_drag", "Omega", "eta_motor", "p_acc_max")
+        s.free()
+        assert rec["p_acc"][-1] > 0.99 * p_max  # full
+        scale = np.max(np.abs(rec["E_el"]) + rec["E_loss"] + np.abs(rec["E_stored"]))
+        assert np.max(np.abs(balance(rec) - balance(rec)[0])) <= BALANCE_REL_TOL * scale
+        held[threshold] = (rec, T_drag * Omega / eta_m)
+    rec, drag_power = held[0.5]
+    assert np.ptp(rec["V_acc"][tail]) == 0.0
+    np.testing.assert_allclose(rec["P_el"][tail], drag_power, rtol=1e-6)
+    assert np.ptp(rec["E_loss_leak"][tail]) < 1e-9
+    trickle, _ = held[0.0]
+    assert np.min(trickle["P_el"][tail]) > drag_power + 100.0  # the leak fed through the motor
+
+
 def test_reuse_in_normal_spends_the_stored_energy_first():
     """reuse_in_normal = 1: after storing, a demand well below P_limit (the drag-dominated swing of a knee) is
     fed from the accumulator first, so it costs less electricity than with the deficit rule alone, which

@@ -23,7 +23,8 @@
  *     in S2, or on the wrong side for the torque sign, it pumps towards the side the torque needs
  *   energy manager: keeps the motor at or below P_limit. Deficit (or, with reuse_in_normal, the whole shaft
  *     demand in normal mode) → the storage unit motors from the accumulator; surplus (storage mode, or
- *     charge_in_normal) → it pumps into the accumulator; when
+ *     charge_in_normal) → it pumps into the accumulator; by choice (charging, or reuse without a deficit) the
+ *     unit is connected only while at least min_storage_efficiency of its flow outruns its own leakage; when
  *     neither can cover the demand, a power regulator caps the pump displacement and the valve command
  *     (limited = 1, warning)
  *
@@ -467,12 +468,24 @@ static double manager(ModelInstance* inst, const Inputs* in, double e_norm, doub
      * reuse_in_normal = 1 the whole shaft demand (the stored energy is spent first, in the next swing);
      * it can give at most η_s·full, tapered over the last 1 pct of V0 */
     const double cover = M(reuse_in_normal) ? shaft : deficit;
-    if (!in->storage && cover > 0.0)
-        return -fmin(cover, M(eta_hm_storage) * full * clamp(V / (0.01 * M(V0_acc)), 0.0, 1.0)) /
-               (M(eta_hm_storage) * full);
-    if ((in->storage || M(charge_in_normal)) && deficit < 0.0)
-        return fmin(1.0, -deficit * M(eta_hm_storage) / full) *
-               clamp((M(p_acc_max) - pacc) / (0.01 * M(p_acc_max)), 0.0, 1.0);
+    const double leak = M(G_leak_storage) * pacc; /* the unit's leakage while connected */
+    if (!in->storage && cover > 0.0) {
+        const double u = -fmin(cover, M(eta_hm_storage) * full * clamp(V / (0.01 * M(V0_acc)), 0.0, 1.0)) /
+                         (M(eta_hm_storage) * full);
+        /* a deficit above P_limit is always covered; the optional reuse (reuse_in_normal, no deficit) only while
+         * at least min_storage_efficiency of what leaves the accumulator reaches the shaft */
+        const double flow = -u * M(D_s_max) * M(Omega);
+        return deficit > 0.0 || flow >= M(min_storage_efficiency) * (flow + leak) ? u : 0.0;
+    }
+    if ((in->storage || M(charge_in_normal)) && deficit < 0.0) {
+        const double u = fmin(1.0, -deficit * M(eta_hm_storage) / full) *
+                         clamp((M(p_acc_max) - pacc) / (0.01 * M(p_acc_max)), 0.0, 1.0);
+        /* it charges only while at least min_storage_efficiency of its flow reaches the accumulator, otherwise it
+         * stays disconnected (the taper alone would hold it connected at zero net flow near p_acc_max, its leak
+         * turned into heat by the motor) */
+        const double flow = M(D_s_max) * M(Omega) * u;
+        return u > 0.0 && flow - leak >= M(min_storage_efficiency) * flow ? u : 0.0;
+    }
     return 0.0;
 }
 
@@ -551,6 +564,8 @@ int model_check_parameters(ModelInstance* inst) {
           "must lie between the gauge precharge and p_relief_acc");
     POSITIVE(D_s_max);
     EFFICIENCY(eta_hm_storage);
+    CHECK(M(min_storage_efficiency) >= 0.0 && M(min_storage_efficiency) <= 1.0, min_storage_efficiency,
+          "must be in [0, 1]");
     NONNEG(G_leak_storage);
     POSITIVE(ctrl_bandwidth);
     POSITIVE(ctrl_Ti);
