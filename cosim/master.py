@@ -378,23 +378,22 @@ class Controller:
             # critically damped correction of the free coordinates: every free mode gets ë + 2ζω ė + ω² e = 0.
             A = biped.mass_matrix(q_ds, "double")  # (n, 7, 7)
             J = biped.jacobian("toe2", q_ds, "double")  # (n, 2, 7)
-            self.P = np.empty((n, 5, 7))
-            self.G = np.empty((n, 6, 5))
-            for i in range(n):
-                N = np.linalg.svd(J[i])[2][2:].T  # (7, 5)
-                self.P[i] = N.T
-                self.G[i] = np.linalg.pinv(N.T @ B_DS) @ N.T @ A[i] @ N
+            Nt = np.linalg.svd(J)[2][:, 2:]  # (n, 5, 7): Nᵀ, the free motions, batched over the grid
+            self.P = Nt
+            N = np.swapaxes(Nt, 1, 2)
+            self.G = np.linalg.pinv(Nt @ B_DS) @ Nt @ A @ N
             self.w2, self.c = gains.omega_n**2, 2.0 * gains.zeta * gains.omega_n
             self.Kp = self.Kd = None
-        elif feedback and (gains.omega_n > 0 or gains.zeta > 0):
-            M = self._mass(biped, q_k, T_ss)
+        # M_θ on the grid, single support (computed once: the gains and the interface damper's inertias share it)
+        M = None if self.double else self._mass(biped, q_k, T_ss)
+        if M is not None and feedback and (gains.omega_n > 0 or gains.zeta > 0):
             self.Kp = gains.omega_n**2 * M
             self.Kd = 2.0 * gains.zeta * gains.omega_n * M
         else:
             self.Kp = self.Kd = None
         #: each joint's own inertia on the grid (n, 6), diag M_θ (the interface damper's criterion, _Law); None in
         #: double support, where every FMU's damper is applied
-        self.inertia = None if self.double else np.einsum("nii->ni", self._mass(biped, q_k, T_ss))
+        self.inertia = None if self.double else np.einsum("nii->ni", M)
         #: the reference's own ZMP on the grid (n,), single support (3.14): the ZMP guard never holds the walk
         #: tighter than the optimum itself goes (cosim.zmp_guard); None in double support
         self.zmp_ref = None
