@@ -260,9 +260,60 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
     )
 
 
-def totals(table: pd.DataFrame, robot: dict[str, float], steps: int, distance: float, weight: float) -> dict:
+#: Columns of :func:`step_table`.
+STEP_COLUMNS: tuple[str, ...] = ("step", "t_start", "t_end", "distance_m", "E_el_J", "E_stored_delta_J", "complete")
+
+
+def step_table(timeseries: pd.DataFrame, completed: bool) -> pd.DataFrame:
+    """Electrical energy and accumulator change per walking step, from the samples' cumulative outputs.
+
+    A step runs from its first sample to its touchdown (its last sample, pre-impact); its distance is the hip's
+    travel in x over it. A step is complete when the walk went through its touchdown: every step before the last
+    one, and the last one when the walk ``completed``. The steps' E_el add up to the walk's (the joints' E_el,
+    counted from t = 0). The last complete step is the walk's steady state once the start has settled, e.g. an
+    IEHA accumulator that fills in each knee's first stance and stays full (:func:`totals`).
+    """
+    needed = ["t", "step", "x_origin", "q_x_h", *(f"{j}.E_el" for j in PHYSICAL_JOINTS)]
+    if not len(timeseries) or any(c not in timeseries for c in needed):
+        return pd.DataFrame(columns=list(STEP_COLUMNS))
+    stored_cols = [f"{j}.E_stored" for j in PHYSICAL_JOINTS if f"{j}.E_stored" in timeseries]
+    frame = pd.DataFrame(
+        {
+            "step": timeseries["step"].to_numpy(),
+            "t": timeseries["t"].to_numpy(),
+            "x": (timeseries["x_origin"] + timeseries["q_x_h"]).to_numpy(),
+            "e_el": timeseries[[f"{j}.E_el" for j in PHYSICAL_JOINTS]].to_numpy().sum(axis=1),
+            "e_st": timeseries[stored_cols].to_numpy().sum(axis=1) if stored_cols else 0.0,
+        }
+    )
+    g = frame.groupby("step", sort=True)
+    first, last = g.first(), g.last()
+    steps = first.index.to_numpy()
+    out = pd.DataFrame(
+        {
+            "step": steps,
+            "t_start": first["t"].to_numpy(),
+            "t_end": last["t"].to_numpy(),
+            "distance_m": (last["x"] - first["x"]).to_numpy(),
+            "E_el_J": (last["e_el"] - first["e_el"]).to_numpy(),
+            "E_stored_delta_J": (last["e_st"] - first["e_st"]).to_numpy(),
+            "complete": (steps < steps.max()) | bool(completed),
+        }
+    )
+    return out
+
+
+def totals(
+    table: pd.DataFrame,
+    robot: dict[str, float],
+    steps: int,
+    distance: float,
+    weight: float,
+    per_step: pd.DataFrame | None = None,
+) -> dict:
     """Totals of a walk: electrical, mechanical, stored, lost (J), per step, per metre and the specific
-    cost of transport E_el / (m g distance) (model.md §6, Table 2.1)."""
+    cost of transport E_el / (m g distance) (model.md §6, Table 2.1); with ``per_step`` (:func:`step_table`)
+    also the last complete step's electrical energy per metre and accumulator change (NaN without one)."""
     e_el = float(table["E_el"].sum()) if len(table) else 0.0
     e_mech = float(table["E_mech"].sum()) if len(table) else 0.0
     e_stored = float(table["dE_stored"].sum()) if len(table) else 0.0
@@ -278,4 +329,16 @@ def totals(table: pd.DataFrame, robot: dict[str, float], steps: int, distance: f
         "energy_per_metre_J_per_m": per_m,
         "cost_of_transport": per_m / weight if distance > 0 else float("nan"),
         "balance_residual": robot.get("residual_rel", 0.0),
+        **_last_step(per_step),
+    }
+
+
+def _last_step(per_step: pd.DataFrame | None) -> dict[str, float]:
+    done = per_step[per_step["complete"].astype(bool)] if per_step is not None and len(per_step) else None
+    if done is None or not len(done) or not done["distance_m"].iloc[-1] > 0:
+        return {"last_step_energy_per_metre_J_per_m": float("nan"), "last_step_E_stored_delta_J": float("nan")}
+    last = done.iloc[-1]
+    return {
+        "last_step_energy_per_metre_J_per_m": float(last["E_el_J"] / last["distance_m"]),
+        "last_step_E_stored_delta_J": float(last["E_stored_delta_J"]),
     }

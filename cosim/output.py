@@ -11,12 +11,13 @@ import pandas as pd
 
 from multibody import HYDROID
 
-from .energy import joint_mode_table, robot_balance, totals
+from .energy import STEP_COLUMNS, joint_mode_table, robot_balance, step_table, totals
 from .master import CoSimResult
 
 TIMESERIES = "timeseries"
 JOINTS = "energy_joints"
 ROBOT = "energy_robot"
+STEPS = "energy_steps"
 SUMMARY = "summary.json"
 PLOT_BALANCE = "energy_balance.png"
 PLOT_TRACKING = "torque_tracking.png"
@@ -31,7 +32,8 @@ def summarise(result: CoSimResult) -> tuple[dict, pd.DataFrame, dict]:
         else robot_balance(pd.DataFrame(), pd.DataFrame())
     )
     weight = HYDROID.weight
-    tot = totals(table, robot, result.steps_completed, result.distance_m, weight) if len(table) else {}
+    per_step = step_table(result.timeseries, result.completed)
+    tot = totals(table, robot, result.steps_completed, result.distance_m, weight, per_step) if len(table) else {}
     frame = result.timeseries
     err = float("nan")
     if len(frame) and "theta_ref_1" in frame:
@@ -53,6 +55,7 @@ def summarise(result: CoSimResult) -> tuple[dict, pd.DataFrame, dict]:
         "wall_time_s": result.wall_time_s,
         "real_time_factor": (result.t_status / result.wall_time_s) if result.wall_time_s > 0 else None,
         "joints": table.to_dict(orient="records"),
+        "steps": per_step.to_dict(orient="records"),
     }
     return _finite(summary), table, robot
 
@@ -82,6 +85,9 @@ def save(result: CoSimResult, directory: str | Path, plots: bool = True) -> dict
     frame.to_parquet(out / f"{TIMESERIES}.parquet", index=False)
     table.to_csv(out / f"{JOINTS}.csv", index=False)
     table.to_parquet(out / f"{JOINTS}.parquet", index=False)
+    steps = pd.DataFrame(summary["steps"], columns=list(STEP_COLUMNS))
+    steps.to_csv(out / f"{STEPS}.csv", index=False)
+    steps.to_parquet(out / f"{STEPS}.parquet", index=False)
     robot_table = pd.DataFrame([robot])
     robot_table.to_csv(out / f"{ROBOT}.csv", index=False)
     robot_table.to_parquet(out / f"{ROBOT}.parquet", index=False)

@@ -141,6 +141,27 @@ def test_ideal_actuator_mechanical_balance_closes(ideal_walk) -> None:
     assert table.E_mech.sum() == pytest.approx(robot["W_actuators"], rel=ROBOT_BALANCE_TOLERANCE)
 
 
+def test_energy_per_step_adds_up_to_the_walk(ideal_walk) -> None:
+    """The steps' electrical energies add up to the walk's (to rounding); each step of a tracked walk covers the
+    optimum's step length; the last step's E/m is its own E_el over its own distance."""
+    from cosim.energy import step_table, totals
+
+    steps = step_table(ideal_walk.timeseries, ideal_walk.completed)
+    table = joint_mode_table(ideal_walk.actuator_log, ideal_walk.output_names)
+    assert len(steps) == 4 and steps["complete"].all()
+    assert steps["E_el_J"].sum() == pytest.approx(table["E_el"].sum(), rel=1e-12, abs=1e-12)
+    np.testing.assert_allclose(steps["distance_m"], ideal_walk.reference.step_length, rtol=0.02)
+    # up to the landings' levelling (the touchdown puts the foot flat, moving the hip by nanometres)
+    assert steps["distance_m"].sum() == pytest.approx(ideal_walk.distance_m, abs=1e-6)
+    robot = robot_balance(ideal_walk.timeseries, ideal_walk.events)
+    tot = totals(table, robot, ideal_walk.steps_completed, ideal_walk.distance_m, 1.0, steps)
+    last = steps.iloc[-1]
+    assert tot["last_step_energy_per_metre_J_per_m"] == pytest.approx(last["E_el_J"] / last["distance_m"], rel=1e-12)
+    # A stopped walk's last step is incomplete: only the steps it went through count.
+    stopped = step_table(ideal_walk.timeseries, completed=False)
+    assert list(stopped["complete"]) == [True, True, True, False]
+
+
 def test_flat_touchdown_leaves_both_feet_on_the_ground(ideal_walk) -> None:
     """After every flat touchdown the new swing foot (the old stance foot, flat on the ground) starts at
     y = 0: the landing state is levelled onto the ground with both feet (multibody.exudyn_simulation,
@@ -484,12 +505,15 @@ def test_cli_cosim_writes_the_balance_and_prints_json(gait2_result, tmp_path: Pa
         "cost_of_transport",
         "balance_residual",
         "joints",
+        "steps",
+        "last_step_energy_per_metre_J_per_m",
     ]
     assert set(keys) <= set(summary)
     assert summary["status"] == "completed" and summary["steps_completed"] == 2
     assert summary["balance_residual"] < ROBOT_BALANCE_TOLERANCE
     assert len(summary["joints"]) == 6
-    for name in ("timeseries", "energy_joints", "energy_robot"):
+    assert len(summary["steps"]) == 2 and all(step["complete"] for step in summary["steps"])
+    for name in ("timeseries", "energy_joints", "energy_robot", "energy_steps"):
         assert (out / f"{name}.csv").is_file() and (out / f"{name}.parquet").is_file()
     assert (out / "energy_balance.png").stat().st_size > 0 and (out / "torque_tracking.png").stat().st_size > 0
     table = pd.read_parquet(out / "energy_joints.parquet")

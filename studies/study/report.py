@@ -82,7 +82,9 @@ TABLE_COLUMNS: tuple[str, ...] = (
 #: Co-simulation columns (present when the study has ``[cosim]``): cosim_status (completed, a fall …,
 #: not_walked, error), cosim_reason, cosim_steps, cosim_distance_m, cosim_E_el_J (electrical energy of
 #: the six actuators), cosim_E_mech_J, cosim_E_loss_J, cosim_E_stored_delta_J, cosim_E_unmet_J (motoring
-#: work demanded but not delivered), cosim_energy_per_metre (J/m), cosim_cost_of_transport,
+#: work demanded but not delivered), cosim_energy_per_metre (J/m), cosim_last_step_energy_per_metre (J/m: the
+#: last complete step alone, the walk's steady state once the start has settled, e.g. once an IEHA accumulator
+#: has filled, :func:`cosim.energy.step_table`), cosim_cost_of_transport,
 #: cosim_tracking_error_max_rad, cosim_balance_residual (whole robot, relative), cosim_E_impact_J
 #: (kinetic energy lost in the impacts), cosim_E_spring_switch_J (spring energy gained at the leg exchanges,
 #: :func:`cosim.energy.robot_balance`), cosim_criterion (the criterion the walk is compared with,
@@ -99,6 +101,7 @@ COSIM_COLUMNS: tuple[str, ...] = (
     "cosim_E_stored_delta_J",
     "cosim_E_unmet_J",
     "cosim_energy_per_metre",
+    "cosim_last_step_energy_per_metre",
     "cosim_cost_of_transport",
     "cosim_tracking_error_max_rad",
     "cosim_balance_residual",
@@ -313,6 +316,7 @@ def _walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
         cosim_E_stored_delta_J=num("E_stored_delta_J"),
         cosim_E_unmet_J=sum(float(j.get("E_unmet") or 0.0) for j in summary.get("joints", [])),
         cosim_energy_per_metre=num("energy_per_metre_J_per_m"),
+        cosim_last_step_energy_per_metre=num("last_step_energy_per_metre_J_per_m"),
         cosim_cost_of_transport=num("cost_of_transport"),
         cosim_tracking_error_max_rad=num("tracking_error_max_rad"),
         cosim_balance_residual=float(robot.get("residual_rel", math.nan) or math.nan),
@@ -755,17 +759,20 @@ def _cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord]
         f"## Co-simulation ({spec.cosim.label}, {spec.cosim.steps} steps, h = {spec.cosim.h:g} s)",
         "",
         "Each (case, speed)'s best optimum walked by the Exudyn biped with one actuator per physical joint. "
-        "E/m: measured electrical energy per metre; the criterion is the optimiser's estimate of the same "
-        "quantity; Δ = 100 (E/m − criterion) / criterion. E/m is given for completed walks only (the "
-        "table's cosim columns keep what a stopped walk measured).",
+        "E/m: measured electrical energy per metre; last step: the same over the walk's last step alone (its "
+        "steady state once the start has settled, e.g. once an IEHA accumulator has filled); the criterion is "
+        "the optimiser's estimate of the same quantity; Δ = 100 (E/m − criterion) / criterion. E/m is given for "
+        "completed walks only (the table's cosim columns keep what a stopped walk measured).",
         "",
-        "| case | v (m/s) | walk | steps | E/m (J/m) | criterion | value (J/m) | Δ (%) | tracking (rad) | balance |",
-        "|---|---:|---|---:|---:|---|---:|---:|---:|---:|",
+        "| case | v (m/s) | walk | steps | E/m (J/m) | last step (J/m) | criterion | value (J/m) | Δ (%) "
+        "| tracking (rad) | balance |",
+        "|---|---:|---|---:|---:|---:|---|---:|---:|---:|---:|",
     ]
     for row in table.itertuples(index=False):
         lines.append(
             f"| {row.case} | {row.speed:g} | {row.cosim_status} | {_fmt_count(row.cosim_steps)} | "
             f"{_fmt(row.cosim_energy_per_metre if row.cosim_status == 'completed' else math.nan)} | "
+            f"{_fmt(row.cosim_last_step_energy_per_metre if row.cosim_status == 'completed' else math.nan)} | "
             f"{row.cosim_criterion} | {_fmt(row.cosim_criterion_value)} | "
             f"{_fmt(row.cosim_vs_criterion_pct, 1)} | {_fmt(row.cosim_tracking_error_max_rad)} | "
             f"{_fmt(row.cosim_balance_residual)} |"
