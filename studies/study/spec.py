@@ -411,7 +411,7 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
             raise loc.error(("cosim",), "joints", f'must be a table {{ knee = "ieha" }}, got {joints_raw!r}')
         for kind, joint_actuator in joints_raw.items():
             if kind not in JOINT_KINDS:
-                raise loc.error(("cosim",), "joints", f"joint kinds are ankle, knee, hip; got {kind!r}")
+                raise loc.error(("cosim",), "joints", f"joint kinds are {', '.join(JOINT_KINDS)}; got {kind!r}")
             if joint_actuator not in ACTUATORS:
                 raise loc.error(
                     ("cosim",), "joints", f"{kind}: must be one of {', '.join(ACTUATORS)}, got {joint_actuator!r}"
@@ -424,7 +424,7 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         params: list[tuple[str, tuple[tuple[str, float], ...]]] = []
         for kind, values in sorted(params_raw.items()):
             if kind not in JOINT_KINDS:
-                raise loc.error(("cosim",), "parameters", f"joint kinds are ankle, knee, hip; got {kind!r}")
+                raise loc.error(("cosim",), "parameters", f"joint kinds are {', '.join(JOINT_KINDS)}; got {kind!r}")
             if not isinstance(values, dict) or not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) for v in values.values()
             ):
