@@ -228,6 +228,12 @@ class CoSimSettings:
             :data:`cosim.zmp_guard.ZMP_GUARD_MARGIN` (5 mm). The walk's ZMP check (4.18) is unchanged: the
             guard acts on the demand, so an actuator that does not deliver it can still tip the foot. The
             timeseries column ``zmp_guard`` is the change made to the stance ankle's demand (N·m, 0 where none).
+        rear_toe_contact: a leaving foot whose toe comes back onto the ground before it has left is held there by
+            the rigid ground until its normal reaction falls to 0 (``WalkSettings.rear_toe_contact``; a
+            ``"rear_toe"`` impact, then single support with toe 2 held; the step's timeline runs on). Gait 1's
+            old stance foot leaves at zero velocity ((4.9)): with the electric drive's lag its toe came back
+            10–100 µm into the ground within a few ms in 74 of the 121 chapter-5 gait-1 walks, which stopped
+            there as a fall before this contact existed. False: such a toe is a fall.
         progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
     """
 
@@ -247,6 +253,7 @@ class CoSimSettings:
     interface_damping: bool = True
     feed_forward_lead: float | None = None
     zmp_guard: float | None = ZMP_GUARD_MARGIN
+    rear_toe_contact: bool = True
     progress: Callable[[float, int], None] | None = None
 
     def __post_init__(self) -> None:
@@ -471,6 +478,8 @@ class _Law:
         self.T = self.controller.T
         self.phase = -1
         self.t_phase = 0.0
+        #: the start of each phase's step timeline (a rear-toe contact's phases continue their step's)
+        self.phase_starts: dict[int, float] = {}
         self.stance = "left"
         self.support = ""
         self.k = 0
@@ -508,6 +517,13 @@ class _Law:
         self.controller = self.controllers[support]
         self.T = self.controller.T
         self.phase, self.t_phase, self.support, self.k = phase, t, support, 0
+        self.phase_starts[phase] = t
+
+    def continue_phase(self, phase: int, t: float) -> None:
+        """A phase that goes on with the current step (a rear-toe contact taken up or let go): same legs, same
+        controller and timeline; only the per-phase sample count restarts."""
+        self.phase, self.k = phase, 0
+        self.phase_starts[phase] = self.t_phase
 
     def sync(self, t: float, theta_phys: np.ndarray, omega_phys: np.ndarray | None = None) -> None:
         """Advance every actuator from t_prev to t (the joints moved to ``theta_phys``) and snapshot them."""
@@ -738,6 +754,7 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
         check_contacts=settings.check_contacts,
         tangential_touchdown=settings.tangential_touchdown if _lands_at_rest(reference) else 0.0,
         impulse_tolerance=settings.impulse_tolerance,
+        rear_toe_contact=settings.rear_toe_contact,
     )
     q0, dq0 = reference.initial_state()
     aborted = ""
@@ -849,7 +866,8 @@ def _assemble(
         frame[f"dtheta_{i + 1}"] = dtheta[:, i]
         frame = frame.rename(columns={f"Gamma{i + 1}": f"Gamma_{i + 1}"})
     # Reference angles at each sample (gait 3: the single-support reference starts at T_ds).
-    tau = frame["t"].to_numpy() - frame.groupby("phase")["t"].transform("first").to_numpy()
+    first = frame.groupby("phase")["t"].transform("first")
+    tau = frame["t"].to_numpy() - frame["phase"].map(law.phase_starts).fillna(first).to_numpy()
     single = frame["support"].to_numpy() == "single"
     theta_ref = np.empty((len(frame), 6))
     theta_ref[single] = reference.theta(tau[single] + reference.double_time, "single")[0]

@@ -238,7 +238,8 @@ class Biped:
         """Impact map in general coordinates (3.35), (3.39), (3.42), (3.45), (3.46).
 
         Args:
-            kind: one of ``"flat"``, ``"heel"``, ``"toe"``, ``"flat_knee_locked"``, ``"toe_knee_locked"``
+            kind: one of ``"flat"``, ``"heel"``, ``"toe"``, ``"flat_knee_locked"``, ``"toe_knee_locked"``,
+                ``"rear_toe"``, ``"rear_toe_knee_locked"``
                 (see :mod:`multibody.impacts` for what each holds).
             q, dq: general coordinates and pre-impact velocity, ``(9,)`` or ``(n, 9)``.
         """

@@ -352,6 +352,9 @@ class PhaseRecord:
         status: ``"ok"``, ``"violation"`` (a point went through the ground) or ``"solver_failure"``.
         reason: text for a non-ok status.
         z, dz: ``(m, 9)`` the same samples in tree coordinates.
+        contact_event: what ``event`` is when it is not a touchdown: ``"rear_toe"`` (the point came back onto the
+            ground before it had left it, ``contacts``) or ``"release"`` (the rear-toe contact let go,
+            ``toe_contact``); None otherwise.
     """
 
     t: np.ndarray
@@ -365,6 +368,7 @@ class PhaseRecord:
     reason: str = ""
     z: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     dz: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    contact_event: str | None = None
 
 
 #: Event refinement: stop when the event point is this close to the ground (m).
@@ -525,11 +529,16 @@ class ExudynBiped:
             marker = mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=self.node, coordinate=j))
             self._held.append(mbs.AddObject(CoordinateConstraint(markerNumbers=[ground_coordinate, marker])))
         self._toe = None
-        if self.support == "double":
+        if self.support in ("single", "double"):
             ground = mbs.AddObject(ObjectGround())
             self._toe_ground = mbs.AddMarker(MarkerBodyPosition(bodyNumber=ground, localPosition=[0.0, 0.0, 0.0]))
+            # Double support holds toe 2 always; single support only while a phase asks for the rear-toe contact.
             self._toe = mbs.AddObject(
-                SphericalJoint(markerNumbers=[self._toe_ground, self._markers["toe2"]], constrainedAxes=[1, 1, 0])
+                SphericalJoint(
+                    markerNumbers=[self._toe_ground, self._markers["toe2"]],
+                    constrainedAxes=[1, 1, 0],
+                    activeConnector=self.support == "double",
+                )
             )
         # Knee lock (stance knee θ2), inactive unless a phase asks for it.
         self._knee = None
@@ -850,7 +859,8 @@ class ExudynBiped:
         """Indices into Exudyn's AE coordinates (the Lagrange multipliers λ) of each constraint.
 
         Keys: ``"foot"`` (single: the x, y, φ1 root constraints), ``"heel"`` (double: x, y), ``"toe"``
-        (double: the toe joint's x, y, z rows; z is inactive) and ``"knee"`` (the stance-knee lock).
+        (the toe joint's x, y, z rows, z inactive: double support, and single support's rear-toe contact, 0 while
+        it is off) and ``"knee"`` (the stance-knee lock).
         """
         sd = self.mbs.systemData
         out: dict[str, np.ndarray] = {}
@@ -868,7 +878,8 @@ class ExudynBiped:
 
         Exudyn's equations are M z̈ = f − C_zᵀ λ, so the force a constraint exerts on its coordinates is −C_zᵀ λ:
 
-        * single: ``R1 (m, 2)`` ground reaction on foot 1, ``M1 (m,)`` its moment about the stance ankle;
+        * single: ``R1 (m, 2)`` ground reaction on foot 1, ``M1 (m,)`` its moment about the stance ankle, and
+          ``R2 (m, 2)`` on toe 2 from the rear-toe contact (0 while it is off);
         * double: ``R1 (m, 2)`` on heel 1 and ``R2 (m, 2)`` on toe 2;
         * ``knee (m,)``: the torque the lock applies to the stance knee θ2 (0 when unlocked).
         """
@@ -899,6 +910,8 @@ class ExudynBiped:
         knee_lock: bool = False,
         ground_check: bool = True,
         tangential_touchdown: float = 0.0,
+        toe_contact: bool = False,
+        contacts: tuple[str, ...] = (),
     ) -> PhaseRecord:
         """Integrate one contact phase with Exudyn's implicit solver from (q0, q̇0) for ``duration`` or until an event.
 
@@ -929,6 +942,18 @@ class ExudynBiped:
                 its lowest height (no secant refinement). This is the zero-velocity landing of gait 1 and of
                 gait 3's heel (model.md §4–§5): the foot meets the ground tangentially, and with any tracking
                 error it can pass just above it and never cross y = 0. The caller puts it on the ground.
+            toe_contact: single support only: hold toe 2 on the ground where it is (it must be there and at
+                rest), foot 2 free to turn about it: the rear-toe contact of a leaving foot that came back onto its
+                toe (:mod:`multibody.exudyn_simulation`). The phase ends at the first sample where the contact's
+                normal reaction R2y is ≤ 0 (``contact_event="release"``). It is not located inside the step: with
+                the step sampling the reaction jumps where the held torque does, at the samples, and the index-3
+                multiplier of a restarted step of length τ is not a reaction as τ → 0 (it grows as 1/τ with the
+                rounding error of the held velocity; measured −3.9e3 N at τ = 3e-10 s where the step's is −0.7 N).
+                The contact holds the toe for at most that last step with a pull of the size of the jump.
+            contacts: points of ``events`` (here only ``"toe2"``) for which going below the ground before having
+                left it is a contact, not a violation: the phase ends where the point reaches y = 0
+                (``contact_event="rear_toe"``), located as an event, or at the last sample if that one is
+                already within :data:`CONTACT_TOLERANCE` below the ground.
 
         Returns:
             A :class:`PhaseRecord`: every step plus the event state. A point of ``events`` that starts on the
@@ -948,13 +973,17 @@ class ExudynBiped:
             choice("events/watch point", name, POINTS)
         if knee_lock and self.support == "floating":
             raise ValueError("knee_lock: the floating model has no stance knee to lock")
-        z0, dz0 = self.S @ q0a, self.S @ dq0a
-        self._check_contact(z0, dz0, knee_lock)
-        if self.settings.method == "rk44" and (self.support != "single" or knee_lock):
+        if toe_contact and self.support != "single":
+            raise ValueError("toe_contact: the rear-toe contact belongs to the single-support model")
+        if not set(contacts) <= {"toe2"} or not set(contacts) <= set(events):
+            raise ValueError(f"contacts: only 'toe2', as one of the events, can start a contact; got {contacts}")
+        if self.settings.method == "rk44" and (self.support != "single" or knee_lock or toe_contact):
             raise ValueError(
                 "settings: method 'rk44' integrates the unconstrained single-support chain; "
-                "double support and the knee lock need method 'trapezoidal'"
+                "double support, the knee lock and the rear-toe contact need method 'trapezoidal'"
             )
+        z0, dz0 = self.S @ q0a, self.S @ dq0a
+        self._check_contact(z0, dz0, knee_lock, bool(toe_contact))
         watched = tuple(watch) if ground_check else ()
         if not (
             isinstance(tangential_touchdown, (int, float)) and 0.0 <= tangential_touchdown < MAX_TANGENTIAL_TOUCHDOWN
@@ -973,6 +1002,8 @@ class ExudynBiped:
             knee_lock,
             bool(ground_check),
             float(tangential_touchdown),
+            bool(toe_contact),
+            tuple(contacts),
         )
         embed = run.sys.embed.T  # tree coordinates → coordinates of the integrated system
         return run.execute(embed @ z0, embed @ dz0, float(duration))
@@ -990,22 +1021,28 @@ class ExudynBiped:
         return lam
 
     def toe_ground_x(self) -> float:
-        """Double support: x of the ground point that holds toe 2 in the current/last phase (m, origin heel 1)."""
+        """x of the ground point that holds toe 2 in the current/last phase (m): double support (origin heel 1),
+        or single support with the rear-toe contact (origin below the stance ankle)."""
         if self._toe is None:
-            raise ValueError("toe_ground_x: only the double-support model holds toe 2")
+            raise ValueError("toe_ground_x: the floating model holds no toe")
         return float(self.mbs.GetMarkerParameter(self._toe_ground, "localPosition")[0])
 
-    def _check_contact(self, z0: np.ndarray, dz0: np.ndarray, knee_lock: bool) -> None:
-        """Place the rear-toe ground point and the knee lock for a phase starting at (z0, ż0)."""
+    def _check_contact(self, z0: np.ndarray, dz0: np.ndarray, knee_lock: bool, toe_contact: bool = False) -> None:
+        """Place the rear-toe ground point, the rear-toe contact and the knee lock for a phase starting at (z0, ż0)."""
         self._set_state(z0, dz0)
         if self._toe is not None:
-            toe = self._marker("toe2", exu.OutputVariableType.Position)
-            vel = self._marker("toe2", exu.OutputVariableType.Velocity)
-            if abs(toe[1]) > CONTACT_TOLERANCE:
-                raise ValueError(f"q0: toe 2 must be on the ground in double support, it is at y = {toe[1]:.3e} m")
-            if np.max(np.abs(vel)) > CONTACT_TOLERANCE:
-                raise ValueError(f"dq0: toe 2 must be at rest in double support, its velocity is {vel.tolist()} m/s")
-            self.mbs.SetMarkerParameter(self._toe_ground, "localPosition", [float(toe[0]), 0.0, 0.0])
+            held = self.support == "double" or toe_contact
+            if held:
+                where = "in double support" if self.support == "double" else "for the rear-toe contact"
+                toe = self._marker("toe2", exu.OutputVariableType.Position)
+                vel = self._marker("toe2", exu.OutputVariableType.Velocity)
+                if abs(toe[1]) > CONTACT_TOLERANCE:
+                    raise ValueError(f"q0: toe 2 must be on the ground {where}, it is at y = {toe[1]:.3e} m")
+                if np.max(np.abs(vel)) > CONTACT_TOLERANCE:
+                    raise ValueError(f"dq0: toe 2 must be at rest {where}, its velocity is {vel.tolist()} m/s")
+                self.mbs.SetMarkerParameter(self._toe_ground, "localPosition", [float(toe[0]), 0.0, 0.0])
+            if self.support == "single":
+                self.mbs.SetObjectParameter(self._toe, "activeConnector", bool(toe_contact))
         if self._knee is not None:
             knee = int(np.flatnonzero(self.P[1])[0])
             if knee_lock and abs(dz0[knee]) > CONTACT_TOLERANCE:
@@ -1095,6 +1132,11 @@ def _impact_rows(kind: str) -> tuple[list[tuple[str, str]], tuple[str, ...], tup
         return flat1, ("I1x", "I1y", "M1"), ()
     if kind == "flat_knee_locked":
         return flat2, ("I2x", "I2y", "M2", "Ik2"), (5,)
+    if kind in ("rear_toe", "rear_toe_knee_locked"):
+        rows, labels = [*flat1, ("toe2", "x"), ("toe2", "y")], ("I1x", "I1y", "M1", "I2x_toe", "I2y_toe")
+        if kind == "rear_toe_knee_locked":
+            return rows, (*labels, "Ik1"), (2,)
+        return rows, labels, ()
     return flat1, ("I1x", "I1y", "M1", "Ik1"), (2,)
 
 
@@ -1116,11 +1158,16 @@ class _PhaseRun:
         knee_lock: bool,
         ground_check: bool,
         tangential: float = 0.0,
+        toe_contact: bool = False,
+        contacts: tuple[str, ...] = (),
     ) -> None:
         self.model, self.torque, self.sampling, self.t0 = model, torque, sampling, t0
         self.events, self.watch, self.knee_lock, self.ground_check = events, watch, knee_lock, ground_check
         #: see ExudynBiped.simulate(tangential_touchdown=…); 0 disables the tangential event
         self.tangential = tangential
+        #: the rear-toe contact is held (its normal reaction ends the phase); points whose sinking starts one
+        self.toe_contact, self.contacts = toe_contact, contacts
+        self.toe_y = int(model.multiplier_layout()["toe"][1]) if toe_contact else -1
         self.explicit = model.settings.method == "rk44"
         self.sys = model._rooted if self.explicit else model._main
         self.h = model.settings.step
@@ -1227,8 +1274,15 @@ class _PhaseRun:
     def point_heights(self) -> np.ndarray:
         return np.array([self.height(p) for p in (*self.events, *self.watch)])
 
+    def toe_normal_reaction(self, lam: np.ndarray) -> float:
+        """R2y (N) of the rear-toe contact from Exudyn's multipliers (M z̈ = f − C_zᵀ λ: the reaction is −λ)."""
+        return -float(lam[self.toe_y])
+
     def check_points(self, k: int) -> bool:
         """Continue (True) or stop (False) after sample k; sets ``self.stop``."""
+        if self.toe_contact and self.toe_normal_reaction(self.samples[k][4]) <= 0.0:
+            self.stop = ("release", "toe2")
+            return False
         heights = self.heights[k]
         for i, name in enumerate(self.events):
             if (
@@ -1247,6 +1301,9 @@ class _PhaseRun:
                 self.stop = ("event", name)
                 return False
             elif self.ground_check and not self.armed[name] and heights[i] < -CONTACT_TOLERANCE:
+                if name in self.contacts:
+                    self.stop = ("contact", name)
+                    return False
                 self.stop = ("violation", f"{name} went below the ground (y = {heights[i]:.3e} m) without leaving it")
                 return False
         for j, name in enumerate(self.watch):
@@ -1289,7 +1346,7 @@ class _PhaseRun:
         mbs, tree = self.sys.mbs, self.sys.tree
         self.model._query_ready = False
         n_steps = max(1, math.ceil(duration / self.h - 1e-9))
-        status, reason, event = "ok", "", None
+        status, reason, event, contact = "ok", "", None, None
         try:
             mbs.SetPreStepUserFunction(self.pre_step)
             continuous = self.sampling == "continuous" and self.torque is not None
@@ -1311,6 +1368,17 @@ class _PhaseRun:
                 event = self.stop[1]
                 self.samples.pop()
                 self.heights.pop()
+            elif self.stop[0] == "release":  # at the sample: the reaction jumps with the held torque (docstring)
+                event, contact = self.stop[1], "release"
+            elif self.stop[0] == "contact" and len(self.samples) > 1:
+                event, contact = self.stop[1], "rear_toe"
+                if self.heights[-2][self.events.index(event)] > 0.0:
+                    status, reason = self.locate_event(event)
+                else:  # the last but one sample is on the ground to CONTACT_TOLERANCE: the contact starts there
+                    self.samples.pop()
+                    self.heights.pop()
+            elif self.stop[0] == "contact":  # below the ground at the phase's start: not a contact to take up
+                status, reason = "violation", f"{self.stop[1]} starts the phase below the ground"
             else:
                 event = self.stop[1]
                 status, reason = self.locate_event(event)
@@ -1319,14 +1387,23 @@ class _PhaseRun:
             mbs.SetObjectParameter(tree, "forceUserFunction", 0)
             mbs.SetObjectParameter(tree, "jointForceVector", np.zeros(self.PT.shape[0]))
             self.set_damping(reset=True)
-        return self.result(event, status, reason)
+        record = self.result(event, status, reason)
+        record.contact_event = contact
+        return record
 
     def locate_event(self, name: str) -> tuple[str, str]:
         """Refine the event between the last two samples: one restarted step of length τ, secant on τ."""
+        k = len(self.samples) - 1
+        return self._locate(name, self.heights[k - 1][self.events.index(name)], lambda: self.height(name))
+
+    def _locate(
+        self, name: str, g_a: float, value: Callable[[], float], tolerance: float = EVENT_HEIGHT_TOLERANCE
+    ) -> tuple[str, str]:
+        """Secant search (Illinois) on the step length τ from the last but one sample, where ``value`` is ``g_a``
+        (> 0), for ``value`` = 0 after the step (≤ 0 at the full step); the located state becomes the last sample."""
         self.recording = False
         k = len(self.samples) - 1
         t_a, x_a, dx_a, _, _, held_a = self.samples[k - 1]
-        g_a = self.heights[k - 1][self.events.index(name)]
         self.samples.pop()
         self.heights.pop()
         self.held = held_a
@@ -1338,7 +1415,7 @@ class _PhaseRun:
         def height_after(tau: float) -> float:
             if not self.solve(x_a, dx_a, t_a, 1, tau):
                 raise _EventLocationError(self.failure)
-            return self.height(name)
+            return value()
 
         try:
             lo, g_lo, hi = 0.0, g_a, self.h
@@ -1346,7 +1423,7 @@ class _PhaseRun:
             side = 0
             tau, g = hi, g_hi
             for _ in range(EVENT_MAX_ITERATIONS):
-                if abs(g) <= EVENT_HEIGHT_TOLERANCE or hi - lo < 1e-15:
+                if abs(g) <= tolerance or hi - lo < 1e-15:
                     break
                 tau = hi - g_hi * (hi - lo) / (g_hi - g_lo)
                 g = height_after(tau)  # the system now holds the state at t_a + tau

@@ -29,6 +29,18 @@ Exudyn's constraint multipliers:
   a flat landing foot (4.22), the foot that leaves the ground leaves upward (4.23);
 * swing points above the ground (4.20): a watched point reaching the ground ends the phase.
 
+Rear-toe contact (``WalkSettings.rear_toe_contact``). At the start of single support the old stance foot leaves
+the ground; in gaits 1 and 3 it leaves at zero velocity ((4.9), (4.23) active), so a walk whose torques lag the
+optimum's can bring its toe back down before it has left. The rigid ground then holds the toe: the located
+touchdown of toe 2 is a ``"rear_toe"`` impact (:mod:`multibody.impacts`: foot 1 flat and toe 2 held, knee 1 too
+under the knee lock), and the phase goes on with toe 2 held on the ground (:meth:`ExudynBiped.simulate`,
+``toe_contact``), foot 2 turning about it, until the toe's normal reaction falls to 0; then the single support
+goes on free. Neither is a new step: the torque law's timeline runs on (its method ``continue_phase(phase, t)``
+is called instead of ``start_phase``), the leg labels stay. While the toe is held, its reaction must stay in the
+friction cone (4.19) (the stance foot's conditions are checked as in any single support), and heel 2 may not
+reach the ground; a toe that comes back more than :data:`MAX_REAR_TOE_CONTACTS` times in one step is a violation.
+Off (the default), such a toe is a violation, ``"went below the ground without leaving it"``.
+
 A violation ends the walk with ``status="violation"``, its time and reason (or, with
 ``stop_on_violation=False``, is collected and the walk goes on); nothing raises from inside the
 simulation except a faulty torque law.
@@ -58,6 +70,8 @@ from .parameters import HYDROID, JOINT_NAMES, BipedParameters
 from .springs import Springs
 
 GAITS: tuple[str, ...] = ("flat", "heel_toe")
+#: At most this many rear-toe contacts in one step (WalkSettings.rear_toe_contact); more is a violation.
+MAX_REAR_TOE_CONTACTS = 20
 
 _E = leg_exchange_matrix("general")
 
@@ -91,6 +105,8 @@ class WalkSettings:
             old stance foot's lift-off velocity (4.23) is checked to within the velocity such an impulse gives
             the robot (impulse_tolerance / total mass), after any impact; whether the foot then leaves is the
             next phase's ground check.
+        rear_toe_contact: a leaving foot whose toe comes back onto the ground before it has left is held there
+            (module docstring, "Rear-toe contact"); False: that is a violation.
     """
 
     gait: str = "flat"
@@ -106,6 +122,7 @@ class WalkSettings:
     stop_on_violation: bool = True
     tangential_touchdown: float = 0.0
     impulse_tolerance: float = 0.0
+    rear_toe_contact: bool = False
 
     def __post_init__(self) -> None:
         choice("WalkSettings.gait", self.gait, GAITS)
@@ -130,6 +147,8 @@ class WalkSettings:
             raise ValueError(f"WalkSettings.solver must be a SolverSettings, got {type(self.solver).__name__}")
         if self.solver.method == "rk44" and self.knee_lock:
             raise ValueError("WalkSettings.knee_lock needs solver method 'trapezoidal' (the lock is a constraint)")
+        if self.solver.method == "rk44" and self.rear_toe_contact:
+            raise ValueError("WalkSettings.rear_toe_contact needs solver method 'trapezoidal' (a constraint)")
 
 
 @dataclass(frozen=True)
@@ -232,6 +251,9 @@ class _Walk:
         self.steps = 0
         self.x_origin = 0.0
         self.stance_leg = "A"
+        #: the phase holds the rear toe (WalkSettings.rear_toe_contact); contacts taken up in this step
+        self.toe_held = False
+        self.rear_toe_contacts = 0
 
     # -------------------------------------------------------------- checks
     def violate(self, t: float, reason: str) -> None:
@@ -248,6 +270,11 @@ class _Walk:
         bad.append((r1[:, 1] <= 0.0, f"{where} normal reaction R1y ≤ 0 (take-off, (4.17))"))
         bad.append((np.abs(r1[:, 0]) > mu * r1[:, 1], f"{where} reaction outside the friction cone μ = {mu} (4.19)"))
         zmp = forces["zmp"]
+        if support == "single" and self.toe_held:
+            r2 = forces["R2"][:-1] if rec.contact_event == "release" else forces["R2"]  # ≤ 0 at the release
+            cone = np.zeros(rec.t.size, dtype=bool)
+            cone[: r2.shape[0]] = np.abs(r2[:, 0]) > mu * r2[:, 1]
+            bad.append((cone, f"rear-toe contact: reaction outside the friction cone μ = {mu} (4.19)"))
         if support == "single":
             outside = (zmp < -p.l_p) | (zmp > p.toe_length)
             bad.append(
@@ -327,12 +354,12 @@ class _Walk:
         n = rec.t.size
         forces = model.reactions(rec.lam[:n]) if n else {}
         qg, dqg = model.general_state(rec.q[:n], rec.dq[:n]) if n else (np.zeros((0, 9)), np.zeros((0, 9)))
-        toe_x = model.toe_ground_x() if support == "double" else 0.0
+        toe_x = model.toe_ground_x() if support == "double" or self.toe_held else 0.0
         if support == "single":
             r1, m1 = forces["R1"], forces["M1"]
             with np.errstate(divide="ignore", invalid="ignore"):
-                zmp = (m1 - self.p.h_p * r1[:, 0]) / r1[:, 1]
-            r2 = np.full((n, 2), np.nan)
+                zmp = (m1 - self.p.h_p * r1[:, 0]) / r1[:, 1]  # the stance foot's own (4.18)
+            r2 = forces["R2"] if self.toe_held else np.full((n, 2), np.nan)
         else:
             r1, r2, m1 = forces["R1"], forces["R2"], np.full(n, np.nan)
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -356,13 +383,25 @@ class _Walk:
         self.rows.append(pd.DataFrame(data, columns=list(SAMPLE_COLUMNS)))
         return {"R1": r1, "R2": r2, "zmp": zmp}, toe_x
 
-    def run_phase(self, support: str, q: np.ndarray, dq: np.ndarray, t: float) -> tuple[PhaseRecord, str | None]:
-        """Integrate, record and check one phase; returns the record and a terminal status (or None)."""
+    def run_phase(
+        self, support: str, q: np.ndarray, dq: np.ndarray, t: float, continuing: bool = False
+    ) -> tuple[PhaseRecord, str | None]:
+        """Integrate, record and check one phase; returns the record and a terminal status (or None).
+
+        ``continuing``: the phase goes on with the previous one's step (a rear-toe contact taken up or let go): the
+        torque law's ``continue_phase`` is called instead of its ``start_phase``."""
         model = self.models[support]
-        if hasattr(self.torque, "start_phase"):
+        if continuing:
+            if hasattr(self.torque, "continue_phase"):
+                self.torque.continue_phase(self.phase, t)
+        elif hasattr(self.torque, "start_phase"):
             self.torque.start_phase(self.phase, support, t)
-        if support == "single":
+        contacts: tuple[str, ...] = ()
+        if support == "single" and self.toe_held:
+            events, watch = (), ("heel2",)
+        elif support == "single":
             events, watch = ("heel2", "toe2"), ()
+            contacts = ("toe2",) if self.s.rear_toe_contact else ()
         else:
             events, watch = ("toe1",), ("heel2",)
         duration = min(self.s.max_phase_duration, self.s.t_end - t)
@@ -380,6 +419,8 @@ class _Walk:
             knee,
             ground_check=self.s.check_contacts,
             tangential_touchdown=tangential,
+            toe_contact=self.toe_held,
+            contacts=contacts,
         )
         forces, toe_x = self.record(support, rec)
         first = self.check_samples(support, rec, forces, toe_x)
@@ -473,8 +514,30 @@ class _Walk:
             q -= row * (y / float(row @ row))
         return q
 
+    def rear_toe(self, rec: PhaseRecord) -> tuple[str, np.ndarray, np.ndarray] | str:
+        """A rear-toe contact taken up (its impact) or let go: the single support goes on, held or free."""
+        t = float(rec.t[-1])
+        if rec.contact_event == "release":
+            self.toe_held = False
+            return ("single", rec.q[-1], rec.dq[-1])
+        self.rear_toe_contacts += 1
+        if self.rear_toe_contacts > MAX_REAR_TOE_CONTACTS:
+            self.violate(t, f"toe 2 came back onto the ground more than {MAX_REAR_TOE_CONTACTS} times in one step")
+            return "violation"
+        qg, dqg = self.models["single"].general_state(rec.q[-1], rec.dq[-1])
+        kind = "rear_toe_knee_locked" if self.s.knee_lock else "rear_toe"
+        dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
+        self.log_event(t, kind, "toe2", qg, dqg, dq_plus, impulse, labels, diff)
+        if not self.check_impact(t, kind, impulse, labels, qg, dq_plus) and self.s.stop_on_violation:
+            return "violation"
+        self.toe_held = True
+        return ("single", qg[1:7], dq_plus[1:7])
+
     def transition(self, support: str, rec: PhaseRecord) -> tuple[str, np.ndarray, np.ndarray] | str:
         """Impact and relabelling after a phase's event: the next phase, or a terminal status."""
+        if rec.contact_event is not None:
+            return self.rear_toe(rec)
+        self.toe_held, self.rear_toe_contacts = False, 0
         t, point = float(rec.t[-1]), rec.event
         model = self.models[support]
         qg, dqg = model.general_state(rec.q[-1], rec.dq[-1])
@@ -566,13 +629,14 @@ def simulate_walk(
     q, dq = q[0], dq[0]
     walk = _Walk(settings, params, springs, torque)
     t, status, reason = 0.0, "ok", f"{settings.n_steps} steps completed"
+    continuing = False
     while True:
         if walk.steps >= settings.n_steps:
             break
         if t >= settings.t_end - 1e-12:
             reason = "end time reached"
             break
-        rec, terminal = walk.run_phase(support, q, dq, t)
+        rec, terminal = walk.run_phase(support, q, dq, t, continuing)
         if rec.t.size:
             t = float(rec.t[-1])
         if terminal is not None:
@@ -584,6 +648,7 @@ def simulate_walk(
             elif terminal == "solver_failure":
                 reason = rec.reason
             break
+        continuing = rec.contact_event is not None
         nxt = walk.transition(support, rec)
         walk.phase += 1
         if isinstance(nxt, str):

@@ -19,7 +19,15 @@ kind                      held after the impact                                 
 ``"toe"``                 foot 1 flat (the front foot's toe lands)                 (3.42)
 ``"flat_knee_locked"``    foot 2 flat and knee 2 locked (new stance knee)          (3.45)
 ``"toe_knee_locked"``     foot 1 flat and knee 1 locked                            (3.46)
+``"rear_toe"``            foot 1 flat and toe 2 (the rear foot's toe comes back)   see below
+``"rear_toe_knee_locked"`` as ``"rear_toe"``, knee 1 locked                        see below
 ========================  ======================================================  ===========
+
+``"rear_toe"`` is not one of the thesis' impacts: it is the same rigid, inelastic, no-slip contact applied to a
+foot that is leaving the ground and comes back onto its toe before it has left (a co-simulated walk whose
+actuators lag the optimum's zero-velocity lift-off, (4.9), (4.23)). Foot 1 (the stance foot) stays flat, toe 2
+is held where it touches; foot 2 may turn about its toe. :mod:`multibody.exudyn_simulation` then holds toe 2
+until its normal reaction vanishes.
 
 For gait 3 the state at the end of single support is relabelled with the leg
 exchange E *before* the heel impact, as (4.12) does, so that foot 1 is the
@@ -35,7 +43,15 @@ import numpy as np
 from ._arrays import Array, array_namespace
 from .chain import PlanarChain
 
-IMPACT_KINDS: tuple[str, ...] = ("flat", "heel", "toe", "flat_knee_locked", "toe_knee_locked")
+IMPACT_KINDS: tuple[str, ...] = (
+    "flat",
+    "heel",
+    "toe",
+    "flat_knee_locked",
+    "toe_knee_locked",
+    "rear_toe",
+    "rear_toe_knee_locked",
+)
 
 #: Knee Jacobians (C.4)–(C.5): rows of d(θ)/dq for the relative knee angles.
 #: Knee 1: θ2 = q2 − q1; knee 2: θ5 = q4 − q3.
@@ -106,6 +122,12 @@ def contact_jacobian(chain: PlanarChain, q: Array, kind: str) -> tuple[Array, tu
     if kind == "toe_knee_locked":
         jac = xp.concatenate([flat_foot_jacobian(chain, q, 1), knee(1)], axis=1)
         return jac, ("I1x", "I1y", "M1", "Ik1")
+    if kind in ("rear_toe", "rear_toe_knee_locked"):
+        parts = [flat_foot_jacobian(chain, q, 1), point_jacobian(chain, q, "toe2")]
+        labels = ("I1x", "I1y", "M1", "I2x_toe", "I2y_toe")
+        if kind == "rear_toe_knee_locked":
+            return xp.concatenate([*parts, knee(1)], axis=1), (*labels, "Ik1")
+        return xp.concatenate(parts, axis=1), labels
     raise ValueError(f"kind must be one of {', '.join(map(repr, IMPACT_KINDS))}; got {kind!r}")
 
 

@@ -687,3 +687,32 @@ def test_a_gait2_reference_does_not_land_at_rest(gait2: ReferenceGait) -> None:
     from cosim.master import _lands_at_rest
 
     assert not _lands_at_rest(gait2)
+
+
+def test_a_leaving_toe_that_comes_back_is_held_by_the_ground() -> None:
+    """Gait 1's old stance foot leaves at zero velocity ((4.9)); behind the electric drive's lag its toe comes back
+    below the ground a few ms after the exchange. With the rear-toe contact (default) the ground holds it: a
+    ``"rear_toe"`` impact that leaves toe 2 at rest and creates no energy, the step held on its timeline, and the
+    walk goes on (measured at 0.2 m/s: 4 steps, a contact after every exchange). The robot's balance closes with
+    those impacts. Without the contact the same walk falls at the first one."""
+    from studies.gait.cases import CaseOptions
+    from studies.gait.optimize import OptimizerSettings, optimize_gait
+
+    result = optimize_gait(1, 0.2, CaseOptions("A"), "torque", OptimizerSettings(starts=2))
+    assert result.ok, result.message
+    reference = _reference(result)
+    electric = ActuatorSpec("electric")
+    res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=electric))
+    assert res.status == "completed", res.reason
+    contacts = res.events[res.events["kind"] == "rear_toe"]
+    assert len(contacts) >= 1 and (res.events["kind"] == "flat").sum() == 4
+    biped = Biped()
+    for _, row in contacts.iterrows():
+        toe = biped.jacobian("toe2", row["q_minus"]) @ row["dq_plus"]
+        assert np.max(np.abs(toe)) < 1e-10 and row["ke_plus"] <= row["ke_minus"] * (1 + 1e-12)
+    held = res.timeseries["R2y"].notna()
+    assert held.any() and (res.timeseries.loc[held, "support"] == "single").all()
+    assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    off = run_cosim(reference, CoSimSettings(n_steps=4, actuator=electric, rear_toe_contact=False))
+    assert off.status == "fall" and "toe2 went below the ground" in off.reason
+    assert off.t_status == pytest.approx(float(contacts["t"].iloc[0]), abs=2e-3)

@@ -210,8 +210,33 @@ def test_rk44_is_refused_where_constraints_are_needed() -> None:
     rk44 = SolverSettings(method="rk44")
     with pytest.raises(ValueError, match="method 'rk44' integrates the unconstrained single-support chain"):
         ExudynBiped("double", settings=rk44).simulate(np.zeros(7), np.zeros(7), 0.1)
-    with pytest.raises(ValueError, match="the knee lock need method 'trapezoidal'"):
+    with pytest.raises(ValueError, match="the knee lock and the rear-toe contact need method 'trapezoidal'"):
         ExudynBiped("single", settings=rk44).simulate(np.zeros(6), np.zeros(6), 0.1, knee_lock=True)
+    with pytest.raises(ValueError, match="the rear-toe contact need method 'trapezoidal'"):
+        ExudynBiped("single", settings=rk44).simulate(np.zeros(6), np.zeros(6), 0.1, toe_contact=True)
+
+
+@pytest.mark.parametrize(
+    "support,kwargs,match",
+    [
+        ("double", {"toe_contact": True}, "toe_contact: the rear-toe contact belongs to the single-support model"),
+        ("single", {"events": ("heel2",), "contacts": ("heel2",)}, "contacts: only 'toe2'"),
+        ("single", {"contacts": ("toe2",)}, "contacts: only 'toe2', as one of the events"),
+    ],
+)
+def test_bad_rear_toe_contact_input_is_a_value_error(support: str, kwargs: dict, match: str) -> None:
+    width = 6 if support == "single" else 7
+    with pytest.raises(ValueError, match=match):
+        ExudynBiped(support).simulate(np.zeros(width), np.zeros(width), 0.1, **kwargs)
+
+
+def test_a_rear_toe_contact_needs_the_toe_on_the_ground_and_at_rest(biped: Biped) -> None:
+    q = biped.flat_feet_configuration(x_h=0.15, y_h=0.65, q5=0.0, d=0.3)[0]
+    eb = ExudynBiped("single")
+    with pytest.raises(ValueError, match="toe 2 must be on the ground for the rear-toe contact"):
+        eb.simulate(q + np.array([0.05, 0, 0, 0, 0, 0]), np.zeros(6), 0.1, toe_contact=True)
+    with pytest.raises(ValueError, match="toe 2 must be at rest for the rear-toe contact"):
+        eb.simulate(q, np.array([1.0, 0, 0, 0, 0, 0]), 0.1, toe_contact=True)
 
 
 @pytest.mark.parametrize(

@@ -488,6 +488,10 @@ def test_a_violation_in_double_support_matches_the_recorded_reactions(biped: Bip
             lambda: WalkSettings(knee_lock=True, solver=SolverSettings(method="rk44")),
             "WalkSettings.knee_lock needs solver method 'trapezoidal'",
         ),
+        (
+            lambda: WalkSettings(rear_toe_contact=True, solver=SolverSettings(method="rk44")),
+            "WalkSettings.rear_toe_contact needs solver method 'trapezoidal'",
+        ),
     ],
 )
 def test_bad_walk_input_is_a_value_error(call, match: str) -> None:
@@ -514,3 +518,74 @@ def test_lift_off_velocity_4_23_is_checked_to_the_speed_of_the_impulse_tolerance
         assert walk.check_impact(0.0, "flat", impulse, labels, qg, dq_plus) is accepted
         if not accepted:
             assert "(4.23)" in walk.violations[-1].reason
+
+
+# ------------------------------------------------------------------------------------------- rear-toe contact
+#: Exudyn's rear-toe contact (single support with toe 2 held) against the analytic KKT system: accelerations
+#: (rad/s² on O(10), the Newton tolerance) and the toe reaction (N, relative to the robot's weight). Measured on
+#: five random states: 1.6e-8 and 1.2e-11.
+TOE_CONTACT_ACCELERATION = 1e-7
+TOE_CONTACT_REACTION = 1e-8
+
+
+def _toe_contact_states(biped: Biped, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Both feet flat (annex B.1), so toe 2 is on the ground, with rates that leave toe 2 at rest."""
+    d = rng.uniform(0.2, 0.4, n)
+    q = biped.flat_feet_configuration(x_h=0.5 * d, y_h=rng.uniform(0.62, 0.68, n), q5=rng.uniform(-0.1, 0.1, n), d=d)
+    jac = biped.jacobian("toe2", q, "single")  # (n, 2, 6)
+    dq = rng.uniform(-0.5, 0.5, (n, 6))
+    dq -= np.einsum("nij,nj->ni", np.linalg.pinv(jac), np.einsum("nij,nj->ni", jac, dq))
+    return q, dq
+
+
+def test_rear_toe_contact_agrees_with_the_analytic_kkt_dynamics(biped: Biped, rng: np.random.Generator) -> None:
+    """Single support with toe 2 held (``toe_contact``): Exudyn's accelerations and toe multipliers at the start of
+    a phase solve A q̈ + C q̇ + G = Bᵀ Γ + J_toeᵀ R2, J_toe q̈ + J̇_toe q̇ = 0 with the analytic model (q_ss)."""
+    q, dq = _toe_contact_states(biped, rng, 5)
+    torque = rng.uniform(-20.0, 20.0, 6)
+    eb = ExudynBiped("single")
+    chain = biped.chain("single")
+    actuation = biped.actuation_matrix("single")
+    for qi, dqi in zip(q, dq, strict=True):
+        rec = eb.simulate(qi, dqi, 1e-3, lambda t, x, v: torque, toe_contact=True, ground_check=False)
+        assert rec.status == "ok"  # sample 0 is the start (a pulling R2y ends the phase there: "release")
+        mass = biped.mass_matrix(qi, "single")
+        bias = biped.coriolis_matrix(qi, dqi, "single") @ dqi + biped.gravity_vector(qi, "single")
+        jac = biped.jacobian("toe2", qi, "single")
+        drift = chain.accelerations(qi[None], dqi[None], np.zeros((1, 6)), [chain.point_index("toe2")])[0, 0]
+        kkt = np.block([[mass, -jac.T], [jac, np.zeros((2, 2))]])
+        sol = np.linalg.solve(kkt, np.concatenate([actuation @ torque - bias, -drift]))
+        assert np.max(np.abs(rec.ddq[0] - sol[:6])) < TOE_CONTACT_ACCELERATION
+        assert np.max(np.abs(eb.reactions(rec.lam[:1])["R2"][0] - sol[6:])) / biped.params.weight < TOE_CONTACT_REACTION
+
+
+def test_passive_rear_toe_contact_conserves_energy_and_holds_the_toe(biped: Biped, rng: np.random.Generator) -> None:
+    """The passive robot on its stance foot and rear toe: a closed loop like double support (ENERGY_DRIFT_DOUBLE),
+    the toe held to rounding (index 3); with the contact off the same start lets toe 2 move."""
+    q, dq = _toe_contact_states(biped, rng, 1)
+    eb = ExudynBiped("single")
+    rec = eb.simulate(q[0], dq[0], 0.05, toe_contact=True, ground_check=False)
+    assert rec.status == "ok"
+    energy = eb.energy(rec.q, rec.dq)
+    assert np.max(np.abs(energy - energy[0])) / abs(energy[0]) < ENERGY_DRIFT_DOUBLE
+    toe = biped.positions(rec.q, "single", ("toe2",))["toe2"]
+    assert np.max(np.abs(toe - toe[0])) < 1e-12
+    assert eb.toe_ground_x() == pytest.approx(toe[0, 0], abs=1e-12)
+    free = eb.simulate(q[0], dq[0], 0.05, ground_check=False)  # the same model, the contact off again
+    toe_free = biped.positions(free.q, "single", ("toe2",))["toe2"]
+    assert np.max(np.abs(toe_free - toe_free[0])) > 1e-3
+    assert np.all(eb.reactions(free.lam)["R2"] == 0.0)
+
+
+def test_a_held_rear_toe_lets_go_where_its_normal_reaction_vanishes(biped: Biped, rng: np.random.Generator) -> None:
+    """A torque that lifts the toe: the phase ends (``contact_event="release"``) at the first sample with R2y ≤ 0,
+    every earlier sample pressing the toe down."""
+    q, _ = _toe_contact_states(biped, rng, 1)
+    eb = ExudynBiped("single")
+    lift = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 30.0])  # swing ankle: toe up (θ6 = q_p2 − q4)
+    rec = eb.simulate(
+        q[0], np.zeros(6), 0.05, lambda t, x, v: lift * min(1.0, 50.0 * t), "step", toe_contact=True, ground_check=False
+    )
+    r2y = eb.reactions(rec.lam)["R2"][:, 1]
+    assert rec.contact_event == "release" and rec.event == "toe2" and r2y.size > 2
+    assert r2y[-1] <= 0.0 and np.all(r2y[:-1] > 0.0)

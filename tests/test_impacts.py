@@ -45,7 +45,16 @@ def admissible_pre_impact(biped: Biped, kind: str, rng: np.random.Generator, n: 
     heel:  front heel 1 and rear toe 2 on the ground with the rear foot flat and at rest (end of single support,
            legs already exchanged), heel 1 moving down.
     toe*:  front foot flat, rear heel lifted (annex B.2), heel 1 and toe 2 at rest, toe 1 landing.
+    rear_toe*: both feet flat (annex B.1), the stance foot 1 at rest, toe 2 of the leaving foot coming back down.
     """
+    if kind.startswith("rear_toe"):
+        d = rng.uniform(0.2, 0.5, n)
+        q_ss = biped.flat_feet_configuration(
+            x_h=d * rng.uniform(0.35, 0.65, n), y_h=rng.uniform(0.6, 0.68, n), q5=rng.uniform(-0.2, 0.2, n), d=d
+        )
+        q = biped.to_general(q_ss, support="single")[0]
+        dq = _null_space_projection(biped.foot_jacobian(q, 1), rng.uniform(-2.0, 2.0, (n, 9)))
+        return q, _approaching(biped, q, dq, "toe2")
     if kind.startswith("flat"):
         d = rng.uniform(0.2, 0.5, n)
         q_ss = biped.flat_feet_configuration(
