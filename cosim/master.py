@@ -94,6 +94,15 @@ would otherwise ask the stance ankle for more than the foot can carry at once. M
 on chapter-5 gait-2 optima that stopped on (4.18) right after a touchdown (A at 1.1 m/s, B2-ankle at 0.9, B2-knee
 at 0.7, C2 at 1.1): all four now walk 4 steps; the ideal actuator's walks of the same optima never trigger it.
 
+Rear-toe contact (:attr:`CoSimSettings.rear_toe_contact`, on by default): a leaving foot whose toe comes back onto
+the ground before it has left is held there by the rigid ground (``WalkSettings.rear_toe_contact``,
+:mod:`multibody.exudyn_simulation`): a ``"rear_toe"`` impact, then single support with toe 2 held until its normal
+reaction falls to 0, then free single support; the step's timeline, legs and working modes run on
+(:meth:`_Law.continue_phase`; the ``phase`` column counts these phases, ``t_rel`` stays the step's). While the toe
+is held the ``R2x``, ``R2y`` columns carry its reaction, which must stay in the friction cone (4.19). Measured on
+the gait-1 optimum at 0.2 m/s with the electric drive: its toe comes back after every exchange, and the walk that
+fell at the first one completes 4 steps.
+
 Stops are statuses, never exceptions: a walk ends ``"completed"`` after N steps, or with
 ``"fall"`` (no flat touchdown, a swing point through the ground, the hip below
 ``CoSimSettings.min_hip_height``), ``"lift_off"`` (4.17), ``"slip"`` (4.19), ``"zmp"`` (4.18),
