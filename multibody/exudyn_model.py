@@ -354,7 +354,7 @@ class PhaseRecord:
         z, dz: ``(m, 9)`` the same samples in tree coordinates.
         contact_event: what ``event`` is when it is not a touchdown: ``"rear_toe"`` (the point came back onto the
             ground before it had left it, ``contacts``) or ``"release"`` (the rear-toe contact let go,
-            ``toe_contact``); None otherwise.
+            the rear-toe model); None otherwise.
     """
 
     t: np.ndarray
@@ -407,9 +407,12 @@ class ExudynBiped:
         params: the robot (default :data:`multibody.HYDROID`).
         springs: parallel springs (3.21), realised as Exudyn joint P-control; None for none.
         settings: solver settings for :meth:`simulate`.
+        rear_toe: single support only: the rear-toe model, with toe 2 held on the ground as well (the rear-toe
+            contact of :mod:`multibody.exudyn_simulation`; a phase ends where the toe's reaction lets go,
+            :meth:`simulate`). A separate model, so that the plain single support carries no toe joint.
 
     Attributes:
-        support, params, springs, settings: as given.
+        support, params, springs, settings, rear_toe: as given.
         coordinates: names of the multibody coordinates ``q``.
         S: ``(9, k)`` tree coordinates from multibody coordinates, z = S q.
         P: ``(6, 9)`` relative joint angles (3.28) from tree coordinates, θ = P z.
@@ -429,8 +432,12 @@ class ExudynBiped:
         params: BipedParameters = HYDROID,
         springs: Springs | None = None,
         settings: SolverSettings | None = None,
+        rear_toe: bool = False,
     ) -> None:
         self.support = choice("support", support, SUPPORTS)
+        if rear_toe and self.support != "single":
+            raise ValueError("rear_toe: the rear-toe contact belongs to the single-support model")
+        self.rear_toe = bool(rear_toe)
         if not isinstance(params, BipedParameters):
             raise ValueError(f"params must be a BipedParameters, got {type(params).__name__}")
         if springs is not None and not isinstance(springs, Springs):
@@ -529,16 +536,13 @@ class ExudynBiped:
             marker = mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=self.node, coordinate=j))
             self._held.append(mbs.AddObject(CoordinateConstraint(markerNumbers=[ground_coordinate, marker])))
         self._toe = None
-        if self.support in ("single", "double"):
+        if self.support == "double" or self.rear_toe:
+            # Only the models that hold toe 2 have the joint: an inactive one still costs the implicit solver
+            # (measured: 239 against 111 µs per single-support step of the co-simulation benchmark's plant).
             ground = mbs.AddObject(ObjectGround())
             self._toe_ground = mbs.AddMarker(MarkerBodyPosition(bodyNumber=ground, localPosition=[0.0, 0.0, 0.0]))
-            # Double support holds toe 2 always; single support only while a phase asks for the rear-toe contact.
             self._toe = mbs.AddObject(
-                SphericalJoint(
-                    markerNumbers=[self._toe_ground, self._markers["toe2"]],
-                    constrainedAxes=[1, 1, 0],
-                    activeConnector=self.support == "double",
-                )
+                SphericalJoint(markerNumbers=[self._toe_ground, self._markers["toe2"]], constrainedAxes=[1, 1, 0])
             )
         # Knee lock (stance knee θ2), inactive unless a phase asks for it.
         self._knee = None
@@ -859,8 +863,8 @@ class ExudynBiped:
         """Indices into Exudyn's AE coordinates (the Lagrange multipliers λ) of each constraint.
 
         Keys: ``"foot"`` (single: the x, y, φ1 root constraints), ``"heel"`` (double: x, y), ``"toe"``
-        (the toe joint's x, y, z rows, z inactive: double support, and single support's rear-toe contact, 0 while
-        it is off) and ``"knee"`` (the stance-knee lock).
+        (the toe joint's x, y, z rows, z inactive: double support and the rear-toe model) and ``"knee"`` (the
+        stance-knee lock).
         """
         sd = self.mbs.systemData
         out: dict[str, np.ndarray] = {}
@@ -878,8 +882,8 @@ class ExudynBiped:
 
         Exudyn's equations are M z̈ = f − C_zᵀ λ, so the force a constraint exerts on its coordinates is −C_zᵀ λ:
 
-        * single: ``R1 (m, 2)`` ground reaction on foot 1, ``M1 (m,)`` its moment about the stance ankle, and
-          ``R2 (m, 2)`` on toe 2 from the rear-toe contact (0 while it is off);
+        * single: ``R1 (m, 2)`` ground reaction on foot 1, ``M1 (m,)`` its moment about the stance ankle, and for
+          the rear-toe model ``R2 (m, 2)`` on toe 2;
         * double: ``R1 (m, 2)`` on heel 1 and ``R2 (m, 2)`` on toe 2;
         * ``knee (m,)``: the torque the lock applies to the stance knee θ2 (0 when unlocked).
         """
@@ -910,7 +914,6 @@ class ExudynBiped:
         knee_lock: bool = False,
         ground_check: bool = True,
         tangential_touchdown: float = 0.0,
-        toe_contact: bool = False,
         contacts: tuple[str, ...] = (),
     ) -> PhaseRecord:
         """Integrate one contact phase with Exudyn's implicit solver from (q0, q̇0) for ``duration`` or until an event.
@@ -942,9 +945,10 @@ class ExudynBiped:
                 its lowest height (no secant refinement). This is the zero-velocity landing of gait 1 and of
                 gait 3's heel (model.md §4–§5): the foot meets the ground tangentially, and with any tracking
                 error it can pass just above it and never cross y = 0. The caller puts it on the ground.
-            toe_contact: single support only: hold toe 2 on the ground where it is (it must be there and at
-                rest), foot 2 free to turn about it: the rear-toe contact of a leaving foot that came back onto its
-                toe (:mod:`multibody.exudyn_simulation`). The phase ends at the first sample where the contact's
+            (the rear-toe model, ``ExudynBiped("single", rear_toe=True)``, holds toe 2 on the ground where it is:
+                it must be there and at rest, foot 2 free to turn about it; the rear-toe contact of a leaving foot
+                that came back onto its toe, :mod:`multibody.exudyn_simulation`. The phase ends at the first
+                sample where the contact's
                 normal reaction R2y is ≤ 0 (``contact_event="release"``). It is not located inside the step: with
                 the step sampling the reaction jumps where the held torque does, at the samples, and the index-3
                 multiplier of a restarted step of length τ is not a reaction as τ → 0 (it grows as 1/τ with the
@@ -973,17 +977,15 @@ class ExudynBiped:
             choice("events/watch point", name, POINTS)
         if knee_lock and self.support == "floating":
             raise ValueError("knee_lock: the floating model has no stance knee to lock")
-        if toe_contact and self.support != "single":
-            raise ValueError("toe_contact: the rear-toe contact belongs to the single-support model")
         if not set(contacts) <= {"toe2"} or not set(contacts) <= set(events):
             raise ValueError(f"contacts: only 'toe2', as one of the events, can start a contact; got {contacts}")
-        if self.settings.method == "rk44" and (self.support != "single" or knee_lock or toe_contact):
+        if self.settings.method == "rk44" and (self.support != "single" or knee_lock or self.rear_toe):
             raise ValueError(
                 "settings: method 'rk44' integrates the unconstrained single-support chain; "
                 "double support, the knee lock and the rear-toe contact need method 'trapezoidal'"
             )
         z0, dz0 = self.S @ q0a, self.S @ dq0a
-        self._check_contact(z0, dz0, knee_lock, bool(toe_contact))
+        self._check_contact(z0, dz0, knee_lock)
         watched = tuple(watch) if ground_check else ()
         if not (
             isinstance(tangential_touchdown, (int, float)) and 0.0 <= tangential_touchdown < MAX_TANGENTIAL_TOUCHDOWN
@@ -1002,7 +1004,7 @@ class ExudynBiped:
             knee_lock,
             bool(ground_check),
             float(tangential_touchdown),
-            bool(toe_contact),
+            self.rear_toe,
             tuple(contacts),
         )
         embed = run.sys.embed.T  # tree coordinates → coordinates of the integrated system
@@ -1022,27 +1024,23 @@ class ExudynBiped:
 
     def toe_ground_x(self) -> float:
         """x of the ground point that holds toe 2 in the current/last phase (m): double support (origin heel 1),
-        or single support with the rear-toe contact (origin below the stance ankle)."""
+        or the rear-toe contact's single support (origin below the stance ankle)."""
         if self._toe is None:
-            raise ValueError("toe_ground_x: the floating model holds no toe")
+            raise ValueError("toe_ground_x: only the double-support and rear-toe models hold toe 2")
         return float(self.mbs.GetMarkerParameter(self._toe_ground, "localPosition")[0])
 
-    def _check_contact(self, z0: np.ndarray, dz0: np.ndarray, knee_lock: bool, toe_contact: bool = False) -> None:
-        """Place the rear-toe ground point, the rear-toe contact and the knee lock for a phase starting at (z0, ż0)."""
+    def _check_contact(self, z0: np.ndarray, dz0: np.ndarray, knee_lock: bool) -> None:
+        """Place the rear-toe ground point and the knee lock for a phase starting at (z0, ż0)."""
         self._set_state(z0, dz0)
         if self._toe is not None:
-            held = self.support == "double" or toe_contact
-            if held:
-                where = "in double support" if self.support == "double" else "for the rear-toe contact"
-                toe = self._marker("toe2", exu.OutputVariableType.Position)
-                vel = self._marker("toe2", exu.OutputVariableType.Velocity)
-                if abs(toe[1]) > CONTACT_TOLERANCE:
-                    raise ValueError(f"q0: toe 2 must be on the ground {where}, it is at y = {toe[1]:.3e} m")
-                if np.max(np.abs(vel)) > CONTACT_TOLERANCE:
-                    raise ValueError(f"dq0: toe 2 must be at rest {where}, its velocity is {vel.tolist()} m/s")
-                self.mbs.SetMarkerParameter(self._toe_ground, "localPosition", [float(toe[0]), 0.0, 0.0])
-            if self.support == "single":
-                self.mbs.SetObjectParameter(self._toe, "activeConnector", bool(toe_contact))
+            where = "in double support" if self.support == "double" else "for the rear-toe contact"
+            toe = self._marker("toe2", exu.OutputVariableType.Position)
+            vel = self._marker("toe2", exu.OutputVariableType.Velocity)
+            if abs(toe[1]) > CONTACT_TOLERANCE:
+                raise ValueError(f"q0: toe 2 must be on the ground {where}, it is at y = {toe[1]:.3e} m")
+            if np.max(np.abs(vel)) > CONTACT_TOLERANCE:
+                raise ValueError(f"dq0: toe 2 must be at rest {where}, its velocity is {vel.tolist()} m/s")
+            self.mbs.SetMarkerParameter(self._toe_ground, "localPosition", [float(toe[0]), 0.0, 0.0])
         if self._knee is not None:
             knee = int(np.flatnonzero(self.P[1])[0])
             if knee_lock and abs(dz0[knee]) > CONTACT_TOLERANCE:

@@ -33,13 +33,14 @@ Rear-toe contact (``WalkSettings.rear_toe_contact``). At the start of single sup
 the ground; in gaits 1 and 3 it leaves at zero velocity ((4.9), (4.23) active), so a walk whose torques lag the
 optimum's can bring its toe back down before it has left. The rigid ground then holds the toe: the located
 touchdown of toe 2 is a ``"rear_toe"`` impact (:mod:`multibody.impacts`: foot 1 flat and toe 2 held, knee 1 too
-under the knee lock), and the phase goes on with toe 2 held on the ground (:meth:`ExudynBiped.simulate`,
-``toe_contact``), foot 2 turning about it, until the toe's normal reaction falls to 0; then the single support
-goes on free. Neither is a new step: the torque law's timeline runs on (its method ``continue_phase(phase, t)``
-is called instead of ``start_phase``), the leg labels stay. While the toe is held, its reaction must stay in the
-friction cone (4.19) (the stance foot's conditions are checked as in any single support), and heel 2 may not
-reach the ground; a toe that comes back more than :data:`MAX_REAR_TOE_CONTACTS` times in one step is a violation.
-Off (the default), such a toe is a violation, ``"went below the ground without leaving it"``.
+under the knee lock), and the phase goes on with toe 2 held on the ground (the rear-toe model,
+``ExudynBiped("single", rear_toe=True)``), foot 2 turning about it, until the toe's normal reaction falls to 0;
+then the single support goes on free. Neither is a new step: the torque law's timeline runs on (its method
+``continue_phase(phase, t)`` is called instead of ``start_phase``), the leg labels stay. While the toe is held,
+its reaction must stay in the friction cone (4.19) (the stance foot's conditions are checked as in any single
+support), and heel 2 may not reach the ground; a toe that comes back more than :data:`MAX_REAR_TOE_CONTACTS`
+times in one step is a violation. Off (the default), such a toe is a violation, ``"went below the ground
+without leaving it"``.
 
 A violation ends the walk with ``status="violation"``, its time and reason (or, with
 ``stop_on_violation=False``, is collected and the walk goes on); nothing raises from inside the
@@ -240,6 +241,8 @@ class _Walk:
             "single": ExudynBiped("single", params, springs, settings.solver),
             "floating": ExudynBiped("floating", params, springs, settings.solver),
         }
+        if settings.rear_toe_contact:  # single support with toe 2 held (module docstring, "Rear-toe contact")
+            self.models["rear_toe"] = ExudynBiped("single", params, springs, settings.solver, rear_toe=True)
         if settings.gait == "heel_toe":  # the closed loop needs the implicit solver whatever single support uses
             implicit = dataclasses.replace(settings.solver, method="trapezoidal")
             self.models["double"] = ExudynBiped("double", params, springs, implicit)
@@ -348,9 +351,13 @@ class _Walk:
         return not found
 
     # -------------------------------------------------------------- phases
+    def model(self, support: str) -> ExudynBiped:
+        """The model of a phase: the support's, or the rear-toe model while toe 2 is held."""
+        return self.models["rear_toe" if support == "single" and self.toe_held else support]
+
     def record(self, support: str, rec: PhaseRecord) -> tuple[dict, float]:
         """Append the phase's samples to the table; returns the contact forces and the rear-toe ground x."""
-        model = self.models[support]
+        model = self.model(support)
         n = rec.t.size
         forces = model.reactions(rec.lam[:n]) if n else {}
         qg, dqg = model.general_state(rec.q[:n], rec.dq[:n]) if n else (np.zeros((0, 9)), np.zeros((0, 9)))
@@ -390,7 +397,7 @@ class _Walk:
 
         ``continuing``: the phase goes on with the previous one's step (a rear-toe contact taken up or let go): the
         torque law's ``continue_phase`` is called instead of its ``start_phase``."""
-        model = self.models[support]
+        model = self.model(support)
         if continuing:
             if hasattr(self.torque, "continue_phase"):
                 self.torque.continue_phase(self.phase, t)
@@ -419,7 +426,6 @@ class _Walk:
             knee,
             ground_check=self.s.check_contacts,
             tangential_touchdown=tangential,
-            toe_contact=self.toe_held,
             contacts=contacts,
         )
         forces, toe_x = self.record(support, rec)

@@ -213,13 +213,12 @@ def test_rk44_is_refused_where_constraints_are_needed() -> None:
     with pytest.raises(ValueError, match="the knee lock and the rear-toe contact need method 'trapezoidal'"):
         ExudynBiped("single", settings=rk44).simulate(np.zeros(6), np.zeros(6), 0.1, knee_lock=True)
     with pytest.raises(ValueError, match="the rear-toe contact need method 'trapezoidal'"):
-        ExudynBiped("single", settings=rk44).simulate(np.zeros(6), np.zeros(6), 0.1, toe_contact=True)
+        ExudynBiped("single", settings=rk44, rear_toe=True).simulate(np.zeros(6), np.zeros(6), 0.1)
 
 
 @pytest.mark.parametrize(
     "support,kwargs,match",
     [
-        ("double", {"toe_contact": True}, "toe_contact: the rear-toe contact belongs to the single-support model"),
         ("single", {"events": ("heel2",), "contacts": ("heel2",)}, "contacts: only 'toe2'"),
         ("single", {"contacts": ("toe2",)}, "contacts: only 'toe2', as one of the events"),
     ],
@@ -232,11 +231,13 @@ def test_bad_rear_toe_contact_input_is_a_value_error(support: str, kwargs: dict,
 
 def test_a_rear_toe_contact_needs_the_toe_on_the_ground_and_at_rest(biped: Biped) -> None:
     q = biped.flat_feet_configuration(x_h=0.15, y_h=0.65, q5=0.0, d=0.3)[0]
-    eb = ExudynBiped("single")
+    eb = ExudynBiped("single", rear_toe=True)
     with pytest.raises(ValueError, match="toe 2 must be on the ground for the rear-toe contact"):
-        eb.simulate(q + np.array([0.05, 0, 0, 0, 0, 0]), np.zeros(6), 0.1, toe_contact=True)
+        eb.simulate(q + np.array([0.05, 0, 0, 0, 0, 0]), np.zeros(6), 0.1)
     with pytest.raises(ValueError, match="toe 2 must be at rest for the rear-toe contact"):
-        eb.simulate(q, np.array([1.0, 0, 0, 0, 0, 0]), 0.1, toe_contact=True)
+        eb.simulate(q, np.array([1.0, 0, 0, 0, 0, 0]), 0.1)
+    with pytest.raises(ValueError, match="rear_toe: the rear-toe contact belongs to the single-support model"):
+        ExudynBiped("double", rear_toe=True)
 
 
 @pytest.mark.parametrize(

@@ -539,15 +539,15 @@ def _toe_contact_states(biped: Biped, rng: np.random.Generator, n: int) -> tuple
 
 
 def test_rear_toe_contact_agrees_with_the_analytic_kkt_dynamics(biped: Biped, rng: np.random.Generator) -> None:
-    """Single support with toe 2 held (``toe_contact``): Exudyn's accelerations and toe multipliers at the start of
+    """Single support with toe 2 held (the rear-toe model): Exudyn's accelerations and toe multipliers at the start of
     a phase solve A q̈ + C q̇ + G = Bᵀ Γ + J_toeᵀ R2, J_toe q̈ + J̇_toe q̇ = 0 with the analytic model (q_ss)."""
     q, dq = _toe_contact_states(biped, rng, 5)
     torque = rng.uniform(-20.0, 20.0, 6)
-    eb = ExudynBiped("single")
+    eb = ExudynBiped("single", rear_toe=True)
     chain = biped.chain("single")
     actuation = biped.actuation_matrix("single")
     for qi, dqi in zip(q, dq, strict=True):
-        rec = eb.simulate(qi, dqi, 1e-3, lambda t, x, v: torque, toe_contact=True, ground_check=False)
+        rec = eb.simulate(qi, dqi, 1e-3, lambda t, x, v: torque, ground_check=False)
         assert rec.status == "ok"  # sample 0 is the start (a pulling R2y ends the phase there: "release")
         mass = biped.mass_matrix(qi, "single")
         bias = biped.coriolis_matrix(qi, dqi, "single") @ dqi + biped.gravity_vector(qi, "single")
@@ -563,29 +563,26 @@ def test_passive_rear_toe_contact_conserves_energy_and_holds_the_toe(biped: Bipe
     """The passive robot on its stance foot and rear toe: a closed loop like double support (ENERGY_DRIFT_DOUBLE),
     the toe held to rounding (index 3); with the contact off the same start lets toe 2 move."""
     q, dq = _toe_contact_states(biped, rng, 1)
-    eb = ExudynBiped("single")
-    rec = eb.simulate(q[0], dq[0], 0.05, toe_contact=True, ground_check=False)
+    eb = ExudynBiped("single", rear_toe=True)
+    rec = eb.simulate(q[0], dq[0], 0.05, ground_check=False)
     assert rec.status == "ok"
     energy = eb.energy(rec.q, rec.dq)
     assert np.max(np.abs(energy - energy[0])) / abs(energy[0]) < ENERGY_DRIFT_DOUBLE
     toe = biped.positions(rec.q, "single", ("toe2",))["toe2"]
     assert np.max(np.abs(toe - toe[0])) < 1e-12
     assert eb.toe_ground_x() == pytest.approx(toe[0, 0], abs=1e-12)
-    free = eb.simulate(q[0], dq[0], 0.05, ground_check=False)  # the same model, the contact off again
+    free = ExudynBiped("single").simulate(q[0], dq[0], 0.05, ground_check=False)  # the plain single support
     toe_free = biped.positions(free.q, "single", ("toe2",))["toe2"]
     assert np.max(np.abs(toe_free - toe_free[0])) > 1e-3
-    assert np.all(eb.reactions(free.lam)["R2"] == 0.0)
 
 
 def test_a_held_rear_toe_lets_go_where_its_normal_reaction_vanishes(biped: Biped, rng: np.random.Generator) -> None:
     """A torque that lifts the toe: the phase ends (``contact_event="release"``) at the first sample with R2y ≤ 0,
     every earlier sample pressing the toe down."""
     q, _ = _toe_contact_states(biped, rng, 1)
-    eb = ExudynBiped("single")
+    eb = ExudynBiped("single", rear_toe=True)
     lift = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 30.0])  # swing ankle: toe up (θ6 = q_p2 − q4)
-    rec = eb.simulate(
-        q[0], np.zeros(6), 0.05, lambda t, x, v: lift * min(1.0, 50.0 * t), "step", toe_contact=True, ground_check=False
-    )
+    rec = eb.simulate(q[0], np.zeros(6), 0.05, lambda t, x, v: lift * min(1.0, 50.0 * t), "step", ground_check=False)
     r2y = eb.reactions(rec.lam)["R2"][:, 1]
     assert rec.contact_event == "release" and rec.event == "toe2" and r2y.size > 2
     assert r2y[-1] <= 0.0 and np.all(r2y[:-1] > 0.0)
