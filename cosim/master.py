@@ -875,8 +875,8 @@ def _assemble(
         frame[f"dtheta_{i + 1}"] = dtheta[:, i]
         frame = frame.rename(columns={f"Gamma{i + 1}": f"Gamma_{i + 1}"})
     # Reference angles at each sample (gait 3: the single-support reference starts at T_ds).
-    first = frame.groupby("phase")["t"].transform("first")
-    tau = frame["t"].to_numpy() - frame["phase"].map(law.phase_starts).fillna(first).to_numpy()
+    # Each phase's step timeline starts where the law's start_phase put it (a rear-toe phase keeps its step's).
+    tau = frame["t"].to_numpy() - frame["phase"].map(law.phase_starts).to_numpy(dtype=float)
     single = frame["support"].to_numpy() == "single"
     theta_ref = np.empty((len(frame), 6))
     theta_ref[single] = reference.theta(tau[single] + reference.double_time, "single")[0]

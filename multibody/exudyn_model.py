@@ -945,19 +945,19 @@ class ExudynBiped:
                 its lowest height (no secant refinement). This is the zero-velocity landing of gait 1 and of
                 gait 3's heel (model.md §4–§5): the foot meets the ground tangentially, and with any tracking
                 error it can pass just above it and never cross y = 0. The caller puts it on the ground.
-            (the rear-toe model, ``ExudynBiped("single", rear_toe=True)``, holds toe 2 on the ground where it is:
-                it must be there and at rest, foot 2 free to turn about it; the rear-toe contact of a leaving foot
-                that came back onto its toe, :mod:`multibody.exudyn_simulation`. The phase ends at the first
-                sample where the contact's
-                normal reaction R2y is ≤ 0 (``contact_event="release"``). It is not located inside the step: with
-                the step sampling the reaction jumps where the held torque does, at the samples, and the index-3
-                multiplier of a restarted step of length τ is not a reaction as τ → 0 (it grows as 1/τ with the
-                rounding error of the held velocity; measured −3.9e3 N at τ = 3e-10 s where the step's is −0.7 N).
-                The contact holds the toe for at most that last step with a pull of the size of the jump.
             contacts: points of ``events`` (here only ``"toe2"``) for which going below the ground before having
                 left it is a contact, not a violation: the phase ends where the point reaches y = 0
                 (``contact_event="rear_toe"``), located as an event, or at the last sample if that one is
                 already within :data:`CONTACT_TOLERANCE` below the ground.
+
+        The rear-toe model (``ExudynBiped("single", rear_toe=True)``) holds toe 2 on the ground where it is (it must
+        be there and at rest), foot 2 free to turn about it: the rear-toe contact of a leaving foot that came back
+        onto its toe (:mod:`multibody.exudyn_simulation`). Its phase ends at the first sample where the toe's normal
+        reaction R2y is ≤ 0 (``contact_event="release"``). That instant is not located inside the step: with the
+        step sampling the reaction jumps where the held torque does, at the samples, and the index-3 multiplier of
+        a restarted step of length τ is not a reaction as τ → 0 (it grows as 1/τ with the rounding error of the
+        held velocity; measured −3.9e3 N at τ = 3e-10 s where the step's is −0.7 N). The contact holds the toe for
+        at most that last step, with a pull of the size of the jump.
 
         Returns:
             A :class:`PhaseRecord`: every step plus the event state. A point of ``events`` that starts on the
@@ -1004,7 +1004,6 @@ class ExudynBiped:
             knee_lock,
             bool(ground_check),
             float(tangential_touchdown),
-            self.rear_toe,
             tuple(contacts),
         )
         embed = run.sys.embed.T  # tree coordinates → coordinates of the integrated system
@@ -1156,16 +1155,15 @@ class _PhaseRun:
         knee_lock: bool,
         ground_check: bool,
         tangential: float = 0.0,
-        toe_contact: bool = False,
         contacts: tuple[str, ...] = (),
     ) -> None:
         self.model, self.torque, self.sampling, self.t0 = model, torque, sampling, t0
         self.events, self.watch, self.knee_lock, self.ground_check = events, watch, knee_lock, ground_check
         #: see ExudynBiped.simulate(tangential_touchdown=…); 0 disables the tangential event
         self.tangential = tangential
-        #: the rear-toe contact is held (its normal reaction ends the phase); points whose sinking starts one
-        self.toe_contact, self.contacts = toe_contact, contacts
-        self.toe_y = int(model.multiplier_layout()["toe"][1]) if toe_contact else -1
+        #: points of ``events`` whose sinking starts a rear-toe contact; the rear-toe model's toe reaction row
+        self.contacts = contacts
+        self.toe_y = int(model.multiplier_layout()["toe"][1]) if model.rear_toe else -1
         self.explicit = model.settings.method == "rk44"
         self.sys = model._rooted if self.explicit else model._main
         self.h = model.settings.step
@@ -1278,7 +1276,7 @@ class _PhaseRun:
 
     def check_points(self, k: int) -> bool:
         """Continue (True) or stop (False) after sample k; sets ``self.stop``."""
-        if self.toe_contact and self.toe_normal_reaction(self.samples[k][4]) <= 0.0:
+        if self.model.rear_toe and self.toe_normal_reaction(self.samples[k][4]) <= 0.0:
             self.stop = ("release", "toe2")
             return False
         heights = self.heights[k]
@@ -1391,17 +1389,10 @@ class _PhaseRun:
 
     def locate_event(self, name: str) -> tuple[str, str]:
         """Refine the event between the last two samples: one restarted step of length τ, secant on τ."""
-        k = len(self.samples) - 1
-        return self._locate(name, self.heights[k - 1][self.events.index(name)], lambda: self.height(name))
-
-    def _locate(
-        self, name: str, g_a: float, value: Callable[[], float], tolerance: float = EVENT_HEIGHT_TOLERANCE
-    ) -> tuple[str, str]:
-        """Secant search (Illinois) on the step length τ from the last but one sample, where ``value`` is ``g_a``
-        (> 0), for ``value`` = 0 after the step (≤ 0 at the full step); the located state becomes the last sample."""
         self.recording = False
         k = len(self.samples) - 1
         t_a, x_a, dx_a, _, _, held_a = self.samples[k - 1]
+        g_a = self.heights[k - 1][self.events.index(name)]
         self.samples.pop()
         self.heights.pop()
         self.held = held_a
@@ -1413,7 +1404,7 @@ class _PhaseRun:
         def height_after(tau: float) -> float:
             if not self.solve(x_a, dx_a, t_a, 1, tau):
                 raise _EventLocationError(self.failure)
-            return value()
+            return self.height(name)
 
         try:
             lo, g_lo, hi = 0.0, g_a, self.h
@@ -1421,7 +1412,7 @@ class _PhaseRun:
             side = 0
             tau, g = hi, g_hi
             for _ in range(EVENT_MAX_ITERATIONS):
-                if abs(g) <= tolerance or hi - lo < 1e-15:
+                if abs(g) <= EVENT_HEIGHT_TOLERANCE or hi - lo < 1e-15:
                     break
                 tau = hi - g_hi * (hi - lo) / (g_hi - g_lo)
                 g = height_after(tau)  # the system now holds the state at t_a + tau

@@ -274,9 +274,10 @@ class _Walk:
         bad.append((np.abs(r1[:, 0]) > mu * r1[:, 1], f"{where} reaction outside the friction cone μ = {mu} (4.19)"))
         zmp = forces["zmp"]
         if support == "single" and self.toe_held:
-            r2 = forces["R2"][:-1] if rec.contact_event == "release" else forces["R2"]  # ≤ 0 at the release
-            cone = np.zeros(rec.t.size, dtype=bool)
-            cone[: r2.shape[0]] = np.abs(r2[:, 0]) > mu * r2[:, 1]
+            r2 = forces["R2"]
+            cone = np.abs(r2[:, 0]) > mu * r2[:, 1]
+            if rec.contact_event == "release":
+                cone[-1] = False  # R2y ≤ 0 there: the toe lets go
             bad.append((cone, f"rear-toe contact: reaction outside the friction cone μ = {mu} (4.19)"))
         if support == "single":
             outside = (zmp < -p.l_p) | (zmp > p.toe_length)
@@ -361,7 +362,7 @@ class _Walk:
         n = rec.t.size
         forces = model.reactions(rec.lam[:n]) if n else {}
         qg, dqg = model.general_state(rec.q[:n], rec.dq[:n]) if n else (np.zeros((0, 9)), np.zeros((0, 9)))
-        toe_x = model.toe_ground_x() if support == "double" or self.toe_held else 0.0
+        toe_x = model.toe_ground_x() if support == "double" else 0.0
         if support == "single":
             r1, m1 = forces["R1"], forces["M1"]
             with np.errstate(divide="ignore", invalid="ignore"):
