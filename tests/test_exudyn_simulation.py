@@ -523,7 +523,7 @@ def test_lift_off_velocity_4_23_is_checked_to_the_speed_of_the_impulse_tolerance
 # ------------------------------------------------------------------------------------------- rear-toe contact
 #: Exudyn's rear-toe contact (single support with toe 2 held) against the analytic KKT system: accelerations
 #: (rad/s² on O(10), the Newton tolerance) and the toe reaction (N, relative to the robot's weight). Measured on
-#: five random states: 1.6e-8 and 1.2e-11.
+#: the test's five states (seed SEED): 4.0e-8 and 9.4e-12. The passive drift with the toe held: 8.3e-9 in 0.05 s.
 TOE_CONTACT_ACCELERATION = 1e-7
 TOE_CONTACT_REACTION = 1e-8
 
