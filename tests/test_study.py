@@ -29,12 +29,14 @@ from studies.study.report import (
     write_report,
 )
 from studies.study.runner import (
+    CASE_START,
     SINGLE_THREAD_ENV,
     WARM_START,
     WARM_START_DOWN,
     AffinityLanes,
     Progress,
     Unit,
+    case_start_point,
     derived_knee_angle,
     plan_units,
     run_study,
@@ -545,6 +547,49 @@ def test_downward_warm_start_starts_from_the_next_speeds_best_optimum(tiny: tupl
     assert "warm_start_down" in bad
 
 
+def test_case_start_begins_from_the_source_cases_optimum(tiny: tuple[Path, Path], tmp_path: Path) -> None:
+    """``start_from``: one more start of a spring case from the best optimum of the case without the spring at the
+    same speed, K = 0. That point is the source's robot, feasible as it is, so the spring case ends no worse than
+    its source: a point the cold starts miss (an infeasible hole in a nested case's speed range) is filled."""
+    study, reference_out = tiny
+    text = study.read_text().replace("values = [0.4, 0.5]", "values = [0.4]")
+    text = text.replace('[cases.C1]\ncase = "C1"\n', '[cases.B1]\ncase = "B1"\njoint = "hip"\nstart_from = "A"\n')
+    spec = load_study(_write(tmp_path, text))
+    units = {u.ident: u for u in plan_units(spec)}
+    assert units[("B1", 0.4, CASE_START)].depends_on == [("A", 0.4, 0)]
+    out = tmp_path / "out"
+    for r in ResultStore(reference_out).records("tiny"):
+        if r.key.case == "A" and r.key.speed == 0.4:
+            shutil.copytree(r.path, out / r.path.relative_to(reference_out))
+    summary = run_study(spec, out, workers=1, progress=False)
+    assert summary.reused == 1 and summary.computed == 2
+    source = next(r for r in summary.records if r.key.case == "A")
+    (start,) = [r for r in summary.records if r.key.start == CASE_START]
+    assert start.inputs["x0_named"] == {"case": "A", "parameters": source.result().parameters}
+    assert start.status == "optimal", start.reason
+    # no worse, to SLSQP's stopping tolerance (measured: K stays 0 here, the objectives equal to 9e-9 relative)
+    assert start.inputs["objective_value"] <= source.inputs["objective_value"] * (1 + 1e-7)
+    table, _ = study_table(spec, summary.records)
+    assert table.loc[table["case"] == "B1", "starts"].item() == 2
+    message = _bad(text.replace('start_from = "A"', 'start_from = "Z"'), tmp_path)
+    assert "cases.B1.start_from" in message and "unknown case 'Z'" in message, message
+    message = _bad(text.replace('[cases.A]\ncase = "A"', '[cases.A]\ncase = "A"\nstart_from = "B1"'), tmp_path)
+    assert "cycle" in message, message
+    other_gait = text.replace('start_from = "A"', 'start_from = "A"\ngait = 1')
+    message = _bad(other_gait, tmp_path)
+    assert "cases.B1.start_from" in message and "gait" in message, message
+
+
+def test_case_start_maps_the_parameters_by_name() -> None:
+    """A case start takes the source's values by name: a spring's K it lacks is 0, a β it optimises and the case
+    fixes is left out; anything else missing is an error that names it."""
+    source = {"end_q1": 0.1, "end_beta": 0.3, "via_q1": 0.2}
+    point = case_start_point(("end_q1", "via_q1", "K"), "C1", source)
+    assert point.tolist() == [0.1, 0.2, 0.0]
+    with pytest.raises(ValueError, match=r"start_from = 'C1'.*no end_q2"):
+        case_start_point(("end_q1", "end_q2"), "C1", source)
+
+
 def test_derived_beta_is_the_mean_of_the_source_cases_best_optima(tiny: tuple[Path, Path]) -> None:
     _, out = tiny
     spec, records = read_manifest(out)
@@ -564,7 +609,8 @@ def test_example_study_files_are_valid(path: Path) -> None:
     units = plan_units(spec)
     walks = len(spec.cases) * len(spec.speeds) if spec.cosim is not None else 0
     warm = len(spec.cases) * (len(spec.speeds) - 1) * (int(spec.warm_start) + int(spec.warm_start_down))
-    assert len(units) == len(spec.cases) * len(spec.speeds) * spec.starts + walks + warm
+    case_starts = sum(c.start_from is not None for c in spec.cases.values()) * len(spec.speeds)
+    assert len(units) == len(spec.cases) * len(spec.speeds) * spec.starts + walks + warm + case_starts
     assert spec.reference in spec.cases
 
 

@@ -38,7 +38,8 @@ FIGURES = "figures"
 
 #: The tidy table's columns, in order.
 #: study, gait, case (label), thesis_case, objective, speed (m/s), status, reason (failed rows),
-#: best_start (−2: the warm start from the previous speed), starts, optimal_starts; every criterion
+#: best_start (−2, −3: the warm starts from the previous and the next speed, −4: the start from the best optimum of
+#: the case's ``start_from`` case at the same speed), starts, optimal_starts; every criterion
 #: (studies.gait.criteria.Criteria: torque C_Γ,
 #: energy C_E, hydraulic C_hex, storage C_s, their physical versions, cost_of_transport);
 #: objective_value (the case's own criterion); d (m), T (s), T_ds (s, double support: gait 3 only,

@@ -8,7 +8,11 @@
   Without an optimum at the previous speed it is recorded as ``skipped``. With ``warm_start_down`` each
   speed but the last gets one more (start :data:`WARM_START_DOWN`) from the best optimum at the next speed,
   the downward warm starts included: a family of optima found only at higher speeds (a spring the cold
-  starts leave unused at low speed) is followed down the grid.
+  starts leave unused at low speed) is followed down the grid. A case with ``start_from`` gets one more unit
+  at each speed (start :data:`CASE_START`) that waits for every start of that case at the same speed and
+  starts from the best of their optima, mapped by parameter name (:func:`case_start_point`): a spring case
+  from the case without the spring (K = 0, the same gait, feasible as it is), a fixed-β case from the case
+  that optimises β. The warm starts of the case take it into account like its other starts.
 * Ready units already in the store (same key and settings hash) are not recomputed; the others
   are submitted to local worker processes (``spawn``, one JAX thread per process, processes reused
   across units) or, with ``scheduler``, to a ``distributed.Client``. Locally each worker is an
@@ -52,6 +56,8 @@ from .store import COSIM_START, ResultStore, UnitKey, UnitRecord, settings_hash
 WARM_START = -2
 #: The ``start`` of a downward warm-start unit (``warm_start_down``: from the next speed's best optimum).
 WARM_START_DOWN = -3
+#: The ``start`` of a unit that starts from another case's best optimum at the same speed (``start_from``).
+CASE_START = -4
 #: Status of a warm-start unit without an optimum at the previous speed to start from.
 SKIPPED = "skipped"
 
@@ -96,7 +102,8 @@ class Unit:
         return self.start == COSIM_START
 
     def label(self) -> str:
-        tag = {COSIM_START: "cosim", WARM_START: "warm", WARM_START_DOWN: "warm-down"}.get(self.start, f"s{self.start}")
+        tags = {COSIM_START: "cosim", WARM_START: "warm", WARM_START_DOWN: "warm-down", CASE_START: "from-case"}
+        tag = tags.get(self.start, f"s{self.start}")
         return f"{self.case} v={self.speed:g} {tag}"
 
 
@@ -147,37 +154,50 @@ def _interleaved(units: list[Unit]) -> list[Unit]:
     return out
 
 
+def planned_starts(spec: StudySpec, label: str, i: int) -> list[int]:
+    """The starts :func:`plan_units` gives case ``label`` at the i-th speed: the cold ones, the case start
+    (``start_from``), the upward and the downward warm start."""
+    starts = list(range(spec.starts))
+    if spec.cases[label].start_from is not None:
+        starts.append(CASE_START)
+    if spec.warm_start and i > 0:
+        starts.append(WARM_START)
+    if spec.warm_start_down and i < len(spec.speeds) - 1:
+        starts.append(WARM_START_DOWN)
+    return starts
+
+
 def plan_units(spec: StudySpec) -> list[Unit]:
     """Every unit of the study, in resolution order of the cases, speeds ascending, starts ascending;
     with ``[cosim]`` a walk after the starts of each (case, speed)."""
     units: list[Unit] = []
+    last = len(spec.speeds) - 1
     for label in spec.order():
         case = spec.cases[label]
+        source = case.start_from
         for i, speed in enumerate(spec.speeds):
-            starts = list(range(spec.starts))
-            for start in starts:
+            for start in range(spec.starts):
                 unit = Unit(label, speed, start)
                 if case.knee_angle_from is not None:
                     unit.needs_case = case.knee_angle_from
                 units.append(unit)
+            if source is not None:  # every start of the source case at this speed (it never waits for this one)
+                sources = [(source, speed, k) for k in planned_starts(spec, source, i)]
+                units.append(Unit(label, speed, CASE_START, sources, case.knee_angle_from))
             if spec.warm_start and i > 0:
                 previous = [
-                    (label, spec.speeds[i - 1], k) for k in (*range(spec.starts), WARM_START) if k >= 0 or i > 1
+                    (label, spec.speeds[i - 1], k) for k in planned_starts(spec, label, i - 1) if k != WARM_START_DOWN
                 ]
-                unit = Unit(label, speed, WARM_START, list(previous), case.knee_angle_from)
+                unit = Unit(label, speed, WARM_START, previous, case.knee_angle_from)
                 units.append(unit)
-                starts.append(WARM_START)
-            last = len(spec.speeds) - 1
             if spec.warm_start_down and i < last:
                 # From every start at the next speed: its cold ones, its upward warm start, and its own downward
                 # one (the chain runs from the top speed down). The upward warm starts never wait for these,
                 # so the two chains cannot wait on each other.
-                nxt = [(label, spec.speeds[i + 1], k) for k in range(spec.starts)]
-                nxt += [(label, spec.speeds[i + 1], WARM_START)] if spec.warm_start else []
-                nxt += [(label, spec.speeds[i + 1], WARM_START_DOWN)] if i + 1 < last else []
+                nxt = [(label, spec.speeds[i + 1], k) for k in planned_starts(spec, label, i + 1)]
                 units.append(Unit(label, speed, WARM_START_DOWN, nxt, case.knee_angle_from))
-                starts.append(WARM_START_DOWN)
             if spec.cosim is not None:
+                starts = planned_starts(spec, label, i)
                 units.append(Unit(label, speed, COSIM_START, [(label, speed, k) for k in starts]))
     return units
 
@@ -315,6 +335,24 @@ def _error_outcome(exc: Exception, t0: float, worker: str) -> dict:
     }
 
 
+#: A parameter of a case start that the source case's optimum may lack, and its value there: the stiffness of a
+#: spring the source case does not have (K = 0 is that case's robot, so its optimum stays feasible).
+ABSENT_IN_SOURCE = {"K": 0.0}
+
+
+def case_start_point(names: tuple[str, ...], case: str, parameters: dict[str, float]) -> np.ndarray:
+    """The start of a ``start_from`` unit: the source case's optimum ``parameters`` (by name) in the order of
+    ``names``, a missing K at 0 (:data:`ABSENT_IN_SOURCE`); the source's parameters this case lacks (a β it
+    fixes) are left out. A ValueError names what neither gives."""
+    missing = [n for n in names if n not in parameters and n not in ABSENT_IN_SOURCE]
+    if missing:
+        raise ValueError(
+            f"start_from = {case!r}: its optimum has no {', '.join(missing)}; only a case with the same parameters, "
+            "less a spring's K or more a β, can start from it"
+        )
+    return np.array([parameters.get(n, ABSENT_IN_SOURCE.get(n)) for n in names], dtype=float)
+
+
 def run_unit(payload: dict) -> dict:
     """Run one unit in a worker; never raises: an exception becomes ``status = "error"`` with its reason.
 
@@ -335,7 +373,9 @@ def run_unit(payload: dict) -> dict:
             result = gopt.optimize_gait(payload["gait"], payload["speed"], case, payload["objective"], settings)
         else:
             problem = gopt.make_problem(payload["gait"], payload["speed"], case, payload["objective"], gopt.Biped())
-            if x0 is not None:
+            if "x0_named" in payload:
+                point = case_start_point(problem.layout.names, **payload["x0_named"])
+            elif x0 is not None:
                 point = np.asarray(x0, dtype=float)
             else:
                 seeded = gopt.OptimizerSettings(**{**payload["settings"], "starts": start + 1})
@@ -391,7 +431,7 @@ def _dispatch(payload: dict) -> dict:
 
 # ------------------------------------------------------------------------------------------ executors
 #: What varies between the units of one problem structure: not part of :func:`structure_of`.
-_PER_UNIT = frozenset({"speed", "start", "x0", "optimum", "result"})
+_PER_UNIT = frozenset({"speed", "start", "x0", "x0_named", "optimum", "result"})
 
 T = TypeVar("T")
 
@@ -660,6 +700,16 @@ def run_study(
             if prev is None:
                 raise _SkippedError(f"no optimum at {unit.depends_on[0][1]:g} m/s to warm-start from")
             x0 = [float(v) for v in prev.inputs["x"]]
+        if unit.start == CASE_START:
+            source = best_record([finished[d] for d in unit.depends_on])
+            if source is None:
+                raise _SkippedError(f"case {spec.cases[unit.case].start_from} has no optimum at {unit.speed:g} m/s")
+            optimum = source.result()
+            if optimum is None:
+                raise _SkippedError(f"the optimum of case {source.key.case} at {unit.speed:g} m/s is not in the store")
+            payload, key = unit_payload(spec, unit, knee, None)
+            payload["x0_named"] = {"case": source.key.case, "parameters": dict(optimum.parameters)}
+            return payload, UnitKey(spec.name, unit.case, unit.speed, unit.start, settings_hash(payload))
         return unit_payload(spec, unit, knee, x0)
 
     def record(unit: Unit, key: UnitKey, payload: dict, outcome: dict) -> UnitRecord:

@@ -26,6 +26,7 @@ objective, the starts and seed, an optional co-simulation and the reference case
     [cases.C2]
     case = "C2"
     knee_angle_from = "C1"   # β fixed at the mean β of case C1's optima (or knee_angle = 10.0 in degrees)
+    start_from = "C1"        # optional: one more start at each speed from case C1's best optimum there
 
     [cases.gait1-A]
     case = "A"
@@ -110,6 +111,7 @@ CASE_KEYS = {
     "k_max",
     "knee_angle",
     "knee_angle_from",
+    "start_from",
     "objective",
     "mode",
     "description",
@@ -132,6 +134,8 @@ class CaseSpec:
         joint, stiffness, k_max: spring options (``stiffness`` None: K optimised).
         knee_angle: fixed lock angle β in radians (the file gives degrees), or None.
         knee_angle_from: label of the case whose optima's mean β fixes this case's β.
+        start_from: label of a case whose best optimum at each speed is one more start of this case there (a
+            nested case: a spring case from the case without it, K = 0, where that optimum is feasible as it is).
         objective: the case's objective (the study's unless overridden).
         mode: gait-3 spring activation mode, or None.
         description: free text for the report.
@@ -145,6 +149,7 @@ class CaseSpec:
     k_max: float | None = None
     knee_angle: float | None = None
     knee_angle_from: str | None = None
+    start_from: str | None = None
     objective: str = "torque"
     mode: int | None = None
     description: str = ""
@@ -383,6 +388,18 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
                 "knee_angle_from",
                 f"case {spec.knee_angle_from!r} ({cases[spec.knee_angle_from].case}) does not lock the knee: "
                 "it has no β",
+            )
+        source = spec.start_from
+        if source is not None and source not in cases:
+            raise loc.error(
+                ("cases", label), "start_from", f"unknown case {source!r}; the cases are {', '.join(cases)}"
+            )
+        if source is not None and cases[source].gait != spec.gait:
+            raise loc.error(
+                ("cases", label),
+                "start_from",
+                f"case {source!r} walks gait {cases[source].gait}, this case gait {spec.gait}: an optimum of one "
+                "gait is no start of another",
             )
     try:
         _resolution_order(cases)
@@ -673,6 +690,7 @@ def _case(loc: _Locator, label: str, raw: dict, gait: int, objective: str) -> Ca
         if mode not in SPRING_MODES:
             raise loc.error(t, "mode", f"must be one of 1–6, got {mode}")
     description = _get(loc, t, raw, "description", str, default="")
+    start_from = _get(loc, t, raw, "start_from", str)
     spec = CaseSpec(
         label=label,
         case=code,
@@ -681,6 +699,7 @@ def _case(loc: _Locator, label: str, raw: dict, gait: int, objective: str) -> Ca
         k_max=k_max,
         knee_angle=math.radians(knee_deg) if knee_deg is not None else None,
         knee_angle_from=knee_from,
+        start_from=start_from,
         objective=obj,
         mode=mode,
         description=description,
@@ -713,9 +732,9 @@ def _resolution_order(cases: dict[str, CaseSpec]) -> list[str]:
         if state.get(label) == 1:
             raise ValueError("cases derive from each other in a cycle: " + " → ".join([*chain, label]))
         state[label] = 1
-        source = cases[label].knee_angle_from
-        if source is not None:
-            visit(source, [*chain, label])
+        for source in (cases[label].knee_angle_from, cases[label].start_from):
+            if source is not None:
+                visit(source, [*chain, label])
         state[label] = 2
         order.append(label)
 
