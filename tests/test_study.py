@@ -670,3 +670,35 @@ def test_disagreement_reasons_follow_the_sign_of_the_gap() -> None:
     assert "Reason: tracking effort" not in less and "tracking effort: the joints left the plan" in less
     stored = _disagreement(row(20.0, cosim_E_stored_delta_J=4.0), None)
     assert "left in the accumulators (ΔE_stored) 4" in stored
+
+
+def test_a_nested_case_cheaper_than_its_container_marks_a_local_optimum(tiny: tuple[Path, Path]) -> None:
+    """``beaten_by_nested``: a case that contains another (a spring case contains A at K = 0, β optimised
+    contains β fixed) cannot have a dearer global optimum; where its optimum is dearer, that one is local and
+    the row says which case shows it. Cases that differ in gait or criterion are never compared."""
+    from studies.study.nesting import NESTING_TOLERANCE, beaten_by_nested, contains
+
+    _, out = tiny
+    spec, records = read_manifest(out)
+    a, c1 = spec.cases["A"], spec.cases["C1"]
+    spring = dataclasses.replace(a, label="B1", case="B1", joint="hip")
+    fixed = dataclasses.replace(c1, label="C2", case="C2", knee_angle_from="C1")
+    assert contains(spring, a) and not contains(a, spring)
+    assert contains(c1, fixed) and not contains(fixed, c1)
+    assert not contains(c1, a) and not contains(spring, c1)
+    assert not contains(dataclasses.replace(spring, stiffness=50.0), a), "a fixed K ≠ 0 is another robot"
+    assert not contains(dataclasses.replace(spring, objective="energy"), a), "another criterion"
+    assert not contains(dataclasses.replace(spring, gait=1), a), "another gait"
+    assert not contains(dataclasses.replace(fixed, objective="energy"), c1)
+    nested = dataclasses.replace(spec, cases={**spec.cases, "C2": fixed})
+    table, _ = study_table(spec, records)
+    assert (table["beaten_by_nested"] == "").all(), "the tiny study has no nested pair"
+    rows = table[table["case"] == "C1"].assign(case="C2")
+    c1_value = table.loc[table["case"] == "C1", "objective_value"].to_numpy()
+    both = pd.concat([table, rows], ignore_index=True)
+    both.loc[both["case"] == "C1", "objective_value"] = c1_value * (1 + 10 * NESTING_TOLERANCE)
+    beaten = beaten_by_nested(nested, both)
+    assert list(beaten[both["case"] == "C1"]) == ["C2", "C2"]
+    assert (beaten[both["case"] != "C1"] == "").all()
+    both.loc[both["case"] == "C1", "objective_value"] = c1_value * (1 + 0.1 * NESTING_TOLERANCE)
+    assert (beaten_by_nested(nested, both) == "").all(), "within the optimiser's tolerance: the same optimum"

@@ -22,6 +22,7 @@ import pandas as pd
 from cosim.energy import balance_failure
 from studies.gait.result import GaitResult
 
+from .nesting import beaten_by_nested
 from .spec import CRITERIA, StudySpec, load_study
 from .store import COSIM_START, ResultStore, UnitRecord
 from .verify import recheck_result
@@ -47,7 +48,9 @@ FIGURES = "figures"
 #: end-of-step impulses foot_impulse_x, foot_impulse_y (N·s), foot_impulse_moment (N·m·s),
 #: knee_impulse (N·m·s, knee locked); converged, iterations, max_violation, worst_constraint;
 #: saving_criterion, reference_value and saving_pct = 100 (C_ref − C) / C_ref against the reference
-#: case at the same speed. With ``[cosim]``: the walk of the best optimum (:data:`COSIM_COLUMNS`).
+#: case at the same speed; beaten_by_nested: the cases this case contains whose optimum at the same speed is
+#: cheaper, so that this optimum is a local one (:mod:`studies.study.nesting`; "" for none). With ``[cosim]``:
+#: the walk of the best optimum (:data:`COSIM_COLUMNS`).
 TABLE_COLUMNS: tuple[str, ...] = (
     "study",
     "gait",
@@ -79,6 +82,7 @@ TABLE_COLUMNS: tuple[str, ...] = (
     "saving_criterion",
     "reference_value",
     "saving_pct",
+    "beaten_by_nested",
 )
 #: Co-simulation columns (present when the study has ``[cosim]``): cosim_status (completed, a fall …,
 #: not_walked, error), cosim_reason, cosim_steps, cosim_distance_m, cosim_E_el_J (electrical energy of
@@ -282,6 +286,7 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
     table["reference_value"] = table["speed"].map(ref).astype(float)
     value = table[column].astype(float)
     table["saving_pct"] = 100.0 * (table["reference_value"] - value) / table["reference_value"]
+    table["beaten_by_nested"] = beaten_by_nested(spec, table)
     for col in ("best_start", "starts", "optimal_starts", "iterations", "gait"):
         table[col] = table[col].astype("Int64")
     table["converged"] = table["converged"].astype("boolean")
@@ -654,6 +659,7 @@ def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) ->
     if len(failed):
         lines += ["", "Not optimal:", ""]
         lines += [f"- {r.case} at {r.speed:g} m/s: {r.status}: {r.reason}" for r in failed.itertuples(index=False)]
+    lines += _nesting_section(table)
     if spec.cosim is not None:
         lines += _cosim_section(spec, table, walks)
     if spec.k_sweep is not None:
@@ -668,6 +674,25 @@ def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) ->
     tmp.write_text("\n".join(lines), encoding="utf-8")
     os.replace(tmp, path)
     return path
+
+
+def _nesting_section(table: pd.DataFrame) -> list[str]:
+    """The optima that a nested case shows to be local ones (:mod:`studies.study.nesting`)."""
+    beaten = table[table["beaten_by_nested"].fillna("") != ""]
+    if not len(beaten):
+        return []
+    value = {(r.case, r.speed): r.objective_value for r in table.itertuples(index=False)}
+    lines = [
+        "",
+        "Local optima (a case it contains is cheaper at the same speed, and that optimum is a feasible point of "
+        "this case, `studies/study/nesting.py`): the optimum below is not this case's best, and its saving "
+        "understates the case's.",
+        "",
+    ]
+    for r in beaten.itertuples(index=False):
+        others = ", ".join(f"{c} {_fmt(value[(c, r.speed)])}" for c in r.beaten_by_nested.split(", "))
+        lines.append(f"- {r.case} at {r.speed:g} m/s: {_fmt(r.objective_value)} ({r.objective}), above {others}")
+    return lines
 
 
 def k_sweep(spec: StudySpec, best: dict, out: Path) -> tuple[pd.DataFrame, list[str]]:
