@@ -101,7 +101,8 @@ reaction falls to 0, then free single support; the step's timeline, legs and wor
 (:meth:`_Law.continue_phase`; the ``phase`` column counts these phases, ``t_rel`` stays the step's). While the toe
 is held the ``R2x``, ``R2y`` columns carry its reaction, which must stay in the friction cone (4.19). Measured on
 the gait-1 optimum at 0.2 m/s with the electric drive: its toe comes back after every exchange, and the walk that
-fell at the first one completes 4 steps.
+fell at the first one completes 4 steps. A flat touchdown that leaves the old stance foot turning down about its
+toe (heel up) takes the same contact at once: the impact is followed by the ``"rear_toe"`` one at the same instant.
 
 Stops are statuses, never exceptions: a walk ends ``"completed"`` after N steps, or with
 ``"fall"`` (no flat touchdown, a swing point through the ground, the hip below
@@ -242,7 +243,10 @@ class CoSimSettings:
             ``"rear_toe"`` impact, then single support with toe 2 held; the step's timeline runs on). Gait 1's
             old stance foot leaves at zero velocity ((4.9)): with the electric drive's lag its toe came back
             10–100 µm into the ground within a few ms in 74 of the 121 chapter-5 gait-1 walks, which stopped
-            there as a fall before this contact existed. False: such a toe is a fall.
+            there as a fall before this contact existed. A flat touchdown whose impact leaves the old stance foot
+            turning down about its toe (heel up, toe 1–5 mm/s down in chapter-5 gait-1 walks at 1.2–1.4 m/s,
+            where (4.23) stopped them) is followed at once by the same impact and contact. False: such a toe is a
+            fall or a (4.23) violation.
         progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
     """
 

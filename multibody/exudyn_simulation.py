@@ -39,8 +39,11 @@ then the single support goes on free. Neither is a new step: the torque law's ti
 ``continue_phase(phase, t)`` is called instead of ``start_phase``), the leg labels stay. While the toe is held,
 its reaction must stay in the friction cone (4.19) (the stance foot's conditions are checked as in any single
 support), and heel 2 may not reach the ground; a toe that comes back more than :data:`MAX_REAR_TOE_CONTACTS`
-times in one step is a violation. Off (the default), such a toe is a violation, ``"went below the ground
-without leaving it"``.
+times in one step is a violation. The same holds for a toe that never leaves: a flat touchdown whose impact leaves
+the old stance foot turning about its toe, heel up and toe down faster than (4.23) accepts
+(:meth:`_Walk.catches_rear_toe`), is followed at once by that ``"rear_toe"`` impact, and the new step starts with
+toe 2 held. Off (the default), such a toe is a violation, ``"went below the ground without leaving it"`` or
+(4.23).
 
 A violation ends the walk with ``status="violation"``, its time and reason (or, with
 ``stop_on_violation=False``, is collected and the walk goes on); nothing raises from inside the
@@ -106,8 +109,9 @@ class WalkSettings:
             old stance foot's lift-off velocity (4.23) is checked to within the velocity such an impulse gives
             the robot (impulse_tolerance / total mass), after any impact; whether the foot then leaves is the
             next phase's ground check.
-        rear_toe_contact: a leaving foot whose toe comes back onto the ground before it has left is held there
-            (module docstring, "Rear-toe contact"); False: that is a violation.
+        rear_toe_contact: a leaving foot whose toe comes back onto the ground before it has left, or that a flat
+            impact leaves turning down about its toe, is held there (module docstring, "Rear-toe contact"); False:
+            that is a violation.
     """
 
     gait: str = "flat"
@@ -308,10 +312,23 @@ class _Walk:
             self.violate(rec.t[first], why)
         return first
 
+    def lift_off_tolerance(self) -> float:
+        """The downward speed (m/s) up to which a point of the old stance foot counts as leaving after an impact
+        (4.23): see :meth:`check_impact`."""
+        return max(CONTACT_TOLERANCE, self.s.impulse_tolerance / self.p.total_mass)
+
     def check_impact(
-        self, t: float, kind: str, impulse: np.ndarray, labels: tuple[str, ...], qg: np.ndarray, dq_plus: np.ndarray
+        self,
+        t: float,
+        kind: str,
+        impulse: np.ndarray,
+        labels: tuple[str, ...],
+        qg: np.ndarray,
+        dq_plus: np.ndarray,
+        caught: str | None = None,
     ) -> bool:
-        """(4.21)–(4.23) for one impact; False when a violation was recorded."""
+        """(4.21)–(4.23) for one impact; False when a violation was recorded. ``caught``: a point of the leaving
+        foot that the ground catches right after (a rear-toe contact, :meth:`catch_rear_toe`), left out of (4.23)."""
         if not self.s.check_contacts:
             return True
         mu, found = self.p.mu, []
@@ -331,7 +348,7 @@ class _Walk:
                     found.append(f"{kind} impact: impulse centre of pressure {cop:.4f} m outside the foot (4.22)")
         leaving = {"flat": 1, "flat_knee_locked": 1, "toe": 2, "toe_knee_locked": 2}.get(kind)
         if leaving is not None:
-            points = (f"heel{leaving}", f"toe{leaving}")
+            points = tuple(p for p in (f"heel{leaving}", f"toe{leaving}") if p != caught)
             vel = self.models["floating"].point_velocities(qg, dq_plus, points)
             v_min = min(vel[p][1] for p in points)
             # The old stance foot's lift-off velocity is checked to within the velocity an impulse of impulse_tolerance
@@ -341,7 +358,7 @@ class _Walk:
             # give a few µm/s of either sign; a downward one of that size would, in the rigid model, take a
             # rear-foot impulse of the same tolerance. Whether the foot then really leaves is the next phase's
             # ground check: a point that goes below the ground before it has left it ends the walk.
-            v_tol = max(CONTACT_TOLERANCE, self.s.impulse_tolerance / self.p.total_mass)
+            v_tol = self.lift_off_tolerance()
             if v_min < -v_tol:
                 found.append(
                     f"{kind} impact: foot {leaving} does not leave the ground upward (4.23): "
@@ -540,6 +557,32 @@ class _Walk:
         self.toe_held = True
         return ("single", qg[1:7], dq_plus[1:7])
 
+    def catches_rear_toe(self, qg: np.ndarray, dq_plus: np.ndarray) -> bool:
+        """Whether the ground catches the old stance foot's toe right after a flat touchdown
+        (``WalkSettings.rear_toe_contact``): the impact leaves that toe moving down (below −
+        :meth:`lift_off_tolerance`, which (4.23) would reject) while its heel rises, the foot turning about the
+        toe. Measured on chapter-5 gait-1 optima at 1.2–1.4 m/s with the electric drive: toe 1.2–5 mm/s down,
+        heel 10–30 mm/s up."""
+        if not self.s.rear_toe_contact:
+            return False
+        vel = self.models["floating"].point_velocities(qg, dq_plus, ("heel1", "toe1"))
+        v_tol = self.lift_off_tolerance()
+        return bool(vel["toe1"][1] < -v_tol <= vel["heel1"][1])
+
+    def catch_rear_toe(self, t: float, qg: np.ndarray, dqg: np.ndarray) -> tuple[str, np.ndarray, np.ndarray] | str:
+        """The rear-toe impact right after a flat touchdown whose old stance toe moves down (:meth:`catches_rear_toe`),
+        in the new labels (toe 2 the old stance toe): the new step starts with toe 2 held, as after a toe that comes
+        back onto the ground (:meth:`rear_toe`). Two impacts in sequence at one instant: the flat one, then this one,
+        each checked ((4.21)–(4.23)) and each never creating kinetic energy."""
+        self.rear_toe_contacts = 1
+        kind = "rear_toe_knee_locked" if self.s.knee_lock else "rear_toe"
+        dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
+        self.log_event(t, kind, "toe2", qg, dqg, dq_plus, impulse, labels, diff)
+        if not self.check_impact(t, kind, impulse, labels, qg, dq_plus) and self.s.stop_on_violation:
+            return "violation"
+        self.toe_held = True
+        return ("single", qg[1:7], dq_plus[1:7])
+
     def transition(self, support: str, rec: PhaseRecord) -> tuple[str, np.ndarray, np.ndarray] | str:
         """Impact and relabelling after a phase's event: the next phase, or a terminal status."""
         if rec.contact_event is not None:
@@ -558,13 +601,16 @@ class _Walk:
                 qg, _ = model.general_state(q_level, rec.dq[-1])
                 dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
                 self.log_event(t, kind, point, qg, dqg, dq_plus, impulse, labels, diff)
-                ok = self.check_impact(t, kind, impulse, labels, qg, dq_plus)
+                caught = self.catches_rear_toe(qg, dq_plus)
+                ok = self.check_impact(t, kind, impulse, labels, qg, dq_plus, "toe1" if caught else None)
                 ankle2 = model.point_positions(q_level, ("ankle2",))["ankle2"]
                 q_next, dq_next = _E @ qg, _E @ dq_plus
                 self.x_origin += float(ankle2[0])
                 self.steps += 1
                 self.stance_leg = "B" if self.stance_leg == "A" else "A"
                 nxt = ("single", q_next[1:7], dq_next[1:7])
+                if caught and (ok or not self.s.stop_on_violation):
+                    return self.catch_rear_toe(t, q_next, dq_next)
             else:
                 if point != "heel2":
                     self.violate(t, f"gait 3 expects a heel strike, but {point} reached the ground first")

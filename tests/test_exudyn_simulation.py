@@ -586,3 +586,53 @@ def test_a_held_rear_toe_lets_go_where_its_normal_reaction_vanishes(biped: Biped
     r2y = eb.reactions(rec.lam)["R2"][:, 1]
     assert rec.contact_event == "release" and rec.event == "toe2" and r2y.size > 2
     assert r2y[-1] <= 0.0 and np.all(r2y[:-1] > 0.0)
+
+
+def test_a_flat_touchdown_that_leaves_the_old_toe_moving_down_is_caught_by_the_ground() -> None:
+    """A flat impact whose old stance foot turns about its toe, heel up and toe 1 down faster than (4.23) accepts
+    (measured 1.2–5 mm/s in chapter-5 gait-1 walks at 1.2–1.4 m/s with the electric drive): with the rear-toe
+    contact the ground catches that toe, a ``rear_toe`` impact in the new labels, and the step starts with it held.
+    The impact leaves toe 2 and foot 1 at rest and creates no kinetic energy. Without the contact it is (4.23)."""
+    from multibody import GENERAL_COORDINATES, HYDROID
+    from multibody.exudyn_simulation import _Walk
+
+    exchange = leg_exchange_matrix("general")
+    walk = _Walk(WalkSettings(rear_toe_contact=True, impulse_tolerance=0.05), HYDROID, None, None)
+    q_ss = Biped().flat_feet_configuration(0.15, 0.66, 0.05, 0.3)[0]
+    qg, _ = walk.models["single"].general_state(q_ss, np.zeros(6))
+    floating = walk.models["floating"]
+    n = len(GENERAL_COORDINATES)
+    points = ("heel1", "toe1", "heel2", "toe2")
+    columns = [floating.point_velocities(qg, np.eye(n)[i], points) for i in range(n)]
+    # rows: heel 1 and toe 1 vertical, then foot 2 (the one that landed) x and y at heel and toe, (6, 9)
+    jac = np.array(
+        [[c["heel1"][1] for c in columns], [c["toe1"][1] for c in columns]]
+        + [[c[p][k] for c in columns] for p in ("heel2", "toe2") for k in (0, 1)]
+    )
+    v_tol = walk.lift_off_tolerance()
+
+    def turning(v_heel: float, v_toe: float) -> np.ndarray:
+        """A post-impact velocity: foot 2 at rest on the ground, foot 1 turning with these heel and toe speeds."""
+        return np.linalg.pinv(jac) @ np.array([v_heel, v_toe, 0.0, 0.0, 0.0, 0.0])
+
+    labels, impulse = ("I2x", "I2y", "M2"), np.array([0.0, 3.0, 0.0])
+    dq_plus = turning(10 * v_tol, -3 * v_tol)
+    assert walk.catches_rear_toe(qg, dq_plus)
+    assert not walk.catches_rear_toe(qg, turning(10 * v_tol, -0.5 * v_tol)), "within (4.23): it leaves"
+    assert not walk.catches_rear_toe(qg, turning(-3 * v_tol, -3 * v_tol)), "the heel goes down too"
+    assert not _Walk(WalkSettings(impulse_tolerance=0.05), HYDROID, None, None).catches_rear_toe(qg, dq_plus), (
+        "no rear-toe contact"
+    )
+    assert not walk.check_impact(0.0, "flat", impulse, labels, qg, dq_plus)
+    assert "(4.23)" in walk.violations[-1].reason
+    walk.violations.clear()
+    assert walk.check_impact(0.0, "flat", impulse, labels, qg, dq_plus, caught="toe1")
+    q_next, dq_next = exchange @ qg, exchange @ dq_plus
+    caught = walk.catch_rear_toe(0.0, q_next, dq_next)
+    assert not walk.violations, walk.violations
+    support, q, dq = caught
+    assert support == "single" and walk.toe_held and walk.events[-1]["kind"] == "rear_toe"
+    qg_next, dqg_next = walk.models["single"].general_state(q, dq)
+    after = floating.point_velocities(qg_next, dqg_next, ("toe2", "heel1", "toe1"))
+    assert max(np.abs(v).max() for v in after.values()) < 1e-12, "toe 2 and foot 1 at rest"
+    assert floating.kinetic_energy(q_next, dqg_next) <= floating.kinetic_energy(q_next, dq_next) * (1 + 1e-12)
