@@ -220,13 +220,26 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
     the stance role is released with its deflection, the one that takes it is engaged at the new stance joint's
     angle. No actuator supplies that energy; it is ``E_spring_switch`` = Σ over the exchanges of
     V_springs(after) − V_springs(before), from the ``E_springs`` column, and the balance reads
-    ΔE = W_act − E_impact + E_spring_switch + residual.
+    ΔE = W_act − E_impact + E_spring_switch + residual. A rear toe that slides on the ground
+    (``CoSimSettings.rear_toe_sliding``) loses its friction work, ``W_friction`` (≤ 0, the samples' cumulative
+    ``W_friction`` column): ΔE = W_act − E_impact + E_spring_switch + W_friction + residual.
 
     Returns:
-        ``dE_robot``, ``W_actuators``, ``W_pos``, ``W_neg``, ``E_impact_loss``, ``E_spring_switch``, ``residual``
-        (J) and ``residual_rel`` = |residual| / (W_pos − W_neg + E_impact_loss + |E_spring_switch|).
+        ``dE_robot``, ``W_actuators``, ``W_pos``, ``W_neg``, ``E_impact_loss``, ``E_spring_switch``, ``W_friction``,
+        ``residual`` (J) and ``residual_rel`` = |residual| / (W_pos − W_neg + E_impact_loss + |E_spring_switch| +
+        |W_friction|).
     """
-    keys = ("dE_robot", "W_actuators", "W_pos", "W_neg", "E_impact_loss", "E_spring_switch", "residual", "residual_rel")
+    keys = (
+        "dE_robot",
+        "W_actuators",
+        "W_pos",
+        "W_neg",
+        "E_impact_loss",
+        "E_spring_switch",
+        "W_friction",
+        "residual",
+        "residual_rel",
+    )
     if len(timeseries) < 2:
         return dict.fromkeys(keys, 0.0)
     theta = timeseries[[f"theta_{i}" for i in range(1, 7)]].to_numpy(dtype=float)
@@ -249,12 +262,16 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
     if "E_springs" in timeseries:
         springs = timeseries["E_springs"].to_numpy(dtype=float)
         switch = float(np.diff(springs)[~same].sum())  # the jumps across the phase boundaries
-    residual = d_e - (w - loss + switch)
-    scale = w_pos - w_neg + loss + abs(switch)
+    friction = 0.0
+    if "W_friction" in timeseries:
+        cumulative = timeseries["W_friction"].to_numpy(dtype=float)
+        friction = float(cumulative[-1] - cumulative[0])
+    residual = d_e - (w - loss + switch + friction)
+    scale = w_pos - w_neg + loss + abs(switch) + abs(friction)
     return dict(
         zip(
             keys,
-            (d_e, w, w_pos, w_neg, loss, switch, residual, abs(residual) / scale if scale > 0 else 0.0),
+            (d_e, w, w_pos, w_neg, loss, switch, friction, residual, abs(residual) / scale if scale > 0 else 0.0),
             strict=True,
         )
     )
@@ -325,6 +342,7 @@ def totals(
         "E_stored_delta_J": e_stored,
         "E_loss_J": e_loss,
         "E_impact_loss_J": robot.get("E_impact_loss", 0.0),
+        "E_friction_loss_J": -robot.get("W_friction", 0.0),
         "E_el_per_step_J": e_el / steps if steps > 0 else float("nan"),
         "energy_per_metre_J_per_m": per_m,
         "cost_of_transport": per_m / weight if distance > 0 else float("nan"),

@@ -103,6 +103,11 @@ is held the ``R2x``, ``R2y`` columns carry its reaction, which must stay in the 
 the gait-1 optimum at 0.2 m/s with the electric drive: its toe comes back after every exchange, and the walk that
 fell at the first one completes 4 steps. A flat touchdown that leaves the old stance foot turning down about its
 toe (heel up) takes the same contact at once: the impact is followed by the ``"rear_toe"`` one at the same instant.
+Where the held toe's reaction leaves the friction cone it slides (:attr:`CoSimSettings.rear_toe_sliding`, on by
+default): Coulomb friction μ R2y against the slip, until it stops (held again) or lets go; ``R2x`` is then the
+friction force and the cumulative ``W_friction`` column its work, a loss in the robot balance. Measured on the
+chapter-5 gait-1 walks with the electric drive: the toes slide micrometres, their friction work is micro- to
+milli-joules, and 35 of the 63 walks that stopped on that cone as a slip complete 4 steps.
 
 Stops are statuses, never exceptions: a walk ends ``"completed"`` after N steps, or with
 ``"fall"`` (no flat touchdown, a swing point through the ground, the hip below
@@ -247,6 +252,12 @@ class CoSimSettings:
             turning down about its toe (heel up, toe 1–5 mm/s down in chapter-5 gait-1 walks at 1.2–1.4 m/s,
             where (4.23) stopped them) is followed at once by the same impact and contact. False: such a toe is a
             fall or a (4.23) violation.
+        rear_toe_sliding: with the contact, a held toe whose reaction leaves the friction cone (4.19) slides on the
+            ground with Coulomb friction μ R2y against the slip until it stops or lets go
+            (``WalkSettings.rear_toe_sliding``); its friction work is the timeseries' cumulative ``W_friction``,
+            booked in the robot balance and the summary's ``E_friction_loss_J``. Measured on the chapter-5 gait-1
+            walks with the electric drive: 63 of them stopped on that cone at the first exchange, the toe asked for
+            |R2x|/R2y ≈ 1.0–2 against μ = 0.9. False: leaving the cone is a slip, a stop.
         progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
     """
 
@@ -267,6 +278,7 @@ class CoSimSettings:
     feed_forward_lead: float | None = None
     zmp_guard: float | None = ZMP_GUARD_MARGIN
     rear_toe_contact: bool = True
+    rear_toe_sliding: bool = True
     progress: Callable[[float, int], None] | None = None
 
     def __post_init__(self) -> None:
@@ -768,6 +780,7 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
         tangential_touchdown=settings.tangential_touchdown if _lands_at_rest(reference) else 0.0,
         impulse_tolerance=settings.impulse_tolerance,
         rear_toe_contact=settings.rear_toe_contact,
+        rear_toe_sliding=settings.rear_toe_sliding and settings.rear_toe_contact,
     )
     q0, dq0 = reference.initial_state()
     aborted = ""

@@ -122,6 +122,7 @@ def plot(result: CoSimResult, table: pd.DataFrame, robot: dict, out: Path) -> No
         "actuator work": robot["W_actuators"],
         "impact loss": -robot["E_impact_loss"],
         "spring engagement": robot.get("E_spring_switch", 0.0),
+        "toe friction": robot.get("W_friction", 0.0),
         "residual": robot["residual"],
     }
     bx.bar(list(parts), list(parts.values()), color=["C0", "C1", "C3", "C2", "C7"])

@@ -120,6 +120,7 @@ import exudyn as exu
 import numpy as np
 from exudyn.itemInterface import (
     CoordinateConstraint,
+    LoadForceVector,
     MarkerBodyPosition,
     MarkerKinematicTreeRigid,
     MarkerNodeCoordinate,
@@ -354,7 +355,10 @@ class PhaseRecord:
         z, dz: ``(m, 9)`` the same samples in tree coordinates.
         contact_event: what ``event`` is when it is not a touchdown: ``"rear_toe"`` (the point came back onto the
             ground before it had left it, ``contacts``) or ``"release"`` (the rear-toe contact let go,
-            the rear-toe model); None otherwise.
+            the rear-toe model), ``"slide"`` (the held toe's reaction left the friction cone, ``toe_cone``),
+            ``"stick"`` (the sliding toe stopped, ``toe_friction``); None otherwise.
+        toe_force: ``(m,)`` the sliding rear-toe model's friction force on toe 2 (N, x), held from each sample on
+            (the last sample repeats the last value); None in the other models.
     """
 
     t: np.ndarray
@@ -369,6 +373,7 @@ class PhaseRecord:
     z: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     dz: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     contact_event: str | None = None
+    toe_force: np.ndarray | None = None
 
 
 #: Event refinement: stop when the event point is this close to the ground (m).
@@ -410,9 +415,11 @@ class ExudynBiped:
         rear_toe: single support only: the rear-toe model, with toe 2 held on the ground as well (the rear-toe
             contact of :mod:`multibody.exudyn_simulation`; a phase ends where the toe's reaction lets go,
             :meth:`simulate`). A separate model, so that the plain single support carries no toe joint.
+        toe_slide: with ``rear_toe``: the sliding rear-toe model. The toe is held on the ground in y only, and a
+            horizontal Coulomb friction force acts on it (:meth:`simulate`, ``toe_friction``).
 
     Attributes:
-        support, params, springs, settings, rear_toe: as given.
+        support, params, springs, settings, rear_toe, toe_slide: as given.
         coordinates: names of the multibody coordinates ``q``.
         S: ``(9, k)`` tree coordinates from multibody coordinates, z = S q.
         P: ``(6, 9)`` relative joint angles (3.28) from tree coordinates, θ = P z.
@@ -433,11 +440,15 @@ class ExudynBiped:
         springs: Springs | None = None,
         settings: SolverSettings | None = None,
         rear_toe: bool = False,
+        toe_slide: bool = False,
     ) -> None:
         self.support = choice("support", support, SUPPORTS)
         if rear_toe and self.support != "single":
             raise ValueError("rear_toe: the rear-toe contact belongs to the single-support model")
+        if toe_slide and not rear_toe:
+            raise ValueError("toe_slide: only the rear-toe model (rear_toe=True) has a toe that slides")
         self.rear_toe = bool(rear_toe)
+        self.toe_slide = bool(toe_slide)
         if not isinstance(params, BipedParameters):
             raise ValueError(f"params must be a BipedParameters, got {type(params).__name__}")
         if springs is not None and not isinstance(springs, Springs):
@@ -541,9 +552,16 @@ class ExudynBiped:
             # (measured: 239 against 111 µs per single-support step of the co-simulation benchmark's plant).
             ground = mbs.AddObject(ObjectGround())
             self._toe_ground = mbs.AddMarker(MarkerBodyPosition(bodyNumber=ground, localPosition=[0.0, 0.0, 0.0]))
+            axes = [0, 1, 0] if self.toe_slide else [1, 1, 0]  # sliding: the ground holds the toe's height only
             self._toe = mbs.AddObject(
-                SphericalJoint(markerNumbers=[self._toe_ground, self._markers["toe2"]], constrainedAxes=[1, 1, 0])
+                SphericalJoint(markerNumbers=[self._toe_ground, self._markers["toe2"]], constrainedAxes=axes)
             )
+        #: the sliding toe's friction force, set per step (_PhaseRun); None in the other models
+        self._toe_load = (
+            mbs.AddLoad(LoadForceVector(markerNumber=self._markers["toe2"], loadVector=[0.0, 0.0, 0.0]))
+            if self.toe_slide
+            else None
+        )
         # Knee lock (stance knee θ2), inactive unless a phase asks for it.
         self._knee = None
         if self.support != "floating":
@@ -915,6 +933,8 @@ class ExudynBiped:
         ground_check: bool = True,
         tangential_touchdown: float = 0.0,
         contacts: tuple[str, ...] = (),
+        toe_cone: float | None = None,
+        toe_friction: tuple[float, float] | None = None,
     ) -> PhaseRecord:
         """Integrate one contact phase with Exudyn's implicit solver from (q0, q̇0) for ``duration`` or until an event.
 
@@ -949,6 +969,14 @@ class ExudynBiped:
                 left it is a contact, not a violation: the phase ends where the point reaches y = 0
                 (``contact_event="rear_toe"``), located as an event, or at the last sample if that one is
                 already within :data:`CONTACT_TOLERANCE` below the ground.
+            toe_cone: the rear-toe model (toe held in x and y): μ; the phase also ends at the first sample whose
+                toe reaction leaves the friction cone, |R2x| > μ R2y with R2y > 0 (``contact_event="slide"``):
+                from there the toe slides. None: no such end (the caller checks the cone).
+            toe_friction: the sliding rear-toe model (``toe_slide``), required there: ``(c, N0)``. Over each step the
+                horizontal force c·R2y acts on toe 2, with R2y the normal reaction at the step's start (N0 at the
+                phase start; c = ±μ, signed against the slip, so the toe slides towards −sign(c)). The phase ends
+                at the first sample where the toe no longer moves that way, c·ẋ_toe ≥ 0 (``contact_event="stick"``),
+                or where R2y ≤ 0 (``"release"``). The force is recorded per sample (:attr:`PhaseRecord.toe_force`).
 
         The rear-toe model (``ExudynBiped("single", rear_toe=True)``) holds toe 2 on the ground where it is (it must
         be there and at rest), foot 2 free to turn about it: the rear-toe contact of a leaving foot that came back
@@ -979,6 +1007,16 @@ class ExudynBiped:
             raise ValueError("knee_lock: the floating model has no stance knee to lock")
         if not set(contacts) <= {"toe2"} or not set(contacts) <= set(events):
             raise ValueError(f"contacts: only 'toe2', as one of the events, can start a contact; got {contacts}")
+        if toe_cone is not None and not (
+            self.rear_toe and not self.toe_slide and isinstance(toe_cone, (int, float)) and toe_cone > 0
+        ):
+            raise ValueError(f"toe_cone: a friction coefficient > 0 for the held rear-toe model, got {toe_cone!r}")
+        if self.toe_slide != (toe_friction is not None):
+            raise ValueError("toe_friction: (c, N0) is required by the sliding rear-toe model and only there")
+        if toe_friction is not None:
+            c, n0 = (float(v) for v in toe_friction)
+            if not (math.isfinite(c) and c != 0.0 and math.isfinite(n0) and n0 >= 0.0):
+                raise ValueError(f"toe_friction: (c ≠ 0, N0 ≥ 0) finite, got {toe_friction!r}")
         if self.settings.method == "rk44" and (self.support != "single" or knee_lock or self.rear_toe):
             raise ValueError(
                 "settings: method 'rk44' integrates the unconstrained single-support chain; "
@@ -1005,6 +1043,8 @@ class ExudynBiped:
             bool(ground_check),
             float(tangential_touchdown),
             tuple(contacts),
+            toe_cone,
+            toe_friction,
         )
         embed = run.sys.embed.T  # tree coordinates → coordinates of the integrated system
         return run.execute(embed @ z0, embed @ dz0, float(duration))
@@ -1156,6 +1196,8 @@ class _PhaseRun:
         ground_check: bool,
         tangential: float = 0.0,
         contacts: tuple[str, ...] = (),
+        toe_cone: float | None = None,
+        toe_friction: tuple[float, float] | None = None,
     ) -> None:
         self.model, self.torque, self.sampling, self.t0 = model, torque, sampling, t0
         self.events, self.watch, self.knee_lock, self.ground_check = events, watch, knee_lock, ground_check
@@ -1164,6 +1206,16 @@ class _PhaseRun:
         #: points of ``events`` whose sinking starts a rear-toe contact; the rear-toe model's toe reaction row
         self.contacts = contacts
         self.toe_y = int(model.multiplier_layout()["toe"][1]) if model.rear_toe else -1
+        self.toe_x = int(model.multiplier_layout()["toe"][0]) if model.rear_toe else -1
+        #: the held toe's friction coefficient for the "slide" end (simulate's toe_cone), or None
+        self.toe_cone = toe_cone
+        #: the sliding toe: signed coefficient c and the force held over the running step (N); per-sample forces
+        self.toe_c, self.toe_f = (
+            (float(toe_friction[0]), float(toe_friction[0]) * float(toe_friction[1]))
+            if (toe_friction is not None)
+            else (0.0, 0.0)
+        )
+        self.toe_forces: list[float] = []
         self.explicit = model.settings.method == "rk44"
         self.sys = model._rooted if self.explicit else model._main
         self.h = model.settings.step
@@ -1249,6 +1301,9 @@ class _PhaseRun:
                 mbs.SetObjectParameter(self.sys.tree, "jointForceVector", self.PT @ self.held)
                 self.set_damping()
                 self.samples[k] = (*self.samples[k][:5], self.held.copy())
+            if self.model.toe_slide and k > 0:  # Coulomb friction from the normal reaction at the step's start
+                self.set_toe_force(self.toe_c * max(self.toe_normal_reaction(self.samples[k][4]), 0.0))
+                self.toe_forces[k] = self.toe_f
             return True
         except BaseException as exc:
             self.error = exc
@@ -1260,6 +1315,7 @@ class _PhaseRun:
         lam = np.array(sd.GetAECoordinates())
         self.samples.append((t, x, dx, ddx, lam, self.held.copy()))
         self.heights.append(self.point_heights())
+        self.toe_forces.append(self.toe_f)
 
     def height(self, name: str) -> float:
         pos = self.sys.mbs.GetMarkerOutput(
@@ -1270,15 +1326,37 @@ class _PhaseRun:
     def point_heights(self) -> np.ndarray:
         return np.array([self.height(p) for p in (*self.events, *self.watch)])
 
+    def set_toe_force(self, force: float) -> None:
+        """The sliding toe's friction force (N, x) over the coming step."""
+        self.toe_f = force
+        self.sys.mbs.SetLoadParameter(self.model._toe_load, "loadVector", [force, 0.0, 0.0])
+
+    def toe_tangential_reaction(self, lam: np.ndarray) -> float:
+        """R2x (N) of the held rear-toe contact from Exudyn's multipliers (see :meth:`toe_normal_reaction`)."""
+        return -float(lam[self.toe_x])
+
     def toe_normal_reaction(self, lam: np.ndarray) -> float:
         """R2y (N) of the rear-toe contact from Exudyn's multipliers (M z̈ = f − C_zᵀ λ: the reaction is −λ)."""
         return -float(lam[self.toe_y])
 
     def check_points(self, k: int) -> bool:
         """Continue (True) or stop (False) after sample k; sets ``self.stop``."""
-        if self.model.rear_toe and self.toe_normal_reaction(self.samples[k][4]) <= 0.0:
-            self.stop = ("release", "toe2")
-            return False
+        if self.model.rear_toe:
+            lam = self.samples[k][4]
+            normal = self.toe_normal_reaction(lam)
+            if normal <= 0.0:
+                self.stop = ("release", "toe2")
+                return False
+            if self.toe_cone is not None and abs(self.toe_tangential_reaction(lam)) > self.toe_cone * normal:
+                self.stop = ("slide", "toe2")
+                return False
+            if self.model.toe_slide and k > 0:
+                velocity = self.sys.mbs.GetMarkerOutput(
+                    self.sys.markers["toe2"], exu.OutputVariableType.Velocity, exu.ConfigurationType.Current
+                )
+                if self.toe_c * float(velocity[0]) >= 0.0:
+                    self.stop = ("stick", "toe2")
+                    return False
         heights = self.heights[k]
         for i, name in enumerate(self.events):
             if (
@@ -1353,6 +1431,8 @@ class _PhaseRun:
                 self.held = self.law(self.t0, x0, dx0)
                 self.set_damping()
             mbs.SetObjectParameter(tree, "jointForceVector", self.PT @ self.held)
+            if self.model.toe_slide:
+                self.set_toe_force(self.toe_f)  # c N0: the step from the phase start
             ok = self.solve(x0, dx0, self.t0, n_steps, self.h)
             if not ok and self.stop is None:
                 status, reason = "solver_failure", self.failure
@@ -1364,8 +1444,8 @@ class _PhaseRun:
                 event = self.stop[1]
                 self.samples.pop()
                 self.heights.pop()
-            elif self.stop[0] == "release":  # at the sample: the reaction jumps with the held torque (docstring)
-                event, contact = self.stop[1], "release"
+            elif self.stop[0] in ("release", "slide", "stick"):  # at the sample, not located (docstring)
+                event, contact = self.stop[1], self.stop[0]
             elif self.stop[0] == "contact" and len(self.samples) > 1:
                 event, contact = self.stop[1], "rear_toe"
                 if self.heights[-2][self.events.index(event)] > 0.0:
@@ -1383,8 +1463,12 @@ class _PhaseRun:
             mbs.SetObjectParameter(tree, "forceUserFunction", 0)
             mbs.SetObjectParameter(tree, "jointForceVector", np.zeros(self.PT.shape[0]))
             self.set_damping(reset=True)
+            if self.model.toe_slide:
+                mbs.SetLoadParameter(self.model._toe_load, "loadVector", [0.0, 0.0, 0.0])
         record = self.result(event, status, reason)
         record.contact_event = contact
+        if self.model.toe_slide:
+            record.toe_force = np.array(self.toe_forces[: len(record.t)])
         return record
 
     def locate_event(self, name: str) -> tuple[str, str]:

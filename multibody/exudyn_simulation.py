@@ -45,6 +45,16 @@ the old stance foot turning about its toe, heel up and toe down faster than (4.2
 toe 2 held. Off (the default), such a toe is a violation, ``"went below the ground without leaving it"`` or
 (4.23).
 
+Sliding rear toe (``WalkSettings.rear_toe_sliding``, with the contact). Where the held toe's reaction leaves the
+friction cone, |R2x| > μ R2y, the held phase ends at that sample and the toe slides from there: the sliding
+rear-toe model (``ExudynBiped("single", rear_toe=True, toe_slide=True)``) keeps its height on the ground and
+applies the Coulomb force c R2y in x, c = μ with the sign of the R2x the ground could not give (so it opposes the
+slip), R2y that of the step's start. The slide ends where the toe stops, c ẋ_toe ≥ 0 at a sample (a ``"rear_toe"``
+impact holds it again, taking up what is left of its speed; it counts as a contact of the step), or where R2y ≤ 0
+(it lets go). The column ``W_friction`` is the friction work since the walk's start (J, ≤ 0): the robot's
+mechanical energy changes by the actuators' work, the impacts and it. While it slides ``R2x`` is the friction force.
+Off, leaving the cone is a violation (4.19), as for any contact.
+
 A violation ends the walk with ``status="violation"``, its time and reason (or, with
 ``stop_on_violation=False``, is collected and the walk goes on); nothing raises from inside the
 simulation except a faulty torque law.
@@ -112,6 +122,9 @@ class WalkSettings:
         rear_toe_contact: a leaving foot whose toe comes back onto the ground before it has left, or that a flat
             impact leaves turning down about its toe, is held there (module docstring, "Rear-toe contact"); False:
             that is a violation.
+        rear_toe_sliding: with ``rear_toe_contact``: where the held toe's reaction leaves the friction cone it
+            slides, with Coulomb friction μ R2y against the slip, until it stops (held again) or lets go (module
+            docstring, "Sliding rear toe"); False: leaving the cone is a violation (4.19).
     """
 
     gait: str = "flat"
@@ -128,6 +141,7 @@ class WalkSettings:
     tangential_touchdown: float = 0.0
     impulse_tolerance: float = 0.0
     rear_toe_contact: bool = False
+    rear_toe_sliding: bool = False
 
     def __post_init__(self) -> None:
         choice("WalkSettings.gait", self.gait, GAITS)
@@ -152,6 +166,8 @@ class WalkSettings:
             raise ValueError(f"WalkSettings.solver must be a SolverSettings, got {type(self.solver).__name__}")
         if self.solver.method == "rk44" and self.knee_lock:
             raise ValueError("WalkSettings.knee_lock needs solver method 'trapezoidal' (the lock is a constraint)")
+        if self.rear_toe_sliding and not self.rear_toe_contact:
+            raise ValueError("WalkSettings.rear_toe_sliding needs rear_toe_contact (a toe must be held to slide)")
         if self.solver.method == "rk44" and self.rear_toe_contact:
             raise ValueError("WalkSettings.rear_toe_contact needs solver method 'trapezoidal' (a constraint)")
 
@@ -209,6 +225,7 @@ SAMPLE_COLUMNS: tuple[str, ...] = (
     "R2y",
     "zmp",
     "knee_lock_torque",
+    "W_friction",
 )
 
 
@@ -247,6 +264,10 @@ class _Walk:
         }
         if settings.rear_toe_contact:  # single support with toe 2 held (module docstring, "Rear-toe contact")
             self.models["rear_toe"] = ExudynBiped("single", params, springs, settings.solver, rear_toe=True)
+        if settings.rear_toe_sliding:  # and with toe 2 sliding on the ground
+            self.models["rear_toe_slide"] = ExudynBiped(
+                "single", params, springs, settings.solver, rear_toe=True, toe_slide=True
+            )
         if settings.gait == "heel_toe":  # the closed loop needs the implicit solver whatever single support uses
             implicit = dataclasses.replace(settings.solver, method="trapezoidal")
             self.models["double"] = ExudynBiped("double", params, springs, implicit)
@@ -261,6 +282,12 @@ class _Walk:
         #: the phase holds the rear toe (WalkSettings.rear_toe_contact); contacts taken up in this step
         self.toe_held = False
         self.rear_toe_contacts = 0
+        #: the held toe slides (WalkSettings.rear_toe_sliding): its signed friction coefficient c = ±μ, 0 when it
+        #: sticks; and the normal reaction the slide starts with (N)
+        self.toe_slide = 0.0
+        self.toe_normal = 0.0
+        #: the friction work of the sliding toe since the walk's start (J, ≤ 0)
+        self.w_friction = 0.0
 
     # -------------------------------------------------------------- checks
     def violate(self, t: float, reason: str) -> None:
@@ -280,8 +307,10 @@ class _Walk:
         if support == "single" and self.toe_held:
             r2 = forces["R2"]
             cone = np.abs(r2[:, 0]) > mu * r2[:, 1]
-            if rec.contact_event == "release":
-                cone[-1] = False  # R2y ≤ 0 there: the toe lets go
+            if rec.contact_event in ("release", "slide"):
+                cone[-1] = False  # R2y ≤ 0 there: the toe lets go; or it starts to slide from there
+            if self.toe_slide:
+                cone[:] = False  # sliding: the friction force is on the cone, μ R2y of the step's start
             bad.append((cone, f"rear-toe contact: reaction outside the friction cone μ = {mu} (4.19)"))
         if support == "single":
             outside = (zmp < -p.l_p) | (zmp > p.toe_length)
@@ -370,8 +399,10 @@ class _Walk:
 
     # -------------------------------------------------------------- phases
     def model(self, support: str) -> ExudynBiped:
-        """The model of a phase: the support's, or the rear-toe model while toe 2 is held."""
-        return self.models["rear_toe" if support == "single" and self.toe_held else support]
+        """The model of a phase: the support's, or the rear-toe model while toe 2 is held (sliding or not)."""
+        if support == "single" and self.toe_held:
+            return self.models["rear_toe_slide" if self.toe_slide else "rear_toe"]
+        return self.models[support]
 
     def record(self, support: str, rec: PhaseRecord) -> tuple[dict, float]:
         """Append the phase's samples to the table; returns the contact forces and the rear-toe ground x."""
@@ -385,6 +416,8 @@ class _Walk:
             with np.errstate(divide="ignore", invalid="ignore"):
                 zmp = (m1 - self.p.h_p * r1[:, 0]) / r1[:, 1]  # the stance foot's own (4.18)
             r2 = forces["R2"] if self.toe_held else np.full((n, 2), np.nan)
+            if self.toe_slide and n:
+                r2 = np.column_stack([rec.toe_force[:n], r2[:, 1]])  # the friction force is the ground's x force
         else:
             r1, r2, m1 = forces["R1"], forces["R2"], np.full(n, np.nan)
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -405,8 +438,24 @@ class _Walk:
         for i in range(6):
             data[f"Gamma{i + 1}"] = rec.torque[:n, i]
         data.update(R1x=r1[:, 0], R1y=r1[:, 1], M1=m1, R2x=r2[:, 0], R2y=r2[:, 1], zmp=zmp, knee_lock_torque=knee)
+        data["W_friction"] = self.friction_work(model, rec, n)
         self.rows.append(pd.DataFrame(data, columns=list(SAMPLE_COLUMNS)))
         return {"R1": r1, "R2": r2, "zmp": zmp}, toe_x
+
+    def friction_work(self, model: ExudynBiped, rec: PhaseRecord, n: int) -> np.ndarray:
+        """The sliding toe's friction work since the walk's start at each of the phase's n samples (J).
+
+        The force F_k is held from sample k on; the trapezoidal rule takes the accelerations at both ends of a
+        step, the start's with the previous step's force, so step k's force acts as ½ (F_k−1 + F_k) (F_−1 = F_0:
+        the solver starts with F_0 in place), over the toe's displacement Δx_k."""
+        work = np.full(n, self.w_friction)
+        if self.toe_slide and n > 1:
+            x = model.point_positions(rec.q[:n], ("toe2",))["toe2"][:, 0]
+            force = rec.toe_force[:n]
+            mean = 0.5 * (np.concatenate([force[:1], force[:-2]]) + force[:-1])
+            work[1:] += np.cumsum(mean * np.diff(x))
+            self.w_friction = float(work[-1])
+        return work
 
     def run_phase(
         self, support: str, q: np.ndarray, dq: np.ndarray, t: float, continuing: bool = False
@@ -432,6 +481,12 @@ class _Walk:
         duration = min(self.s.max_phase_duration, self.s.t_end - t)
         knee = self.s.knee_lock and support == "single"
         tangential = self.s.tangential_touchdown if support == "single" else 0.0
+        cone = friction = None
+        if support == "single" and self.toe_held and self.s.rear_toe_sliding:
+            if self.toe_slide:
+                friction = (self.toe_slide, self.toe_normal)
+            else:
+                cone = self.p.mu
         rec = model.simulate(
             q,
             dq,
@@ -445,6 +500,8 @@ class _Walk:
             ground_check=self.s.check_contacts,
             tangential_touchdown=tangential,
             contacts=contacts,
+            toe_cone=cone,
+            toe_friction=friction,
         )
         forces, toe_x = self.record(support, rec)
         first = self.check_samples(support, rec, forces, toe_x)
@@ -542,8 +599,20 @@ class _Walk:
         """A rear-toe contact taken up (its impact) or let go: the single support goes on, held or free."""
         t = float(rec.t[-1])
         if rec.contact_event == "release":
-            self.toe_held = False
+            self.toe_held, self.toe_slide = False, 0.0
             return ("single", rec.q[-1], rec.dq[-1])
+        if rec.contact_event == "slide":  # the held toe's reaction left the cone: it slides against R2x's pull
+            r2 = self.model("single").reactions(rec.lam[-1:])["R2"][0]
+            self.toe_slide, self.toe_normal = math.copysign(self.p.mu, float(r2[0])), float(r2[1])
+            # The held toe's speed at a sample is zero only to the index-3 solver's rounding (measured 1.5e-6 m/s):
+            # the rear-toe impact map takes it up before the slide starts from rest, as the sliding model needs.
+            qg, dqg = self.models["single"].general_state(rec.q[-1], rec.dq[-1])
+            kind = "rear_toe_knee_locked" if self.s.knee_lock else "rear_toe"
+            dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
+            self.log_event(t, kind, "toe2", qg, dqg, dq_plus, impulse, labels, diff)
+            return ("single", qg[1:7], dq_plus[1:7])
+        if rec.contact_event == "stick":  # the sliding toe stopped: held again (the impact takes its last speed)
+            self.toe_slide = 0.0
         self.rear_toe_contacts += 1
         if self.rear_toe_contacts > MAX_REAR_TOE_CONTACTS:
             self.violate(t, f"toe 2 came back onto the ground more than {MAX_REAR_TOE_CONTACTS} times in one step")
@@ -587,7 +656,7 @@ class _Walk:
         """Impact and relabelling after a phase's event: the next phase, or a terminal status."""
         if rec.contact_event is not None:
             return self.rear_toe(rec)
-        self.toe_held, self.rear_toe_contacts = False, 0
+        self.toe_held, self.rear_toe_contacts, self.toe_slide = False, 0, 0.0
         t, point = float(rec.t[-1]), rec.event
         model = self.models[support]
         qg, dqg = model.general_state(rec.q[-1], rec.dq[-1])

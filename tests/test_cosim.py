@@ -716,3 +716,35 @@ def test_a_leaving_toe_that_comes_back_is_held_by_the_ground() -> None:
     off = run_cosim(reference, CoSimSettings(n_steps=4, actuator=electric, rear_toe_contact=False))
     assert off.status == "fall" and "toe2 went below the ground" in off.reason
     assert off.t_status == pytest.approx(float(contacts["t"].iloc[0]), abs=2e-3)
+
+
+def test_a_held_toe_that_leaves_its_friction_cone_slides_and_the_walk_goes_on() -> None:
+    """The gait-1 optimum at 0.9 m/s with the electric drive: after every exchange the old stance toe is held, and its
+    reaction leaves the friction cone (4.19) within the first ms (|R2x|/R2y ≈ 1.1 against μ = 0.9). With the sliding
+    rear toe (default) it slides with Coulomb friction μ R2y, the force of each step from the normal reaction at its
+    start, and stops or lets go; the walk completes 4 steps, the friction work (≤ 0, micro-joules for a slide of
+    micrometres) is booked in the robot balance, which closes. Without sliding the same walk stops there as a slip."""
+    from studies.gait.cases import CaseOptions
+    from studies.gait.optimize import OptimizerSettings, optimize_gait
+
+    result = optimize_gait(1, 0.9, CaseOptions("A"), "torque", OptimizerSettings(starts=2))
+    assert result.ok, result.message
+    reference = _reference(result)
+    electric = ActuatorSpec("electric")
+    res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=electric))
+    assert res.status == "completed", res.reason
+    frame = res.timeseries
+    robot = robot_balance(frame, res.events)
+    assert robot["W_friction"] < 0.0 and robot["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    assert robot["W_friction"] == pytest.approx(frame["W_friction"].iloc[-1] - frame["W_friction"].iloc[0], abs=0)
+    sliding = frame["W_friction"].diff().fillna(0.0) != 0.0  # the samples a slide moved the toe to
+    assert sliding.any()
+    # In a sliding phase the force held from each sample on is μ R2y there; the first sample's is the held toe's last
+    # normal reaction, from which the slide starts, and the last (where it stops or lets go) repeats the one before.
+    slides = frame[frame["phase"].isin(frame.loc[sliding, "phase"])]
+    inner = (slides.groupby("phase").cumcount() > 0) & (slides.groupby("phase").cumcount(ascending=False) > 0)
+    later = slides[inner]
+    assert len(later) >= 3
+    np.testing.assert_allclose(later["R2x"].abs(), HYDROID.mu * later["R2y"].clip(lower=0.0), rtol=1e-12, atol=1e-12)
+    stick = run_cosim(reference, CoSimSettings(n_steps=4, actuator=electric, rear_toe_sliding=False))
+    assert stick.status == "slip" and "rear-toe contact" in stick.reason and stick.steps_completed == 1

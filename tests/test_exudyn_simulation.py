@@ -10,6 +10,7 @@ not a design accident).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -492,6 +493,16 @@ def test_a_violation_in_double_support_matches_the_recorded_reactions(biped: Bip
             lambda: WalkSettings(rear_toe_contact=True, solver=SolverSettings(method="rk44")),
             "WalkSettings.rear_toe_contact needs solver method 'trapezoidal'",
         ),
+        (lambda: WalkSettings(rear_toe_sliding=True), "rear_toe_sliding needs rear_toe_contact"),
+        (lambda: ExudynBiped("single", toe_slide=True), "toe_slide: only the rear-toe model"),
+        (
+            lambda: ExudynBiped("single", rear_toe=True, toe_slide=True).simulate(np.zeros(6), np.zeros(6), 0.01),
+            r"toe_friction: \(c, N0\) is required",
+        ),
+        (
+            lambda: ExudynBiped("single", rear_toe=True).simulate(np.zeros(6), np.zeros(6), 0.01, toe_cone=-1.0),
+            "toe_cone: a friction coefficient > 0",
+        ),
     ],
 )
 def test_bad_walk_input_is_a_value_error(call, match: str) -> None:
@@ -636,3 +647,88 @@ def test_a_flat_touchdown_that_leaves_the_old_toe_moving_down_is_caught_by_the_g
     after = floating.point_velocities(qg_next, dqg_next, ("toe2", "heel1", "toe1"))
     assert max(np.abs(v).max() for v in after.values()) < 1e-12, "toe 2 and foot 1 at rest"
     assert floating.kinetic_energy(q_next, dqg_next) <= floating.kinetic_energy(q_next, dq_next) * (1 + 1e-12)
+
+
+# ------------------------------------------------------------------------------------------- sliding rear toe
+#: The sliding rear toe against the analytic model with the Coulomb force as an applied load: accelerations (rad/s²)
+#: and the normal reaction (relative to the weight). Measured on the test's five states: 4.4e-8 and 1.9e-12.
+TOE_SLIDE_ACCELERATION = 1e-7
+TOE_SLIDE_REACTION = 1e-8
+#: The sliding toe's energy balance, ΔE − W_actuators − W_friction, relative to the gross work, at h = 0.25 ms: the
+#: trapezoidal rule's error over the test's slide (measured 5.5e-5).
+TOE_SLIDE_BALANCE = 1e-4
+
+
+def test_sliding_rear_toe_agrees_with_the_analytic_dynamics(biped: Biped, rng: np.random.Generator) -> None:
+    """The sliding model holds toe 2 in y only and loads it with F = c N0 in x: Exudyn's accelerations and normal
+    multiplier at the phase start solve A q̈ + C q̇ + G = Bᵀ Γ + J_yᵀ R2y + J_xᵀ F, J_y q̈ + J̇_y q̇ = 0."""
+    q, dq = _toe_contact_states(biped, rng, 5)
+    torque = rng.uniform(-20.0, 20.0, 6)
+    eb = ExudynBiped("single", rear_toe=True, toe_slide=True)
+    chain = biped.chain("single")
+    actuation = biped.actuation_matrix("single")
+    c, n0 = -0.9, 40.0
+    for qi, dqi in zip(q, dq, strict=True):
+        rec = eb.simulate(qi, dqi, 1e-3, lambda t, x, v: torque, "step", toe_friction=(c, n0), ground_check=False)
+        assert rec.toe_force[0] == c * n0
+        mass = biped.mass_matrix(qi, "single")
+        bias = biped.coriolis_matrix(qi, dqi, "single") @ dqi + biped.gravity_vector(qi, "single")
+        jac = biped.jacobian("toe2", qi, "single")
+        drift = chain.accelerations(qi[None], dqi[None], np.zeros((1, 6)), [chain.point_index("toe2")])[0, 0]
+        kkt = np.block([[mass, -jac[1:].T], [jac[1:], np.zeros((1, 1))]])
+        rhs = np.concatenate([actuation @ torque - bias + jac[0] * c * n0, -drift[1:]])
+        sol = np.linalg.solve(kkt, rhs)
+        assert np.max(np.abs(rec.ddq[0] - sol[:6])) < TOE_SLIDE_ACCELERATION
+        normal = eb.reactions(rec.lam[:1])["R2"][0, 1]
+        assert abs(normal - sol[6]) / biped.params.weight < TOE_SLIDE_REACTION
+
+
+def test_a_held_toe_slides_where_its_reaction_leaves_the_cone_and_loses_its_friction_work(
+    biped: Biped, rng: np.random.Generator
+) -> None:
+    """``toe_cone``: the held phase ends (``"slide"``) at the first sample with |R2x| > μ R2y. The sliding phase from
+    there (c = μ with R2x's sign) keeps the toe on the ground, the friction opposes the slip, and the robot's energy
+    changes by the actuators' work plus the friction work ½ (F_k−1 + F_k) Δx_k (:meth:`_Walk.friction_work`)."""
+    from multibody import HYDROID
+    from multibody.exudyn_simulation import _Walk
+
+    mu = HYDROID.mu
+    # The swing ankle presses the toe down (inside the cone at the start: these passive states are outside it), then
+    # the swing hip's growing torque drives the rear leg on until the toe's reaction leaves the cone.
+    press = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -40.0])
+    push = press + np.array([0.0, 0.0, 0.0, 0.0, -80.0, 0.0])
+    held = ExudynBiped("single", rear_toe=True)
+    q = _toe_contact_states(biped, rng, 1)[0]
+    rec = held.simulate(
+        q[0], np.zeros(6), 0.05, lambda t, x, v: press + (push - press) * min(1.0, 20.0 * t), "step", toe_cone=mu
+    )
+    r2 = held.reactions(rec.lam)["R2"]
+    assert rec.contact_event == "slide" and rec.event == "toe2" and rec.t.size > 3
+    assert abs(r2[-1, 0]) > mu * r2[-1, 1] > 0.0 and np.all(np.abs(r2[:-1, 0]) <= mu * r2[:-1, 1])
+    c = math.copysign(mu, r2[-1, 0])
+    balance = {}
+    for h in (1e-3, 2.5e-4):
+        walk = _Walk(
+            WalkSettings(rear_toe_contact=True, rear_toe_sliding=True, solver=SolverSettings(step=h)),
+            HYDROID,
+            None,
+            None,
+        )
+        slide = walk.models["rear_toe_slide"]
+        qg, dqg = walk.models["single"].general_state(rec.q[-1], rec.dq[-1])
+        dq0 = walk.impact("rear_toe", qg, dqg)[0][1:7]  # the held toe's index-3 rounding taken up, as the walk does
+        out = slide.simulate(rec.q[-1], dq0, 0.05, lambda t, x, v: push, "step", toe_friction=(c, r2[-1, 1]))
+        assert out.status == "ok" and out.t.size > 5
+        toe = biped.positions(out.q, "single", ("toe2",))["toe2"]
+        assert np.max(np.abs(toe[:, 1])) < 1e-12, "the toe keeps its height"
+        assert np.all(np.sign(np.diff(toe[:, 0])) == -np.sign(c)), "it slides against the friction force"
+        walk.toe_slide = c
+        work = walk.friction_work(slide, out, out.t.size)
+        assert work[0] == 0.0 and np.all(np.diff(work) < 0.0), "friction only dissipates"
+        energy = slide.energy(out.q, out.dq)
+        theta = out.q @ (slide.P @ slide.S).T
+        actuators = float(push @ (theta[-1] - theta[0]))  # a constant torque: its work is exact
+        balance[h] = abs(energy[-1] - energy[0] - actuators - work[-1]) / (abs(actuators) + abs(work[-1]))
+    # The balance closes as h → 0 (measured 3.1e-3 at 1 ms over this violent slide, R2y from 208 N to a −360 N pull at
+    # its release, and 5.5e-5 at 0.25 ms); the walks' slides are micrometres (cosim tests).
+    assert balance[2.5e-4] < TOE_SLIDE_BALANCE and balance[1e-3] > 8 * balance[2.5e-4], balance

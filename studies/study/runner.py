@@ -73,7 +73,8 @@ UNIT_FORMAT = 1
 #: 8: the summary has the walk's energy per step (cosim.energy.step_table) and its last complete step's E/m.
 #: 9: a leaving toe that comes back onto the ground is held there (CoSimSettings.rear_toe_contact).
 #: 10: a flat touchdown that leaves the old stance toe moving down takes the rear-toe contact at once.
-COSIM_FORMAT = 10
+#: 11: a held rear toe whose reaction leaves the friction cone slides (CoSimSettings.rear_toe_sliding).
+COSIM_FORMAT = 11
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
