@@ -250,9 +250,11 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
     loss = 0.0
     if len(events):
         done = events[events["t"] <= t_last + 1e-12]
-        # An impact at the very end counts only if the walk recorded its post-impact row.
-        if len(done) and done["t"].iloc[-1] >= t_last - 1e-12 and phase[-1] == phase[-2]:
-            done = done.iloc[:-1]
+        # The impacts at the very end count only if the walk recorded their post-impact row: a walk that ends at its
+        # last touchdown has not, and there may be two (a flat touchdown whose old stance toe the ground catches).
+        at_end = (done["t"] >= t_last - 1e-12).to_numpy()
+        if at_end.any() and phase[-1] == phase[-2]:
+            done = done[~at_end]
         loss = float((done["ke_minus"] - done["ke_plus"]).sum())
     energy = timeseries["E_robot"].to_numpy(dtype=float)
     d_e = float(energy[-1] - energy[0])

@@ -748,3 +748,19 @@ def test_a_held_toe_that_leaves_its_friction_cone_slides_and_the_walk_goes_on() 
     np.testing.assert_allclose(later["R2x"].abs(), HYDROID.mu * later["R2y"].clip(lower=0.0), rtol=1e-12, atol=1e-12)
     stick = run_cosim(reference, CoSimSettings(n_steps=4, actuator=electric, rear_toe_sliding=False))
     assert stick.status == "slip" and "rear-toe contact" in stick.reason and stick.steps_completed == 1
+
+
+def test_impacts_at_the_walks_last_instant_count_only_with_their_post_impact_row() -> None:
+    """A walk that ends at its last touchdown records no post-impact row, so the impacts of that instant are not in
+    its energy change and not in the balance: there may be two (a flat touchdown, then the rear-toe impact of the
+    old stance toe the ground catches). With the post-impact row recorded, they count."""
+    n = 4
+    frame = pd.DataFrame({"t": [0.0, 0.001, 0.002, 0.002], "phase": [0, 0, 0, 1], "E_robot": [10.0, 10.0, 10.0, 7.0]})
+    for i in range(1, 7):
+        frame[f"theta_{i}"] = 0.0
+        frame[f"Gamma_{i}"] = 0.0
+    events = pd.DataFrame({"t": [0.002, 0.002], "ke_minus": [5.0, 3.0], "ke_plus": [3.0, 2.0]})
+    with_row = robot_balance(frame, events)
+    assert with_row["E_impact_loss"] == 3.0 and with_row["residual"] == 0.0
+    without_row = robot_balance(frame.iloc[: n - 1], events)
+    assert without_row["E_impact_loss"] == 0.0 and without_row["residual"] == 0.0

@@ -92,7 +92,8 @@ TABLE_COLUMNS: tuple[str, ...] = (
 #: has filled, :func:`cosim.energy.step_table`), cosim_cost_of_transport,
 #: cosim_tracking_error_max_rad, cosim_balance_residual (whole robot, relative), cosim_E_impact_J
 #: (kinetic energy lost in the impacts), cosim_E_spring_switch_J (spring energy gained at the leg exchanges,
-#: :func:`cosim.energy.robot_balance`), cosim_criterion (the criterion the walk is compared with,
+#: :func:`cosim.energy.robot_balance`), cosim_E_friction_J (lost by a rear toe that slid on the ground,
+#: ``CoSimSettings.rear_toe_sliding``; 0 without a slide), cosim_criterion (the criterion the walk is compared with,
 #: :data:`COSIM_COMPARISON`), cosim_criterion_value (its value, J/m) and cosim_vs_criterion_pct =
 #: 100 (E/m co-simulated − criterion) / criterion.
 COSIM_COLUMNS: tuple[str, ...] = (
@@ -112,6 +113,7 @@ COSIM_COLUMNS: tuple[str, ...] = (
     "cosim_balance_residual",
     "cosim_E_impact_J",
     "cosim_E_spring_switch_J",
+    "cosim_E_friction_J",
     "cosim_criterion",
     "cosim_criterion_value",
     "cosim_vs_criterion_pct",
@@ -328,6 +330,7 @@ def _walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
         cosim_balance_residual=float(robot.get("residual_rel", math.nan) or math.nan),
         cosim_E_impact_J=float(robot.get("E_impact_loss", math.nan) or math.nan),
         cosim_E_spring_switch_J=float(robot.get("E_spring_switch", 0.0) or 0.0),
+        cosim_E_friction_J=-float(robot.get("W_friction", 0.0) or 0.0),
     )
     if walk.status == "completed" and (problem := balance_failure(summary)):
         # the co-simulation's physics check (issue #9): a walk whose balances do not close is not reported
@@ -803,6 +806,15 @@ def _cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord]
             f"{_fmt(row.cosim_vs_criterion_pct, 1)} | {_fmt(row.cosim_tracking_error_max_rad)} | "
             f"{_fmt(row.cosim_balance_residual)} |"
         )
+    slid = table[table["cosim_E_friction_J"].fillna(0.0) != 0.0]
+    if len(slid):
+        lines += [
+            "",
+            f"A rear toe slid on the ground in {len(slid)} walks (`CoSimSettings.rear_toe_sliding`): a held toe whose "
+            "reaction left the friction cone slides with Coulomb friction until it stops or lets go. Its friction "
+            f"loss (column `cosim_E_friction_J`) is at most {_fmt(slid['cosim_E_friction_J'].max())} J, against "
+            f"{_fmt(slid['cosim_E_el_J'].min())} J and more of electrical energy in those walks.",
+        ]
     stopped = table[table["cosim_status"] != "completed"]
     if len(stopped):
         lines += ["", "Walks that did not complete:", ""]
