@@ -222,12 +222,15 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
     V_springs(after) − V_springs(before), from the ``E_springs`` column, and the balance reads
     ΔE = W_act − E_impact + E_spring_switch + residual. A rear toe that slides on the ground
     (``CoSimSettings.rear_toe_sliding``) loses its friction work, ``W_friction`` (≤ 0, the samples' cumulative
-    ``W_friction`` column): ΔE = W_act − E_impact + E_spring_switch + W_friction + residual.
+    ``W_friction`` column): ΔE = W_act − E_impact + E_spring_switch + W_friction + residual. A touchdown found
+    within the tangential height (gait 1's zero-velocity landing, gait 3's heel strike) is put on the ground
+    before its impact; the energy that levelling changes is the events' ``E_level``, summed as ``E_levelling``:
+    ΔE = W_act − E_impact + E_spring_switch + W_friction + E_levelling + residual.
 
     Returns:
         ``dE_robot``, ``W_actuators``, ``W_pos``, ``W_neg``, ``E_impact_loss``, ``E_spring_switch``, ``W_friction``,
-        ``residual`` (J) and ``residual_rel`` = |residual| / (W_pos − W_neg + E_impact_loss + |E_spring_switch| +
-        |W_friction|).
+        ``E_levelling``, ``residual`` (J) and ``residual_rel`` = |residual| / (W_pos − W_neg + E_impact_loss +
+        |E_spring_switch| + |W_friction| + |E_levelling|).
     """
     keys = (
         "dE_robot",
@@ -237,6 +240,7 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
         "E_impact_loss",
         "E_spring_switch",
         "W_friction",
+        "E_levelling",
         "residual",
         "residual_rel",
     )
@@ -247,7 +251,7 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
     same = phase[1:] == phase[:-1]
     work = applied_torque(timeseries) * np.diff(theta, axis=0) * same[:, None]
     t_last = float(timeseries["t"].iloc[-1])
-    loss = 0.0
+    loss = levelling = 0.0
     if len(events):
         done = events[events["t"] <= t_last + 1e-12]
         # The impacts at the very end count only if the walk recorded their post-impact row: a walk that ends at its
@@ -256,6 +260,7 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
         if at_end.any() and phase[-1] == phase[-2]:
             done = done[~at_end]
         loss = float((done["ke_minus"] - done["ke_plus"]).sum())
+        levelling = float(done["E_level"].sum()) if "E_level" in done else 0.0
     energy = timeseries["E_robot"].to_numpy(dtype=float)
     d_e = float(energy[-1] - energy[0])
     w = float(work.sum())
@@ -268,12 +273,23 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
     if "W_friction" in timeseries:
         cumulative = timeseries["W_friction"].to_numpy(dtype=float)
         friction = float(cumulative[-1] - cumulative[0])
-    residual = d_e - (w - loss + switch + friction)
-    scale = w_pos - w_neg + loss + abs(switch) + abs(friction)
+    residual = d_e - (w - loss + switch + friction + levelling)
+    scale = w_pos - w_neg + loss + abs(switch) + abs(friction) + abs(levelling)
     return dict(
         zip(
             keys,
-            (d_e, w, w_pos, w_neg, loss, switch, friction, residual, abs(residual) / scale if scale > 0 else 0.0),
+            (
+                d_e,
+                w,
+                w_pos,
+                w_neg,
+                loss,
+                switch,
+                friction,
+                levelling,
+                residual,
+                abs(residual) / scale if scale > 0 else 0.0,
+            ),
             strict=True,
         )
     )

@@ -123,9 +123,10 @@ def plot(result: CoSimResult, table: pd.DataFrame, robot: dict, out: Path) -> No
         "impact loss": -robot["E_impact_loss"],
         "spring engagement": robot.get("E_spring_switch", 0.0),
         "toe friction": robot.get("W_friction", 0.0),
+        "touchdown levelling": robot.get("E_levelling", 0.0),
         "residual": robot["residual"],
     }
-    bx.bar(list(parts), list(parts.values()), color=["C0", "C1", "C3", "C2", "C7"])
+    bx.bar(list(parts), list(parts.values()), color=["C0", "C1", "C3", "C2", "C4", "C5", "C7"])
     bx.tick_params(axis="x", labelrotation=30, labelsize=8)
     bx.set_title(f"robot: residual {robot['residual_rel']:.1e}")
     fig.tight_layout()

@@ -244,6 +244,7 @@ EVENT_COLUMNS: tuple[str, ...] = (
     "ke_plus",
     "impact_map_difference",
     "x_origin",
+    "E_level",
 )
 
 
@@ -257,7 +258,7 @@ class _Walk:
         springs: Springs | None,
         torque: TorqueLaw | None,
     ) -> None:
-        self.s, self.p, self.torque = settings, params, torque
+        self.s, self.p, self.torque, self.springs = settings, params, torque, springs
         self.models = {
             "single": ExudynBiped("single", params, springs, settings.solver),
             "floating": ExudynBiped("floating", params, springs, settings.solver),
@@ -538,7 +539,10 @@ class _Walk:
         impulse: np.ndarray,
         labels: tuple,
         difference: float,
+        level: float = 0.0,
     ) -> None:
+        """Record an impact; ``level``: the change of mechanical energy (J) by putting the touchdown state on the
+        ground before it (:meth:`level_flat_landing`, :meth:`level_heel_strike`), 0 for the other impacts."""
         ke = self.models["floating"].kinetic_energy
         self.events.append(
             {
@@ -555,8 +559,18 @@ class _Walk:
                 "ke_plus": float(ke(qg, dq_plus)),
                 "impact_map_difference": difference,
                 "x_origin": self.x_origin,
+                "E_level": level,
             }
         )
+
+    def level_energy(self, q_level: np.ndarray, q_raw: np.ndarray, dqg: np.ndarray) -> float:
+        """The mechanical energy (3.3), (3.5), (3.23) that levelling a touchdown state adds (J, general coordinates,
+        the same rates): not an impact, not work. Up to 0.1 mm of height (the tangential touchdown), measured up to
+        0.03 J at the knee-locked gait-1 landings; the robot balance books it (``E_level``)."""
+        energy = self.biped.energy(
+            np.stack([q_level, q_raw]), np.stack([dqg, dqg]), support="general", springs=self.springs
+        )
+        return float(energy[0] - energy[1])
 
     def level_flat_landing(self, q_ss: np.ndarray) -> np.ndarray:
         """The single-support state ``(q_p2, q1..q5)`` at a flat touchdown, levelled onto the ground.
@@ -667,9 +681,11 @@ class _Walk:
                     return "violation"
                 kind = "flat_knee_locked" if self.s.knee_lock else "flat"
                 q_level = self.level_flat_landing(rec.q[-1])
+                q_raw = qg
                 qg, _ = model.general_state(q_level, rec.dq[-1])
                 dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
-                self.log_event(t, kind, point, qg, dqg, dq_plus, impulse, labels, diff)
+                level = self.level_energy(qg, q_raw, dqg)
+                self.log_event(t, kind, point, qg, dqg, dq_plus, impulse, labels, diff, level)
                 caught = self.catches_rear_toe(qg, dq_plus)
                 ok = self.check_impact(t, kind, impulse, labels, qg, dq_plus, "toe1" if caught else None)
                 ankle2 = model.point_positions(q_level, ("ankle2",))["ankle2"]
@@ -685,13 +701,16 @@ class _Walk:
                     self.violate(t, f"gait 3 expects a heel strike, but {point} reached the ground first")
                     return "violation"
                 q_ss = rec.q[-1]
+                level = 0.0
                 if self.s.tangential_touchdown > 0:  # a tangential strike leaves the heel up to that high
                     q_ss = self.level_heel_strike(q_ss)
+                    q_raw = qg
                     qg, _ = model.general_state(q_ss, rec.dq[-1])
+                    level = self.level_energy(qg, q_raw, dqg)
                 heel2 = model.point_positions(q_ss, ("heel2",))["heel2"]
                 q_ex, dq_ex = _E @ qg, _E @ dqg  # relabel before the heel impact (4.12)
                 dq_plus, impulse, labels, diff = self.impact("heel", q_ex, dq_ex)
-                self.log_event(t, "heel", point, q_ex, dq_ex, dq_plus, impulse, labels, diff)
+                self.log_event(t, "heel", point, q_ex, dq_ex, dq_plus, impulse, labels, diff, level)
                 ok = self.check_impact(t, "heel", impulse, labels, q_ex, dq_plus)
                 self.x_origin += float(heel2[0])
                 self.steps += 1

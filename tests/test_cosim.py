@@ -657,6 +657,23 @@ def test_support_leg_spring_engagement_is_booked_in_the_robot_balance() -> None:
     assert abs(robot["E_spring_switch"]) > 10 * abs(robot["residual"]), "the term is what closes the balance"
 
 
+def _assert_exchanges_are_booked(frame: pd.DataFrame, events: pd.DataFrame) -> None:
+    """Across every exchange with a recorded post-impact row, the jump of E_robot is what the events book: the
+    levelling of the touchdown state (E_level) minus the kinetic energy of each impact at that instant, to 1e-9 of the
+    robot's energy (about 380 J; measured 1.9e-7 J: the next phase's start state against the impact's, rounding)."""
+    t = frame["t"].to_numpy()
+    energy = frame["E_robot"].to_numpy()
+    instant = np.concatenate([[0], np.cumsum(np.diff(events["t"].to_numpy()) > 1e-12)])  # events of one instant
+    for _, group in events.groupby(instant):
+        t_e = float(group["t"].iloc[0])
+        rows = np.flatnonzero(np.abs(t - t_e) <= 1e-12)  # the pre-impact sample, then the phases that start there
+        if rows.size < 2:  # the walk ended there: no post-impact row
+            continue
+        booked = float((group["E_level"] - (group["ke_minus"] - group["ke_plus"])).sum())
+        jump = energy[rows[-1]] - energy[rows[0]]
+        assert jump == pytest.approx(booked, abs=1e-9 * abs(energy[rows[0]])), (t_e, list(group["kind"]))
+
+
 def test_gait1_lands_at_rest_by_the_tangential_touchdown() -> None:
     """Gait 1 lands with zero foot velocity ((4.9), model.md §5): the foot meets the ground tangentially, and a walk
     that tracks it to 1e-5 rad skims 1e-6 m above the ground without crossing it. The co-simulation looks for the
@@ -677,6 +694,7 @@ def test_gait1_lands_at_rest_by_the_tangential_touchdown() -> None:
     # (later landings come with the walk's own tracking errors and may be small impacts: 0.36 N·s measured)
     robot = robot_balance(res.timeseries, res.events)
     assert robot["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    _assert_exchanges_are_booked(res.timeseries, res.events)
     missed = run_cosim(reference, CoSimSettings(n_steps=2, tangential_touchdown=0.0))
     assert missed.status != "completed" and missed.t_status > reference.step_time + 2 * settings.h, (
         "without it the foot passes its landing"
@@ -737,6 +755,7 @@ def test_a_held_toe_that_leaves_its_friction_cone_slides_and_the_walk_goes_on() 
     robot = robot_balance(frame, res.events)
     assert robot["W_friction"] < 0.0 and robot["residual_rel"] < ROBOT_BALANCE_TOLERANCE
     assert robot["W_friction"] == pytest.approx(frame["W_friction"].iloc[-1] - frame["W_friction"].iloc[0], abs=0)
+    _assert_exchanges_are_booked(frame, res.events)
     sliding = frame["W_friction"].diff().fillna(0.0) != 0.0  # the samples a slide moved the toe to
     assert sliding.any()
     # In a sliding phase the force held from each sample on is μ R2y there; the first sample's is the held toe's last

@@ -75,7 +75,8 @@ UNIT_FORMAT = 1
 #: 10: a flat touchdown that leaves the old stance toe moving down takes the rear-toe contact at once.
 #: 11: a held rear toe whose reaction leaves the friction cone slides (CoSimSettings.rear_toe_sliding).
 #: 12: the impacts at a walk's last instant are all left out of its balance when it has no post-impact row.
-COSIM_FORMAT = 12
+#: 13: the energy that levelling a tangential touchdown changes is booked (events E_level, robot E_levelling).
+COSIM_FORMAT = 13
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
