@@ -84,7 +84,8 @@ from .parameters import HYDROID, JOINT_NAMES, BipedParameters
 from .springs import Springs
 
 GAITS: tuple[str, ...] = ("flat", "heel_toe")
-#: At most this many rear-toe contacts in one step (WalkSettings.rear_toe_contact); more is a violation.
+#: At most this many rear-toe contacts in one step (WalkSettings.rear_toe_contact), a slide's stop included; more is a
+#: violation.
 MAX_REAR_TOE_CONTACTS = 20
 
 _E = leg_exchange_matrix("general")
@@ -629,7 +630,11 @@ class _Walk:
             self.toe_slide = 0.0
         self.rear_toe_contacts += 1
         if self.rear_toe_contacts > MAX_REAR_TOE_CONTACTS:
-            self.violate(t, f"toe 2 came back onto the ground more than {MAX_REAR_TOE_CONTACTS} times in one step")
+            self.violate(
+                t,
+                f"toe 2 was taken up more than {MAX_REAR_TOE_CONTACTS} times in one step (back onto the ground, or "
+                "stopped after a slide)",
+            )
             return "violation"
         qg, dqg = self.models["single"].general_state(rec.q[-1], rec.dq[-1])
         kind = "rear_toe_knee_locked" if self.s.knee_lock else "rear_toe"
