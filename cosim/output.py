@@ -127,7 +127,7 @@ def plot(result: CoSimResult, table: pd.DataFrame, robot: dict, out: Path) -> No
         "residual": robot["residual"],
     }
     bx.bar(list(parts), list(parts.values()), color=["C0", "C1", "C3", "C2", "C4", "C5", "C7"])
-    bx.tick_params(axis="x", labelrotation=30, labelsize=8)
+    bx.tick_params(axis="x", labelrotation=60, labelsize=7)
     bx.set_title(f"robot: residual {robot['residual_rel']:.1e}")
     fig.tight_layout()
     fig.savefig(out / PLOT_BALANCE, dpi=110)
