@@ -93,6 +93,11 @@ edge (:mod:`cosim.zmp_guard`). An early or late touchdown starts the next step o
 would otherwise ask the stance ankle for more than the foot can carry at once. Measured with the electric drive
 on chapter-5 gait-2 optima that stopped on (4.18) right after a touchdown (A at 1.1 m/s, B2-ankle at 0.9, B2-knee
 at 0.7, C2 at 1.1): all four now walk 4 steps; the ideal actuator's walks of the same optima never trigger it.
+With the look-ahead coupling the guard also acts on the torques the actuators deliver over the step
+(:attr:`CoSimSettings.zmp_guard_delivered`, :meth:`_Law.guard_delivered`): at an exchange a drive with a lag delivers
+only part of each jump within the step, and the ZMP the demands kept inside left the foot at the first sample after
+it. Measured on the chapter-5 gait-1 walks with the electric drive: 12 of the 51 that stopped at the ZMP limit now
+complete 4 steps, none of the others changes status; gait 2's and chapter 7's walks keep theirs.
 
 Rear-toe contact (:attr:`CoSimSettings.rear_toe_contact`, on by default): a leaving foot whose toe comes back onto
 the ground before it has left is held there by the rigid ground (``WalkSettings.rear_toe_contact``,
@@ -241,8 +246,9 @@ class CoSimSettings:
         zmp_guard: the margin (m) from the heel and toe edges inside which the stance ankle's demand keeps the
             predicted ZMP (:mod:`cosim.zmp_guard`, single support); None switches the limit off. Default
             :data:`cosim.zmp_guard.ZMP_GUARD_MARGIN` (5 mm). The walk's ZMP check (4.18) is unchanged: the
-            guard acts on the demand, so an actuator that does not deliver it can still tip the foot. The
-            timeseries column ``zmp_guard`` is the change made to the stance ankle's demand (N·m, 0 where none).
+            guard acts on the demand (and, with ``zmp_guard_delivered``, on the torques delivered over the step), so
+            an actuator can still tip the foot by what it does within the margin. The timeseries column
+            ``zmp_guard`` is the change made to the stance ankle's demand (N·m, 0 where none).
         rear_toe_contact: a leaving foot whose toe comes back onto the ground before it has left is held there by
             the rigid ground until its normal reaction falls to 0 (``WalkSettings.rear_toe_contact``; a
             ``"rear_toe"`` impact, then single support with toe 2 held; the step's timeline runs on). Gait 1's
@@ -252,6 +258,9 @@ class CoSimSettings:
             turning down about its toe (heel up, toe 1–5 mm/s down in chapter-5 gait-1 walks at 1.2–1.4 m/s,
             where (4.23) stopped them) is followed at once by the same impact and contact. False: such a toe is a
             fall or a (4.23) violation.
+        zmp_guard_delivered: with the ZMP guard and the look-ahead coupling, the guard also checks the torques the
+            actuators deliver over each step, and corrects the stance ankle's demand for what its actuator misses
+            (:meth:`_Law.guard_delivered`). False: the guard acts on the demands only.
         rear_toe_sliding: with the contact, a held toe whose reaction leaves the friction cone (4.19) slides on the
             ground with Coulomb friction μ R2y against the slip until it stops or lets go
             (``WalkSettings.rear_toe_sliding``); its friction work is the timeseries' cumulative ``W_friction``,
@@ -279,6 +288,7 @@ class CoSimSettings:
     zmp_guard: float | None = ZMP_GUARD_MARGIN
     rear_toe_contact: bool = True
     rear_toe_sliding: bool = True
+    zmp_guard_delivered: bool = True
     progress: Callable[[float, int], None] | None = None
 
     def __post_init__(self) -> None:
@@ -528,6 +538,8 @@ class _Law:
 
     def set_roles(self) -> None:
         self.index, self.sign = role_maps(self.stance)
+        #: the physical joint that is the stance ankle now (``index`` maps physical joints to roles)
+        self.stance_ankle = int(np.flatnonzero(self.index == 0)[0])
         self.modes = working_modes(self.stance, self.knee_held, self.ref.storage)
         self.mode_codes = [self.mode_inputs[j][m] for j, m in enumerate(self.modes)]
 
@@ -635,6 +647,49 @@ class _Law:
         act.set_inputs(torque_ref, omega, theta, code)  # type: ignore[attr-defined]
         return max(0.0, -(tau_plus - tau_minus) / (2.0 * delta))
 
+    def guard_delivered(
+        self, t: float, q: np.ndarray, dq: np.ndarray, k: int, omega_phys: list, angle_phys: list
+    ) -> float:
+        """The ZMP guard on the torques the actuators deliver over the coming step (look-ahead coupling).
+
+        Every FMU has just been stepped over [t, t + h] with its demand. Where the ZMP that their end-of-step
+        torques give leaves the guard's bounds (the guard's prediction is exact for the torques that act: measured
+        to 1e-15 m against the walk's recorded ZMP), the stance ankle's demand is corrected by what its torque
+        misses over the gain its FMU shows over the step: one probe step from the saved state with the change
+        itself, then the step again with the corrected demand (a linear drive lands on the bound). Returns the
+        change of the stance ankle's demand (role, N·m).
+
+        Why: at an exchange every joint's demand jumps, and a drive with a lag delivers only part of the jump
+        within the step (the electric drive's 0.5 ms current loop: 86 % over 1 ms), so a ZMP the guard kept
+        inside with the demands left the foot with the torques that acted (chapter-5 gait-1 walks: 0.3–120 mm
+        past the heel at the first sample after an exchange, 28 of the 123 walks stopped there)."""
+        role = np.empty(6)
+        role[self.index] = self.sign * np.array([act.torque() for act in self.acts])
+        missing = self.guard.limit(q, dq, role, self.knee_held, float(self.controller.zmp_ref[k])).change
+        if missing == 0.0:
+            return 0.0
+        j = self.stance_ankle  # its physical joint (index: physical → role)
+        act, sign = self.acts[j], float(self.sign[j])
+        delivered = act.torque()
+        demand = float(self.torque_ref_phys[j])
+        change = sign * missing
+        h = self.s.h
+
+        def step_with(torque_ref: float) -> float:
+            act.restore_state()
+            inputs = (torque_ref, omega_phys[j], angle_phys[j], self.held_codes[j])
+            self.pending[j] = inputs
+            act.set_inputs(*inputs)
+            act.step(t, h, omega_phys[j] * h)
+            return act.torque()
+
+        gain = (step_with(demand + change) - delivered) / change
+        if gain > 0.0:
+            change /= gain
+            step_with(demand + change)
+        self.torque_ref_phys[j] = demand + change
+        return sign * change
+
     def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         theta = self.T @ q
         dtheta = self.T @ dq
@@ -675,6 +730,9 @@ class _Law:
                         c = self.sensitivity(act, t, pending, abs(omega_phys[j] - self.omega_prev[j]))
                         c_phys[j] = 0.0 if c_limit is not None and c <= c_limit[j] else c
                     act.step(t, h, omega_phys[j] * h)
+                if self.guard is not None and not self.controller.double and self.s.zmp_guard_delivered:
+                    guard_change += self.guard_delivered(t, q, dq, k, omega_phys, angle_phys)
+                    ref[0] = self.sign[self.stance_ankle] * self.torque_ref_phys[self.stance_ankle]
             except ActuatorError as exc:
                 raise _AbortError(str(exc)) from None
             self.h_pending = self.s.h

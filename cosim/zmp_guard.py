@@ -29,7 +29,9 @@ demand violates the bounds, only the stance ankle's demand Γ1 is moved, to the 
 is affine in Γ1 with the other torques fixed). Γ_joint is the actuator torque less the K (θ − θ0) the
 parallel springs spare it (3.21), (3.24). With the stance knee locked (chapter 7) the motion keeps θ̈2 = 0
 and Γ2 is the lock's reaction: the map is taken on the 5 free accelerations and without the knee row.
-The guard acts on the demand; the actuators' own torque errors are what the margin is for.
+The guard acts on the demand; with the look-ahead coupling the master also applies it to the torques the actuators
+deliver over the step and corrects the stance ankle's demand for what its drive misses
+(``cosim.master._Law.guard_delivered``); the margin covers what is left.
 """
 
 from __future__ import annotations

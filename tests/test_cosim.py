@@ -783,3 +783,28 @@ def test_impacts_at_the_walks_last_instant_count_only_with_their_post_impact_row
     assert with_row["E_impact_loss"] == 3.0 and with_row["residual"] == 0.0
     without_row = robot_balance(frame.iloc[: n - 1], events)
     assert without_row["E_impact_loss"] == 0.0 and without_row["residual"] == 0.0
+
+
+def test_the_zmp_guard_also_holds_the_torques_the_drive_delivers() -> None:
+    """Gait 1, case B1-ankle at 0.5 m/s, electric drive. At each exchange every demand jumps and the drive delivers
+    86 % of a jump over the first 1 ms step, so the ZMP that the guard kept inside with the demands came out
+    0.3 mm past the heel with the torques that acted, and the walk stopped at its first sample. The guard now also
+    checks the delivered torques (the look-ahead step tells them) and corrects the stance ankle's demand by what
+    its drive misses: the walk completes 4 steps, its ZMP inside the foot at every sample, its balance closed."""
+    from studies.gait.cases import CaseOptions
+    from studies.gait.optimize import OptimizerSettings, optimize_gait
+
+    result = optimize_gait(1, 0.5, CaseOptions("B1", joint="ankle"), "torque", OptimizerSettings(starts=2))
+    assert result.ok, result.message
+    reference = _reference(result)
+    electric = ActuatorSpec("electric")
+    res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=electric))
+    assert res.status == "completed", res.reason
+    frame = res.timeseries
+    single = frame[frame["support"] == "single"]
+    assert single["zmp"].between(-HYDROID.l_p, HYDROID.toe_length).all()
+    assert robot_balance(frame, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    demands_only = run_cosim(reference, CoSimSettings(n_steps=4, actuator=electric, zmp_guard_delivered=False))
+    assert demands_only.status == "zmp" and demands_only.steps_completed == 1, demands_only.reason
+    first = demands_only.timeseries.iloc[-1]
+    assert first["t_rel"] == 0.0 and first["zmp"] < -HYDROID.l_p, "at the first sample after the exchange"

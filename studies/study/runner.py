@@ -76,7 +76,8 @@ UNIT_FORMAT = 1
 #: 11: a held rear toe whose reaction leaves the friction cone slides (CoSimSettings.rear_toe_sliding).
 #: 12: the impacts at a walk's last instant are all left out of its balance when it has no post-impact row.
 #: 13: the energy that levelling a tangential touchdown changes is booked (events E_level, robot E_levelling).
-COSIM_FORMAT = 13
+#: 14: the ZMP guard also acts on the torques the actuators deliver over the step (CoSimSettings.zmp_guard_delivered).
+COSIM_FORMAT = 14
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
