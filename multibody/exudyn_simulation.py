@@ -622,9 +622,7 @@ class _Walk:
             # The held toe's speed at a sample is zero only to the index-3 solver's rounding (measured 1.5e-6 m/s):
             # the rear-toe impact map takes it up before the slide starts from rest, as the sliding model needs.
             qg, dqg = self.models["single"].general_state(rec.q[-1], rec.dq[-1])
-            kind = "rear_toe_knee_locked" if self.s.knee_lock else "rear_toe"
-            dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
-            self.log_event(t, kind, "toe2", qg, dqg, dq_plus, impulse, labels, diff)
+            dq_plus = self.toe_impact(t, qg, dqg)[0]
             return ("single", qg[1:7], dq_plus[1:7])
         if rec.contact_event == "stick":  # the sliding toe stopped: held again (the impact takes its last speed)
             self.toe_slide = 0.0
@@ -636,10 +634,19 @@ class _Walk:
                 "stopped after a slide)",
             )
             return "violation"
-        qg, dqg = self.models["single"].general_state(rec.q[-1], rec.dq[-1])
+        return self.hold_toe(t, *self.models["single"].general_state(rec.q[-1], rec.dq[-1]))
+
+    def toe_impact(self, t: float, qg: np.ndarray, dqg: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple, str]:
+        """The rear-toe impact (knee-locked under the lock) at the general state (qg, q̇g), logged: (q̇g⁺, impulse,
+        labels, kind)."""
         kind = "rear_toe_knee_locked" if self.s.knee_lock else "rear_toe"
         dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
         self.log_event(t, kind, "toe2", qg, dqg, dq_plus, impulse, labels, diff)
+        return dq_plus, impulse, labels, kind
+
+    def hold_toe(self, t: float, qg: np.ndarray, dqg: np.ndarray) -> tuple[str, np.ndarray, np.ndarray] | str:
+        """Take up the rear-toe contact: its impact, checked ((4.21)–(4.22)), then single support with toe 2 held."""
+        dq_plus, impulse, labels, kind = self.toe_impact(t, qg, dqg)
         if not self.check_impact(t, kind, impulse, labels, qg, dq_plus) and self.s.stop_on_violation:
             return "violation"
         self.toe_held = True
@@ -663,13 +670,7 @@ class _Walk:
         back onto the ground (:meth:`rear_toe`). Two impacts in sequence at one instant: the flat one, then this one,
         each checked ((4.21)–(4.23)) and each never creating kinetic energy."""
         self.rear_toe_contacts = 1
-        kind = "rear_toe_knee_locked" if self.s.knee_lock else "rear_toe"
-        dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
-        self.log_event(t, kind, "toe2", qg, dqg, dq_plus, impulse, labels, diff)
-        if not self.check_impact(t, kind, impulse, labels, qg, dq_plus) and self.s.stop_on_violation:
-            return "violation"
-        self.toe_held = True
-        return ("single", qg[1:7], dq_plus[1:7])
+        return self.hold_toe(t, qg, dqg)
 
     def transition(self, support: str, rec: PhaseRecord) -> tuple[str, np.ndarray, np.ndarray] | str:
         """Impact and relabelling after a phase's event: the next phase, or a terminal status."""

@@ -35,11 +35,11 @@ ELECTRIC = FMU_BUILD / "ElectricDrive.fmu"
 needs_fmus = pytest.mark.skipif(not (IEHA.is_file() and ELECTRIC.is_file()), reason="FMUs not built (make -C fmus)")
 
 
-def _optimum(gait: int, case: str, objective: str):
+def _optimum(gait: int, case: str, objective: str, speed: float = 0.5, joint: str | None = None):
     from studies.gait.cases import CaseOptions
     from studies.gait.optimize import OptimizerSettings, optimize_gait
 
-    result = optimize_gait(gait, 0.5, CaseOptions(case), objective, OptimizerSettings(starts=2))
+    result = optimize_gait(gait, speed, CaseOptions(case, joint=joint), objective, OptimizerSettings(starts=2))
     assert result.ok, result.message
     return result
 
@@ -713,12 +713,7 @@ def test_a_leaving_toe_that_comes_back_is_held_by_the_ground() -> None:
     ``"rear_toe"`` impact that leaves toe 2 at rest and creates no energy, the step held on its timeline, and the
     walk goes on (measured at 0.2 m/s: 4 steps, a contact after every exchange). The robot's balance closes with
     those impacts. Without the contact the same walk falls at the first one."""
-    from studies.gait.cases import CaseOptions
-    from studies.gait.optimize import OptimizerSettings, optimize_gait
-
-    result = optimize_gait(1, 0.2, CaseOptions("A"), "torque", OptimizerSettings(starts=2))
-    assert result.ok, result.message
-    reference = _reference(result)
+    reference = _reference(_optimum(1, "A", "torque", speed=0.2))
     electric = ActuatorSpec("electric")
     res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=electric))
     assert res.status == "completed", res.reason
@@ -742,12 +737,7 @@ def test_a_held_toe_that_leaves_its_friction_cone_slides_and_the_walk_goes_on() 
     rear toe (default) it slides with Coulomb friction μ R2y, the force of each step from the normal reaction at its
     start, and stops or lets go; the walk completes 4 steps, the friction work (≤ 0, micro-joules for a slide of
     micrometres) is booked in the robot balance, which closes. Without sliding the same walk stops there as a slip."""
-    from studies.gait.cases import CaseOptions
-    from studies.gait.optimize import OptimizerSettings, optimize_gait
-
-    result = optimize_gait(1, 0.9, CaseOptions("A"), "torque", OptimizerSettings(starts=2))
-    assert result.ok, result.message
-    reference = _reference(result)
+    reference = _reference(_optimum(1, "A", "torque", speed=0.9))
     electric = ActuatorSpec("electric")
     res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=electric))
     assert res.status == "completed", res.reason
@@ -791,12 +781,7 @@ def test_the_zmp_guard_also_holds_the_torques_the_drive_delivers() -> None:
     0.3 mm past the heel with the torques that acted, and the walk stopped at its first sample. The guard now also
     checks the delivered torques (the look-ahead step tells them) and corrects the stance ankle's demand by what
     its drive misses: the walk completes 4 steps, its ZMP inside the foot at every sample, its balance closed."""
-    from studies.gait.cases import CaseOptions
-    from studies.gait.optimize import OptimizerSettings, optimize_gait
-
-    result = optimize_gait(1, 0.5, CaseOptions("B1", joint="ankle"), "torque", OptimizerSettings(starts=2))
-    assert result.ok, result.message
-    reference = _reference(result)
+    reference = _reference(_optimum(1, "B1", "torque", speed=0.5, joint="ankle"))
     electric = ActuatorSpec("electric")
     res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=electric))
     assert res.status == "completed", res.reason
