@@ -89,6 +89,22 @@ class ZmpGuard:
         self._rhs6, self._rhs5 = np.zeros((6, 2)), np.zeros((5, 2))
         self._rhs6[0, 1] = self._rhs5[0, 1] = 1.0  # the second column: ∂/∂Γ1
         self._q7, self._dq7 = np.empty((7, 6)), np.empty((7, 6))
+        #: the state-dependent maps of the last state asked for (:meth:`_maps`): the master asks twice per step
+        self._state: tuple[bytes, bytes] | None = None
+        self._map: tuple = ()
+
+    def _maps(self, q: np.ndarray, dq: np.ndarray) -> tuple:
+        """(L_Γ, L_R, K_Γ, K_R, spring torque) at the state (q, q̇), computed once per state (module docstring)."""
+        key = (np.asarray(q, dtype=float).tobytes(), np.asarray(dq, dtype=float).tobytes())
+        if key != self._state:
+            self._q7[:] = q
+            self._dq7[:] = dq
+            jt, reaction = self.chain.link_forces(self._q7, self._dq7, _BATCH_DDQ, transform=_B_SS_INV)
+            L_G, L_R = jt[0], reaction[0]
+            K_G, K_R = (jt[1:] - L_G).T, (reaction[1:] - L_R).T  # (6, 6), (2, 6)
+            spring = self.springs.torque((self.T @ q)[None, :])[0] if self.springs is not None else None
+            self._state, self._map = key, (L_G, L_R, K_G, K_R, spring)
+        return self._map
 
     def limit(
         self,
@@ -103,15 +119,11 @@ class ZmpGuard:
         ``zmp_ref``: the reference's own ZMP at this instant (m from the ankle); where the optimum goes nearer
         an edge than the margin, the bound on that side is moved out to it plus the margin, never past the
         edge (module docstring)."""
-        self._q7[:] = q
-        self._dq7[:] = dq
-        jt, reaction = self.chain.link_forces(self._q7, self._dq7, _BATCH_DDQ, transform=_B_SS_INV)
-        L_G, L_R = jt[0], reaction[0]
-        K_G, K_R = (jt[1:] - L_G).T, (reaction[1:] - L_R).T  # (6, 6), (2, 6)
+        L_G, L_R, K_G, K_R, spring = self._maps(q, dq)
         gamma = np.array(torque, dtype=float)
         joint = gamma.copy()
-        if self.springs is not None:
-            joint -= self.springs.torque((self.T @ q)[None, :])[0]  # the springs spare K (θ − θ0), (3.24)
+        if spring is not None:
+            joint -= spring  # the springs spare K (θ − θ0), (3.24)
         # The accelerations the torques make and their derivative in Γ1: K x = [Γ − L, e_1] (one solve).
         if knee_locked:
             free = self._free
