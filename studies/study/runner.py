@@ -235,8 +235,11 @@ def derived_knee_angle(records: list[UnitRecord]) -> float | None:
     return float(np.mean(betas)) if betas else None
 
 
-def unit_payload(spec: StudySpec, unit: Unit, knee_angle: float | None, x0: list[float] | None) -> tuple[dict, UnitKey]:
-    """The worker's input for ``unit`` (JSON-able) and its store key."""
+def unit_payload(
+    spec: StudySpec, unit: Unit, knee_angle: float | None, x0: list[float] | None, x0_named: dict | None = None
+) -> tuple[dict, UnitKey]:
+    """The worker's input for ``unit`` (JSON-able) and its store key; ``x0_named``: a case start's source optimum
+    (``{"case", "parameters"}``, :func:`case_start_point`), in the payload only when given."""
     case = spec.cases[unit.case]
     options = case.options(knee_angle=knee_angle)
     settings = settings_for(spec)
@@ -250,6 +253,8 @@ def unit_payload(spec: StudySpec, unit: Unit, knee_angle: float | None, x0: list
         "start": unit.start,
         "x0": x0,
     }
+    if x0_named is not None:
+        payload["x0_named"] = x0_named
     key = UnitKey(spec.name, unit.case, unit.speed, unit.start, settings_hash(payload))
     return payload, key
 
@@ -712,9 +717,8 @@ def run_study(
             optimum = source.result()
             if optimum is None:
                 raise _SkippedError(f"the optimum of case {source.key.case} at {unit.speed:g} m/s is not in the store")
-            payload, key = unit_payload(spec, unit, knee, None)
-            payload["x0_named"] = {"case": source.key.case, "parameters": dict(optimum.parameters)}
-            return payload, UnitKey(spec.name, unit.case, unit.speed, unit.start, settings_hash(payload))
+            named = {"case": source.key.case, "parameters": dict(optimum.parameters)}
+            return unit_payload(spec, unit, knee, None, named)
         return unit_payload(spec, unit, knee, x0)
 
     def record(unit: Unit, key: UnitKey, payload: dict, outcome: dict) -> UnitRecord:
