@@ -172,6 +172,11 @@ WARMUP_RAMP = 0.5
 #: relative; the torques' rounding (1e-14 × 100 N·m) gives c to 1e-7 N·m·s/rad.
 SENSITIVITY_DELTA = 1e-5
 
+#: CoSimSettings.unlock_lead's default (s): the IEHA distributor's full travel T_31 = 5 ms (fmus/ieha), the time
+#: its chambers need to be connected once the pump pilots it. Measured on the 28 chapter-7 gait-2 optima (IEHA
+#: knees): 4 walks complete without the lead, 9 with 5 ms, 8 with 10 ms and 20 ms.
+UNLOCK_LEAD = 5e-3
+
 
 @dataclass(frozen=True)
 class Gains:
@@ -267,6 +272,10 @@ class CoSimSettings:
             booked in the robot balance and the summary's ``E_friction_loss_J``. Measured on the chapter-5 gait-1
             walks with the electric drive: 63 of them stopped on that cone at the first exchange, the toe asked for
             |R2x|/R2y ≈ 1.0–2 against μ = 0.9. False: leaving the cone is a slip, a stop.
+        unlock_lead: how long (s) before the reference releases the locked stance knee its actuator already takes
+            up its next role, in normal mode and with that role's first demand, the lock still carrying the knee
+            (:meth:`_Law.unlock_demand`). Default :data:`UNLOCK_LEAD`; 0: the actuator leaves its held or storage
+            mode at the release itself.
         progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
     """
 
@@ -289,6 +298,7 @@ class CoSimSettings:
     rear_toe_contact: bool = True
     rear_toe_sliding: bool = True
     zmp_guard_delivered: bool = True
+    unlock_lead: float = UNLOCK_LEAD
     progress: Callable[[float, int], None] | None = None
 
     def __post_init__(self) -> None:
@@ -313,6 +323,10 @@ class CoSimSettings:
             math.isfinite(self.feed_forward_lead) and 0 <= self.feed_forward_lead <= 0.05
         ):
             raise ValueError(f"CoSimSettings.feed_forward_lead must be in [0, 0.05] s, got {self.feed_forward_lead!r}")
+        if not (isinstance(self.unlock_lead, (int, float)) and math.isfinite(self.unlock_lead)) or not (
+            0.0 <= self.unlock_lead <= 0.05
+        ):
+            raise ValueError(f"CoSimSettings.unlock_lead must be in [0, 0.05] s, got {self.unlock_lead!r}")
         if not (math.isfinite(self.max_phase_duration) and self.max_phase_duration > 0):
             raise ValueError(f"CoSimSettings.max_phase_duration must be positive, got {self.max_phase_duration!r}")
         if self.zmp_guard is not None and not (
@@ -562,6 +576,37 @@ class _Law:
         self.phase, self.k = phase, 0
         self.phase_starts[phase] = self.t_phase
 
+    def unlock_demand(self, t: float) -> tuple[int, float] | None:
+        """The locked stance knee's actuator over the last :attr:`CoSimSettings.unlock_lead` before the reference
+        releases the knee: ``(physical joint, demand)``, else None.
+
+        The reference releases the knee at its touchdown (flat-foot gaits, (3.43)–(3.45): the landing knee is
+        locked and the old one released) or at its heel strike (gait 3, (3.46)), and the knee then becomes the
+        swing knee (role 5), or the rear knee of double support (gait 3, also θ5). Over the lead, the knee's
+        actuator leaves its held or storage mode for the normal one and is asked for the feed-forward of that
+        next role at its first sample, while the lock still carries the knee (it does not move, so the actuator
+        does no work on it; Γ2 stays 0 in the plant). Why: the release gives the knee its post-impact rate at
+        once, and an IEHA whose distributor is still centred (S2: both chambers blocked) meets it with its
+        chambers shut: the vane compresses the fluid at β D_a ω / V_c (0.85 MPa per ms at the knee at 1.2 rad/s)
+        and brakes the swing (measured on chapter 7's gait-2 walks: the knee gave 24 N·m for 5 N·m asked, and
+        the toe it should lift struck the ground 6 ms into the swing). With the lead its distributor has opened
+        to the side of the coming torque and its chambers hold that torque when the knee is released."""
+        lead = self.s.unlock_lead
+        if lead <= 0.0 or not self.knee_held:
+            return None
+        release = self.ref.step_time - self.ref.double_time  # from the start of the locked phase
+        if t - self.t_phase < release - lead - 1e-12:
+            return None
+        j = int(np.flatnonzero(self.index == 1)[0])
+        if self.is_ideal[j]:
+            return None  # it acts at once
+        index, sign = role_maps("right" if self.stance == "left" else "left")
+        next_role = 4
+        if index[j] != next_role:  # pragma: no cover - the leg exchange (3.47) maps the stance knee to θ5
+            raise RuntimeError(f"unlock_lead: the released knee {PHYSICAL_JOINTS[j]} would take role {index[j] + 1}")
+        first = self.controllers["double" if self.ref.double is not None else "single"].ff[0]
+        return j, float(sign[j] * first[next_role])
+
     def sync(self, t: float, theta_phys: np.ndarray, omega_phys: np.ndarray | None = None) -> None:
         """Advance every actuator from t_prev to t (the joints moved to ``theta_phys``) and snapshot them."""
         if self.t_prev is None:
@@ -710,7 +755,15 @@ class _Law:
         except ActuatorError as exc:
             raise _AbortError(str(exc)) from None
         self.torque_ref_phys = self.sign * ref[self.index]
-        self.held_modes, self.held_codes = self.modes, self.mode_codes
+        modes, codes = self.modes, self.mode_codes
+        unlocking = self.unlock_demand(t)
+        if unlocking is not None:  # the locked knee's actuator takes up its next role (CoSimSettings.unlock_lead)
+            j, demand = unlocking
+            self.torque_ref_phys[j] = demand
+            ref[1] = self.sign[j] * demand  # recorded as the stance knee's demand; the lock still carries the knee
+            modes = tuple("normal" if i == j else m for i, m in enumerate(modes))
+            codes = [self.mode_inputs[i][m] for i, m in enumerate(modes)]
+        self.held_modes, self.held_codes = modes, codes
         c_phys = np.zeros(6)
         inertia = None if self.controller.inertia is None else self.controller.inertia[k]
         if self.lookahead:  # step the FMUs over [t, t + h] now; their end-of-step torque acts over the step
@@ -759,8 +812,8 @@ class _Law:
                 self.stance,
                 ref.copy(),
                 gamma.copy(),
-                self.mode_codes,
-                self.modes,
+                codes,
+                modes,
                 self.c_role.copy(),
                 self.omega_role.copy(),
                 guard_change,

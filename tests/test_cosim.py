@@ -329,6 +329,9 @@ def test_missing_or_bad_actuator_is_a_status(gait2: ReferenceGait, tmp_path: Pat
         ActuatorSpec("hydraulic").resolve()
     with pytest.raises(ValueError, match=r"CoSimSettings\.h"):
         CoSimSettings(h=0.0)
+    for lead in (-1e-3, 0.1, float("nan")):
+        with pytest.raises(ValueError, match=r"CoSimSettings\.unlock_lead"):
+            CoSimSettings(unlock_lead=lead)
     with pytest.raises(ValueError, match=r"CoSimSettings\.gains"):
         CoSimSettings(h=1e-2, gains=Gains(omega_n=100.0))
 
@@ -394,7 +397,17 @@ def test_ieha_stance_knee_stores_then_reuses(gait2_knee_locked: ReferenceGait) -
     assert abs(first["Gamma_cmd_5"] - first["Gamma_ref_5"]) < WARM_START_TOLERANCE
     log = res.actuator_log
     step1 = (log["t"] > 0) & (log["t"] <= res.events["t"].iloc[0])
-    assert (log.loc[step1, "left_knee.working_mode"] == "storage").all(), "storage through single support"
+    # Storage through single support, but for the last unlock_lead before the reference's touchdown, where the
+    # IEHA is already in normal mode with its swing demand (the lock still holding the knee).
+    h, lead = res.settings.h, res.settings.unlock_lead
+    # (a row holds the interval that ends at its t: the arming intervals start at or after T − lead)
+    arming = step1 & (log["t"] >= gait2_knee_locked.step_time - lead + h - 1e-9)
+    assert (log.loc[step1 & ~arming, "left_knee.working_mode"] == "storage").all(), "storage through single support"
+    assert (log.loc[arming, "left_knee.working_mode"] == "normal").all() and arming.sum() >= round(lead / h) - 2
+    # ... asked for the swing knee's first feed-forward (Controller: Γ_ff at τ_0 + h), signed for the left knee
+    swing_role, sign = role_of("left_knee", "right")
+    first = sign * gait2_knee_locked.feed_forward(np.array([h]))[0, swing_role]
+    np.testing.assert_allclose(log.loc[arming, "left_knee.torque_ref"], first, rtol=1e-12)
     assert (log.loc[~step1 & (log["t"] > 0), "left_knee.working_mode"] == "normal").all()
     table = joint_mode_table(log, res.output_names).set_index(["joint", "working_mode"])
     stored = table.loc[("left_knee", "storage")]

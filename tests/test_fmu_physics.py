@@ -4,6 +4,9 @@ and the electric drive against its closed-form solution."""
 
 from __future__ import annotations
 
+import tomllib
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -221,6 +224,37 @@ def test_ieha_demand_below_the_seal_friction_starts_the_motion_it_asks_for(tau_r
 #: Sub-step refinement (10×) and a 4× smaller communication step move the torque by less than 0.1 pct of
 #: tau_max rms (measured 0.016 N.m and 0.004 N.m for the default parameters, 1e-3 N.m for the stiff ones).
 CONVERGENCE_RMS_FRACTION = 1e-3
+
+
+def _released_knee_excess(lead: float, demand: float = 5.0, omega: float = -1.2, t_release: float = 0.2) -> float:
+    """The knee IEHA (presets) held in storage mode at rest, switched to normal mode with ``demand`` ``lead``
+    before the lock releases it, then moved at ``omega`` (the impact's rate jump): the largest |torque − demand|
+    over the 10 ms after the release. The energy balance holds throughout."""
+    presets = tomllib.loads((Path(__file__).parents[1] / "fmus" / "presets.toml").read_text())["IEHA"]["knee"]
+    s = Slave(IEHA_FMU, params={**presets, "tau_direction": 0.1})
+
+    def inputs(k, t):
+        if t < t_release - lead - H / 2:
+            return {"torque_ref": 0.0, "omega": 0.0, "mode": 1}
+        return {"torque_ref": demand, "omega": 0.0 if t < t_release - H / 2 else omega, "mode": 0}
+
+    rec = run(s, H, round((t_release + 0.03) / H), inputs, ["torque", "E_el", "E_mech", "E_loss", "E_stored"])
+    s.free()
+    assert np.max(np.abs(balance(rec))) < 1e-9 * np.max(np.abs(rec["E_el"]) + rec["E_loss"])
+    after = (rec["time"] > t_release + H / 2) & (rec["time"] <= t_release + 0.01 + H / 2)
+    return float(np.max(np.abs(rec["torque"][after] - demand)))
+
+
+def test_ieha_released_from_storage_with_its_distributor_centred_brakes_the_knee():
+    """Why the co-simulation arms a locked knee's actuator before it releases the knee (CoSimSettings.unlock_lead):
+    left in storage mode until the release, the IEHA meets the knee's post-impact rate with its distributor
+    centred (S2, chambers blocked), and the vane compresses the fluid: measured 24.6 N·m for 5 N·m asked
+    (excess 19.6 N·m). Switched to normal mode with the demand 5 ms before (the distributor's travel T_31), it
+    has opened to the side of the torque: excess 3.3 N·m."""
+    demand = 5.0
+    blocked, armed = _released_knee_excess(0.0, demand), _released_knee_excess(5e-3, demand)
+    assert blocked > 3.0 * demand
+    assert armed < 0.25 * blocked
 
 
 def smooth_demand(t):

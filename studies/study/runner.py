@@ -77,7 +77,8 @@ UNIT_FORMAT = 1
 #: 12: the impacts at a walk's last instant are all left out of its balance when it has no post-impact row.
 #: 13: the energy that levelling a tangential touchdown changes is booked (events E_level, robot E_levelling).
 #: 14: the ZMP guard also acts on the torques the actuators deliver over the step (CoSimSettings.zmp_guard_delivered).
-COSIM_FORMAT = 14
+#: 15: a locked stance knee's actuator takes up its next role CoSimSettings.unlock_lead before the release.
+COSIM_FORMAT = 15
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
