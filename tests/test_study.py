@@ -670,6 +670,13 @@ def test_disagreement_reasons_follow_the_sign_of_the_gap() -> None:
     assert "Reason: tracking effort" not in less and "tracking effort: the joints left the plan" in less
     stored = _disagreement(row(20.0, cosim_E_stored_delta_J=4.0), None)
     assert "left in the accumulators (ΔE_stored) 4" in stored
+    # losses 8 of the 10 J excess: they alone are the reason; 4 J of losses and 5 J still in the accumulators:
+    # both, the larger first; 3 J and 2 J explain too little: tracking effort (0.02 rad) is named instead
+    assert stored.endswith("Reason: actuator losses the criterion does not count.")
+    both = _disagreement(row(20.0, cosim_E_loss_J=4.0, cosim_E_stored_delta_J=5.0), None)
+    assert "Reason: energy charged into the IEHA accumulators" in both
+    assert both.endswith("and actuator losses the criterion does not count.")
+    assert "Reason: tracking effort" in _disagreement(row(20.0, cosim_E_loss_J=3.0, cosim_E_stored_delta_J=2.0), None)
 
 
 def test_a_nested_case_cheaper_than_its_container_marks_a_local_optimum(tiny: tuple[Path, Path]) -> None:

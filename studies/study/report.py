@@ -831,6 +831,35 @@ def _cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord]
     return lines
 
 
+#: A walk that spends more than its criterion: the measured parts the criterion does not count, largest first,
+#: are named as the reason when the largest, or the two largest together, make up this share of the excess ...
+EXCESS_EXPLAINED = 0.8
+#: ... or the largest alone makes up this share.
+EXCESS_DOMINANT = 0.5
+
+
+def _excess_parts(row, gap: float) -> list[str]:
+    """The parts of a walk's excess over its criterion (``gap`` > 0, J) that the criterion does not count: the
+    actuators' losses and the energy still in the IEHA accumulators at the end (charged from E_el, not yet
+    re-used). The largest if it makes up :data:`EXCESS_EXPLAINED` of the gap, else the two largest if together
+    they do, else the largest if it makes up :data:`EXCESS_DOMINANT`; else none."""
+    parts = {
+        "actuator losses the criterion does not count": row.cosim_E_loss_J,
+        "energy charged into the IEHA accumulators and still there at the end (bought with E_el, not yet re-used)": (
+            row.cosim_E_stored_delta_J
+        ),
+    }
+    ranked = sorted(((v, k) for k, v in parts.items() if math.isfinite(v) and v > 0.0), reverse=True)
+    if not ranked:
+        return []
+    (top, top_name), rest = ranked[0], ranked[1:]
+    if top >= EXCESS_EXPLAINED * gap:
+        return [top_name]
+    if rest and top + rest[0][0] >= EXCESS_EXPLAINED * gap:
+        return [top_name, rest[0][1]]
+    return [top_name] if top >= EXCESS_DOMINANT * gap else []
+
+
 def _disagreement(row, walk: UnitRecord | None) -> str:
     """The reason found for a walk's energy differing from its criterion: the measured parts, per metre."""
     dist = row.cosim_distance_m
@@ -863,8 +892,8 @@ def _disagreement(row, walk: UnitRecord | None) -> str:
             ". Reason: the spring engaged deflected at every leg exchange gives energy no actuator supplies "
             "(E_spring_switch), which the criterion does not see"
         )
-    elif gap > 0 and math.isfinite(row.cosim_E_loss_J) and row.cosim_E_loss_J >= 0.5 * gap:
-        text += ". Reason: actuator losses the criterion does not count"
+    elif gap > 0 and (explained := _excess_parts(row, gap)):
+        text += ". Reason: " + " and ".join(explained)
     elif gap > 0 and math.isfinite(row.cosim_tracking_error_max_rad) and row.cosim_tracking_error_max_rad > 1e-2:
         text += ". Reason: tracking effort"
     elif gap < 0 and parts.get("braking work |W−|", 0.0) >= 0.5 * -gap:
