@@ -234,7 +234,7 @@ class Biped:
         return _squeeze(total, single)
 
     # ---------------------------------------------------------------- impacts
-    def impact(self, kind: str, q: object, dq: object) -> _impacts.ImpactResult:
+    def impact(self, kind: str, q: object, dq: object, friction: object = None) -> _impacts.ImpactResult:
         """Impact map in general coordinates (3.35), (3.39), (3.42), (3.45), (3.46).
 
         Args:
@@ -242,10 +242,12 @@ class Biped:
                 ``"rear_toe"``, ``"rear_toe_knee_locked"``
                 (see :mod:`multibody.impacts` for what each holds).
             q, dq: general coordinates and pre-impact velocity, ``(9,)`` or ``(n, 9)``.
+            friction: c = ±μ (scalar, or one per state): the rear toe slides through the impact
+                (:mod:`multibody.impacts`, "Sliding rear toe").
         """
         kind = choice("kind", kind, _impacts.IMPACT_KINDS)
         (qa, dqa), single = self._state("general", q=q, dq=dq)
-        return _squeeze(_impacts.impact(self.general, kind, qa, dqa), single)
+        return _squeeze(_impacts.impact(self.general, kind, qa, dqa, friction), single)
 
     # ------------------------------------------------------ inverse geometry
     def flat_feet_configuration(

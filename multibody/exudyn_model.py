@@ -131,7 +131,7 @@ from exudyn.itemInterface import (
 from exudyn.rigidBodyUtilities import RigidBodyInertia, TreeLink
 
 from ._checks import as_samples, choice, same_length
-from .impacts import IMPACT_KINDS
+from .impacts import IMPACT_KINDS, SLIDING_KINDS, solve_sliding_impact
 from .kinematics import DOUBLE_SUPPORT_COORDINATES, GENERAL_COORDINATES, SINGLE_SUPPORT_COORDINATES
 from .parameters import HYDROID, N_JOINTS, BipedParameters
 from .springs import Springs
@@ -382,6 +382,8 @@ EVENT_HEIGHT_TOLERANCE = 1e-12
 EVENT_ARM_HEIGHT = 1e-6
 #: Largest tangential-touchdown height (m, exclusive): beyond a centimetre a "touchdown" is no contact.
 MAX_TANGENTIAL_TOUCHDOWN = 0.01
+#: The sliding toe's stop (``contact_event="stick"``): located inside the step to this slip speed (m/s).
+STICK_VELOCITY_TOLERANCE = 1e-9
 #: A contact that a phase starts from must hold to this (m, m/s, rad/s), and no point may sink deeper (m).
 CONTACT_TOLERANCE = 1e-8
 #: At most this many secant iterations to locate an event inside a step.
@@ -975,8 +977,13 @@ class ExudynBiped:
             toe_friction: the sliding rear-toe model (``toe_slide``), required there: ``(c, N0)``. Over each step the
                 horizontal force c·R2y acts on toe 2, with R2y the normal reaction at the step's start (N0 at the
                 phase start; c = ±μ, signed against the slip, so the toe slides towards −sign(c)). The phase ends
-                at the first sample where the toe no longer moves that way, c·ẋ_toe ≥ 0 (``contact_event="stick"``),
-                or where R2y ≤ 0 (``"release"``). The force is recorded per sample (:attr:`PhaseRecord.toe_force`).
+                where the toe no longer moves that way, c·ẋ_toe ≥ 0 (``contact_event="stick"``), located inside the
+                step by secant iteration to |ẋ_toe| ≤ :data:`STICK_VELOCITY_TOLERANCE` (at the sample if it did not
+                slide at the sample before), or at the first sample where R2y ≤ 0 (``"release"``). The force is
+                recorded per sample (:attr:`PhaseRecord.toe_force`). Why the stop is located: the slip passes
+                through zero within a step, and a stop taken at the sample leaves the toe the speed it reached past
+                zero, which the rear-toe impact that holds it again then removes with an impulse (measured: 0.15 N·s
+                against a 0.06 N·s normal one, outside the friction cone, in a chapter-5 gait-1 walk).
 
         The rear-toe model (``ExudynBiped("single", rear_toe=True)``) holds toe 2 on the ground where it is (it must
         be there and at rest), foot 2 free to turn about it: the rear-toe contact of a leaving foot that came back
@@ -1077,7 +1084,8 @@ class ExudynBiped:
             vel = self._marker("toe2", exu.OutputVariableType.Velocity)
             if abs(toe[1]) > CONTACT_TOLERANCE:
                 raise ValueError(f"q0: toe 2 must be on the ground {where}, it is at y = {toe[1]:.3e} m")
-            if np.max(np.abs(vel)) > CONTACT_TOLERANCE:
+            held = vel[1:2] if self.toe_slide else vel  # the sliding toe is held in y only: it may start sliding
+            if np.max(np.abs(held)) > CONTACT_TOLERANCE:
                 raise ValueError(f"dq0: toe 2 must be at rest {where}, its velocity is {vel.tolist()} m/s")
             self.mbs.SetMarkerParameter(self._toe_ground, "localPosition", [float(toe[0]), 0.0, 0.0])
         if self._knee is not None:
@@ -1112,7 +1120,9 @@ class ExudynBiped:
         return total[0] if single else total
 
     # ----------------------------------------------------------------- impact
-    def impact(self, kind: str, q: object, dq: object) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    def impact(
+        self, kind: str, q: object, dq: object, friction: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
         """Exudyn's own impact map (floating model only), (3.35), (3.39), (3.42), (3.45), (3.46).
 
         Solves ``[M, −Jᵀ; J, 0] [ż⁺; I] = [M ż⁻; 0]`` with Exudyn's mass matrix M of the free robot and
@@ -1123,10 +1133,14 @@ class ExudynBiped:
         Args:
             kind: one of :data:`multibody.IMPACT_KINDS`.
             q, dq: general coordinates and pre-impact velocity ``(9,)`` or ``(n, 9)``.
+            friction: c = ±μ: the rear toe slides through the impact (:mod:`multibody.impacts`, "Sliding rear
+                toe"), the same system with Exudyn's mass matrix and Jacobian.
 
         Returns:
             ``dq_plus`` ``(n, 9)``, impulses ``(n, m)`` and their labels (the order of :mod:`multibody.impacts`).
         """
+        if friction is not None and kind not in SLIDING_KINDS:
+            raise ValueError(f"friction: only the rear toe slides through an impact ({SLIDING_KINDS}); got {kind!r}")
         if self.support != "floating":
             raise ValueError("impact: the impact map needs the floating model (ExudynBiped('floating'))")
         kind = choice("kind", kind, IMPACT_KINDS)
@@ -1143,6 +1157,13 @@ class ExudynBiped:
             jac = self._tree_jacobian(rows)
             if knee:
                 jac = np.vstack([jac, self.P[[k - 1 for k in knee]]])
+            if friction is not None:
+                dz_plus, impulse_i = solve_sliding_impact(
+                    mass[i][None], jac[None], dz[i][None], labels.index("I2x_toe"), labels.index("I2y_toe"), friction
+                )
+                dq_plus[i] = self._q_from_z @ dz_plus[0]
+                impulse[i] = impulse_i[0]
+                continue
             system = np.zeros((self.n_z + m, self.n_z + m))
             system[: self.n_z, : self.n_z] = mass[i]
             system[: self.n_z, self.n_z :] = -jac.T
@@ -1216,6 +1237,8 @@ class _PhaseRun:
             else (0.0, 0.0)
         )
         self.toe_forces: list[float] = []
+        #: the sliding toe's slip −c·ẋ_toe at the last sample checked (> 0 while it slides against the friction)
+        self.slip_prev = 0.0
         self.explicit = model.settings.method == "rk44"
         self.sys = model._rooted if self.explicit else model._main
         self.h = model.settings.step
@@ -1339,6 +1362,13 @@ class _PhaseRun:
         """R2y (N) of the rear-toe contact from Exudyn's multipliers (M z̈ = f − C_zᵀ λ: the reaction is −λ)."""
         return -float(lam[self.toe_y])
 
+    def toe_slip(self) -> float:
+        """The sliding toe's slip −c·ẋ_toe now (m/s): > 0 while it moves against the friction force c·R2y."""
+        velocity = self.sys.mbs.GetMarkerOutput(
+            self.sys.markers["toe2"], exu.OutputVariableType.Velocity, exu.ConfigurationType.Current
+        )
+        return -self.toe_c * float(velocity[0])
+
     def check_points(self, k: int) -> bool:
         """Continue (True) or stop (False) after sample k; sets ``self.stop``."""
         if self.model.rear_toe:
@@ -1350,13 +1380,12 @@ class _PhaseRun:
             if self.toe_cone is not None and abs(self.toe_tangential_reaction(lam)) > self.toe_cone * normal:
                 self.stop = ("slide", "toe2")
                 return False
-            if self.model.toe_slide and k > 0:
-                velocity = self.sys.mbs.GetMarkerOutput(
-                    self.sys.markers["toe2"], exu.OutputVariableType.Velocity, exu.ConfigurationType.Current
-                )
-                if self.toe_c * float(velocity[0]) >= 0.0:
+            if self.model.toe_slide:
+                slip = self.toe_slip()
+                if k > 0 and slip <= 0.0:
                     self.stop = ("stick", "toe2")
                     return False
+                self.slip_prev = slip
         heights = self.heights[k]
         for i, name in enumerate(self.events):
             if (
@@ -1444,6 +1473,9 @@ class _PhaseRun:
                 event = self.stop[1]
                 self.samples.pop()
                 self.heights.pop()
+            elif self.stop[0] == "stick" and len(self.samples) > 1 and self.slip_prev > 0.0:
+                event, contact = self.stop[1], "stick"
+                status, reason = self.locate_stick()
             elif self.stop[0] in ("release", "slide", "stick"):  # at the sample, not located (docstring)
                 event, contact = self.stop[1], self.stop[0]
             elif self.stop[0] == "contact" and len(self.samples) > 1:
@@ -1473,33 +1505,47 @@ class _PhaseRun:
 
     def locate_event(self, name: str) -> tuple[str, str]:
         """Refine the event between the last two samples: one restarted step of length τ, secant on τ."""
+        g_a = self.heights[-2][self.events.index(name)]
+        return self._locate(lambda: self.height(name), g_a, EVENT_HEIGHT_TOLERANCE, f"the event {name}")
+
+    def locate_stick(self) -> tuple[str, str]:
+        """Refine the sliding toe's stop between the last two samples: where its slip −c·ẋ_toe reaches 0."""
+        return self._locate(self.toe_slip, self.slip_prev, STICK_VELOCITY_TOLERANCE, "the toe's stop")
+
+    def _locate(self, value: Callable[[], float], g_a: float, tolerance: float, what: str) -> tuple[str, str]:
+        """The instant between the last two samples where ``value()`` (read from the current state; ``g_a`` > 0 at
+        sample k − 1, ≤ 0 at sample k) reaches 0: one restarted step of length τ from sample k − 1, regula falsi
+        (Illinois) on τ to |value| ≤ ``tolerance``; the located state is recorded as the last sample."""
         self.recording = False
         k = len(self.samples) - 1
         t_a, x_a, dx_a, _, _, held_a = self.samples[k - 1]
-        g_a = self.heights[k - 1][self.events.index(name)]
         self.samples.pop()
         self.heights.pop()
+        self.toe_forces.pop()
         self.held = held_a
         if self.sampling == "step":
             self.sys.mbs.SetObjectParameter(self.sys.tree, "jointForceVector", self.PT @ held_a)
             # The interface damper (set_damping) is still that of the step from sample k − 1: the law was not
-            # called at sample k (check_points stopped first), so the located step keeps it.
+            # called at sample k (check_points stopped first), so the located step keeps it; likewise the sliding
+            # toe's force (set at sample k − 1).
 
-        def height_after(tau: float) -> float:
+        def value_after(tau: float) -> float:
             if not self.solve(x_a, dx_a, t_a, 1, tau):
                 raise _EventLocationError(self.failure)
-            return self.height(name)
+            return value()
 
         try:
             lo, g_lo, hi = 0.0, g_a, self.h
-            g_hi = height_after(hi)
+            g_hi = value_after(hi)
             side = 0
             tau, g = hi, g_hi
             for _ in range(EVENT_MAX_ITERATIONS):
-                if abs(g) <= EVENT_HEIGHT_TOLERANCE or hi - lo < 1e-15:
+                # g_hi > 0: the restarted step (its initial accelerations recomputed) does not reach the crossing the
+                # continued one did; the end of the step is then taken, as without the refinement
+                if abs(g) <= tolerance or hi - lo < 1e-15 or g_hi > 0.0:
                     break
                 tau = hi - g_hi * (hi - lo) / (g_hi - g_lo)
-                g = height_after(tau)  # the system now holds the state at t_a + tau
+                g = value_after(tau)  # the system now holds the state at t_a + tau
                 if g > 0.0:  # Illinois variant of regula falsi: halve the stale end's value
                     lo, g_lo = tau, g
                     if side == -1:
@@ -1511,7 +1557,7 @@ class _PhaseRun:
                         g_lo *= 0.5
                     side = 1
         except _EventLocationError as exc:
-            return "solver_failure", f"locating the event {name}: {exc}"
+            return "solver_failure", f"locating {what}: {exc}"
         self.record(t_a + tau, *self.current())
         return "ok", ""
 

@@ -49,11 +49,14 @@ Sliding rear toe (``WalkSettings.rear_toe_sliding``, with the contact). Where th
 friction cone, |R2x| > μ R2y, the held phase ends at that sample and the toe slides from there: the sliding
 rear-toe model (``ExudynBiped("single", rear_toe=True, toe_slide=True)``) keeps its height on the ground and
 applies the Coulomb force c R2y in x, c = μ with the sign of the R2x the ground could not give (so it opposes the
-slip), R2y that of the step's start. The slide ends where the toe stops, c ẋ_toe ≥ 0 at a sample (a ``"rear_toe"``
-impact holds it again, taking up what is left of its speed; it counts as a contact of the step), or where R2y ≤ 0
-(it lets go). The column ``W_friction`` is the friction work since the walk's start (J, ≤ 0): the robot's
-mechanical energy changes by the actuators' work, the impacts and it. While it slides ``R2x`` is the friction force.
-Off, leaving the cone is a violation (4.19), as for any contact.
+slip), R2y that of the step's start. The slide ends where the toe stops, c ẋ_toe = 0, located inside the step
+(``ExudynBiped.simulate``; a ``"rear_toe"`` impact holds it again, taking up the rounding left of its speed; it counts
+as a contact of the step), or where R2y ≤ 0 (it lets go). A rear-toe impact whose no-slip impulse would leave the
+cone (a toe that comes back while it still slides, let go where its normal reaction chattered to 0) is a sliding
+impact instead (:mod:`multibody.impacts`, "Sliding rear toe"; :meth:`_Walk.hold_toe`): its impulse on the cone's
+edge, and the step goes on with the toe sliding. The column ``W_friction`` is the friction work since the walk's
+start (J, ≤ 0): the robot's mechanical energy changes by the actuators' work, the impacts and it. While it slides
+``R2x`` is the friction force. Off, leaving the cone is a violation (4.19), as for any contact.
 
 A violation ends the walk with ``status="violation"``, its time and reason (or, with
 ``stop_on_violation=False``, is collected and the walk goes on); nothing raises from inside the
@@ -521,9 +524,11 @@ class _Walk:
         return rec, None
 
     # -------------------------------------------------------------- impacts
-    def impact(self, kind: str, qg: np.ndarray, dqg: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple, float]:
-        exudyn_plus, exudyn_impulse, labels = self.models["floating"].impact(kind, qg, dqg)
-        analytic = self.biped.impact(kind, qg, dqg)
+    def impact(
+        self, kind: str, qg: np.ndarray, dqg: np.ndarray, friction: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray, tuple, float]:
+        exudyn_plus, exudyn_impulse, labels = self.models["floating"].impact(kind, qg, dqg, friction)
+        analytic = self.biped.impact(kind, qg, dqg, friction)
         difference = float(np.max(np.abs(exudyn_plus - analytic.dq_plus)))
         if self.s.impact_map == "exudyn":
             return exudyn_plus, exudyn_impulse, labels, difference
@@ -645,12 +650,43 @@ class _Walk:
         return dq_plus, impulse, labels, kind
 
     def hold_toe(self, t: float, qg: np.ndarray, dqg: np.ndarray) -> tuple[str, np.ndarray, np.ndarray] | str:
-        """Take up the rear-toe contact: its impact, checked ((4.21)–(4.22)), then single support with toe 2 held."""
-        dq_plus, impulse, labels, kind = self.toe_impact(t, qg, dqg)
+        """Take up the rear-toe contact: its impact, checked ((4.21)–(4.22)), then single support with toe 2 held.
+
+        With ``rear_toe_sliding``, a toe whose no-slip impulse would leave the friction cone slides through the
+        impact instead (:mod:`multibody.impacts`, "Sliding rear toe": the impulse on the cone's edge, c = ±μ with
+        the no-slip impulse's sign) and the step goes on with it sliding (``toe_slide = c``; the first step's
+        friction from R2y = 0, the next ones' from the reaction at each step's start). Measured: a toe let go
+        while sliding at 0.15 m/s (its normal reaction 0.5 N, down to 0 at one sample) comes back at once, where
+        the no-slip impulse was 0.15 N·s against 0.06 N·s normal, outside the cone, and stopped 7 chapter-5 gait-1
+        walks; sliding, the impact takes 2e-6 J and the toe slides on at 0.1477 m/s."""
+        kind = "rear_toe_knee_locked" if self.s.knee_lock else "rear_toe"
+        dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
+        c = self.sliding_coefficient(impulse, labels)
+        if c is not None:
+            dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg, friction=c)
+            slip = float(self.models["floating"].point_velocities(qg, dq_plus, ("toe2",))["toe2"][0])
+            if c * slip >= 0.0:  # the friction would have stopped it within the impact, yet sticking needs more
+                self.log_event(t, kind, "toe2", qg, dqg, dq_plus, impulse, labels, diff)
+                self.violate(t, f"{kind} impact: the toe neither sticks (outside the cone) nor slides ({slip:.3g} m/s)")
+                return "violation"
+        self.log_event(t, kind, "toe2", qg, dqg, dq_plus, impulse, labels, diff)
         if not self.check_impact(t, kind, impulse, labels, qg, dq_plus) and self.s.stop_on_violation:
             return "violation"
         self.toe_held = True
+        if c is not None:
+            self.toe_slide, self.toe_normal = c, 0.0
         return ("single", qg[1:7], dq_plus[1:7])
+
+    def sliding_coefficient(self, impulse: np.ndarray, labels: tuple) -> float | None:
+        """c = ±μ (the no-slip tangential impulse's sign) where a rear-toe impact's no-slip impulse leaves the
+        friction cone, as :meth:`check_impact` would find it (normal impulse above ``impulse_tolerance``), and the
+        toe may slide (``rear_toe_sliding``); None where it sticks."""
+        if not self.s.rear_toe_sliding:
+            return None
+        ix, iy = float(impulse[labels.index("I2x_toe")]), float(impulse[labels.index("I2y_toe")])
+        if abs(iy) <= self.s.impulse_tolerance or iy <= 0.0 or abs(ix) <= self.p.mu * iy:
+            return None  # a contact without impact ((4.21) checks none), a pull ((4.21) rejects it), or it sticks
+        return math.copysign(self.p.mu, ix)
 
     def catches_rear_toe(self, qg: np.ndarray, dq_plus: np.ndarray) -> bool:
         """Whether the ground catches the old stance foot's toe right after a flat touchdown

@@ -29,6 +29,17 @@ actuators lag the optimum's zero-velocity lift-off, (4.9), (4.23)). Foot 1 (the 
 is held where it touches; foot 2 may turn about its toe. :mod:`multibody.exudyn_simulation` then holds toe 2
 until its normal reaction vanishes.
 
+Sliding rear toe (``friction=c`` with ``"rear_toe"``/``"rear_toe_knee_locked"``). Where the no-slip impulse
+would leave the friction cone, |I2x| > μ I2y, the toe slides through the impact (Coulomb's law for impacts, the
+impulse on the cone's edge): its normal velocity ends at zero, its tangential one stays free, and the tangential
+impulse is c times the normal one, c = ±μ against the slip. The system becomes
+
+    [ A   −Wᵀ ] [ q̇⁺ ]   [ A q̇⁻ ]
+    [ C    0  ] [ I' ] = [  0   ]
+
+with C the held rows without the toe's x row, W = C but for the toe's y row, J_y + c J_x, and I2x = c I2y. The
+kinetic energy cannot grow while the toe keeps sliding against the friction, which the caller checks.
+
 For gait 3 the state at the end of single support is relabelled with the leg
 exchange E *before* the heel impact, as (4.12) does, so that foot 1 is the
 front foot.
@@ -144,11 +155,55 @@ def solve_impact(mass: Array, jac: Array, dq_minus: Array) -> tuple[Array, Array
     return sol[:, :k], sol[:, k:]
 
 
-def impact(chain: PlanarChain, kind: str, q: np.ndarray, dq: np.ndarray) -> ImpactResult:
-    """Impact map of ``kind`` on general coordinates ``q, dq (n, 9)``."""
+def solve_sliding_impact(
+    mass: np.ndarray, jac: np.ndarray, dq_minus: np.ndarray, tangential: int, normal: int, c: float | np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The impact system with the contact of rows ``tangential`` and ``normal`` of ``jac`` sliding (module
+    docstring): its tangential velocity free, its tangential impulse ``c`` (scalar or ``(n,)``) times the normal
+    one. Returns ``(q̇⁺ (n, k), I (n, m))`` with every impulse of ``jac``'s rows, the tangential one c I_normal."""
+    n, k, _ = mass.shape
+    m = jac.shape[1]
+    c = np.broadcast_to(np.asarray(c, dtype=float), (n,))
+    keep = [i for i in range(m) if i != tangential]
+    held = jac[:, keep]
+    acting = held.copy()
+    acting[:, keep.index(normal)] += c[:, None] * jac[:, tangential]
+    system = np.zeros((n, k + m - 1, k + m - 1))
+    system[:, :k, :k] = mass
+    system[:, :k, k:] = -np.swapaxes(acting, 1, 2)
+    system[:, k:, :k] = held
+    rhs = np.concatenate([np.einsum("nij,nj->ni", mass, dq_minus), np.zeros((n, m - 1))], axis=1)
+    sol = np.linalg.solve(system, rhs[..., None])[..., 0]
+    impulses = np.empty((n, m))
+    impulses[:, keep] = sol[:, k:]
+    impulses[:, tangential] = c * impulses[:, normal]
+    return sol[:, :k], impulses
+
+
+#: The impact kinds whose contact can slide (``friction``): the rear toe's.
+SLIDING_KINDS = ("rear_toe", "rear_toe_knee_locked")
+
+
+def impact(
+    chain: PlanarChain, kind: str, q: np.ndarray, dq: np.ndarray, friction: float | np.ndarray | None = None
+) -> ImpactResult:
+    """Impact map of ``kind`` on general coordinates ``q, dq (n, 9)``; ``friction`` = c (scalar or ``(n,)``): the
+    rear toe slides through it (module docstring)."""
     jac, labels = contact_jacobian(chain, q, kind)
     mass = chain.mass_matrix(q)
-    dq_plus, impulses = solve_impact(mass, jac, dq)
+    if friction is None:
+        dq_plus, impulses = solve_impact(mass, jac, dq)
+    else:
+        if kind not in SLIDING_KINDS:
+            raise ValueError(f"friction: only the rear toe slides through an impact ({SLIDING_KINDS}); got {kind!r}")
+        dq_plus, impulses = solve_sliding_impact(
+            np.asarray(mass),
+            np.asarray(jac),
+            np.asarray(dq),
+            labels.index("I2x_toe"),
+            labels.index("I2y_toe"),
+            np.asarray(friction, dtype=float),
+        )
     ke = 0.5 * np.einsum("ni,nij,nj->n", dq, mass, dq)
     ke_plus = 0.5 * np.einsum("ni,nij,nj->n", dq_plus, mass, dq_plus)
     return ImpactResult(

@@ -772,6 +772,28 @@ def test_a_held_toe_that_leaves_its_friction_cone_slides_and_the_walk_goes_on() 
     assert stick.status == "slip" and "rear-toe contact" in stick.reason and stick.steps_completed == 1
 
 
+def test_a_toe_that_comes_back_while_sliding_slides_through_its_impact() -> None:
+    """Gait 1, case B2 (identical knee springs) at 0.6 m/s, electric drive: in every step the old stance toe slides,
+    its normal reaction chatters down to 0 at one sample (a release), and the toe comes back onto the ground at
+    once, still sliding at about 0.15 m/s. The no-slip impact would stop it with an impulse outside the friction
+    cone (4.21) (it stopped 7 chapter-5 gait-1 walks there); the toe slides through the impact instead, its impulse
+    on the cone's edge (I2x = c I2y, c = ±μ), and the walk completes 4 steps with its balance closed."""
+    reference = _reference(_optimum(1, "B2", "torque", speed=0.6, joint="knee"))
+    res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=ActuatorSpec("electric")))
+    assert res.status == "completed", res.reason
+    robot = robot_balance(res.timeseries, res.events)
+    assert robot["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    biped, mu = Biped(), HYDROID.mu
+    toe = [e for e in res.events.itertuples() if "I2x_toe" in e.impulse]
+    sliding = [e for e in toe if 0 < mu * e.impulse["I2y_toe"] == abs(e.impulse["I2x_toe"])]
+    assert len(sliding) >= 3
+    for e in sliding:
+        assert e.ke_plus <= e.ke_minus
+        stick = biped.impact("rear_toe", e.q_minus, e.dq_minus)  # what the no-slip contact would have needed
+        assert stick.component("I2y_toe") > CoSimSettings().impulse_tolerance
+        assert abs(stick.component("I2x_toe")) > mu * stick.component("I2y_toe")
+
+
 def test_impacts_at_the_walks_last_instant_count_only_with_their_post_impact_row() -> None:
     """A walk that ends at its last touchdown records no post-impact row, so the impacts of that instant are not in
     its energy change and not in the balance: there may be two (a flat touchdown, then the rear-toe impact of the

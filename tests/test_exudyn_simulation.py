@@ -732,3 +732,26 @@ def test_a_held_toe_slides_where_its_reaction_leaves_the_cone_and_loses_its_fric
     # The balance closes as h → 0 (measured 3.1e-3 at 1 ms over this violent slide, R2y from 208 N to a −360 N pull at
     # its release, and 5.5e-5 at 0.25 ms); the walks' slides are micrometres (cosim tests).
     assert balance[2.5e-4] < TOE_SLIDE_BALANCE and balance[1e-3] > 8 * balance[2.5e-4], balance
+
+
+def test_a_sliding_toe_that_stops_is_held_again_at_the_instant_its_slip_vanishes(
+    biped: Biped, rng: np.random.Generator
+) -> None:
+    """``toe_friction``: a toe that starts sliding (a sliding rear-toe impact leaves it moving) under a friction force
+    against its slip stops within the first step; the phase ends there (``"stick"``), located inside the step to
+    |ẋ_toe| ≤ STICK_VELOCITY_TOLERANCE, not at the next sample where the slip has reversed (measured: −0.03 m/s at
+    1 ms from 0.05 m/s, which holding the toe again would remove with an impulse)."""
+    from multibody import HYDROID
+    from multibody.exudyn_model import STICK_VELOCITY_TOLERANCE
+
+    slide = ExudynBiped("single", rear_toe=True, toe_slide=True)
+    h = slide.settings.step
+    for q, dq in zip(*_toe_contact_states(biped, rng, 3), strict=True):
+        dq = dq + np.linalg.pinv(biped.jacobian("toe2", q, "single")) @ np.array([0.05, 0.0])  # slipping in +x
+        rec = slide.simulate(
+            q, dq, 0.05, lambda t, x, v: np.zeros(6), "step", toe_friction=(-HYDROID.mu, 100.0), ground_check=False
+        )
+        assert rec.status == "ok" and rec.contact_event == "stick" and rec.event == "toe2"
+        assert 0.0 < rec.t[-1] < h and rec.t.size == 2, "located inside the first step"
+        velocity = biped.jacobian("toe2", rec.q[-1], "single") @ rec.dq[-1]
+        assert abs(velocity[0]) <= STICK_VELOCITY_TOLERANCE

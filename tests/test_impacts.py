@@ -170,3 +170,79 @@ def test_single_sample_and_zero_heel_velocity(biped: Biped, rng: np.random.Gener
     assert res.dq_plus.shape == (9,) and res.impulse.shape == (4,)
     assert np.max(np.abs(res.dq_plus - still)) < 1e-12
     assert np.max(np.abs(res.impulse)) < 1e-10
+
+
+# ------------------------------------------------------------------------------------------- sliding rear toe
+#: The sliding impact's friction coefficient (multibody.parameters: μ of the HYDROID feet).
+MU = 0.9
+
+
+def _sliding(biped: Biped, q: np.ndarray, dq: np.ndarray) -> tuple[object, np.ndarray, np.ndarray]:
+    """The no-slip rear-toe impact, and where its impulse leaves the cone the sliding one (c = ±μ with its sign)."""
+    stick = biped.impact("rear_toe", q, dq)
+    ix, iy = stick.component("I2x_toe"), stick.component("I2y_toe")
+    out = (iy > 0) & (np.abs(ix) > MU * iy)
+    c = np.copysign(MU, ix[out])
+    return stick, out, c
+
+
+def test_sliding_rear_toe_impact_stops_the_toe_normally_and_never_creates_energy(
+    biped: Biped, rng: np.random.Generator
+) -> None:
+    """Where the no-slip impulse leaves the friction cone the toe slides through the impact (multibody.impacts,
+    "Sliding rear toe"): foot 1 and toe 2's normal velocity end at zero, the impulse lies on the cone's edge
+    (I2x = c I2y), the toe slides on against the friction (c ẋ⁺ < 0, not reversed), and the kinetic energy does not
+    grow, less is lost than by sticking, wherever the slide is consistent."""
+    q, dq = admissible_pre_impact(biped, "rear_toe", rng, N_STATES)
+    dq = dq + 3.0 * rng.uniform(-1.0, 1.0, (N_STATES, 1)) * point_jacobian(biped.general, q, "toe2")[:, 0]
+    stick, out, c = _sliding(biped, q, dq)
+    assert out.sum() > 100, "the draw has impacts outside the cone"
+    q, dq = q[out], dq[out]
+    res = biped.impact("rear_toe", q, dq, friction=c)
+    flat1 = contact_jacobian(biped.general, q, "toe")[0]
+    toe = point_jacobian(biped.general, q, "toe2")
+    assert np.max(np.abs(np.einsum("nij,nj->ni", flat1, res.dq_plus))) < CONTACT_VELOCITY
+    v_toe = np.einsum("nij,nj->ni", toe, res.dq_plus)
+    assert np.max(np.abs(v_toe[:, 1])) < CONTACT_VELOCITY
+    np.testing.assert_array_equal(res.component("I2x_toe"), c * res.component("I2y_toe"))
+    # Consistent where the ground pushes (I2y > 0) and the toe slides on against the friction (c ẋ⁺ < 0); elsewhere
+    # the sliding impulse pulls (I2y < 0): rigid Coulomb contact has no solution of either kind, and the walk reports
+    # (4.21) there. Measured: 91 % consistent, every one sliding on.
+    consistent = (res.component("I2y_toe") > 0) & (c * v_toe[:, 0] < 0)
+    assert consistent.mean() > 0.8, consistent.mean()
+    ke_before, ke_after = res.kinetic_energy_before[consistent], res.kinetic_energy_after[consistent]
+    assert np.all(ke_after <= ke_before * (1.0 + ENERGY_ROUNDING))
+    assert np.all(ke_after >= stick.kinetic_energy_after[out][consistent] * (1.0 - ENERGY_ROUNDING)), (
+        "sticking loses more"
+    )
+    # Momentum: the robot's linear momentum jumps by the impulses on foot 1 and toe 2.
+    l0, _ = _momenta(biped, q, dq, np.zeros((len(q), 2)))
+    l1, _ = _momenta(biped, q, res.dq_plus, np.zeros((len(q), 2)))
+    force = np.stack(
+        [res.component("I1x") + res.component("I2x_toe"), res.component("I1y") + res.component("I2y_toe")], axis=1
+    )
+    assert np.max(np.abs(l1 - l0 - force)) < MOMENTUM
+
+
+def test_sliding_rear_toe_impact_agrees_with_exudyn_and_rejects_other_kinds(
+    biped: Biped, rng: np.random.Generator
+) -> None:
+    """Exudyn's own impact map (its mass matrix and marker Jacobians) with the same friction: the same q̇⁺ and
+    impulses to rounding; the knee-locked variant also holds knee 1. Only the rear toe slides."""
+    from multibody.exudyn_model import ExudynBiped
+
+    q, dq = admissible_pre_impact(biped, "rear_toe", rng, 40)
+    dq = dq + 3.0 * rng.uniform(-1.0, 1.0, (40, 1)) * point_jacobian(biped.general, q, "toe2")[:, 0]
+    _, out, c = _sliding(biped, q, dq)
+    floating = ExudynBiped("floating")
+    for kind in ("rear_toe", "rear_toe_knee_locked"):
+        for qi, dqi, ci in zip(q[out][:8], dq[out][:8], c[:8], strict=False):
+            analytic = biped.impact(kind, qi, dqi, friction=ci)
+            dq_plus, impulse, labels = floating.impact(kind, qi, dqi, friction=ci)
+            assert labels == analytic.labels
+            assert np.max(np.abs(dq_plus - analytic.dq_plus)) < 1e-10
+            assert np.max(np.abs(impulse - analytic.impulse)) < 1e-10
+    with pytest.raises(ValueError, match="only the rear toe slides"):
+        biped.impact("flat", q[0], dq[0], friction=MU)
+    with pytest.raises(ValueError, match="only the rear toe slides"):
+        floating.impact("heel", q[0], dq[0], friction=MU)
