@@ -378,7 +378,8 @@ class PhaseRecord:
 
 #: Event refinement: stop when the event point is this close to the ground (m).
 EVENT_HEIGHT_TOLERANCE = 1e-12
-#: A point of ``events`` counts as having left the ground once this high (m); before that it may not go down.
+#: A point of ``events`` counts as having left the ground once this high (m), or once higher than the tangential
+#: touchdown's height where that is on (_PhaseRun.arm_height); before that it may not go down.
 EVENT_ARM_HEIGHT = 1e-6
 #: Largest tangential-touchdown height (m, exclusive): beyond a centimetre a "touchdown" is no contact.
 MAX_TANGENTIAL_TOUCHDOWN = 0.01
@@ -1224,6 +1225,10 @@ class _PhaseRun:
         self.events, self.watch, self.knee_lock, self.ground_check = events, watch, knee_lock, ground_check
         #: see ExudynBiped.simulate(tangential_touchdown=…); 0 disables the tangential event
         self.tangential = tangential
+        #: a point of ``events`` has left the ground once this high: EVENT_ARM_HEIGHT, or the tangential touchdown's
+        #: height where that is on (a foot that has not risen above the height within which a touchdown is taken as
+        #: tangential has not left: a leaving foot that comes back from a few µm is a contact, not a landing)
+        self.arm_height = max(EVENT_ARM_HEIGHT, tangential)
         #: points of ``events`` whose sinking starts a rear-toe contact; the rear-toe model's toe reaction row
         self.contacts = contacts
         self.toe_y = int(model.multiplier_layout()["toe"][1]) if model.rear_toe else -1
@@ -1398,7 +1403,7 @@ class _PhaseRun:
             ):  # sample k − 1 was the lowest point of a descent that ends within the tangential height
                 self.stop = ("tangential", name)
                 return False
-            if heights[i] > EVENT_ARM_HEIGHT:
+            if heights[i] > self.arm_height:
                 self.armed[name] = True
             elif self.armed[name] and heights[i] <= 0.0:
                 self.stop = ("event", name)
@@ -1407,7 +1412,11 @@ class _PhaseRun:
                 if name in self.contacts:
                     self.stop = ("contact", name)
                     return False
-                self.stop = ("violation", f"{name} went below the ground (y = {heights[i]:.3e} m) without leaving it")
+                self.stop = (
+                    "violation",
+                    f"{name} went below the ground (y = {heights[i]:.3e} m) without having left it (risen above "
+                    f"{self.arm_height:.2g} m)",
+                )
                 return False
         for j, name in enumerate(self.watch):
             y = heights[len(self.events) + j]

@@ -794,6 +794,20 @@ def test_a_toe_that_comes_back_while_sliding_slides_through_its_impact() -> None
         assert abs(stick.component("I2x_toe")) > mu * stick.component("I2y_toe")
 
 
+def test_a_leaving_foot_that_comes_back_from_a_few_micrometres_is_no_touchdown() -> None:
+    """Gait 1, case C1 (knee locked) at 0.2 m/s, electric drive: the old stance foot leaves the ground flat and at
+    rest (4.9), rises a few µm and comes back onto its toe 1.6 ms after the exchange. Armed at 1 µm, that counted as
+    the next touchdown: a second step 1.6 ms long, whose knee-locked impact gave a normal impulse of −2.6 N·s (4.21)
+    and stopped the walk. A point has now left the ground only once higher than the tangential touchdown's 0.1 mm;
+    below it the toe's return is a rear-toe contact, and the walk completes 4 steps of the optimum's length."""
+    reference = _reference(_optimum(1, "C1", "torque", speed=0.2))
+    res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=ActuatorSpec("electric")))
+    assert res.status == "completed", res.reason
+    steps = res.timeseries.groupby("step")["t"].min().diff().dropna()
+    np.testing.assert_allclose(steps, reference.step_time, rtol=0.01)
+    assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+
+
 def test_impacts_at_the_walks_last_instant_count_only_with_their_post_impact_row() -> None:
     """A walk that ends at its last touchdown records no post-impact row, so the impacts of that instant are not in
     its energy change and not in the balance: there may be two (a flat touchdown, then the rear-toe impact of the

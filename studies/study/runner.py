@@ -79,7 +79,8 @@ UNIT_FORMAT = 1
 #: 14: the ZMP guard also acts on the torques the actuators deliver over the step (CoSimSettings.zmp_guard_delivered).
 #: 15: a locked stance knee's actuator takes up its next role CoSimSettings.unlock_lead before the release.
 #: 16: a sliding toe's stop is located; a rear-toe impact outside the cone slides (multibody.impacts).
-COSIM_FORMAT = 16
+#: 17: with a tangential touchdown, a point has left the ground only once higher than its height (no µm touchdowns).
+COSIM_FORMAT = 17
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
