@@ -641,10 +641,14 @@ class _Walk:
             return "violation"
         return self.hold_toe(t, *self.models["single"].general_state(rec.q[-1], rec.dq[-1]))
 
+    @property
+    def toe_kind(self) -> str:
+        """The rear-toe impact's kind: knee-locked under the lock."""
+        return "rear_toe_knee_locked" if self.s.knee_lock else "rear_toe"
+
     def toe_impact(self, t: float, qg: np.ndarray, dqg: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple, str]:
-        """The rear-toe impact (knee-locked under the lock) at the general state (qg, q̇g), logged: (q̇g⁺, impulse,
-        labels, kind)."""
-        kind = "rear_toe_knee_locked" if self.s.knee_lock else "rear_toe"
+        """The rear-toe impact (no slip) at the general state (qg, q̇g), logged: (q̇g⁺, impulse, labels, kind)."""
+        kind = self.toe_kind
         dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
         self.log_event(t, kind, "toe2", qg, dqg, dq_plus, impulse, labels, diff)
         return dq_plus, impulse, labels, kind
@@ -659,7 +663,7 @@ class _Walk:
         while sliding at 0.15 m/s (its normal reaction 0.5 N, down to 0 at one sample) comes back at once, where
         the no-slip impulse was 0.15 N·s against 0.06 N·s normal, outside the cone, and stopped 7 chapter-5 gait-1
         walks; sliding, the impact takes 2e-6 J and the toe slides on at 0.1477 m/s."""
-        kind = "rear_toe_knee_locked" if self.s.knee_lock else "rear_toe"
+        kind = self.toe_kind
         dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
         c = self.sliding_coefficient(impulse, labels)
         if c is not None:
