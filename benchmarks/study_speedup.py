@@ -11,6 +11,11 @@ printed, and each run first waits (``--patience`` s at most) for a 1-minute load
 ``--idle-load``: on a shared machine other jobs distort the speed-up. ``efficiency`` is the
 sum of the unit times over (workers × wall time): how busy the runner keeps its workers;
 ``traces`` the number of (worker process, case) pairs: how many times a structure was traced.
+
+``--kept-cluster``: the same sweep on a Dask ``LocalCluster`` of 1, then 2 worker processes (one thread each, the
+local workers' environment) that is started once and warmed by one unmeasured sweep, then measured on fresh
+stores (``run_study(..., scheduler=client)``): the steady state of a user who keeps a cluster up between runs
+(``hydroid study run --scheduler``), where no run pays the workers' start-up, imports and first compilations.
 """
 
 from __future__ import annotations
@@ -78,6 +83,54 @@ def wait_idle(threshold: float, patience_s: float) -> float:
     return os.getloadavg()[0]
 
 
+def kept_cluster(args: argparse.Namespace) -> None:
+    """The sweep on a kept, warm Dask LocalCluster of 1 and 2 workers (module docstring)."""
+    from distributed import Client, LocalCluster
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "speedup.toml"
+        path.write_text(STUDY.format(objective=args.objective))
+        spec = load_study(path)
+        rows, tables = [], {}
+        for workers in (1, 2):
+            env = runner.worker_environment(str(Path(tmp) / "jax-cache"))
+            with runner._spawning_with(env):  # the worker processes start with one thread, as the local ones
+                cluster = LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1"
+                )
+            with cluster, Client(cluster) as client:
+                run_study(spec, Path(tmp) / f"warm-w{workers}", scheduler=client, progress=False)  # unmeasured
+                for r in range(args.repeats):
+                    load_before = wait_idle(args.idle_load, args.patience)
+                    summary = run_study(spec, Path(tmp) / f"r{r}-w{workers}", scheduler=client, progress=False)
+                    assert summary.computed == 16, summary
+                    tables[(r, workers)], _ = study_table(spec, summary.records)
+                    unit_sum = sum(rec.wall_time_s for rec in summary.records)
+                    rows.append(
+                        {
+                            "repeat": r,
+                            "workers": workers,
+                            "wall_s": summary.wall_time_s,
+                            "sum_unit_s": unit_sum,
+                            "optimal": sum(rec.status == "optimal" for rec in summary.records),
+                            "efficiency": unit_sum / (workers * summary.wall_time_s),
+                            "load_before": load_before,
+                            "load_after": os.getloadavg()[0],
+                        }
+                    )
+                    print(rows[-1], flush=True)
+        for r in range(args.repeats):
+            pd.testing.assert_frame_equal(tables[(r, 1)], tables[(r, 2)])
+        df = pd.DataFrame(rows)
+        wall = df.pivot(index="repeat", columns="workers", values="wall_s")
+        speedup = wall[1] / wall[2]
+        print(df.to_string(index=False))
+        print(
+            f"kept cluster, speed-up 2 workers vs 1: {', '.join(f'{s:.2f}×' for s in speedup)} "
+            f"(mean {speedup.mean():.2f}×)"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=1)
@@ -95,7 +148,15 @@ def main() -> None:
         help="measure with JAX's compilation cache already holding the sweep's structures (filled by one unmeasured "
         "1-worker run first): the steady state of a machine that has compiled them once; default: a cold cache per run",
     )
+    parser.add_argument(
+        "--kept-cluster",
+        action="store_true",
+        help="measure on a Dask LocalCluster started and warmed once per worker count (module docstring)",
+    )
     args = parser.parse_args()
+    if args.kept_cluster:
+        kept_cluster(args)
+        return
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "speedup.toml"
         path.write_text(STUDY.format(objective=args.objective))
