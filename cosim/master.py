@@ -274,8 +274,8 @@ class CoSimSettings:
             |R2x|/R2y ≈ 1.0–2 against μ = 0.9. False: leaving the cone is a slip, a stop.
         unlock_lead: how long (s) before the reference releases the locked stance knee its actuator already takes
             up its next role, in normal mode and with that role's first demand, the lock still carrying the knee
-            (:meth:`_Law.unlock_demand`). Default :data:`UNLOCK_LEAD`; 0: the actuator leaves its held or storage
-            mode at the release itself.
+            (:meth:`_Law.unlock_demand`; an ideal actuator, which acts at once, is not armed). Default
+            :data:`UNLOCK_LEAD`; 0: the actuator leaves its held or storage mode at the release itself.
         progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
     """
 
