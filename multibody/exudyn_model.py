@@ -379,8 +379,11 @@ class PhaseRecord:
 #: Event refinement: stop when the event point is this close to the ground (m).
 EVENT_HEIGHT_TOLERANCE = 1e-12
 #: A point of ``events`` counts as having left the ground once this high (m), or once higher than the tangential
-#: touchdown's height where that is on (_PhaseRun.arm_height); before that it may not go down.
-EVENT_ARM_HEIGHT = 1e-6
+#: touchdown's height where that is larger (_PhaseRun.arm_height); before that it may not go down. 0.1 mm, a fifth
+#: of the optimiser's clearance margin: a leaving foot that rises less and comes back is a contact of that foot, not
+#: a landing (gait 1, and the knee-locked gait-2 optima, leave the ground at 0 m/s and rise µm in the first ms;
+#: armed at 1 µm, such a return counted as the next touchdown, a step 1–2 ms long).
+EVENT_ARM_HEIGHT = 1e-4
 #: Largest tangential-touchdown height (m, exclusive): beyond a centimetre a "touchdown" is no contact.
 MAX_TANGENTIAL_TOUCHDOWN = 0.01
 #: The sliding toe's stop (``contact_event="stick"``): located inside the step to this slip speed (m/s).
@@ -1226,8 +1229,8 @@ class _PhaseRun:
         #: see ExudynBiped.simulate(tangential_touchdown=…); 0 disables the tangential event
         self.tangential = tangential
         #: a point of ``events`` has left the ground once this high: EVENT_ARM_HEIGHT, or the tangential touchdown's
-        #: height where that is on (a foot that has not risen above the height within which a touchdown is taken as
-        #: tangential has not left: a leaving foot that comes back from a few µm is a contact, not a landing)
+        #: height where that is larger (a foot that has not risen above the height within which a touchdown is
+        #: taken as tangential has not left: a leaving foot that comes back from a few µm is a contact, not a landing)
         self.arm_height = max(EVENT_ARM_HEIGHT, tangential)
         #: points of ``events`` whose sinking starts a rear-toe contact; the rear-toe model's toe reaction row
         self.contacts = contacts

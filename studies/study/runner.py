@@ -80,7 +80,8 @@ UNIT_FORMAT = 1
 #: 15: a locked stance knee's actuator takes up its next role CoSimSettings.unlock_lead before the release.
 #: 16: a sliding toe's stop is located; a rear-toe impact outside the cone slides (multibody.impacts).
 #: 17: with a tangential touchdown, a point has left the ground only once higher than its height (no µm touchdowns).
-COSIM_FORMAT = 17
+#: 18: a point of a walk's events has left the ground only once 0.1 mm high (EVENT_ARM_HEIGHT, 1 µm before).
+COSIM_FORMAT = 18
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
