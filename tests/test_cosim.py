@@ -798,8 +798,8 @@ def test_a_leaving_foot_that_comes_back_from_a_few_micrometres_is_no_touchdown()
     """Gait 1, case C1 (knee locked) at 0.2 m/s, electric drive: the old stance foot leaves the ground flat and at
     rest (4.9), rises a few µm and comes back onto its toe 1.6 ms after the exchange. Armed at 1 µm, that counted as
     the next touchdown: a second step 1.6 ms long, whose knee-locked impact gave a normal impulse of −2.6 N·s (4.21)
-    and stopped the walk. A point has now left the ground only once higher than the tangential touchdown's 0.1 mm;
-    below it the toe's return is a rear-toe contact, and the walk completes 4 steps of the optimum's length."""
+    and stopped the walk. A point has now left the ground only once 0.1 mm high (EVENT_ARM_HEIGHT); below it the
+    toe's return is a rear-toe contact, and the walk completes 4 steps of the optimum's length."""
     reference = _reference(_optimum(1, "C1", "torque", speed=0.2))
     res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=ActuatorSpec("electric")))
     assert res.status == "completed", res.reason
