@@ -1035,6 +1035,9 @@ def _assemble(
     frame["t_rel"] = tau[: len(frame)]
     if reason.startswith(("swing foot lands at", "gait 3 expects a heel strike")) and len(frame):
         reason += _touchdown_context(reference, float(frame["t_rel"].iloc[-1]))
+    elif status in ("lift_off", "slip", "zmp") and len(frame):
+        last = frame.iloc[-1]
+        reason += _phase_context(reference, str(last["support"]), float(last["t_rel"]), int(walk.steps))  # type: ignore[attr-defined]
     t_last = float(frame["t"].iloc[-1]) if len(frame) else 0.0
     log = log[log["t"] <= t_last + 1e-12].reset_index(drop=True)
     return frame, log, status, reason, t_status
@@ -1075,6 +1078,15 @@ def _touchdown_context(reference: ReferenceGait, tau: float) -> str:
             f"optimum clears the ground by {1e3 * clearance:.2g} mm (4.20): a scuff"
         )
     return f"; {abs(T_ss - tau) * 1e3:.1f} ms {'before' if tau < T_ss else 'after'} the reference's touchdown"
+
+
+def _phase_context(reference: ReferenceGait, support: str, tau: float, steps_completed: int) -> str:
+    """When in its step a contact condition ((4.17)–(4.19)) broke, ``tau`` (s) into the ``support`` phase of
+    step ``steps_completed + 1``: so that a reader of the status can tell a stop at a leg exchange (the first
+    milliseconds of single support) from one at the end of a step (a late landing) or mid-step."""
+    duration = reference.double_time if support == "double" else reference.step_time - reference.double_time
+    share = f" ({100 * tau / duration:.0f} %)" if duration > 0.0 else ""
+    return f"; step {steps_completed + 1}, {tau:.3f} s into the {duration:.3f} s {support} support{share}"
 
 
 def actuator_log(law: _Law) -> pd.DataFrame:

@@ -67,6 +67,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -299,39 +300,61 @@ class _Walk:
         self.violations.append(Violation(float(t), self.phase, reason))
 
     def check_samples(self, support: str, rec: PhaseRecord, forces: dict[str, np.ndarray], toe_x: float) -> int:
-        """Index of the first sample that violates a contact condition, or −1."""
+        """Index of the first sample that violates a contact condition, or −1. Each reason names the condition
+        and the value that broke it at that sample (the reaction, the friction ratio |Rx|/Ry, the ZMP's x)."""
         if not self.s.check_contacts or rec.t.size == 0:
             return -1
         mu, p = self.p.mu, self.p
-        bad: list[tuple[np.ndarray, str]] = []
+        #: (violated at each sample, the reason at a sample k)
+        bad: list[tuple[np.ndarray, Callable[[int], str]]] = []
+
+        def lift_off(name: str, where: str, r: np.ndarray) -> None:
+            bad.append(
+                (r[:, 1] <= 0.0, lambda k: f"{where} normal reaction {name}y = {r[k, 1]:.4g} N ≤ 0 (take-off, (4.17))")
+            )
+
+        def cone(name: str, where: str, r: np.ndarray, mask: np.ndarray | None = None) -> None:
+            outside = np.abs(r[:, 0]) > mu * r[:, 1] if mask is None else mask
+
+            def reason(k: int) -> str:
+                ratio = abs(r[k, 0]) / r[k, 1] if r[k, 1] > 0.0 else np.inf
+                return f"{where} reaction outside the friction cone μ = {mu}, |{name}x|/{name}y = {ratio:.4g} (4.19)"
+
+            bad.append((outside, reason))
+
         r1 = forces["R1"]
         where = "stance-foot" if support == "single" else "front-heel"
-        bad.append((r1[:, 1] <= 0.0, f"{where} normal reaction R1y ≤ 0 (take-off, (4.17))"))
-        bad.append((np.abs(r1[:, 0]) > mu * r1[:, 1], f"{where} reaction outside the friction cone μ = {mu} (4.19)"))
+        lift_off("R1", where, r1)
+        cone("R1", where, r1)
         zmp = forces["zmp"]
         if support == "single" and self.toe_held:
             r2 = forces["R2"]
-            cone = np.abs(r2[:, 0]) > mu * r2[:, 1]
+            outside = np.abs(r2[:, 0]) > mu * r2[:, 1]
             if rec.contact_event in ("release", "slide"):
-                cone[-1] = False  # R2y ≤ 0 there: the toe lets go; or it starts to slide from there
+                outside[-1] = False  # R2y ≤ 0 there: the toe lets go; or it starts to slide from there
             if self.toe_slide:
-                cone[:] = False  # sliding: the friction force is on the cone, μ R2y of the step's start
-            bad.append((cone, f"rear-toe contact: reaction outside the friction cone μ = {mu} (4.19)"))
+                outside[:] = False  # sliding: the friction force is on the cone, μ R2y of the step's start
+            cone("R2", "rear-toe contact:", r2, outside)
         if support == "single":
-            outside = (zmp < -p.l_p) | (zmp > p.toe_length)
+            bound = f"[−l_p, L_p − l_p] = [{-p.l_p:.4f}, {p.toe_length:.4f}] m"
             bad.append(
                 (
-                    outside,
-                    f"ZMP outside the stance foot [−l_p, L_p − l_p] = [{-p.l_p:.4f}, {p.toe_length:.4f}] m (4.18)",
+                    (zmp < -p.l_p) | (zmp > p.toe_length),
+                    lambda k: f"ZMP outside the stance foot {bound}: x = {zmp[k]:.4f} m (4.18)",
                 )
             )
         else:
             r2 = forces["R2"]
-            bad.append((r2[:, 1] <= 0.0, "rear-toe normal reaction R2y ≤ 0 (take-off, (4.17))"))
+            lift_off("R2", "rear-toe", r2)
+            cone("R2", "rear-toe", r2)
             bad.append(
-                (np.abs(r2[:, 0]) > mu * r2[:, 1], f"rear-toe reaction outside the friction cone μ = {mu} (4.19)")
+                (
+                    (zmp < toe_x) | (zmp > 0.0),
+                    lambda k: (
+                        f"ZMP outside the support [toe 2, heel 1] = [{toe_x:.4f}, 0] m: x = {zmp[k]:.4f} m (4.18)"
+                    ),
+                )
             )
-            bad.append(((zmp < toe_x) | (zmp > 0.0), "ZMP outside the support [toe 2, heel 1] (4.18)"))
         first = -1
         for mask, reason in bad:
             hits = np.flatnonzero(mask)
@@ -339,9 +362,9 @@ class _Walk:
                 k = int(hits[0])
                 if self.s.stop_on_violation:
                     if first < 0 or k < first:
-                        first, why = k, reason
+                        first, why = k, reason(k)
                 else:
-                    self.violate(rec.t[k], f"{reason} (first of {hits.size} samples)")
+                    self.violate(rec.t[k], f"{reason(k)} (first of {hits.size} samples)")
         if first >= 0:
             self.violate(rec.t[first], why)
         return first

@@ -434,6 +434,7 @@ def test_a_contact_violation_is_a_status_with_time_and_reason(biped: Biped) -> N
     last = result.samples.iloc[-1]
     assert last.t == result.t_status
     assert last.zmp > biped.params.toe_length
+    assert result.reason.endswith(f"x = {last.zmp:.4f} m (4.18)"), "the reason names the ZMP that broke (4.18)"
     assert np.all(result.samples.zmp.iloc[:-1] <= biped.params.toe_length)
     # Collecting instead of stopping: the walk goes on and lists every violated condition once.
     again = DesignedStep(biped, corrections=correction)
@@ -471,6 +472,7 @@ def test_a_violation_in_double_support_matches_the_recorded_reactions(biped: Bip
     row = result.samples.iloc[-1]
     assert row.t == result.t_status and row.support == "double"
     assert abs(row.R1x) > biped.params.mu * row.R1y
+    assert f"|R1x|/R1y = {abs(row.R1x) / row.R1y:.4g} (4.19)" in result.reason
 
 
 @pytest.mark.parametrize(

@@ -81,7 +81,8 @@ UNIT_FORMAT = 1
 #: 16: a sliding toe's stop is located; a rear-toe impact outside the cone slides (multibody.impacts).
 #: 17: with a tangential touchdown, a point has left the ground only once higher than its height (no µm touchdowns).
 #: 18: a point of a walk's events has left the ground only once 0.1 mm high (EVENT_ARM_HEIGHT, 1 µm before).
-COSIM_FORMAT = 18
+#: 19: a stop on (4.17)–(4.19) names the value that broke the condition and when in its step it broke.
+COSIM_FORMAT = 19
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
