@@ -95,6 +95,13 @@ MAX_REAR_TOE_CONTACTS = 20
 _E = leg_exchange_matrix("general")
 
 
+def _past_edge(x: float, rear: float, front: float, edges: tuple[str, str] = ("heel", "toe")) -> str:
+    """Where a ZMP outside its support [rear, front] (4.18) is: its x and how far past which edge, in mm, so that
+    a ZMP a few µm past an edge does not read as sitting on it."""
+    past, edge = (x - front, edges[1]) if x > front else (rear - x, edges[0])
+    return f"x = {x:.4f} m, {1e3 * past:.3g} mm past the {edge}"
+
+
 @dataclass(frozen=True)
 class WalkSettings:
     """Options of :func:`simulate_walk`.
@@ -340,7 +347,7 @@ class _Walk:
             bad.append(
                 (
                     (zmp < -p.l_p) | (zmp > p.toe_length),
-                    lambda k: f"ZMP outside the stance foot {bound}: x = {zmp[k]:.4f} m (4.18)",
+                    lambda k: f"ZMP outside the stance foot {bound}: {_past_edge(zmp[k], -p.l_p, p.toe_length)} (4.18)",
                 )
             )
         else:
@@ -351,7 +358,8 @@ class _Walk:
                 (
                     (zmp < toe_x) | (zmp > 0.0),
                     lambda k: (
-                        f"ZMP outside the support [toe 2, heel 1] = [{toe_x:.4f}, 0] m: x = {zmp[k]:.4f} m (4.18)"
+                        f"ZMP outside the support [toe 2, heel 1] = [{toe_x:.4f}, 0] m: "
+                        f"{_past_edge(zmp[k], toe_x, 0.0, ('toe 2', 'heel 1'))} (4.18)"
                     ),
                 )
             )

@@ -488,7 +488,8 @@ def test_a_fall_is_a_status_with_the_record_kept(gait2: ReferenceGait) -> None:
     assert last["t"] == res.t_status and not -HYDROID.l_p <= last["zmp"] <= HYDROID.toe_length
     single = fast.step_time - fast.double_time
     when = f"step 1, {last['t_rel']:.3f} s into the {single:.3f} s single support"
-    assert f"x = {last['zmp']:.4f} m (4.18); {when}" in res.reason
+    edge, past = ("toe", last["zmp"] - HYDROID.toe_length) if last["zmp"] > 0 else ("heel", -HYDROID.l_p - last["zmp"])
+    assert f"x = {last['zmp']:.4f} m, {1e3 * past:.3g} mm past the {edge} (4.18); {when}" in res.reason
     # Open loop at the optimal speed: the unstable walk drifts until a contact condition fails.
     res = run_cosim(gait2, CoSimSettings(n_steps=4, feedback=False))
     assert res.status in set(STATUSES) - {"completed"}, res.reason

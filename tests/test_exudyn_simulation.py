@@ -434,7 +434,8 @@ def test_a_contact_violation_is_a_status_with_time_and_reason(biped: Biped) -> N
     last = result.samples.iloc[-1]
     assert last.t == result.t_status
     assert last.zmp > biped.params.toe_length
-    assert result.reason.endswith(f"x = {last.zmp:.4f} m (4.18)"), "the reason names the ZMP that broke (4.18)"
+    past = 1e3 * (last.zmp - biped.params.toe_length)
+    assert result.reason.endswith(f"x = {last.zmp:.4f} m, {past:.3g} mm past the toe (4.18)"), "names the ZMP (4.18)"
     assert np.all(result.samples.zmp.iloc[:-1] <= biped.params.toe_length)
     # Collecting instead of stopping: the walk goes on and lists every violated condition once.
     again = DesignedStep(biped, corrections=correction)

@@ -82,7 +82,8 @@ UNIT_FORMAT = 1
 #: 17: with a tangential touchdown, a point has left the ground only once higher than its height (no µm touchdowns).
 #: 18: a point of a walk's events has left the ground only once 0.1 mm high (EVENT_ARM_HEIGHT, 1 µm before).
 #: 19: a stop on (4.17)–(4.19) names the value that broke the condition and when in its step it broke.
-COSIM_FORMAT = 19
+#: 20: a ZMP stop says how far past which edge (mm) the ZMP was.
+COSIM_FORMAT = 20
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
