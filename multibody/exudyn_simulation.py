@@ -93,6 +93,10 @@ GAITS: tuple[str, ...] = ("flat", "heel_toe")
 MAX_REAR_TOE_CONTACTS = 20
 
 _E = leg_exchange_matrix("general")
+#: A ZMP this close past an edge of its support (m) is on the edge, not outside it (4.18): the rounding of the ZMP's
+#: quotient. An optimum whose ZMP sits on the heel edge at a leg exchange ((4.18) active) was walked with its ZMP
+#: 1.5e-14 m past the heel there and stopped (chapter 5, gait 1, D at 1.1 m/s); a real excursion is µm and more.
+ZMP_EDGE_TOLERANCE = 1e-9
 
 
 def _past_edge(x: float, rear: float, front: float, edges: tuple[str, str] = ("heel", "toe")) -> str:
@@ -346,7 +350,7 @@ class _Walk:
             bound = f"[−l_p, L_p − l_p] = [{-p.l_p:.4f}, {p.toe_length:.4f}] m"
             bad.append(
                 (
-                    (zmp < -p.l_p) | (zmp > p.toe_length),
+                    (zmp < -p.l_p - ZMP_EDGE_TOLERANCE) | (zmp > p.toe_length + ZMP_EDGE_TOLERANCE),
                     lambda k: f"ZMP outside the stance foot {bound}: {_past_edge(zmp[k], -p.l_p, p.toe_length)} (4.18)",
                 )
             )
@@ -356,7 +360,7 @@ class _Walk:
             cone("R2", "rear-toe", r2)
             bad.append(
                 (
-                    (zmp < toe_x) | (zmp > 0.0),
+                    (zmp < toe_x - ZMP_EDGE_TOLERANCE) | (zmp > ZMP_EDGE_TOLERANCE),
                     lambda k: (
                         f"ZMP outside the support [toe 2, heel 1] = [{toe_x:.4f}, 0] m: "
                         f"{_past_edge(zmp[k], toe_x, 0.0, ('toe 2', 'heel 1'))} (4.18)"

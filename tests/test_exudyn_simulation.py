@@ -758,3 +758,25 @@ def test_a_sliding_toe_that_stops_is_held_again_at_the_instant_its_slip_vanishes
         assert 0.0 < rec.t[-1] < h and rec.t.size == 2, "located inside the first step"
         velocity = biped.jacobian("toe2", rec.q[-1], "single") @ rec.dq[-1]
         assert abs(velocity[0]) <= STICK_VELOCITY_TOLERANCE
+
+
+def test_a_zmp_on_the_edge_to_rounding_is_on_it_and_a_micrometre_past_it_is_named() -> None:
+    """(4.18) with ZMP_EDGE_TOLERANCE (1 nm): a ZMP past the heel by its quotient's rounding (1.5e-14 m, as walked in
+    chapter 5's gait-1 D at 1.1 m/s) or by half the tolerance is on the edge; 2 µm past it is a violation whose reason
+    gives the ZMP and its distance past the heel."""
+    from types import SimpleNamespace
+
+    from multibody import HYDROID
+    from multibody.exudyn_simulation import ZMP_EDGE_TOLERANCE, _Walk
+
+    walk = _Walk(WalkSettings(), HYDROID, None, None)
+    heel = -HYDROID.l_p
+    rec = SimpleNamespace(t=np.array([0.0, 1e-3, 2e-3]), contact_event=None)
+    forces = {"R1": np.tile([0.0, 300.0], (3, 1))}
+    on_edge = np.array([heel + 0.01, heel - 1.5e-14, heel - 0.5 * ZMP_EDGE_TOLERANCE])
+    assert walk.check_samples("single", rec, forces | {"zmp": on_edge}, toe_x=0.0) == -1 and not walk.violations
+    past = on_edge.copy()
+    past[2] = heel - 2e-6
+    assert walk.check_samples("single", rec, forces | {"zmp": past}, toe_x=0.0) == 2
+    assert walk.violations[-1].t == 2e-3
+    assert walk.violations[-1].reason.endswith(f"x = {past[2]:.4f} m, 0.002 mm past the heel (4.18)")
