@@ -55,9 +55,10 @@ def optimum(tmp_path_factory: pytest.TempPathFactory) -> tuple[GaitResult, GaitR
     return result, GaitResult.load(out)
 
 
-#: The knee-locked gait at 1.0 m/s: at 1.2 m/s it needs the joint rates within 0.998 of their limits, closer
-#: than the optimiser's margin (the module docstring of studies/gait/double_support_gait.py).
-KNEE_LOCKED_SPEED = 1.0
+#: The knee-locked gait at 0.8 m/s, inside chapter 7's knee-locked range (0.4–1.0 m/s): at 1.2 m/s it needs the joint
+#: rates within 0.998 of their limits, closer than the optimiser's margin (the module docstring of
+#: studies/gait/double_support_gait.py). At 1.0 m/s its optimisation took 124 s of the suite, at 0.8 m/s 45 s.
+KNEE_LOCKED_SPEED = 0.8
 
 
 @pytest.fixture(scope="module")
@@ -330,7 +331,7 @@ def test_knee_locked_layouts_count_the_thesis_parameters(biped: Biped) -> None:
 
 
 def test_straight_locked_knee_has_a_default_guess(biped: Biped) -> None:
-    """β = 0 (C2 at the straight knee C1 reaches at 1.0 m/s): the guess' hip stays within the legs' reach."""
+    """β = 0 (C2 at the straight knee C1 reaches at 1.0 m/s), at KNEE_LOCKED_SPEED: the guess' hip stays in reach."""
     problem = DoubleSupportGait(KNEE_LOCKED_SPEED, CaseOptions("C2", knee_angle=0.0), "storage", biped)
     assert np.all(np.isfinite(default_guess(problem)))
 
