@@ -99,7 +99,7 @@ _E = leg_exchange_matrix("general")
 ZMP_EDGE_TOLERANCE = 1e-9
 
 
-def _past_edge(x: float, rear: float, front: float, edges: tuple[str, str] = ("heel", "toe")) -> str:
+def _past_edge(x: float, rear: float, front: float, edges: tuple[str, str]) -> str:
     """Where a ZMP outside its support [rear, front] (4.18) is: its x and how far past which edge, in mm, so that
     a ZMP a few µm past an edge does not read as sitting on it."""
     past, edge = (x - front, edges[1]) if x > front else (rear - x, edges[0])
@@ -315,7 +315,7 @@ class _Walk:
         and the value that broke it at that sample (the reaction, the friction ratio |Rx|/Ry, the ZMP's x)."""
         if not self.s.check_contacts or rec.t.size == 0:
             return -1
-        mu, p = self.p.mu, self.p
+        mu, p, zmp = self.p.mu, self.p, forces["zmp"]
         #: (violated at each sample, the reason at a sample k)
         bad: list[tuple[np.ndarray, Callable[[int], str]]] = []
 
@@ -324,49 +324,46 @@ class _Walk:
                 (r[:, 1] <= 0.0, lambda k: f"{where} normal reaction {name}y = {r[k, 1]:.4g} N ≤ 0 (take-off, (4.17))")
             )
 
-        def cone(name: str, where: str, r: np.ndarray, mask: np.ndarray | None = None) -> None:
-            outside = np.abs(r[:, 0]) > mu * r[:, 1] if mask is None else mask
+        def cone(name: str, where: str, r: np.ndarray) -> np.ndarray:
+            """(4.19) for reaction r; returns its mask, which the caller may still clear samples of."""
+            outside = np.abs(r[:, 0]) > mu * r[:, 1]
 
             def reason(k: int) -> str:
                 ratio = abs(r[k, 0]) / r[k, 1] if r[k, 1] > 0.0 else np.inf
                 return f"{where} reaction outside the friction cone μ = {mu}, |{name}x|/{name}y = {ratio:.4g} (4.19)"
 
             bad.append((outside, reason))
+            return outside
+
+        def zmp_within(rear: float, front: float, support_text: str, edges: tuple[str, str]) -> None:
+            """(4.18): the ZMP in [rear, front], to ZMP_EDGE_TOLERANCE."""
+            outside = (zmp < rear - ZMP_EDGE_TOLERANCE) | (zmp > front + ZMP_EDGE_TOLERANCE)
+            bad.append(
+                (outside, lambda k: f"ZMP outside {support_text}: {_past_edge(zmp[k], rear, front, edges)} (4.18)")
+            )
 
         r1 = forces["R1"]
         where = "stance-foot" if support == "single" else "front-heel"
         lift_off("R1", where, r1)
         cone("R1", where, r1)
-        zmp = forces["zmp"]
         if support == "single" and self.toe_held:
-            r2 = forces["R2"]
-            outside = np.abs(r2[:, 0]) > mu * r2[:, 1]
+            outside = cone("R2", "rear-toe contact:", forces["R2"])
             if rec.contact_event in ("release", "slide"):
                 outside[-1] = False  # R2y ≤ 0 there: the toe lets go; or it starts to slide from there
             if self.toe_slide:
                 outside[:] = False  # sliding: the friction force is on the cone, μ R2y of the step's start
-            cone("R2", "rear-toe contact:", r2, outside)
         if support == "single":
-            bound = f"[−l_p, L_p − l_p] = [{-p.l_p:.4f}, {p.toe_length:.4f}] m"
-            bad.append(
-                (
-                    (zmp < -p.l_p - ZMP_EDGE_TOLERANCE) | (zmp > p.toe_length + ZMP_EDGE_TOLERANCE),
-                    lambda k: f"ZMP outside the stance foot {bound}: {_past_edge(zmp[k], -p.l_p, p.toe_length)} (4.18)",
-                )
+            zmp_within(
+                -p.l_p,
+                p.toe_length,
+                f"the stance foot [−l_p, L_p − l_p] = [{-p.l_p:.4f}, {p.toe_length:.4f}] m",
+                ("heel", "toe"),
             )
         else:
             r2 = forces["R2"]
             lift_off("R2", "rear-toe", r2)
             cone("R2", "rear-toe", r2)
-            bad.append(
-                (
-                    (zmp < toe_x - ZMP_EDGE_TOLERANCE) | (zmp > ZMP_EDGE_TOLERANCE),
-                    lambda k: (
-                        f"ZMP outside the support [toe 2, heel 1] = [{toe_x:.4f}, 0] m: "
-                        f"{_past_edge(zmp[k], toe_x, 0.0, ('toe 2', 'heel 1'))} (4.18)"
-                    ),
-                )
-            )
+            zmp_within(toe_x, 0.0, f"the support [toe 2, heel 1] = [{toe_x:.4f}, 0] m", ("toe 2", "heel 1"))
         first = -1
         for mask, reason in bad:
             hits = np.flatnonzero(mask)
