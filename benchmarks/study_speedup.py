@@ -34,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import studies.study.runner as runner
 from studies.study.report import study_table
-from studies.study.runner import run_study
+from studies.study.runner import RunSummary, run_study
 from studies.study.spec import load_study
 
 STUDY = """\
@@ -83,6 +83,27 @@ def wait_idle(threshold: float, patience_s: float) -> float:
     return os.getloadavg()[0]
 
 
+def _run_row(repeat: int, workers: int, summary: RunSummary, load_before: float, traces: bool = False) -> dict:
+    """One measured run as a table row: wall time, Σ unit times, efficiency (Σ unit times / (workers × wall)),
+    the load before and after, and with ``traces`` the (worker process, case) pairs: how often a structure was
+    traced (2 at best; on a kept cluster every worker has traced every structure in the warm-up)."""
+    unit_sum = sum(rec.wall_time_s for rec in summary.records)
+    row = {
+        "repeat": repeat,
+        "workers": workers,
+        "wall_s": summary.wall_time_s,
+        "sum_unit_s": unit_sum,
+        "optimal": sum(rec.status == "optimal" for rec in summary.records),
+    }
+    if traces:
+        row["traces"] = len({(rec.worker, rec.key.case) for rec in summary.records})
+    return row | {
+        "efficiency": unit_sum / (workers * summary.wall_time_s),
+        "load_before": load_before,
+        "load_after": os.getloadavg()[0],
+    }
+
+
 def kept_cluster(args: argparse.Namespace) -> None:
     """The sweep on a kept, warm Dask LocalCluster of 1 and 2 workers (module docstring)."""
     from distributed import Client, LocalCluster
@@ -105,19 +126,7 @@ def kept_cluster(args: argparse.Namespace) -> None:
                     summary = run_study(spec, Path(tmp) / f"r{r}-w{workers}", scheduler=client, progress=False)
                     assert summary.computed == 16, summary
                     tables[(r, workers)], _ = study_table(spec, summary.records)
-                    unit_sum = sum(rec.wall_time_s for rec in summary.records)
-                    rows.append(
-                        {
-                            "repeat": r,
-                            "workers": workers,
-                            "wall_s": summary.wall_time_s,
-                            "sum_unit_s": unit_sum,
-                            "optimal": sum(rec.status == "optimal" for rec in summary.records),
-                            "efficiency": unit_sum / (workers * summary.wall_time_s),
-                            "load_before": load_before,
-                            "load_after": os.getloadavg()[0],
-                        }
-                    )
+                    rows.append(_run_row(r, workers, summary, load_before))
                     print(rows[-1], flush=True)
         for r in range(args.repeats):
             pd.testing.assert_frame_equal(tables[(r, 1)], tables[(r, 2)])
@@ -176,21 +185,7 @@ def main() -> None:
                 summary = run_study(spec, out, workers=workers, progress=False)
                 assert summary.computed == 16, summary
                 tables[workers], _ = study_table(spec, summary.records)
-                unit_sum = sum(rec.wall_time_s for rec in summary.records)
-                rows.append(
-                    {
-                        "repeat": r,
-                        "workers": workers,
-                        "wall_s": summary.wall_time_s,
-                        "sum_unit_s": unit_sum,
-                        "optimal": sum(rec.status == "optimal" for rec in summary.records),
-                        # (worker process, case) pairs: how often a structure was traced (2 at best)
-                        "traces": len({(rec.worker, rec.key.case) for rec in summary.records}),
-                        "efficiency": unit_sum / (workers * summary.wall_time_s),
-                        "load_before": load_before,
-                        "load_after": os.getloadavg()[0],
-                    }
-                )
+                rows.append(_run_row(r, workers, summary, load_before, traces=True))
                 print(rows[-1], flush=True)
             pd.testing.assert_frame_equal(tables[1], tables[2])
         df = pd.DataFrame(rows)
