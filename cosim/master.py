@@ -352,6 +352,8 @@ class CoSimResult:
         reference: the tracked gait; settings: the options; distance_m: hip travel in x (m).
         messages: FMU log messages by joint (at most 100 each).
         wall_time_s: wall time of the walk.
+        start_level_m: how far (m) the start state's leaving foot was raised onto the ground, within the optimiser's
+            tolerance (``multibody.exudyn_simulation.START_LEVEL_TOLERANCE``); 0 where it was not below it.
     """
 
     status: str
@@ -368,6 +370,7 @@ class CoSimResult:
     distance_m: float
     messages: dict[str, list[tuple[str, str]]]
     wall_time_s: float
+    start_level_m: float = 0.0
 
     @property
     def completed(self) -> bool:
@@ -934,6 +937,7 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
         distance_m=distance,
         messages=messages,
         wall_time_s=time.perf_counter() - start,
+        start_level_m=float(getattr(walk, "start_level", 0.0)) if walk is not None else 0.0,
     )
 
 

@@ -48,6 +48,7 @@ def summarise(result: CoSimResult) -> tuple[dict, pd.DataFrame, dict]:
         "distance_m": result.distance_m,
         "actuator": result.actuator,
         "h_s": result.settings.h,
+        "start_level_m": result.start_level_m,
         "tracking_error_max_rad": err,
         "zmp_guard_steps": int((frame["zmp_guard"].fillna(0.0) != 0.0).sum()) if "zmp_guard" in frame else 0,
         **tot,

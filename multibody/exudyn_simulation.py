@@ -58,6 +58,10 @@ edge, and the step goes on with the toe sliding. The column ``W_friction`` is th
 start (J, ≤ 0): the robot's mechanical energy changes by the actuators' work, the impacts and it. While it slides
 ``R2x`` is the friction force. Off, leaving the cone is a violation (4.19), as for any contact.
 
+The start. A single-support start state whose foot 2 lies below the ground by at most
+:data:`START_LEVEL_TOLERANCE` (the optimiser's accepted landing height) is first levelled onto it
+(:meth:`_Walk.level_start`, ``WalkResult.start_level``); a deeper one stops at t = 0.
+
 A violation ends the walk with ``status="violation"``, its time and reason (or, with
 ``stop_on_violation=False``, is collected and the walk goes on); nothing raises from inside the
 simulation except a faulty torque law.
@@ -97,6 +101,12 @@ _E = leg_exchange_matrix("general")
 #: quotient. An optimum whose ZMP sits on the heel edge at a leg exchange ((4.18) active) was walked with its ZMP
 #: 1.5e-14 m past the heel there and stopped (chapter 5, gait 1, D at 1.1 m/s); a real excursion is µm and more.
 ZMP_EDGE_TOLERANCE = 1e-9
+#: A single-support start whose leaving foot (foot 2) lies below the ground by at most this (m) is levelled onto it
+#: (:meth:`_Walk.level_start`). The gait optimiser accepts its equality "swing foot on the ground at landing" to
+#: ``feasibility_tolerance`` × ``Scales.length`` = 1e-5 × 0.1 m (studies.gait.optimize, studies.gait.tuning; a test
+#: ties the two): chapter 5's gait-1 optima at 1.3 m/s start with foot 2 0.6 µm in the ground, which the contact check
+#: (``CONTACT_TOLERANCE``, 1e-8 m) stopped at t = 0 as a fall. Deeper is not levelled: the walk stops there, as before.
+START_LEVEL_TOLERANCE = 1e-6
 
 
 def _past_edge(x: float, rear: float, front: float, edges: tuple[str, str]) -> str:
@@ -212,6 +222,8 @@ class WalkResult:
         t_status: time of the status (s).
         steps: touchdowns completed.
         violations: every violation found (the first one only when stopping on violation).
+        start_level: how far (m) the start state's foot 2 was raised onto the ground (:data:`START_LEVEL_TOLERANCE`),
+            0 where it was not below it.
     """
 
     samples: pd.DataFrame
@@ -221,6 +233,7 @@ class WalkResult:
     t_status: float
     steps: int
     violations: list[Violation]
+    start_level: float = 0.0
 
 
 #: Columns of :attr:`WalkResult.samples`.
@@ -635,6 +648,22 @@ class _Walk:
         correction (as :meth:`level_flat_landing`) that puts it there, foot 1 staying where it is."""
         return self._put_at_height(np.array(q_ss, dtype=float), "heel2", 0.0, keep_foot_angle=False)
 
+    def level_start(self, q_ss: np.ndarray) -> tuple[np.ndarray, float]:
+        """A single-support start state with foot 2 put on the ground where its lowest point lies below it by at most
+        :data:`START_LEVEL_TOLERANCE`, and the height it was raised by (m, 0 where it was not below the ground).
+
+        The optimised periodic gait starts with the old stance foot on the ground to the optimiser's tolerance; the
+        walk's contact check is a hundred times tighter. As at a flat landing (:meth:`level_flat_landing`), the link
+        angles get the least-norm correction that raises foot 2's lowest point (heel 2 or toe 2) to y = 0, its angle
+        q_p2 and foot 1 staying where they are."""
+        q = np.array(q_ss, dtype=float)
+        heights = {name: float(y[1]) for name, y in self.biped.positions(q, "single", ("heel2", "toe2")).items()}
+        lowest = min(heights, key=heights.__getitem__)
+        depth = -heights[lowest]
+        if not 0.0 < depth <= START_LEVEL_TOLERANCE:
+            return q, 0.0
+        return self._put_at_height(q, lowest, 0.0, keep_foot_angle=True), depth
+
     def _put_at_height(self, q: np.ndarray, point: str, height: float, keep_foot_angle: bool) -> np.ndarray:
         """Newton steps on the one scalar constraint y_point(q) = height, least norm in q (q_p2 frozen if asked)."""
         for _ in range(4):
@@ -847,6 +876,9 @@ def simulate_walk(
     dq, _ = as_samples("dq0", dq0, width)
     q, dq = q[0], dq[0]
     walk = _Walk(settings, params, springs, torque)
+    start_level = 0.0
+    if support == "single":
+        q, start_level = walk.level_start(q)
     t, status, reason = 0.0, "ok", f"{settings.n_steps} steps completed"
     continuing = False
     while True:
@@ -887,4 +919,5 @@ def simulate_walk(
         t_status=t,
         steps=walk.steps,
         violations=walk.violations,
+        start_level=start_level,
     )

@@ -780,3 +780,37 @@ def test_a_zmp_on_the_edge_to_rounding_is_on_it_and_a_micrometre_past_it_is_name
     assert walk.check_samples("single", rec, forces | {"zmp": past}, toe_x=0.0) == 2
     assert walk.violations[-1].t == 2e-3
     assert walk.violations[-1].reason.endswith(f"x = {past[2]:.4f} m, 0.002 mm past the heel (4.18)")
+
+
+def test_a_start_with_the_leaving_foot_a_rounding_in_the_ground_is_levelled_onto_it(biped: Biped) -> None:
+    """The optimised start has the old stance foot on the ground to the optimiser's tolerance (chapter 5's gait-1
+    optima at 1.3 m/s: 0.6 µm in it), a hundred times the contact check's: :func:`simulate_walk` raises foot 2 onto
+    the ground there (``start_level``), foot 1 and foot 2's angle unchanged, and the designed step walks. Deeper
+    than :data:`START_LEVEL_TOLERANCE` it still stops at t = 0. The constant is the optimiser's accepted landing
+    height."""
+    from multibody import HYDROID
+    from multibody.exudyn_simulation import START_LEVEL_TOLERANCE, _Walk
+    from studies.gait.optimize import OptimizerSettings
+    from studies.gait.tuning import Scales
+
+    assert pytest.approx(OptimizerSettings().feasibility_tolerance * Scales().length) == START_LEVEL_TOLERANCE
+    step = DesignedStep(biped)
+    q0, dq0, _ = step.motion(0.0)
+    walk = _Walk(WalkSettings(), HYDROID, None, None)
+    settings = WalkSettings(gait="flat", n_steps=1, t_end=0.05)
+    for depth, levelled in ((6e-7, True), (2 * START_LEVEL_TOLERANCE, False)):
+        sunk = walk._put_at_height(q0[0].copy(), "heel2", -depth, keep_foot_angle=True)
+        assert biped.positions(sunk, "single", ("toe2",))["toe2"][1] == pytest.approx(-depth, abs=1e-12)
+        result = simulate_walk(sunk, dq0[0], DesignedStep(biped), settings)
+        if levelled:
+            assert result.status == "ok", result.reason
+            assert result.start_level == pytest.approx(depth, rel=1e-9)
+            first = result.samples.iloc[0]
+            q_first = first[["q_p2", "q1", "q2", "q3", "q4", "q5"]].to_numpy(float)
+            feet = biped.positions(q_first, "single", ("heel2", "toe2"))
+            assert min(feet["heel2"][1], feet["toe2"][1]) == pytest.approx(0.0, abs=1e-12)
+            assert q_first[0] == pytest.approx(sunk[0], abs=1e-15), "foot 2 keeps its angle"
+            assert np.max(np.abs(q_first - sunk)) < 1e-5, "a correction of the order of the depth"
+        else:
+            assert result.status == "violation" and result.t_status == 0.0 and result.start_level == 0.0
+            assert "heel2 went below the ground" in result.reason

@@ -84,7 +84,8 @@ UNIT_FORMAT = 1
 #: 19: a stop on (4.17)–(4.19) names the value that broke the condition and when in its step it broke.
 #: 20: a ZMP stop says how far past which edge (mm) the ZMP was.
 #: 21: a ZMP within 1 nm of an edge is on it (multibody.exudyn_simulation.ZMP_EDGE_TOLERANCE; rounding).
-COSIM_FORMAT = 21
+#: 22: a start with its leaving foot within 1 µm below the ground is levelled onto it (START_LEVEL_TOLERANCE).
+COSIM_FORMAT = 22
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
