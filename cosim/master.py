@@ -114,6 +114,13 @@ friction force and the cumulative ``W_friction`` column its work, a loss in the 
 chapter-5 gait-1 walks with the electric drive: the toes slide micrometres, their friction work is micro- to
 milli-joules, and 35 of the 63 walks that stopped on that cone as a slip complete 4 steps.
 
+Rear-heel contact (:attr:`CoSimSettings.rear_heel_contact`, on by default), the mirror: a leaving foot that tips back
+onto its heel is held there (a ``"rear_heel"`` impact), and slides as the toe does. A heel that its held contact would
+pull but that free goes straight back down slides from that instant; where the held end lets go as the other comes
+down, the foot rocks onto it (``multibody.exudyn_simulation``, "Rear-heel contact"). Measured on the chapter-5 gait-1
+walks with the electric drive, whose old stance ankle still carries its stance current right after the exchange: the
+foot tips heel down within 1 ms (the optimum lifts it flat), and 6 walks that stopped there as a fall went on.
+
 Stops are statuses, never exceptions: a walk ends ``"completed"`` after N steps, or with
 ``"fall"`` (no flat touchdown, a swing point through the ground, the hip below
 ``CoSimSettings.min_hip_height``), ``"lift_off"`` (4.17), ``"slip"`` (4.19), ``"zmp"`` (4.18),
@@ -263,6 +270,11 @@ class CoSimSettings:
             turning down about its toe (heel up, toe 1–5 mm/s down in chapter-5 gait-1 walks at 1.2–1.4 m/s,
             where (4.23) stopped them) is followed at once by the same impact and contact. False: such a toe is a
             fall or a (4.23) violation.
+        rear_heel_contact: the mirror of ``rear_toe_contact``: a leaving foot that tips back onto its heel before it
+            has left, or that a flat impact leaves turning down about its heel, is held on it until its normal
+            reaction falls to 0 (``WalkSettings.rear_heel_contact``; a ``"rear_heel"`` impact). With the electric
+            drive 6 chapter-5 gait-1 walks had their old stance heel 1–26 µm in the ground within 2 ms of an exchange,
+            which stopped them as a fall. False: such a heel is a fall.
         zmp_guard_delivered: with the ZMP guard and the look-ahead coupling, the guard also checks the torques the
             actuators deliver over each step, and corrects the stance ankle's demand for what its actuator misses
             (:meth:`_Law.guard_delivered`). False: the guard acts on the demands only.
@@ -297,6 +309,7 @@ class CoSimSettings:
     zmp_guard: float | None = ZMP_GUARD_MARGIN
     rear_toe_contact: bool = True
     rear_toe_sliding: bool = True
+    rear_heel_contact: bool = True
     zmp_guard_delivered: bool = True
     unlock_lead: float = UNLOCK_LEAD
     progress: Callable[[float, int], None] | None = None
@@ -895,6 +908,7 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
         impulse_tolerance=settings.impulse_tolerance,
         rear_toe_contact=settings.rear_toe_contact,
         rear_toe_sliding=settings.rear_toe_sliding and settings.rear_toe_contact,
+        rear_heel_contact=settings.rear_heel_contact,
     )
     q0, dq0 = reference.initial_state()
     aborted = ""

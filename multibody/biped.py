@@ -239,7 +239,7 @@ class Biped:
 
         Args:
             kind: one of ``"flat"``, ``"heel"``, ``"toe"``, ``"flat_knee_locked"``, ``"toe_knee_locked"``,
-                ``"rear_toe"``, ``"rear_toe_knee_locked"``
+                ``"rear_toe"``, ``"rear_toe_knee_locked"``, ``"rear_heel"``, ``"rear_heel_knee_locked"``
                 (see :mod:`multibody.impacts` for what each holds).
             q, dq: general coordinates and pre-impact velocity, ``(9,)`` or ``(n, 9)``.
             friction: c = ±μ (scalar, or one per state): the rear toe slides through the impact

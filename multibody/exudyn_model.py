@@ -131,7 +131,7 @@ from exudyn.itemInterface import (
 from exudyn.rigidBodyUtilities import RigidBodyInertia, TreeLink
 
 from ._checks import as_samples, choice, same_length
-from .impacts import IMPACT_KINDS, SLIDING_KINDS, solve_sliding_impact
+from .impacts import IMPACT_KINDS, REAR_KINDS, SLIDING_KINDS, solve_sliding_impact
 from .kinematics import DOUBLE_SUPPORT_COORDINATES, GENERAL_COORDINATES, SINGLE_SUPPORT_COORDINATES
 from .parameters import HYDROID, N_JOINTS, BipedParameters
 from .springs import Springs
@@ -353,9 +353,9 @@ class PhaseRecord:
         status: ``"ok"``, ``"violation"`` (a point went through the ground) or ``"solver_failure"``.
         reason: text for a non-ok status.
         z, dz: ``(m, 9)`` the same samples in tree coordinates.
-        contact_event: what ``event`` is when it is not a touchdown: ``"rear_toe"`` (the point came back onto the
-            ground before it had left it, ``contacts``) or ``"release"`` (the rear-toe contact let go,
-            the rear-toe model), ``"slide"`` (the held toe's reaction left the friction cone, ``toe_cone``),
+        contact_event: what ``event`` is when it is not a touchdown: ``"rear_toe"`` or ``"rear_heel"`` (the point
+            came back onto the ground before it had left it, ``contacts``) or ``"release"`` (the rear-toe or
+            rear-heel contact let go), ``"slide"`` (the held toe's reaction left the friction cone, ``toe_cone``),
             ``"stick"`` (the sliding toe stopped, ``toe_friction``); None otherwise.
         toe_force: ``(m,)`` the sliding rear-toe model's friction force on toe 2 (N, x), held from each sample on
             (the last sample repeats the last value); None in the other models.
@@ -421,11 +421,17 @@ class ExudynBiped:
         rear_toe: single support only: the rear-toe model, with toe 2 held on the ground as well (the rear-toe
             contact of :mod:`multibody.exudyn_simulation`; a phase ends where the toe's reaction lets go,
             :meth:`simulate`). A separate model, so that the plain single support carries no toe joint.
-        toe_slide: with ``rear_toe``: the sliding rear-toe model. The toe is held on the ground in y only, and a
-            horizontal Coulomb friction force acts on it (:meth:`simulate`, ``toe_friction``).
+        toe_slide: with ``rear_toe`` (``rear_heel``): the sliding rear-toe (rear-heel) model. The point is held on
+            the ground in y only, and a horizontal Coulomb friction force acts on it (:meth:`simulate`,
+            ``toe_friction``).
+        rear_heel: single support only: the rear-heel model, its mirror, with heel 2 held on the ground (a leaving
+            foot that tipped back onto its heel); not with ``rear_toe``.
 
     Attributes:
-        support, params, springs, settings, rear_toe, toe_slide: as given.
+        support, params, springs, settings, rear_toe, toe_slide, rear_heel: as given.
+        held_point: the point of foot 2 a ground joint holds: ``"toe2"`` (double support, the rear-toe
+            models), ``"heel2"`` (the rear-heel model), None (plain single support, floating).
+        rear_contact: one of the single-support models that hold a point of foot 2.
         coordinates: names of the multibody coordinates ``q``.
         S: ``(9, k)`` tree coordinates from multibody coordinates, z = S q.
         P: ``(6, 9)`` relative joint angles (3.28) from tree coordinates, θ = P z.
@@ -447,13 +453,21 @@ class ExudynBiped:
         settings: SolverSettings | None = None,
         rear_toe: bool = False,
         toe_slide: bool = False,
+        rear_heel: bool = False,
     ) -> None:
         self.support = choice("support", support, SUPPORTS)
         if rear_toe and self.support != "single":
             raise ValueError("rear_toe: the rear-toe contact belongs to the single-support model")
-        if toe_slide and not rear_toe:
-            raise ValueError("toe_slide: only the rear-toe model (rear_toe=True) has a toe that slides")
+        if rear_heel and (self.support != "single" or rear_toe):
+            raise ValueError("rear_heel: the rear-heel contact belongs to the single-support model, without rear_toe")
+        if toe_slide and not (rear_toe or rear_heel):
+            raise ValueError("toe_slide: only the rear-toe and rear-heel models have a point that slides")
         self.rear_toe = bool(rear_toe)
+        self.rear_heel = bool(rear_heel)
+        self.rear_contact = self.rear_toe or self.rear_heel
+        self.held_point: str | None = (
+            "toe2" if (self.support == "double" or self.rear_toe) else "heel2" if self.rear_heel else None
+        )
         self.toe_slide = bool(toe_slide)
         if not isinstance(params, BipedParameters):
             raise ValueError(f"params must be a BipedParameters, got {type(params).__name__}")
@@ -552,19 +566,19 @@ class ExudynBiped:
         for j in lay.held:
             marker = mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=self.node, coordinate=j))
             self._held.append(mbs.AddObject(CoordinateConstraint(markerNumbers=[ground_coordinate, marker])))
-        self._toe = None
-        if self.support == "double" or self.rear_toe:
-            # Only the models that hold toe 2 have the joint: an inactive one still costs the implicit solver
-            # (measured: 239 against 111 µs per single-support step of the co-simulation benchmark's plant).
+        self._toe = None  # the ground joint of held_point (toe 2, or heel 2 in the rear-heel model)
+        if self.held_point is not None:
+            # Only the models that hold a point of foot 2 have the joint: an inactive one still costs the implicit
+            # solver (measured: 239 against 111 µs per single-support step of the co-simulation benchmark's plant).
             ground = mbs.AddObject(ObjectGround())
             self._toe_ground = mbs.AddMarker(MarkerBodyPosition(bodyNumber=ground, localPosition=[0.0, 0.0, 0.0]))
             axes = [0, 1, 0] if self.toe_slide else [1, 1, 0]  # sliding: the ground holds the toe's height only
             self._toe = mbs.AddObject(
-                SphericalJoint(markerNumbers=[self._toe_ground, self._markers["toe2"]], constrainedAxes=axes)
+                SphericalJoint(markerNumbers=[self._toe_ground, self._markers[self.held_point]], constrainedAxes=axes)
             )
         #: the sliding toe's friction force, set per step (_PhaseRun); None in the other models
         self._toe_load = (
-            mbs.AddLoad(LoadForceVector(markerNumber=self._markers["toe2"], loadVector=[0.0, 0.0, 0.0]))
+            mbs.AddLoad(LoadForceVector(markerNumber=self._markers[str(self.held_point)], loadVector=[0.0, 0.0, 0.0]))
             if self.toe_slide
             else None
         )
@@ -887,8 +901,8 @@ class ExudynBiped:
         """Indices into Exudyn's AE coordinates (the Lagrange multipliers λ) of each constraint.
 
         Keys: ``"foot"`` (single: the x, y, φ1 root constraints), ``"heel"`` (double: x, y), ``"toe"``
-        (the toe joint's x, y, z rows, z inactive: double support and the rear-toe model) and ``"knee"`` (the
-        stance-knee lock).
+        (the toe joint's x, y, z rows, z inactive: double support and the rear-toe model), ``"rear_heel"`` (the
+        rear-heel model's heel joint, the same rows) and ``"knee"`` (the stance-knee lock).
         """
         sd = self.mbs.systemData
         out: dict[str, np.ndarray] = {}
@@ -896,7 +910,7 @@ class ExudynBiped:
             key = "foot" if self.support == "single" else "heel"
             out[key] = np.array([sd.GetObjectLTGAE(c)[0] for c in self._held])
         if self._toe is not None:
-            out["toe"] = np.array(sd.GetObjectLTGAE(self._toe))
+            out["rear_heel" if self.rear_heel else "toe"] = np.array(sd.GetObjectLTGAE(self._toe))
         if self._knee is not None:
             out["knee"] = np.array(sd.GetObjectLTGAE(self._knee))
         return out
@@ -907,7 +921,7 @@ class ExudynBiped:
         Exudyn's equations are M z̈ = f − C_zᵀ λ, so the force a constraint exerts on its coordinates is −C_zᵀ λ:
 
         * single: ``R1 (m, 2)`` ground reaction on foot 1, ``M1 (m,)`` its moment about the stance ankle, and for
-          the rear-toe model ``R2 (m, 2)`` on toe 2;
+          the rear-toe (rear-heel) model ``R2 (m, 2)`` on toe 2 (heel 2);
         * double: ``R1 (m, 2)`` on heel 1 and ``R2 (m, 2)`` on toe 2;
         * ``knee (m,)``: the torque the lock applies to the stance knee θ2 (0 when unlocked).
         """
@@ -919,8 +933,9 @@ class ExudynBiped:
             out["M1"] = -lam[:, idx["foot"][2]]
         if "heel" in idx:
             out["R1"] = -lam[:, idx["heel"]]
-        if "toe" in idx:
-            out["R2"] = -lam[:, idx["toe"][:2]]
+        for key in ("toe", "rear_heel"):
+            if key in idx:
+                out["R2"] = -lam[:, idx[key][:2]]
         if "knee" in idx:
             out["knee"] = -lam[:, idx["knee"][0]]
         return out
@@ -971,13 +986,14 @@ class ExudynBiped:
                 its lowest height (no secant refinement). This is the zero-velocity landing of gait 1 and of
                 gait 3's heel (model.md §4–§5): the foot meets the ground tangentially, and with any tracking
                 error it can pass just above it and never cross y = 0. The caller puts it on the ground.
-            contacts: points of ``events`` (here only ``"toe2"``) for which going below the ground before having
-                left it is a contact, not a violation: the phase ends where the point reaches y = 0
-                (``contact_event="rear_toe"``), located as an event, or at the last sample if that one is
-                already within :data:`CONTACT_TOLERANCE` below the ground.
-            toe_cone: the rear-toe model (toe held in x and y): μ; the phase also ends at the first sample whose
-                toe reaction leaves the friction cone, |R2x| > μ R2y with R2y > 0 (``contact_event="slide"``):
-                from there the toe slides. None: no such end (the caller checks the cone).
+            contacts: points of ``events`` (``"toe2"``, ``"heel2"``) for which going below the ground before
+                having left it is a contact, not a violation: the phase ends where the point reaches y = 0
+                (``contact_event="rear_toe"`` or ``"rear_heel"``), located as an event, or at the last sample if
+                that one is already within :data:`CONTACT_TOLERANCE` below the ground.
+            toe_cone: the rear-toe or rear-heel model (point held in x and y): μ; the phase also ends at the first
+                sample whose held point's reaction leaves the friction cone, |R2x| > μ R2y with R2y > 0
+                (``contact_event="slide"``): from there the toe slides (a heel's slip is the caller's violation).
+                None: no such end (the caller checks the cone).
             toe_friction: the sliding rear-toe model (``toe_slide``), required there: ``(c, N0)``. Over each step the
                 horizontal force c·R2y acts on toe 2, with R2y the normal reaction at the step's start (N0 at the
                 phase start; c = ±μ, signed against the slip, so the toe slides towards −sign(c)). The phase ends
@@ -996,7 +1012,8 @@ class ExudynBiped:
         step sampling the reaction jumps where the held torque does, at the samples, and the index-3 multiplier of
         a restarted step of length τ is not a reaction as τ → 0 (it grows as 1/τ with the rounding error of the
         held velocity; measured −3.9e3 N at τ = 3e-10 s where the step's is −0.7 N). The contact holds the toe for
-        at most that last step, with a pull of the size of the jump.
+        at most that last step, with a pull of the size of the jump. The rear-heel model
+        (``ExudynBiped("single", rear_heel=True)``) does the same with heel 2.
 
         Returns:
             A :class:`PhaseRecord`: every step plus the event state. A point of ``events`` that starts on the
@@ -1016,10 +1033,13 @@ class ExudynBiped:
             choice("events/watch point", name, POINTS)
         if knee_lock and self.support == "floating":
             raise ValueError("knee_lock: the floating model has no stance knee to lock")
-        if not set(contacts) <= {"toe2"} or not set(contacts) <= set(events):
-            raise ValueError(f"contacts: only 'toe2', as one of the events, can start a contact; got {contacts}")
+        if not set(contacts) <= {"toe2", "heel2"} or not set(contacts) <= set(events):
+            raise ValueError(f"contacts: only 'toe2' and 'heel2', as events, can start a contact; got {contacts}")
         if toe_cone is not None and not (
-            self.rear_toe and not self.toe_slide and isinstance(toe_cone, (int, float)) and toe_cone > 0
+            (self.rear_toe or self.rear_heel)
+            and not self.toe_slide
+            and isinstance(toe_cone, (int, float))
+            and toe_cone > 0
         ):
             raise ValueError(f"toe_cone: a friction coefficient > 0 for the held rear-toe model, got {toe_cone!r}")
         if self.toe_slide != (toe_friction is not None):
@@ -1028,7 +1048,7 @@ class ExudynBiped:
             c, n0 = (float(v) for v in toe_friction)
             if not (math.isfinite(c) and c != 0.0 and math.isfinite(n0) and n0 >= 0.0):
                 raise ValueError(f"toe_friction: (c ≠ 0, N0 ≥ 0) finite, got {toe_friction!r}")
-        if self.settings.method == "rk44" and (self.support != "single" or knee_lock or self.rear_toe):
+        if self.settings.method == "rk44" and (self.support != "single" or knee_lock or self.rear_contact):
             raise ValueError(
                 "settings: method 'rk44' integrates the unconstrained single-support chain; "
                 "double support, the knee lock and the rear-toe contact need method 'trapezoidal'"
@@ -1073,25 +1093,33 @@ class ExudynBiped:
         return lam
 
     def toe_ground_x(self) -> float:
-        """x of the ground point that holds toe 2 in the current/last phase (m): double support (origin heel 1),
-        or the rear-toe contact's single support (origin below the stance ankle)."""
+        """x of the ground point that holds toe 2 (heel 2) in the current/last phase (m): double support (origin heel
+        1), or the rear-toe (rear-heel) contact's single support (origin below the stance ankle)."""
         if self._toe is None:
-            raise ValueError("toe_ground_x: only the double-support and rear-toe models hold toe 2")
+            raise ValueError("toe_ground_x: only the double-support, rear-toe and rear-heel models hold a point")
         return float(self.mbs.GetMarkerParameter(self._toe_ground, "localPosition")[0])
 
     def _check_contact(self, z0: np.ndarray, dz0: np.ndarray, knee_lock: bool) -> None:
-        """Place the rear-toe ground point and the knee lock for a phase starting at (z0, ż0)."""
+        """Place the held point's ground point and the knee lock for a phase starting at (z0, ż0)."""
         self._set_state(z0, dz0)
-        if self._toe is not None:
-            where = "in double support" if self.support == "double" else "for the rear-toe contact"
-            toe = self._marker("toe2", exu.OutputVariableType.Position)
-            vel = self._marker("toe2", exu.OutputVariableType.Velocity)
-            if abs(toe[1]) > CONTACT_TOLERANCE:
-                raise ValueError(f"q0: toe 2 must be on the ground {where}, it is at y = {toe[1]:.3e} m")
+        where = (
+            "in double support"
+            if self.support == "double"
+            else "for the rear-heel contact"
+            if self.rear_heel
+            else "for the rear-toe contact"
+        )
+        held_points = [(str(self.held_point), self._toe_ground)] if self._toe is not None else []
+        for point, ground in held_points:
+            name = f"{point[:-1]} 2"
+            pos = self._marker(point, exu.OutputVariableType.Position)
+            vel = self._marker(point, exu.OutputVariableType.Velocity)
+            if abs(pos[1]) > CONTACT_TOLERANCE:
+                raise ValueError(f"q0: {name} must be on the ground {where}, it is at y = {pos[1]:.3e} m")
             held = vel[1:2] if self.toe_slide else vel  # the sliding toe is held in y only: it may start sliding
             if np.max(np.abs(held)) > CONTACT_TOLERANCE:
-                raise ValueError(f"dq0: toe 2 must be at rest {where}, its velocity is {vel.tolist()} m/s")
-            self.mbs.SetMarkerParameter(self._toe_ground, "localPosition", [float(toe[0]), 0.0, 0.0])
+                raise ValueError(f"dq0: {name} must be at rest {where}, its velocity is {vel.tolist()} m/s")
+            self.mbs.SetMarkerParameter(ground, "localPosition", [float(pos[0]), 0.0, 0.0])
         if self._knee is not None:
             knee = int(np.flatnonzero(self.P[1])[0])
             if knee_lock and abs(dz0[knee]) > CONTACT_TOLERANCE:
@@ -1144,7 +1172,9 @@ class ExudynBiped:
             ``dq_plus`` ``(n, 9)``, impulses ``(n, m)`` and their labels (the order of :mod:`multibody.impacts`).
         """
         if friction is not None and kind not in SLIDING_KINDS:
-            raise ValueError(f"friction: only the rear toe slides through an impact ({SLIDING_KINDS}); got {kind!r}")
+            raise ValueError(
+                f"friction: only the rear toe or heel slides through an impact ({SLIDING_KINDS}); got {kind!r}"
+            )
         if self.support != "floating":
             raise ValueError("impact: the impact map needs the floating model (ExudynBiped('floating'))")
         kind = choice("kind", kind, IMPACT_KINDS)
@@ -1163,7 +1193,12 @@ class ExudynBiped:
                 jac = np.vstack([jac, self.P[[k - 1 for k in knee]]])
             if friction is not None:
                 dz_plus, impulse_i = solve_sliding_impact(
-                    mass[i][None], jac[None], dz[i][None], labels.index("I2x_toe"), labels.index("I2y_toe"), friction
+                    mass[i][None],
+                    jac[None],
+                    dz[i][None],
+                    labels.index(f"I2x_{REAR_KINDS[kind]}"),
+                    labels.index(f"I2y_{REAR_KINDS[kind]}"),
+                    friction,
                 )
                 dq_plus[i] = self._q_from_z @ dz_plus[0]
                 impulse[i] = impulse_i[0]
@@ -1194,9 +1229,11 @@ def _impact_rows(kind: str) -> tuple[list[tuple[str, str]], tuple[str, ...], tup
         return flat1, ("I1x", "I1y", "M1"), ()
     if kind == "flat_knee_locked":
         return flat2, ("I2x", "I2y", "M2", "Ik2"), (5,)
-    if kind in ("rear_toe", "rear_toe_knee_locked"):
-        rows, labels = [*flat1, ("toe2", "x"), ("toe2", "y")], ("I1x", "I1y", "M1", "I2x_toe", "I2y_toe")
-        if kind == "rear_toe_knee_locked":
+    if kind in REAR_KINDS:
+        point = REAR_KINDS[kind]
+        rows = [*flat1, (f"{point}2", "x"), (f"{point}2", "y")]
+        labels = ("I1x", "I1y", "M1", f"I2x_{point}", f"I2y_{point}")
+        if kind.endswith("_knee_locked"):
             return rows, (*labels, "Ik1"), (2,)
         return rows, labels, ()
     return flat1, ("I1x", "I1y", "M1", "Ik1"), (2,)
@@ -1234,8 +1271,10 @@ class _PhaseRun:
         self.arm_height = max(EVENT_ARM_HEIGHT, tangential)
         #: points of ``events`` whose sinking starts a rear-toe contact; the rear-toe model's toe reaction row
         self.contacts = contacts
-        self.toe_y = int(model.multiplier_layout()["toe"][1]) if model.rear_toe else -1
-        self.toe_x = int(model.multiplier_layout()["toe"][0]) if model.rear_toe else -1
+        layout = model.multiplier_layout()
+        key = "rear_heel" if model.rear_heel else "toe"
+        self.toe_y = int(layout[key][1]) if model.rear_contact else -1
+        self.toe_x = int(layout[key][0]) if model.rear_contact else -1
         #: the held toe's friction coefficient for the "slide" end (simulate's toe_cone), or None
         self.toe_cone = toe_cone
         #: the sliding toe: signed coefficient c and the force held over the running step (N); per-sample forces
@@ -1373,25 +1412,26 @@ class _PhaseRun:
     def toe_slip(self) -> float:
         """The sliding toe's slip −c·ẋ_toe now (m/s): > 0 while it moves against the friction force c·R2y."""
         velocity = self.sys.mbs.GetMarkerOutput(
-            self.sys.markers["toe2"], exu.OutputVariableType.Velocity, exu.ConfigurationType.Current
+            self.sys.markers[str(self.model.held_point)], exu.OutputVariableType.Velocity, exu.ConfigurationType.Current
         )
         return -self.toe_c * float(velocity[0])
 
     def check_points(self, k: int) -> bool:
         """Continue (True) or stop (False) after sample k; sets ``self.stop``."""
-        if self.model.rear_toe:
+        if self.model.rear_contact:
+            point = str(self.model.held_point)
             lam = self.samples[k][4]
             normal = self.toe_normal_reaction(lam)
             if normal <= 0.0:
-                self.stop = ("release", "toe2")
+                self.stop = ("release", point)
                 return False
             if self.toe_cone is not None and abs(self.toe_tangential_reaction(lam)) > self.toe_cone * normal:
-                self.stop = ("slide", "toe2")
+                self.stop = ("slide", point)
                 return False
             if self.model.toe_slide:
                 slip = self.toe_slip()
                 if k > 0 and slip <= 0.0:
-                    self.stop = ("stick", "toe2")
+                    self.stop = ("stick", str(self.model.held_point))
                     return False
                 self.slip_prev = slip
         heights = self.heights[k]
@@ -1491,7 +1531,8 @@ class _PhaseRun:
             elif self.stop[0] in ("release", "slide", "stick"):  # at the sample, not located (docstring)
                 event, contact = self.stop[1], self.stop[0]
             elif self.stop[0] == "contact" and len(self.samples) > 1:
-                event, contact = self.stop[1], "rear_toe"
+                event = self.stop[1]
+                contact = "rear_toe" if event == "toe2" else "rear_heel"
                 if self.heights[-2][self.events.index(event)] > 0.0:
                     status, reason = self.locate_event(event)
                 else:  # the last but one sample is on the ground to CONTACT_TOLERANCE: the contact starts there

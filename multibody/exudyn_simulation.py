@@ -53,10 +53,21 @@ slip), R2y that of the step's start. The slide ends where the toe stops, c ẋ_t
 (``ExudynBiped.simulate``; a ``"rear_toe"`` impact holds it again, taking up the rounding left of its speed; it counts
 as a contact of the step), or where R2y ≤ 0 (it lets go). A rear-toe impact whose no-slip impulse would leave the
 cone (a toe that comes back while it still slides, let go where its normal reaction chattered to 0) is a sliding
-impact instead (:mod:`multibody.impacts`, "Sliding rear toe"; :meth:`_Walk.hold_toe`): its impulse on the cone's
+impact instead (:mod:`multibody.impacts`, "Sliding rear toe"; :meth:`_Walk.hold`): its impulse on the cone's
 edge, and the step goes on with the toe sliding. The column ``W_friction`` is the friction work since the walk's
 start (J, ≤ 0): the robot's mechanical energy changes by the actuators' work, the impacts and it. While it slides
 ``R2x`` is the friction force. Off, leaving the cone is a violation (4.19), as for any contact.
+
+Rear-heel contact (``WalkSettings.rear_heel_contact``): the mirror of the rear-toe contact. A leaving foot that
+tips back, toe up and heel down, before it has left (chapter-5 gait-1 walks with the electric drive, 1–2 ms after an
+exchange), or that a flat impact leaves turning down about its heel (:meth:`_Walk.catches_rear_heel`), is held on
+its heel: a ``"rear_heel"`` impact (:mod:`multibody.impacts`), then single support with heel 2 held (the rear-heel
+model, ``ExudynBiped("single", rear_heel=True)``), foot 2 turning about it, until the heel's normal reaction falls
+to 0. Its contacts count with the toe's (:data:`MAX_REAR_TOE_CONTACTS`); with ``rear_toe_sliding`` it slides as the
+toe does. Toe 2 may not come down while the heel is held, nor heel 2 while the toe is, except at the sample where the
+held end lets go: the foot then rocks onto the other end (:meth:`_Walk.rocks_onto`, levelled onto the ground, the
+energy booked as ``E_level``). A point let go and caught again at one instant slides (:meth:`_Walk.take_up`): its
+sticking contact would pull, and free it goes straight back down.
 
 The start. A single-support start state whose foot 2 lies below the ground by at most
 :data:`START_LEVEL_TOLERANCE` (the optimiser's accepted landing height) is first levelled onto it
@@ -151,6 +162,10 @@ class WalkSettings:
         rear_toe_sliding: with ``rear_toe_contact``: where the held toe's reaction leaves the friction cone it
             slides, with Coulomb friction μ R2y against the slip, until it stops (held again) or lets go (module
             docstring, "Sliding rear toe"); False: leaving the cone is a violation (4.19).
+        rear_heel_contact: the mirror of ``rear_toe_contact`` for a leaving foot that comes back onto its heel (it
+            tips toe up), or that a flat impact leaves turning down about its heel: heel 2 is held (module
+            docstring, "Rear-heel contact"); with ``rear_toe_sliding`` it slides as the toe does. False: that heel is
+            a violation.
     """
 
     gait: str = "flat"
@@ -168,6 +183,7 @@ class WalkSettings:
     impulse_tolerance: float = 0.0
     rear_toe_contact: bool = False
     rear_toe_sliding: bool = False
+    rear_heel_contact: bool = False
 
     def __post_init__(self) -> None:
         choice("WalkSettings.gait", self.gait, GAITS)
@@ -196,6 +212,8 @@ class WalkSettings:
             raise ValueError("WalkSettings.rear_toe_sliding needs rear_toe_contact (a toe must be held to slide)")
         if self.solver.method == "rk44" and self.rear_toe_contact:
             raise ValueError("WalkSettings.rear_toe_contact needs solver method 'trapezoidal' (a constraint)")
+        if self.solver.method == "rk44" and self.rear_heel_contact:
+            raise ValueError("WalkSettings.rear_heel_contact needs solver method 'trapezoidal' (a constraint)")
 
 
 @dataclass(frozen=True)
@@ -298,6 +316,12 @@ class _Walk:
             self.models["rear_toe_slide"] = ExudynBiped(
                 "single", params, springs, settings.solver, rear_toe=True, toe_slide=True
             )
+        if settings.rear_heel_contact:  # single support with heel 2 held (module docstring, "Rear-heel contact")
+            self.models["rear_heel"] = ExudynBiped("single", params, springs, settings.solver, rear_heel=True)
+            if settings.rear_toe_sliding:  # and with heel 2 sliding on the ground
+                self.models["rear_heel_slide"] = ExudynBiped(
+                    "single", params, springs, settings.solver, rear_heel=True, toe_slide=True
+                )
         if settings.gait == "heel_toe":  # the closed loop needs the implicit solver whatever single support uses
             implicit = dataclasses.replace(settings.solver, method="trapezoidal")
             self.models["double"] = ExudynBiped("double", params, springs, implicit)
@@ -312,6 +336,10 @@ class _Walk:
         #: the phase holds the rear toe (WalkSettings.rear_toe_contact); contacts taken up in this step
         self.toe_held = False
         self.rear_toe_contacts = 0
+        #: the phase holds the rear heel (WalkSettings.rear_heel_contact); its contacts count with the toe's
+        self.heel_held = False
+        #: (t, point, R2x) of the last sticking rear contact let go, for a take-up at that instant (take_up)
+        self.released: tuple[float, str, float] | None = None
         #: the held toe slides (WalkSettings.rear_toe_sliding): its signed friction coefficient c = ±μ, 0 when it
         #: sticks; and the normal reaction the slide starts with (N)
         self.toe_slide = 0.0
@@ -359,10 +387,10 @@ class _Walk:
         where = "stance-foot" if support == "single" else "front-heel"
         lift_off("R1", where, r1)
         cone("R1", where, r1)
-        if support == "single" and self.toe_held:
-            outside = cone("R2", "rear-toe contact:", forces["R2"])
+        if support == "single" and (self.toe_held or self.heel_held):
+            outside = cone("R2", f"rear-{'toe' if self.toe_held else 'heel'} contact:", forces["R2"])
             if rec.contact_event in ("release", "slide"):
-                outside[-1] = False  # R2y ≤ 0 there: the toe lets go; or it starts to slide from there
+                outside[-1] = False  # R2y ≤ 0 there: it lets go; or it starts to slide from there
             if self.toe_slide:
                 outside[:] = False  # sliding: the friction force is on the cone, μ R2y of the step's start
         if support == "single":
@@ -411,7 +439,13 @@ class _Walk:
         if not self.s.check_contacts:
             return True
         mu, found = self.p.mu, []
-        for fx_label, fy_label in (("I2x", "I2y"), ("I1x", "I1y"), ("I1x_heel", "I1y_heel"), ("I2x_toe", "I2y_toe")):
+        for fx_label, fy_label in (
+            ("I2x", "I2y"),
+            ("I1x", "I1y"),
+            ("I1x_heel", "I1y_heel"),
+            ("I2x_toe", "I2y_toe"),
+            ("I2x_heel", "I2y_heel"),
+        ):
             if fy_label in labels:
                 ix, iy = impulse[labels.index(fx_label)], impulse[labels.index(fy_label)]
                 if self.s.impulse_tolerance > 0 and abs(iy) <= self.s.impulse_tolerance:
@@ -449,9 +483,12 @@ class _Walk:
 
     # -------------------------------------------------------------- phases
     def model(self, support: str) -> ExudynBiped:
-        """The model of a phase: the support's, or the rear-toe model while toe 2 is held (sliding or not)."""
+        """The model of a phase: the support's, or the rear-toe model while toe 2 is held (sliding or not), or the
+        rear-heel model while heel 2 is."""
         if support == "single" and self.toe_held:
             return self.models["rear_toe_slide" if self.toe_slide else "rear_toe"]
+        if support == "single" and self.heel_held:
+            return self.models["rear_heel_slide" if self.toe_slide else "rear_heel"]
         return self.models[support]
 
     def record(self, support: str, rec: PhaseRecord) -> tuple[dict, float]:
@@ -465,7 +502,7 @@ class _Walk:
             r1, m1 = forces["R1"], forces["M1"]
             with np.errstate(divide="ignore", invalid="ignore"):
                 zmp = (m1 - self.p.h_p * r1[:, 0]) / r1[:, 1]  # the stance foot's own (4.18)
-            r2 = forces["R2"] if self.toe_held else np.full((n, 2), np.nan)
+            r2 = forces["R2"] if (self.toe_held or self.heel_held) else np.full((n, 2), np.nan)
             if self.toe_slide and n:
                 r2 = np.column_stack([rec.toe_force[:n], r2[:, 1]])  # the friction force is the ground's x force
         else:
@@ -500,7 +537,8 @@ class _Walk:
         the solver starts with F_0 in place), over the toe's displacement Δx_k."""
         work = np.full(n, self.w_friction)
         if self.toe_slide and n > 1:
-            x = model.point_positions(rec.q[:n], ("toe2",))["toe2"][:, 0]
+            point = str(model.held_point)
+            x = model.point_positions(rec.q[:n], (point,))[point][:, 0]
             force = rec.toe_force[:n]
             mean = 0.5 * (np.concatenate([force[:1], force[:-2]]) + force[:-1])
             work[1:] += np.cumsum(mean * np.diff(x))
@@ -523,16 +561,18 @@ class _Walk:
         contacts: tuple[str, ...] = ()
         if support == "single" and self.toe_held:
             events, watch = (), ("heel2",)
+        elif support == "single" and self.heel_held:
+            events, watch = (), ("toe2",)
         elif support == "single":
             events, watch = ("heel2", "toe2"), ()
-            contacts = ("toe2",) if self.s.rear_toe_contact else ()
+            contacts = (("toe2",) if self.s.rear_toe_contact else ()) + (("heel2",) if self.s.rear_heel_contact else ())
         else:
             events, watch = ("toe1",), ("heel2",)
         duration = min(self.s.max_phase_duration, self.s.t_end - t)
         knee = self.s.knee_lock and support == "single"
         tangential = self.s.tangential_touchdown if support == "single" else 0.0
         cone = friction = None
-        if support == "single" and self.toe_held and self.s.rear_toe_sliding:
+        if support == "single" and (self.toe_held or self.heel_held) and self.s.rear_toe_sliding:
             if self.toe_slide:
                 friction = (self.toe_slide, self.toe_normal)
             else:
@@ -677,78 +717,135 @@ class _Walk:
         return q
 
     def rear_toe(self, rec: PhaseRecord) -> tuple[str, np.ndarray, np.ndarray] | str:
-        """A rear-toe contact taken up (its impact) or let go: the single support goes on, held or free."""
+        """A rear-foot contact (toe or heel) taken up (its impact), let go, starting or ending a slide: the single
+        support goes on, held or free."""
         t = float(rec.t[-1])
         if rec.contact_event == "release":
-            self.toe_held, self.toe_slide = False, 0.0
+            held = "toe2" if self.toe_held else "heel2"
+            if not self.toe_slide:  # what the sticking contact asked of the ground as it let go (see take_up)
+                r2 = self.model("single").reactions(rec.lam[-1:])["R2"][0]
+                self.released = (t, held, float(r2[0]))
+            self.toe_held, self.heel_held, self.toe_slide = False, False, 0.0
+            rocked = self.rocks_onto(held, rec)
+            if rocked is not None:
+                return self.take_up(rec, *rocked)
             return ("single", rec.q[-1], rec.dq[-1])
-        if rec.contact_event == "slide":  # the held toe's reaction left the cone: it slides against R2x's pull
+        if rec.contact_event == "slide":  # the held point's reaction left the cone: it slides against R2x's pull
             r2 = self.model("single").reactions(rec.lam[-1:])["R2"][0]
             self.toe_slide, self.toe_normal = math.copysign(self.p.mu, float(r2[0])), float(r2[1])
-            # The held toe's speed at a sample is zero only to the index-3 solver's rounding (measured 1.5e-6 m/s):
-            # the rear-toe impact map takes it up before the slide starts from rest, as the sliding model needs.
+            # The held point's speed at a sample is zero only to the index-3 solver's rounding (measured 1.5e-6 m/s):
+            # its no-slip impact map takes it up before the slide starts from rest, as the sliding model needs.
             qg, dqg = self.models["single"].general_state(rec.q[-1], rec.dq[-1])
-            dq_plus = self.toe_impact(t, qg, dqg)[0]
+            dq_plus = self.point_impact(t, str(rec.event), qg, dqg)[0]
             return ("single", qg[1:7], dq_plus[1:7])
-        if rec.contact_event == "stick":  # the sliding toe stopped: held again (the impact takes its last speed)
+        if rec.contact_event == "stick":  # the sliding point stopped: held again (the impact takes its last speed)
             self.toe_slide = 0.0
+        return self.take_up(rec, str(rec.event))
+
+    def rear_kind(self, point: str) -> str:
+        """The impact kind that holds ``point`` of foot 2 (``"toe2"``, ``"heel2"``) beside foot 1: knee-locked under
+        the lock."""
+        kind = {"toe2": "rear_toe", "heel2": "rear_heel"}[point]
+        return f"{kind}_knee_locked" if self.s.knee_lock else kind
+
+    def point_impact(
+        self, t: float, point: str, qg: np.ndarray, dqg: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, tuple, str]:
+        """The no-slip impact holding ``point`` at the general state (qg, q̇g), logged: (q̇g⁺, impulse, labels, kind)."""
+        kind = self.rear_kind(point)
+        dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
+        self.log_event(t, kind, point, qg, dqg, dq_plus, impulse, labels, diff)
+        return dq_plus, impulse, labels, kind
+
+    def rocks_onto(self, held: str, rec: PhaseRecord) -> tuple[str, np.ndarray, float] | None:
+        """Where the held ``point`` of foot 2 lets go at the sample where the other end of the foot has come down to
+        the ground (to :data:`CONTACT_TOLERANCE`, or within that last step below it: the phase's watch is not read at
+        the sample that ends it) and still moves down, the foot rocks onto that end: (point, the state with it levelled
+        onto the ground, the energy the levelling adds (J)); None otherwise, or with one contact off."""
+        if not (self.s.rear_toe_contact and self.s.rear_heel_contact):
+            return None
+        other = "heel2" if held == "toe2" else "toe2"
+        qg, dqg = self.models["single"].general_state(rec.q[-1], rec.dq[-1])
+        floating = self.models["floating"]
+        y = float(floating.point_positions(qg, (other,))[other][1])
+        v = float(floating.point_velocities(qg, dqg, (other,))[other][1])
+        if y > CONTACT_TOLERANCE or v > 0.0:
+            return None
+        q_level = self._put_at_height(np.array(rec.q[-1], dtype=float), other, 0.0, keep_foot_angle=False)
+        qg_level, _ = self.models["single"].general_state(q_level, rec.dq[-1])
+        return other, q_level, self.level_energy(qg_level, qg, dqg)
+
+    def take_up(
+        self, rec: PhaseRecord, point: str, q_ss: np.ndarray | None = None, level: float = 0.0
+    ) -> tuple[str, np.ndarray, np.ndarray] | str:
+        """Hold foot 2 by ``point`` (``"toe2"``, ``"heel2"``) at the phase's last sample (or at ``q_ss``, the state
+        levelled by :meth:`rocks_onto`, which adds ``level`` J), in the mode the rigid, Coulomb-frictional ground's
+        complementarity conditions leave:
+
+        * A point let go at this very instant (:attr:`released`; the free foot went straight back down, so it does
+          not leave), whose sticking contact pulled, slides (with ``rear_toe_sliding``): the ground can neither
+          hold it in place nor let it go, so it holds its height and gives the friction μ R2y against the pull.
+          Without this rule the walk took it up and let it go again at one instant, found in chapter-5 gait-1
+          walks with the electric drive at the first exchange (the old stance heel, its no-slip reaction (−118, −73) N,
+          on the ground with 6.5 N in y alone).
+        * Otherwise the point itself (:meth:`hold`), sliding through the impact where its no-slip impulse leaves the
+          cone."""
+        t = float(rec.t[-1])
         self.rear_toe_contacts += 1
         if self.rear_toe_contacts > MAX_REAR_TOE_CONTACTS:
             self.violate(
                 t,
-                f"toe 2 was taken up more than {MAX_REAR_TOE_CONTACTS} times in one step (back onto the ground, or "
-                "stopped after a slide)",
+                f"the rear foot was taken up more than {MAX_REAR_TOE_CONTACTS} times in one step (its toe or heel "
+                "back onto the ground, or stopped after a slide)",
             )
             return "violation"
-        return self.hold_toe(t, *self.models["single"].general_state(rec.q[-1], rec.dq[-1]))
+        qg, dqg = self.models["single"].general_state(rec.q[-1] if q_ss is None else q_ss, rec.dq[-1])
+        released, self.released = self.released, None
+        if self.s.rear_toe_sliding and released is not None and released[1] == point and abs(released[0] - t) <= 1e-12:
+            return self.hold(t, point, qg, dqg, slide=math.copysign(self.p.mu, released[2]), level=level)
+        return self.hold(t, point, qg, dqg, level=level)
 
-    @property
-    def toe_kind(self) -> str:
-        """The rear-toe impact's kind: knee-locked under the lock."""
-        return "rear_toe_knee_locked" if self.s.knee_lock else "rear_toe"
+    def hold(
+        self, t: float, point: str, qg: np.ndarray, dqg: np.ndarray, slide: float | None = None, level: float = 0.0
+    ) -> tuple[str, np.ndarray, np.ndarray] | str:
+        """Take up the rear-toe (rear-heel) contact: its impact, checked ((4.21)–(4.22)), then single support with
+        ``point`` held; ``slide`` = c: it starts sliding from rest after its no-slip impact (:meth:`take_up`).
 
-    def toe_impact(self, t: float, qg: np.ndarray, dqg: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple, str]:
-        """The rear-toe impact (no slip) at the general state (qg, q̇g), logged: (q̇g⁺, impulse, labels, kind)."""
-        kind = self.toe_kind
-        dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
-        self.log_event(t, kind, "toe2", qg, dqg, dq_plus, impulse, labels, diff)
-        return dq_plus, impulse, labels, kind
-
-    def hold_toe(self, t: float, qg: np.ndarray, dqg: np.ndarray) -> tuple[str, np.ndarray, np.ndarray] | str:
-        """Take up the rear-toe contact: its impact, checked ((4.21)–(4.22)), then single support with toe 2 held.
-
-        With ``rear_toe_sliding``, a toe whose no-slip impulse would leave the friction cone slides through the
+        With ``rear_toe_sliding``, a point whose no-slip impulse would leave the friction cone slides through the
         impact instead (:mod:`multibody.impacts`, "Sliding rear toe": the impulse on the cone's edge, c = ±μ with
         the no-slip impulse's sign) and the step goes on with it sliding (``toe_slide = c``; the first step's
         friction from R2y = 0, the next ones' from the reaction at each step's start). Measured: a toe let go
         while sliding at 0.15 m/s (its normal reaction 0.5 N, down to 0 at one sample) comes back at once, where
         the no-slip impulse was 0.15 N·s against 0.06 N·s normal, outside the cone, and stopped 7 chapter-5 gait-1
         walks; sliding, the impact takes 2e-6 J and the toe slides on at 0.1477 m/s."""
-        kind = self.toe_kind
+        kind = self.rear_kind(point)
         dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
-        c = self.sliding_coefficient(impulse, labels)
+        c = self.sliding_coefficient(impulse, labels, point) if slide is None else None
         if c is not None:
             dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg, friction=c)
-            slip = float(self.models["floating"].point_velocities(qg, dq_plus, ("toe2",))["toe2"][0])
+            slip = float(self.models["floating"].point_velocities(qg, dq_plus, (point,))[point][0])
             if c * slip >= 0.0:  # the friction would have stopped it within the impact, yet sticking needs more
-                self.log_event(t, kind, "toe2", qg, dqg, dq_plus, impulse, labels, diff)
-                self.violate(t, f"{kind} impact: the toe neither sticks (outside the cone) nor slides ({slip:.3g} m/s)")
+                self.log_event(t, kind, point, qg, dqg, dq_plus, impulse, labels, diff, level)
+                self.violate(
+                    t, f"{kind} impact: the {point[:-1]} neither sticks (outside the cone) nor slides ({slip:.3g} m/s)"
+                )
                 return "violation"
-        self.log_event(t, kind, "toe2", qg, dqg, dq_plus, impulse, labels, diff)
+        self.log_event(t, kind, point, qg, dqg, dq_plus, impulse, labels, diff, level)
         if not self.check_impact(t, kind, impulse, labels, qg, dq_plus) and self.s.stop_on_violation:
             return "violation"
-        self.toe_held = True
-        if c is not None:
-            self.toe_slide, self.toe_normal = c, 0.0
+        self.toe_held, self.heel_held = point == "toe2", point == "heel2"
+        c = slide if slide is not None else c
+        self.toe_slide, self.toe_normal = (c, 0.0) if c is not None else (0.0, 0.0)
         return ("single", qg[1:7], dq_plus[1:7])
 
-    def sliding_coefficient(self, impulse: np.ndarray, labels: tuple) -> float | None:
-        """c = ±μ (the no-slip tangential impulse's sign) where a rear-toe impact's no-slip impulse leaves the
-        friction cone, as :meth:`check_impact` would find it (normal impulse above ``impulse_tolerance``), and the
-        toe may slide (``rear_toe_sliding``); None where it sticks."""
+    def sliding_coefficient(self, impulse: np.ndarray, labels: tuple, point: str = "toe2") -> float | None:
+        """c = ±μ (the no-slip tangential impulse's sign) where a rear-toe (rear-heel) impact's no-slip impulse leaves
+        the friction cone, as :meth:`check_impact` would find it (normal impulse above ``impulse_tolerance``), and
+        the point may slide (``rear_toe_sliding``); None where it sticks."""
         if not self.s.rear_toe_sliding:
             return None
-        ix, iy = float(impulse[labels.index("I2x_toe")]), float(impulse[labels.index("I2y_toe")])
+        name = point[:-1]
+        ix, iy = float(impulse[labels.index(f"I2x_{name}")]), float(impulse[labels.index(f"I2y_{name}")])
         if abs(iy) <= self.s.impulse_tolerance or iy <= 0.0 or abs(ix) <= self.p.mu * iy:
             return None  # a contact without impact ((4.21) checks none), a pull ((4.21) rejects it), or it sticks
         return math.copysign(self.p.mu, ix)
@@ -765,19 +862,29 @@ class _Walk:
         v_tol = self.lift_off_tolerance()
         return bool(vel["toe1"][1] < -v_tol <= vel["heel1"][1])
 
+    def catches_rear_heel(self, qg: np.ndarray, dq_plus: np.ndarray) -> bool:
+        """The mirror of :meth:`catches_rear_toe` (``WalkSettings.rear_heel_contact``): the impact leaves the old
+        stance foot's heel moving down while its toe rises, the foot tipping back about its heel."""
+        if not self.s.rear_heel_contact:
+            return False
+        vel = self.models["floating"].point_velocities(qg, dq_plus, ("heel1", "toe1"))
+        v_tol = self.lift_off_tolerance()
+        return bool(vel["heel1"][1] < -v_tol <= vel["toe1"][1])
+
     def catch_rear_toe(self, t: float, qg: np.ndarray, dqg: np.ndarray) -> tuple[str, np.ndarray, np.ndarray] | str:
         """The rear-toe impact right after a flat touchdown whose old stance toe moves down (:meth:`catches_rear_toe`),
         in the new labels (toe 2 the old stance toe): the new step starts with toe 2 held, as after a toe that comes
         back onto the ground (:meth:`rear_toe`). Two impacts in sequence at one instant: the flat one, then this one,
         each checked ((4.21)–(4.23)) and each never creating kinetic energy."""
         self.rear_toe_contacts = 1
-        return self.hold_toe(t, qg, dqg)
+        return self.hold(t, "toe2", qg, dqg)
 
     def transition(self, support: str, rec: PhaseRecord) -> tuple[str, np.ndarray, np.ndarray] | str:
         """Impact and relabelling after a phase's event: the next phase, or a terminal status."""
         if rec.contact_event is not None:
             return self.rear_toe(rec)
-        self.toe_held, self.rear_toe_contacts, self.toe_slide = False, 0, 0.0
+        self.toe_held, self.heel_held = False, False
+        self.rear_toe_contacts, self.toe_slide, self.released = 0, 0.0, None
         t, point = float(rec.t[-1]), rec.event
         model = self.models[support]
         qg, dqg = model.general_state(rec.q[-1], rec.dq[-1])
@@ -793,8 +900,14 @@ class _Walk:
                 dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
                 level = self.level_energy(qg, q_raw, dqg)
                 self.log_event(t, kind, point, qg, dqg, dq_plus, impulse, labels, diff, level)
-                caught = self.catches_rear_toe(qg, dq_plus)
-                ok = self.check_impact(t, kind, impulse, labels, qg, dq_plus, "toe1" if caught else None)
+                caught = (
+                    "toe1"
+                    if self.catches_rear_toe(qg, dq_plus)
+                    else "heel1"
+                    if self.catches_rear_heel(qg, dq_plus)
+                    else None
+                )
+                ok = self.check_impact(t, kind, impulse, labels, qg, dq_plus, caught)
                 ankle2 = model.point_positions(q_level, ("ankle2",))["ankle2"]
                 q_next, dq_next = _E @ qg, _E @ dq_plus
                 self.x_origin += float(ankle2[0])
@@ -802,6 +915,9 @@ class _Walk:
                 self.stance_leg = "B" if self.stance_leg == "A" else "A"
                 nxt = ("single", q_next[1:7], dq_next[1:7])
                 if caught and (ok or not self.s.stop_on_violation):
+                    if caught == "heel1":
+                        self.rear_toe_contacts = 1
+                        return self.hold(t, "heel2", q_next, dq_next)
                     return self.catch_rear_toe(t, q_next, dq_next)
             else:
                 if point != "heel2":

@@ -21,15 +21,20 @@ kind                      held after the impact                                 
 ``"toe_knee_locked"``     foot 1 flat and knee 1 locked                            (3.46)
 ``"rear_toe"``            foot 1 flat and toe 2 (the rear foot's toe comes back)   see below
 ``"rear_toe_knee_locked"`` as ``"rear_toe"``, knee 1 locked                        see below
+``"rear_heel"``           foot 1 flat and heel 2 (the rear foot's heel comes back) see below
+``"rear_heel_knee_locked"`` as ``"rear_heel"``, knee 1 locked                      see below
 ========================  ======================================================  ===========
 
 ``"rear_toe"`` is not one of the thesis' impacts: it is the same rigid, inelastic, no-slip contact applied to a
 foot that is leaving the ground and comes back onto its toe before it has left (a co-simulated walk whose
 actuators lag the optimum's zero-velocity lift-off, (4.9), (4.23)). Foot 1 (the stance foot) stays flat, toe 2
 is held where it touches; foot 2 may turn about its toe. :mod:`multibody.exudyn_simulation` then holds toe 2
-until its normal reaction vanishes.
+until its normal reaction vanishes. ``"rear_heel"`` is its mirror: the leaving foot comes back onto its heel (it
+tips toe up, heel down, as the electric drive's lag made it within 1–2 ms of chapter-5 gait-1 exchanges), heel 2 is
+held where it touches and foot 2 may turn about it.
 
-Sliding rear toe (``friction=c`` with ``"rear_toe"``/``"rear_toe_knee_locked"``). Where the no-slip impulse
+Sliding rear toe (``friction=c`` with ``"rear_toe"``/``"rear_toe_knee_locked"``; the same for the heel with
+``"rear_heel"``/``"rear_heel_knee_locked"``). Where the no-slip impulse
 would leave the friction cone, |I2x| > μ I2y, the toe slides through the impact (Coulomb's law for impacts, the
 impulse on the cone's edge): its normal velocity ends at zero, its tangential one stays free, and the tangential
 impulse is c times the normal one, c = ±μ against the slip. The system becomes
@@ -62,7 +67,17 @@ IMPACT_KINDS: tuple[str, ...] = (
     "toe_knee_locked",
     "rear_toe",
     "rear_toe_knee_locked",
+    "rear_heel",
+    "rear_heel_knee_locked",
 )
+
+#: The rear-foot contacts (foot 1 flat and one point of foot 2 held) and the point of foot 2 each holds.
+REAR_KINDS: dict[str, str] = {
+    "rear_toe": "toe",
+    "rear_toe_knee_locked": "toe",
+    "rear_heel": "heel",
+    "rear_heel_knee_locked": "heel",
+}
 
 #: Knee Jacobians (C.4)–(C.5): rows of d(θ)/dq for the relative knee angles.
 #: Knee 1: θ2 = q2 − q1; knee 2: θ5 = q4 − q3.
@@ -133,10 +148,11 @@ def contact_jacobian(chain: PlanarChain, q: Array, kind: str) -> tuple[Array, tu
     if kind == "toe_knee_locked":
         jac = xp.concatenate([flat_foot_jacobian(chain, q, 1), knee(1)], axis=1)
         return jac, ("I1x", "I1y", "M1", "Ik1")
-    if kind in ("rear_toe", "rear_toe_knee_locked"):
-        parts = [flat_foot_jacobian(chain, q, 1), point_jacobian(chain, q, "toe2")]
-        labels = ("I1x", "I1y", "M1", "I2x_toe", "I2y_toe")
-        if kind == "rear_toe_knee_locked":
+    if kind in REAR_KINDS:
+        point = REAR_KINDS[kind]
+        parts = [flat_foot_jacobian(chain, q, 1), point_jacobian(chain, q, f"{point}2")]
+        labels = ("I1x", "I1y", "M1", f"I2x_{point}", f"I2y_{point}")
+        if kind.endswith("_knee_locked"):
             return xp.concatenate([*parts, knee(1)], axis=1), (*labels, "Ik1")
         return xp.concatenate(parts, axis=1), labels
     raise ValueError(f"kind must be one of {', '.join(map(repr, IMPACT_KINDS))}; got {kind!r}")
@@ -180,8 +196,8 @@ def solve_sliding_impact(
     return sol[:, :k], impulses
 
 
-#: The impact kinds whose contact can slide (``friction``): the rear toe's.
-SLIDING_KINDS = ("rear_toe", "rear_toe_knee_locked")
+#: The impact kinds whose contact can slide (``friction``): the rear toe's and the rear heel's.
+SLIDING_KINDS = ("rear_toe", "rear_toe_knee_locked", "rear_heel", "rear_heel_knee_locked")
 
 
 def impact(
@@ -195,13 +211,15 @@ def impact(
         dq_plus, impulses = solve_impact(mass, jac, dq)
     else:
         if kind not in SLIDING_KINDS:
-            raise ValueError(f"friction: only the rear toe slides through an impact ({SLIDING_KINDS}); got {kind!r}")
+            raise ValueError(
+                f"friction: only the rear toe or heel slides through an impact ({SLIDING_KINDS}); got {kind!r}"
+            )
         dq_plus, impulses = solve_sliding_impact(
             np.asarray(mass),
             np.asarray(jac),
             np.asarray(dq),
-            labels.index("I2x_toe"),
-            labels.index("I2y_toe"),
+            labels.index(f"I2x_{REAR_KINDS[kind]}"),
+            labels.index(f"I2y_{REAR_KINDS[kind]}"),
             np.asarray(friction, dtype=float),
         )
     ke = 0.5 * np.einsum("ni,nij,nj->n", dq, mass, dq)

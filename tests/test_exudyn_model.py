@@ -219,8 +219,9 @@ def test_rk44_is_refused_where_constraints_are_needed() -> None:
 @pytest.mark.parametrize(
     "support,kwargs,match",
     [
-        ("single", {"events": ("heel2",), "contacts": ("heel2",)}, "contacts: only 'toe2'"),
-        ("single", {"contacts": ("toe2",)}, "contacts: only 'toe2', as one of the events"),
+        ("single", {"events": ("toe1",), "contacts": ("toe1",)}, "contacts: only 'toe2' and 'heel2'"),
+        ("single", {"contacts": ("toe2",)}, "contacts: only 'toe2' and 'heel2', as events"),
+        ("single", {"events": ("toe2",), "contacts": ("heel2",)}, "contacts: only 'toe2' and 'heel2', as events"),
     ],
 )
 def test_bad_rear_toe_contact_input_is_a_value_error(support: str, kwargs: dict, match: str) -> None:

@@ -497,7 +497,13 @@ def test_a_violation_in_double_support_matches_the_recorded_reactions(biped: Bip
             "WalkSettings.rear_toe_contact needs solver method 'trapezoidal'",
         ),
         (lambda: WalkSettings(rear_toe_sliding=True), "rear_toe_sliding needs rear_toe_contact"),
-        (lambda: ExudynBiped("single", toe_slide=True), "toe_slide: only the rear-toe model"),
+        (lambda: ExudynBiped("single", toe_slide=True), "toe_slide: only the rear-toe and rear-heel models"),
+        (
+            lambda: WalkSettings(rear_heel_contact=True, solver=SolverSettings(method="rk44")),
+            "WalkSettings.rear_heel_contact needs solver method 'trapezoidal'",
+        ),
+        (lambda: ExudynBiped("double", rear_heel=True), "rear_heel: the rear-heel contact belongs to the single"),
+        (lambda: ExudynBiped("single", rear_toe=True, rear_heel=True), "without rear_toe"),
         (
             lambda: ExudynBiped("single", rear_toe=True, toe_slide=True).simulate(np.zeros(6), np.zeros(6), 0.01),
             r"toe_friction: \(c, N0\) is required",
@@ -542,22 +548,28 @@ TOE_CONTACT_ACCELERATION = 1e-7
 TOE_CONTACT_REACTION = 1e-8
 
 
-def _toe_contact_states(biped: Biped, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Both feet flat (annex B.1), so toe 2 is on the ground, with rates that leave toe 2 at rest."""
+def _toe_contact_states(
+    biped: Biped, rng: np.random.Generator, n: int, point: str = "toe2"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Both feet flat (annex B.1), so toe 2 (heel 2) is on the ground, with rates that leave that point at rest."""
     d = rng.uniform(0.2, 0.4, n)
     q = biped.flat_feet_configuration(x_h=0.5 * d, y_h=rng.uniform(0.62, 0.68, n), q5=rng.uniform(-0.1, 0.1, n), d=d)
-    jac = biped.jacobian("toe2", q, "single")  # (n, 2, 6)
+    jac = biped.jacobian(point, q, "single")  # (n, 2, 6)
     dq = rng.uniform(-0.5, 0.5, (n, 6))
     dq -= np.einsum("nij,nj->ni", np.linalg.pinv(jac), np.einsum("nij,nj->ni", jac, dq))
     return q, dq
 
 
-def test_rear_toe_contact_agrees_with_the_analytic_kkt_dynamics(biped: Biped, rng: np.random.Generator) -> None:
-    """Single support with toe 2 held (the rear-toe model): Exudyn's accelerations and toe multipliers at the start of
-    a phase solve A q̈ + C q̇ + G = Bᵀ Γ + J_toeᵀ R2, J_toe q̈ + J̇_toe q̇ = 0 with the analytic model (q_ss)."""
-    q, dq = _toe_contact_states(biped, rng, 5)
+@pytest.mark.parametrize("point", ["toe2", "heel2"])
+def test_rear_toe_contact_agrees_with_the_analytic_kkt_dynamics(
+    biped: Biped, rng: np.random.Generator, point: str
+) -> None:
+    """Single support with toe 2 held (the rear-toe model; heel 2, the rear-heel model): Exudyn's accelerations and
+    multipliers at the start of a phase solve A q̈ + C q̇ + G = Bᵀ Γ + J_pᵀ R2, J_p q̈ + J̇_p q̇ = 0 with the
+    analytic model (q_ss)."""
+    q, dq = _toe_contact_states(biped, rng, 5, point)
     torque = rng.uniform(-20.0, 20.0, 6)
-    eb = ExudynBiped("single", rear_toe=True)
+    eb = ExudynBiped("single", rear_toe=point == "toe2", rear_heel=point == "heel2")
     chain = biped.chain("single")
     actuation = biped.actuation_matrix("single")
     for qi, dqi in zip(q, dq, strict=True):
@@ -565,28 +577,31 @@ def test_rear_toe_contact_agrees_with_the_analytic_kkt_dynamics(biped: Biped, rn
         assert rec.status == "ok"  # sample 0 is the start (a pulling R2y ends the phase there: "release")
         mass = biped.mass_matrix(qi, "single")
         bias = biped.coriolis_matrix(qi, dqi, "single") @ dqi + biped.gravity_vector(qi, "single")
-        jac = biped.jacobian("toe2", qi, "single")
-        drift = chain.accelerations(qi[None], dqi[None], np.zeros((1, 6)), [chain.point_index("toe2")])[0, 0]
+        jac = biped.jacobian(point, qi, "single")
+        drift = chain.accelerations(qi[None], dqi[None], np.zeros((1, 6)), [chain.point_index(point)])[0, 0]
         kkt = np.block([[mass, -jac.T], [jac, np.zeros((2, 2))]])
         sol = np.linalg.solve(kkt, np.concatenate([actuation @ torque - bias, -drift]))
         assert np.max(np.abs(rec.ddq[0] - sol[:6])) < TOE_CONTACT_ACCELERATION
         assert np.max(np.abs(eb.reactions(rec.lam[:1])["R2"][0] - sol[6:])) / biped.params.weight < TOE_CONTACT_REACTION
 
 
-def test_passive_rear_toe_contact_conserves_energy_and_holds_the_toe(biped: Biped, rng: np.random.Generator) -> None:
-    """The passive robot on its stance foot and rear toe: a closed loop like double support (ENERGY_DRIFT_DOUBLE),
-    the toe held to rounding (index 3); with the contact off the same start lets toe 2 move."""
-    q, dq = _toe_contact_states(biped, rng, 1)
-    eb = ExudynBiped("single", rear_toe=True)
+@pytest.mark.parametrize("point", ["toe2", "heel2"])
+def test_passive_rear_toe_contact_conserves_energy_and_holds_the_toe(
+    biped: Biped, rng: np.random.Generator, point: str
+) -> None:
+    """The passive robot on its stance foot and rear toe (rear heel): a closed loop like double support
+    (ENERGY_DRIFT_DOUBLE), the point held to rounding (index 3); with the contact off the same start lets it move."""
+    q, dq = _toe_contact_states(biped, rng, 1, point)
+    eb = ExudynBiped("single", rear_toe=point == "toe2", rear_heel=point == "heel2")
     rec = eb.simulate(q[0], dq[0], 0.05, ground_check=False)
     assert rec.status == "ok"
     energy = eb.energy(rec.q, rec.dq)
     assert np.max(np.abs(energy - energy[0])) / abs(energy[0]) < ENERGY_DRIFT_DOUBLE
-    toe = biped.positions(rec.q, "single", ("toe2",))["toe2"]
+    toe = biped.positions(rec.q, "single", (point,))[point]
     assert np.max(np.abs(toe - toe[0])) < 1e-12
     assert eb.toe_ground_x() == pytest.approx(toe[0, 0], abs=1e-12)
     free = ExudynBiped("single").simulate(q[0], dq[0], 0.05, ground_check=False)  # the plain single support
-    toe_free = biped.positions(free.q, "single", ("toe2",))["toe2"]
+    toe_free = biped.positions(free.q, "single", (point,))[point]
     assert np.max(np.abs(toe_free - toe_free[0])) > 1e-3
 
 
@@ -662,12 +677,13 @@ TOE_SLIDE_REACTION = 1e-8
 TOE_SLIDE_BALANCE = 1e-4
 
 
-def test_sliding_rear_toe_agrees_with_the_analytic_dynamics(biped: Biped, rng: np.random.Generator) -> None:
-    """The sliding model holds toe 2 in y only and loads it with F = c N0 in x: Exudyn's accelerations and normal
-    multiplier at the phase start solve A q̈ + C q̇ + G = Bᵀ Γ + J_yᵀ R2y + J_xᵀ F, J_y q̈ + J̇_y q̇ = 0."""
-    q, dq = _toe_contact_states(biped, rng, 5)
+@pytest.mark.parametrize("point", ["toe2", "heel2"])
+def test_sliding_rear_toe_agrees_with_the_analytic_dynamics(biped: Biped, rng: np.random.Generator, point: str) -> None:
+    """The sliding model holds toe 2 (heel 2) in y only and loads it with F = c N0 in x: Exudyn's accelerations and
+    normal multiplier at the phase start solve A q̈ + C q̇ + G = Bᵀ Γ + J_yᵀ R2y + J_xᵀ F, J_y q̈ + J̇_y q̇ = 0."""
+    q, dq = _toe_contact_states(biped, rng, 5, point)
     torque = rng.uniform(-20.0, 20.0, 6)
-    eb = ExudynBiped("single", rear_toe=True, toe_slide=True)
+    eb = ExudynBiped("single", rear_toe=point == "toe2", rear_heel=point == "heel2", toe_slide=True)
     chain = biped.chain("single")
     actuation = biped.actuation_matrix("single")
     c, n0 = -0.9, 40.0
@@ -676,8 +692,8 @@ def test_sliding_rear_toe_agrees_with_the_analytic_dynamics(biped: Biped, rng: n
         assert rec.toe_force[0] == c * n0
         mass = biped.mass_matrix(qi, "single")
         bias = biped.coriolis_matrix(qi, dqi, "single") @ dqi + biped.gravity_vector(qi, "single")
-        jac = biped.jacobian("toe2", qi, "single")
-        drift = chain.accelerations(qi[None], dqi[None], np.zeros((1, 6)), [chain.point_index("toe2")])[0, 0]
+        jac = biped.jacobian(point, qi, "single")
+        drift = chain.accelerations(qi[None], dqi[None], np.zeros((1, 6)), [chain.point_index(point)])[0, 0]
         kkt = np.block([[mass, -jac[1:].T], [jac[1:], np.zeros((1, 1))]])
         rhs = np.concatenate([actuation @ torque - bias + jac[0] * c * n0, -drift[1:]])
         sol = np.linalg.solve(kkt, rhs)
@@ -814,3 +830,93 @@ def test_a_start_with_the_leaving_foot_a_rounding_in_the_ground_is_levelled_onto
         else:
             assert result.status == "violation" and result.t_status == 0.0 and result.start_level == 0.0
             assert "heel2 went below the ground" in result.reason
+
+
+# ------------------------------------------------------------------------------------------- rear-heel contact
+def _rear_heel_walk():
+    from multibody import HYDROID
+    from multibody.exudyn_simulation import _Walk
+
+    settings = WalkSettings(
+        rear_toe_contact=True, rear_toe_sliding=True, rear_heel_contact=True, impulse_tolerance=0.05
+    )
+    return _Walk(settings, HYDROID, None, None)
+
+
+def test_a_flat_touchdown_that_leaves_the_old_heel_moving_down_is_caught_by_the_ground() -> None:
+    """The mirror of the toe's catch: a flat impact whose old stance foot tips back, heel 1 down faster than (4.23)
+    accepts and toe 1 up: with the rear-heel contact the ground catches that heel, a ``rear_heel`` impact in the new
+    labels, and the step starts with heel 2 held. Heel 2 and foot 1 end at rest, no kinetic energy is created."""
+    from multibody import GENERAL_COORDINATES
+
+    walk = _rear_heel_walk()
+    q_ss = Biped().flat_feet_configuration(0.15, 0.66, 0.05, 0.3)[0]
+    qg, _ = walk.models["single"].general_state(q_ss, np.zeros(6))
+    floating = walk.models["floating"]
+    n = len(GENERAL_COORDINATES)
+    points = ("heel1", "toe1", "heel2", "toe2")
+    columns = [floating.point_velocities(qg, np.eye(n)[i], points) for i in range(n)]
+    jac = np.array(
+        [[c["heel1"][1] for c in columns], [c["toe1"][1] for c in columns]]
+        + [[c[p][k] for c in columns] for p in ("heel2", "toe2") for k in (0, 1)]
+    )
+    v_tol = walk.lift_off_tolerance()
+    dq_plus = np.linalg.pinv(jac) @ np.array([-3 * v_tol, 10 * v_tol, 0.0, 0.0, 0.0, 0.0])
+    assert walk.catches_rear_heel(qg, dq_plus) and not walk.catches_rear_toe(qg, dq_plus)
+    labels, impulse = ("I2x", "I2y", "M2"), np.array([0.0, 3.0, 0.0])
+    assert walk.check_impact(0.0, "flat", impulse, labels, qg, dq_plus, caught="heel1")
+    exchange = leg_exchange_matrix("general")
+    q_next, dq_next = exchange @ qg, exchange @ dq_plus
+    support, q, dq = walk.hold(0.0, "heel2", q_next, dq_next)
+    assert not walk.violations, walk.violations
+    assert support == "single" and walk.heel_held and not walk.toe_held
+    assert walk.events[-1]["kind"] == "rear_heel" and walk.model("single") is walk.models["rear_heel"]
+    qg_next, dqg_next = walk.models["single"].general_state(q, dq)
+    after = floating.point_velocities(qg_next, dqg_next, ("heel2", "heel1", "toe1"))
+    assert max(np.abs(v).max() for v in after.values()) < 1e-12, "heel 2 and foot 1 at rest"
+    assert floating.kinetic_energy(q_next, dqg_next) <= floating.kinetic_energy(q_next, dq_next) * (1 + 1e-12)
+
+
+def test_a_heel_let_go_and_caught_at_one_instant_slides_against_its_sticking_pull(biped: Biped) -> None:
+    """At a chapter-5 gait-1 exchange the old stance heel, held, pulled the ground ((−118, −73) N), so it was let go;
+    free, it went straight back down, so it was caught again at the same instant. The ground can do neither, so the
+    heel slides: taken up at the instant it was let go it starts sliding, c = μ with the sign of the pull's R2x
+    (:meth:`_Walk.take_up`). Taken up later, it is held."""
+    from types import SimpleNamespace
+
+    from multibody import HYDROID
+
+    q, dq = _toe_contact_states(biped, np.random.default_rng(5), 1, "heel2")
+    rec = SimpleNamespace(t=np.array([0.1]), q=q, dq=dq)
+    for released, slide in (((0.1, "heel2", -118.0), -HYDROID.mu), ((0.1 - 1e-3, "heel2", -118.0), 0.0)):
+        walk = _rear_heel_walk()
+        walk.released = released
+        support, _, _ = walk.take_up(rec, "heel2")
+        assert support == "single" and walk.heel_held and walk.toe_slide == slide
+        assert walk.released is None and walk.events[-1]["kind"] == "rear_heel"
+        expected = "rear_heel_slide" if slide else "rear_heel"
+        assert walk.model("single") is walk.models[expected]
+
+
+def test_a_foot_rocks_onto_its_other_end_where_the_held_one_lets_go(biped: Biped) -> None:
+    """The held toe lets go at the sample where the heel has come down within that step (below the ground by 1 µm,
+    moving down): the foot rocks onto its heel, which is levelled onto the ground and held (:meth:`_Walk.rocks_onto`;
+    the levelling's energy is a few µJ and booked). A heel still above the ground, or rising, is left free."""
+    from types import SimpleNamespace
+
+    walk = _rear_heel_walk()
+    q, _ = _toe_contact_states(biped, np.random.default_rng(6), 1, "toe2")
+    sunk = walk._put_at_height(q[0].copy(), "heel2", -1e-6, keep_foot_angle=False)
+    down = np.linalg.pinv(biped.jacobian("heel2", sunk, "single")) @ np.array([0.0, -1e-3])
+    rec = SimpleNamespace(t=np.array([0.2]), q=sunk[None], dq=down[None])
+    rocked = walk.rocks_onto("toe2", rec)
+    assert rocked is not None
+    point, q_level, level = rocked
+    assert point == "heel2"
+    assert biped.positions(q_level, "single", ("heel2",))["heel2"][1] == pytest.approx(0.0, abs=1e-12)
+    assert np.max(np.abs(q_level - sunk)) < 1e-4 and abs(level) < 1e-3
+    assert walk.rocks_onto("toe2", SimpleNamespace(t=rec.t, q=sunk[None], dq=-down[None])) is None, "rising"
+    above = walk._put_at_height(q[0].copy(), "heel2", 1e-3, keep_foot_angle=False)
+    assert walk.rocks_onto("toe2", SimpleNamespace(t=rec.t, q=above[None], dq=down[None])) is None, "above"
+    support, _, _ = walk.take_up(rec, point, q_level, level)
+    assert support == "single" and walk.heel_held and walk.events[-1]["E_level"] == level

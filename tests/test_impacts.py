@@ -46,15 +46,17 @@ def admissible_pre_impact(biped: Biped, kind: str, rng: np.random.Generator, n: 
            legs already exchanged), heel 1 moving down.
     toe*:  front foot flat, rear heel lifted (annex B.2), heel 1 and toe 2 at rest, toe 1 landing.
     rear_toe*: both feet flat (annex B.1), the stance foot 1 at rest, toe 2 of the leaving foot coming back down.
+    rear_heel*: the same with heel 2 coming back down.
     """
-    if kind.startswith("rear_toe"):
+    if kind.startswith("rear_"):
         d = rng.uniform(0.2, 0.5, n)
         q_ss = biped.flat_feet_configuration(
             x_h=d * rng.uniform(0.35, 0.65, n), y_h=rng.uniform(0.6, 0.68, n), q5=rng.uniform(-0.2, 0.2, n), d=d
         )
         q = biped.to_general(q_ss, support="single")[0]
         dq = _null_space_projection(biped.foot_jacobian(q, 1), rng.uniform(-2.0, 2.0, (n, 9)))
-        return q, _approaching(biped, q, dq, "toe2")
+        point = "toe2" if kind.startswith("rear_toe") else "heel2"
+        return q, _approaching(biped, q, dq, point)
     if kind.startswith("flat"):
         d = rng.uniform(0.2, 0.5, n)
         q_ss = biped.flat_feet_configuration(
@@ -177,38 +179,41 @@ def test_single_sample_and_zero_heel_velocity(biped: Biped, rng: np.random.Gener
 MU = 0.9
 
 
-def _sliding(biped: Biped, q: np.ndarray, dq: np.ndarray) -> tuple[object, np.ndarray, np.ndarray]:
-    """The no-slip rear-toe impact, and where its impulse leaves the cone the sliding one (c = ±μ with its sign)."""
-    stick = biped.impact("rear_toe", q, dq)
-    ix, iy = stick.component("I2x_toe"), stick.component("I2y_toe")
+def _sliding(biped: Biped, q: np.ndarray, dq: np.ndarray, point: str = "toe") -> tuple[object, np.ndarray, np.ndarray]:
+    """The no-slip rear-toe (rear-heel) impact, and where its impulse leaves the cone the sliding one (c = ±μ with its
+    sign)."""
+    stick = biped.impact(f"rear_{point}", q, dq)
+    ix, iy = stick.component(f"I2x_{point}"), stick.component(f"I2y_{point}")
     out = (iy > 0) & (np.abs(ix) > MU * iy)
     c = np.copysign(MU, ix[out])
     return stick, out, c
 
 
+@pytest.mark.parametrize("point", ["toe", "heel"])
 def test_sliding_rear_toe_impact_stops_the_toe_normally_and_never_creates_energy(
-    biped: Biped, rng: np.random.Generator
+    biped: Biped, rng: np.random.Generator, point: str
 ) -> None:
     """Where the no-slip impulse leaves the friction cone the toe slides through the impact (multibody.impacts,
     "Sliding rear toe"): foot 1 and toe 2's normal velocity end at zero, the impulse lies on the cone's edge
     (I2x = c I2y), the toe slides on against the friction (c ẋ⁺ < 0, not reversed), and the kinetic energy does not
-    grow, less is lost than by sticking, wherever the slide is consistent."""
-    q, dq = admissible_pre_impact(biped, "rear_toe", rng, N_STATES)
-    dq = dq + 3.0 * rng.uniform(-1.0, 1.0, (N_STATES, 1)) * point_jacobian(biped.general, q, "toe2")[:, 0]
-    stick, out, c = _sliding(biped, q, dq)
+    grow, less is lost than by sticking, wherever the slide is consistent. The same for the rear heel."""
+    kind, name = f"rear_{point}", f"{point}2"
+    q, dq = admissible_pre_impact(biped, kind, rng, N_STATES)
+    dq = dq + 3.0 * rng.uniform(-1.0, 1.0, (N_STATES, 1)) * point_jacobian(biped.general, q, name)[:, 0]
+    stick, out, c = _sliding(biped, q, dq, point)
     assert out.sum() > 100, "the draw has impacts outside the cone"
     q, dq = q[out], dq[out]
-    res = biped.impact("rear_toe", q, dq, friction=c)
+    res = biped.impact(kind, q, dq, friction=c)
     flat1 = contact_jacobian(biped.general, q, "toe")[0]
-    toe = point_jacobian(biped.general, q, "toe2")
+    toe = point_jacobian(biped.general, q, name)
     assert np.max(np.abs(np.einsum("nij,nj->ni", flat1, res.dq_plus))) < CONTACT_VELOCITY
     v_toe = np.einsum("nij,nj->ni", toe, res.dq_plus)
     assert np.max(np.abs(v_toe[:, 1])) < CONTACT_VELOCITY
-    np.testing.assert_array_equal(res.component("I2x_toe"), c * res.component("I2y_toe"))
+    np.testing.assert_array_equal(res.component(f"I2x_{point}"), c * res.component(f"I2y_{point}"))
     # Consistent where the ground pushes (I2y > 0) and the toe slides on against the friction (c ẋ⁺ < 0); elsewhere
     # the sliding impulse pulls (I2y < 0): rigid Coulomb contact has no solution of either kind, and the walk reports
     # (4.21) there. Measured: 91 % consistent, every one sliding on.
-    consistent = (res.component("I2y_toe") > 0) & (c * v_toe[:, 0] < 0)
+    consistent = (res.component(f"I2y_{point}") > 0) & (c * v_toe[:, 0] < 0)
     assert consistent.mean() > 0.8, consistent.mean()
     ke_before, ke_after = res.kinetic_energy_before[consistent], res.kinetic_energy_after[consistent]
     assert np.all(ke_after <= ke_before * (1.0 + ENERGY_ROUNDING))
@@ -219,30 +224,32 @@ def test_sliding_rear_toe_impact_stops_the_toe_normally_and_never_creates_energy
     l0, _ = _momenta(biped, q, dq, np.zeros((len(q), 2)))
     l1, _ = _momenta(biped, q, res.dq_plus, np.zeros((len(q), 2)))
     force = np.stack(
-        [res.component("I1x") + res.component("I2x_toe"), res.component("I1y") + res.component("I2y_toe")], axis=1
+        [res.component("I1x") + res.component(f"I2x_{point}"), res.component("I1y") + res.component(f"I2y_{point}")],
+        axis=1,
     )
     assert np.max(np.abs(l1 - l0 - force)) < MOMENTUM
 
 
+@pytest.mark.parametrize("point", ["toe", "heel"])
 def test_sliding_rear_toe_impact_agrees_with_exudyn_and_rejects_other_kinds(
-    biped: Biped, rng: np.random.Generator
+    biped: Biped, rng: np.random.Generator, point: str
 ) -> None:
     """Exudyn's own impact map (its mass matrix and marker Jacobians) with the same friction: the same q̇⁺ and
-    impulses to rounding; the knee-locked variant also holds knee 1. Only the rear toe slides."""
+    impulses to rounding; the knee-locked variant also holds knee 1. Only the rear toe and heel slide."""
     from multibody.exudyn_model import ExudynBiped
 
-    q, dq = admissible_pre_impact(biped, "rear_toe", rng, 40)
-    dq = dq + 3.0 * rng.uniform(-1.0, 1.0, (40, 1)) * point_jacobian(biped.general, q, "toe2")[:, 0]
-    _, out, c = _sliding(biped, q, dq)
+    q, dq = admissible_pre_impact(biped, f"rear_{point}", rng, 40)
+    dq = dq + 3.0 * rng.uniform(-1.0, 1.0, (40, 1)) * point_jacobian(biped.general, q, f"{point}2")[:, 0]
+    _, out, c = _sliding(biped, q, dq, point)
     floating = ExudynBiped("floating")
-    for kind in ("rear_toe", "rear_toe_knee_locked"):
+    for kind in (f"rear_{point}", f"rear_{point}_knee_locked"):
         for qi, dqi, ci in zip(q[out][:8], dq[out][:8], c[:8], strict=False):
             analytic = biped.impact(kind, qi, dqi, friction=ci)
             dq_plus, impulse, labels = floating.impact(kind, qi, dqi, friction=ci)
             assert labels == analytic.labels
             assert np.max(np.abs(dq_plus - analytic.dq_plus)) < 1e-10
             assert np.max(np.abs(impulse - analytic.impulse)) < 1e-10
-    with pytest.raises(ValueError, match="only the rear toe slides"):
+    with pytest.raises(ValueError, match="only the rear toe or heel slides"):
         biped.impact("flat", q[0], dq[0], friction=MU)
-    with pytest.raises(ValueError, match="only the rear toe slides"):
+    with pytest.raises(ValueError, match="only the rear toe or heel slides"):
         floating.impact("heel", q[0], dq[0], friction=MU)
