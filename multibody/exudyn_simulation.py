@@ -789,7 +789,10 @@ class _Walk:
           walks with the electric drive at the first exchange (the old stance heel, its no-slip reaction (−118, −73) N,
           on the ground with 6.5 N in y alone).
         * Otherwise the point itself (:meth:`hold`), sliding through the impact where its no-slip impulse leaves the
-          cone."""
+          cone.
+
+        A point found above the ground there (:data:`CONTACT_TOLERANCE`) is not taken up: the single support goes on
+        free."""
         t = float(rec.t[-1])
         self.rear_toe_contacts += 1
         if self.rear_toe_contacts > MAX_REAR_TOE_CONTACTS:
@@ -800,6 +803,14 @@ class _Walk:
             )
             return "violation"
         qg, dqg = self.models["single"].general_state(rec.q[-1] if q_ss is None else q_ss, rec.dq[-1])
+        height = float(self.models["floating"].point_positions(qg, (point,))[point][1])
+        if height > CONTACT_TOLERANCE:
+            # The located contact is above the ground: the event search's restarted step, its initial accelerations
+            # recomputed after the held torque jumped, did not reach the crossing the continued step did
+            # (ExudynBiped.simulate takes the step's end then). Nothing touches: the single support goes on free.
+            # Found in chapter 5's gait-1 B1-knee at 1.1 m/s: the heel 1.6 µm below the ground at the sample, 3.7 µm
+            # above it and rising after the restarted step, where holding it took a pulling impulse (4.21).
+            return ("single", rec.q[-1], rec.dq[-1])
         released, self.released = self.released, None
         if self.s.rear_toe_sliding and released is not None and released[1] == point and abs(released[0] - t) <= 1e-12:
             return self.hold(t, point, qg, dqg, slide=math.copysign(self.p.mu, released[2]), level=level)

@@ -920,3 +920,22 @@ def test_a_foot_rocks_onto_its_other_end_where_the_held_one_lets_go(biped: Biped
     assert walk.rocks_onto("toe2", SimpleNamespace(t=rec.t, q=above[None], dq=down[None])) is None, "above"
     support, _, _ = walk.take_up(rec, point, q_level, level)
     assert support == "single" and walk.heel_held and walk.events[-1]["E_level"] == level
+
+
+def test_a_located_contact_above_the_ground_is_not_taken_up(biped: Biped) -> None:
+    """The event search restarts the step from the sample before; after a torque jump its recomputed initial
+    accelerations can leave the point above the ground where the continued step had gone below (chapter 5's gait-1
+    B1-knee at 1.1 m/s: heel 2 −1.6 µm at the sample, +3.7 µm and rising after the restart), and
+    :meth:`ExudynBiped.simulate` then takes the step's end. Nothing touches there: the single support goes on free,
+    with no impact (holding it took a pulling impulse, (4.21))."""
+    from types import SimpleNamespace
+
+    walk = _rear_heel_walk()
+    q, _ = _toe_contact_states(biped, np.random.default_rng(7), 1, "toe2")
+    above = walk._put_at_height(q[0].copy(), "heel2", 3.7e-6, keep_foot_angle=False)
+    up = np.linalg.pinv(biped.jacobian("heel2", above, "single")) @ np.array([0.0, 0.01])
+    rec = SimpleNamespace(t=np.array([0.35]), q=above[None], dq=up[None])
+    support, q_next, dq_next = walk.take_up(rec, "heel2")
+    assert support == "single" and not (walk.heel_held or walk.toe_held) and not walk.events
+    np.testing.assert_array_equal(q_next, above)
+    np.testing.assert_array_equal(dq_next, up)

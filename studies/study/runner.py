@@ -86,7 +86,8 @@ UNIT_FORMAT = 1
 #: 21: a ZMP within 1 nm of an edge is on it (multibody.exudyn_simulation.ZMP_EDGE_TOLERANCE; rounding).
 #: 22: a start with its leaving foot within 1 µm below the ground is levelled onto it (START_LEVEL_TOLERANCE).
 #: 23: rear-heel contact (a leaving foot that tips back onto its heel is held; it slides, rocks onto its toe).
-COSIM_FORMAT = 23
+#: 24: a located rear contact above the ground (the event search's restarted step) is not taken up.
+COSIM_FORMAT = 24
 #: One compute thread per worker process: the units are the parallelism.
 SINGLE_THREAD_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
