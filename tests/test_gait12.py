@@ -230,6 +230,8 @@ def test_bad_requests_are_named(biped: Biped) -> None:
         CaseOptions("C2")
     with pytest.raises(ValueError, match="starts must be"):
         OptimizerSettings(starts=0)
+    with pytest.raises(ValueError, match="grid_refinements must be an integer in"):
+        OptimizerSettings(grid_refinements=-1)
 
 
 def test_gait2_optimum_satisfies_the_kkt_conditions(biped: Biped, gait2: tuple[GaitResult, GaitResult]) -> None:
@@ -274,3 +276,18 @@ def test_problems_of_one_structure_share_their_compiled_code(biped: Biped) -> No
         SingleSupportGait(1, 0.8, CaseOptions("C1"), "hydraulic", biped),
     ):
         assert gopt._structure_key(changed, settings) != key
+
+
+def test_a_start_that_dips_between_grid_points_is_refined_onto_a_denser_grid() -> None:
+    """Chapter 5's gait-2 B1-hip at 1.0 m/s: SLSQP converges on the 41-point grid, but the swing foot dips into
+    the ground between its points by more than the margin covers, so the fine re-check (161 points) rejects it
+    (4.20). With ``grid_refinements`` the converged start is solved again on 81 points from where it ended, and
+    the same fine re-check accepts it; the result says so."""
+    case = CaseOptions("B1", joint="hip")
+    plain = optimize_gait(2, 1.0, case, "torque", OptimizerSettings(starts=2))
+    assert plain.status == "infeasible" and "swing heel and toe above the ground (4.20)" in plain.message
+    refined = optimize_gait(2, 1.0, case, "torque", OptimizerSettings(starts=2, grid_refinements=1))
+    assert refined.status == "optimal", refined.message
+    assert refined.message.endswith("grid refined to 81 points")
+    assert refined.max_violation <= OptimizerSettings().feasibility_tolerance
+    assert refined.iterations > plain.iterations

@@ -9,6 +9,12 @@ every constraint holds, re-checked on a grid ``check_refinement`` times finer
 than the optimisation grid, within ``feasibility_tolerance`` (scaled units:
 fractions of a limit, of the weight, decimetres, m/s). Otherwise the result is
 ``infeasible`` or ``not_converged``, naming the violated constraints.
+
+Grid refinement (``grid_refinements``, off by default): a start that SLSQP takes to convergence but that fails
+the fine re-check (a constraint sampled along the step dips between the grid points by more than ``margin``
+covers) is solved again from where it ended on a grid twice as dense, ``2 (n − 1) + 1`` points, up to that many
+times. The acceptance check stays the one of the original settings (the same fine grid), so a refined start
+is accepted on exactly the terms of the others.
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ from __future__ import annotations
 import math
 import platform
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import jax
 import jax.numpy as jnp
@@ -66,6 +72,10 @@ class OptimizerSettings:
             optimality residual ‖∇f − Σ λ_i ∇g_i‖ / ‖∇f‖, with λ ≥ 0 on the active inequalities and
             bounds (non-negative least squares), is below this. SLSQP's own successful exits reach
             1e-5 to 2e-4 here (gait 1 with the knee locked, 0.5 m/s), hence 1e-3.
+        grid_refinements: how many times a converged start that fails the fine re-check is solved again on a
+            grid twice as dense (module docstring); 0, the default, never. Measured on chapter 5's gait-2
+            B1-hip (case B1, hip spring) at 0.9 and 1.0 m/s: converged on the 41-point grid, the swing foot dips
+            3e-4 (scaled) between its points; on 81 points 1.0 m/s is optimal.
     """
 
     n_grid: int = 41
@@ -78,6 +88,7 @@ class OptimizerSettings:
     margin: float = 5e-3
     restarts: int = 2
     kkt_tolerance: float = 1e-3
+    grid_refinements: int = 0
 
     def __post_init__(self) -> None:
         if self.n_grid < 5:
@@ -92,6 +103,8 @@ class OptimizerSettings:
             raise ValueError(f"max_iterations must be ≥ 1, got {self.max_iterations}")
         if not (self.feasibility_tolerance > 0 and self.margin >= 0):
             raise ValueError("feasibility_tolerance must be > 0 and margin ≥ 0")
+        if not (isinstance(self.grid_refinements, int) and 0 <= self.grid_refinements <= 3):
+            raise ValueError(f"grid_refinements must be an integer in [0, 3], got {self.grid_refinements!r}")
 
 
 #: Compiled (values, values + Jacobian) functions per problem structure, most recent last.
@@ -546,13 +559,13 @@ def optimize_gait(
     if isinstance(problem, DoubleSupportGait) and problem.layout.has("peak_power"):
         prelude = CompiledProblem(DoubleSupportGait(speed, case, "torque", biped, r2x_closed_form=False), settings)
 
-    def outcome(res: object) -> tuple:
+    def outcome(res: object, solved: CompiledProblem = compiled) -> tuple:
         x = np.clip(res.x, problem.layout.lower, problem.layout.upper)
-        finite = bool(np.all(np.isfinite(compiled.values(x))))
+        finite = bool(np.all(np.isfinite(solved.values(x))))
         if finite and not res.success and res.status == 8:
             # The line search stalled: accept the point only if it satisfies the first-order
             # optimality (KKT) conditions, checked independently of SLSQP.
-            residual = compiled.kkt_residual(x, problem.layout.lower, problem.layout.upper)
+            residual = solved.kkt_residual(x, problem.layout.lower, problem.layout.upper)
             if residual <= settings.kkt_tolerance:
                 res.success = True
                 res.message = f"{res.message}; KKT conditions hold (relative residual {residual:.1e})"
@@ -562,8 +575,27 @@ def optimize_gait(
             if finite
             else (math.inf, "non-finite model", ["non-finite"])
         )
-        objective_value = float(compiled.values(x)[0]) if finite else math.inf
+        objective_value = float(solved.values(x)[0]) if finite else math.inf
         return (res, x, worst, worst_name, violated, objective_value)
+
+    refined: list[CompiledProblem] = []  # the denser grids, compiled when first needed
+
+    def refine(found: tuple) -> tuple:
+        """Grid refinement (module docstring): the start solved again on denser grids while it converges but
+        fails the fine re-check; the first accepted outcome, or the last one."""
+        for level in range(settings.grid_refinements):
+            if not (found[0].success and found[4]):
+                break
+            if len(refined) <= level:
+                n_grid = 2 ** (level + 1) * (settings.n_grid - 1) + 1
+                refined.append(CompiledProblem(problem, replace(settings, n_grid=n_grid)))
+            res = _solve_start(refined[level], found[1], settings)
+            nit = int(found[0].nit) + int(res.nit)
+            again = outcome(res, refined[level])
+            again[0].nit = nit
+            again[0].message = f"{again[0].message} (grid refined to {refined[level].settings.n_grid} points)"
+            found = again
+        return found
 
     for k, x0 in enumerate(points):
         found = outcome(_solve_start(compiled, x0, settings))
@@ -576,6 +608,7 @@ def optimize_gait(
                 res.message = f"{res.message} (second route, through the C_Γ search)"
                 found = second
             found[0].nit = total
+        found = refine(found)
         outcomes.append(found)
         res, worst = found[0], found[2]
         if progress is not None:
@@ -586,6 +619,8 @@ def optimize_gait(
     if feasible:
         best = min(feasible, key=lambda o: o[5])
         status, message = "optimal", "converged; every constraint holds on the fine grid"
+        if "(grid refined to" in str(best[0].message):
+            message += "; " + str(best[0].message).rsplit("(", 1)[1].rstrip(")")
     else:
         best = min(outcomes, key=lambda o: (o[2], o[5]))
         if best[4]:

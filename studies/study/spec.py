@@ -89,6 +89,7 @@ OPTIMIZER_KEYS: dict[str, type] = {
     "margin": float,
     "restarts": int,
     "kkt_tolerance": float,
+    "grid_refinements": int,
 }
 STUDY_KEYS = {
     "name",
