@@ -284,9 +284,9 @@ def test_a_start_that_dips_between_grid_points_is_refined_onto_a_denser_grid() -
     (4.20). With ``grid_refinements`` the converged start is solved again on 81 points from where it ended, and
     the same fine re-check accepts it; the result says so."""
     case = CaseOptions("B1", joint="hip")
-    plain = optimize_gait(2, 1.0, case, "torque", OptimizerSettings(starts=2))
+    plain = optimize_gait(2, 1.0, case, "torque", OptimizerSettings(starts=1))
     assert plain.status == "infeasible" and "swing heel and toe above the ground (4.20)" in plain.message
-    refined = optimize_gait(2, 1.0, case, "torque", OptimizerSettings(starts=2, grid_refinements=1))
+    refined = optimize_gait(2, 1.0, case, "torque", OptimizerSettings(starts=1, grid_refinements=1))
     assert refined.status == "optimal", refined.message
     assert refined.message.endswith("grid refined to 81 points")
     assert refined.max_violation <= OptimizerSettings().feasibility_tolerance

@@ -42,6 +42,7 @@ objective, the starts and seed, an optional co-simulation and the reference case
     speeds = [0.4, 0.5]      # a subset of the grid (2 speeds); the variant has 1 start
     steps = 2                # co-simulated steps of the variant
     n_grid = 21              # optional: a coarser optimisation grid for the variant
+    grid_refinements = 0     # optional: the variant's grid refinement (OptimizerSettings), for CI time
 
     [k_sweep]                # gait 3 only: the preliminary study of §5.5 on the basic optimum
     case = "A"               # the label of a case-A case (default: the reference)
@@ -119,7 +120,7 @@ CASE_KEYS = {
 }
 COSIM_KEYS = {"actuator", "steps", "h", "joints", "parameters"}
 K_SWEEP_KEYS = {"case", "speeds", "joints", "modes", "stiffnesses"}
-REDUCED_KEYS = {"speeds", "steps", "n_grid"}
+REDUCED_KEYS = {"speeds", "steps", "n_grid", "grid_refinements"}
 TOP_KEYS = {"study", "speeds", "optimizer", "cases", "cosim", "k_sweep", "report", "reduced"}
 REPORT_KEYS = {"stick_speed"}
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
@@ -240,6 +241,7 @@ class StudySpec:
     reduced_speeds: tuple[float, ...] | None = None
     reduced_steps: int = 2
     reduced_n_grid: int | None = None
+    reduced_grid_refinements: int | None = None
     variant: str = "full"
     warm_start_down: bool = False
 
@@ -263,7 +265,15 @@ class StudySpec:
             starts=1,
             warm_start=False,
             warm_start_down=False,
-            optimizer={**self.optimizer, "n_grid": self.reduced_n_grid} if self.reduced_n_grid else self.optimizer,
+            optimizer={
+                **self.optimizer,
+                **({"n_grid": self.reduced_n_grid} if self.reduced_n_grid else {}),
+                **(
+                    {"grid_refinements": self.reduced_grid_refinements}
+                    if self.reduced_grid_refinements is not None
+                    else {}
+                ),
+            },
             cosim=cosim,
             k_sweep=sweep,
             stick_speed=stick,
@@ -452,7 +462,7 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
 
     k_sweep = _k_sweep(loc, _table(loc, data, "k_sweep", required=False), gait, cases, reference, speeds)
 
-    reduced_speeds, reduced_steps, reduced_n_grid = None, 2, None
+    reduced_speeds, reduced_steps, reduced_n_grid, reduced_refinements = None, 2, None, None
     reduced_table = _table(loc, data, "reduced", required=False)
     if reduced_table is not None:
         r = ("reduced",)
@@ -479,6 +489,14 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
                 OptimizerSettings(n_grid=reduced_n_grid)
             except ValueError as exc:
                 raise loc.error(r, "n_grid", str(exc)) from None
+        reduced_refinements = _get(loc, r, reduced_table, "grid_refinements", int, default=None)
+        if reduced_refinements is not None:
+            from studies.gait.optimize import OptimizerSettings
+
+            try:
+                OptimizerSettings(grid_refinements=reduced_refinements)
+            except ValueError as exc:
+                raise loc.error(r, "grid_refinements", str(exc)) from None
 
     stick_speed = None
     report = _table(loc, data, "report", required=False)
@@ -508,6 +526,7 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         reduced_speeds=reduced_speeds,
         reduced_steps=reduced_steps,
         reduced_n_grid=reduced_n_grid,
+        reduced_grid_refinements=reduced_refinements,
         title=title,
     )
 
