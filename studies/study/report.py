@@ -810,8 +810,9 @@ def _cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord]
     if len(slid):
         lines += [
             "",
-            f"A rear toe slid on the ground in {len(slid)} walks (`CoSimSettings.rear_toe_sliding`): a held toe whose "
-            "reaction left the friction cone slides with Coulomb friction until it stops or lets go. Its friction "
+            f"A rear toe or heel slid on the ground in {len(slid)} walks (`CoSimSettings.rear_toe_sliding`): a held "
+            "toe or heel whose reaction left the friction cone (or that the ground could neither hold nor let go) "
+            "slides with Coulomb friction until it stops or lets go. Its friction "
             f"loss (column `cosim_E_friction_J`) is at most {_fmt(slid['cosim_E_friction_J'].max())} J, against "
             f"{_fmt(slid['cosim_E_el_J'].min())} J and more of electrical energy in those walks.",
         ]
