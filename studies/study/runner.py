@@ -217,6 +217,22 @@ def plan_units(spec: StudySpec) -> list[Unit]:
     return units
 
 
+#: OptimizerSettings fields added after stores were first written, with the value that keeps the old behaviour: at
+#: that value a unit's key leaves them out (:func:`settings_payload`), so that adding an option does not invalidate
+#: every stored unit ("a changed setting invalidates only what it changes").
+ADDED_SETTINGS: dict[str, object] = {"grid_refinements": 0}
+
+
+def settings_payload(settings: Any) -> dict:
+    """A unit's optimiser settings as stored in its key: ``asdict``, without the fields of :data:`ADDED_SETTINGS` at
+    their old-behaviour value (the worker rebuilds them from the defaults)."""
+    out = asdict(settings)
+    for name, value in ADDED_SETTINGS.items():
+        if out.get(name) == value:
+            del out[name]
+    return out
+
+
 def settings_for(spec: StudySpec) -> Any:
     """The :class:`OptimizerSettings` of one unit: the study's optimiser table, one start, the study seed."""
     from studies.gait.optimize import OptimizerSettings
@@ -259,7 +275,7 @@ def unit_payload(
         "speed": unit.speed,
         "case_options": asdict(options),
         "objective": case.objective,
-        "settings": asdict(settings),
+        "settings": settings_payload(settings),
         "start": unit.start,
         "x0": x0,
     }
