@@ -709,3 +709,16 @@ def test_a_nested_case_cheaper_than_its_container_marks_a_local_optimum(tiny: tu
     assert (beaten[both["case"] != "C1"] == "").all()
     both.loc[both["case"] == "C1", "objective_value"] = c1_value * (1 + 0.1 * NESTING_TOLERANCE)
     assert (beaten_by_nested(nested, both) == "").all(), "within the optimiser's tolerance: the same optimum"
+
+
+def test_an_optimiser_option_added_later_leaves_old_unit_keys_unchanged() -> None:
+    """A unit's key holds its optimiser settings; a field added after stores were written (``ADDED_SETTINGS``) is left
+    out at its old-behaviour value, so adding the option invalidates no stored unit, and kept where it is set."""
+    from studies.gait.optimize import OptimizerSettings
+    from studies.study.runner import ADDED_SETTINGS, settings_payload
+
+    plain = settings_payload(OptimizerSettings())
+    assert not set(ADDED_SETTINGS) & set(plain)
+    assert OptimizerSettings(**plain) == OptimizerSettings(), "the worker rebuilds the same settings"
+    refined = settings_payload(OptimizerSettings(grid_refinements=1))
+    assert refined["grid_refinements"] == 1 and OptimizerSettings(**refined).grid_refinements == 1
