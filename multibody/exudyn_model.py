@@ -1036,10 +1036,7 @@ class ExudynBiped:
         if not set(contacts) <= {"toe2", "heel2"} or not set(contacts) <= set(events):
             raise ValueError(f"contacts: only 'toe2' and 'heel2', as events, can start a contact; got {contacts}")
         if toe_cone is not None and not (
-            (self.rear_toe or self.rear_heel)
-            and not self.toe_slide
-            and isinstance(toe_cone, (int, float))
-            and toe_cone > 0
+            self.rear_contact and not self.toe_slide and isinstance(toe_cone, (int, float)) and toe_cone > 0
         ):
             raise ValueError(f"toe_cone: a friction coefficient > 0 for the held rear-toe model, got {toe_cone!r}")
         if self.toe_slide != (toe_friction is not None):
@@ -1102,15 +1099,15 @@ class ExudynBiped:
     def _check_contact(self, z0: np.ndarray, dz0: np.ndarray, knee_lock: bool) -> None:
         """Place the held point's ground point and the knee lock for a phase starting at (z0, ż0)."""
         self._set_state(z0, dz0)
-        where = (
-            "in double support"
-            if self.support == "double"
-            else "for the rear-heel contact"
-            if self.rear_heel
-            else "for the rear-toe contact"
-        )
-        held_points = [(str(self.held_point), self._toe_ground)] if self._toe is not None else []
-        for point, ground in held_points:
+        if self._toe is not None:
+            where = (
+                "in double support"
+                if self.support == "double"
+                else "for the rear-heel contact"
+                if self.rear_heel
+                else "for the rear-toe contact"
+            )
+            point = str(self.held_point)
             name = f"{point[:-1]} 2"
             pos = self._marker(point, exu.OutputVariableType.Position)
             vel = self._marker(point, exu.OutputVariableType.Velocity)
@@ -1119,7 +1116,7 @@ class ExudynBiped:
             held = vel[1:2] if self.toe_slide else vel  # the sliding toe is held in y only: it may start sliding
             if np.max(np.abs(held)) > CONTACT_TOLERANCE:
                 raise ValueError(f"dq0: {name} must be at rest {where}, its velocity is {vel.tolist()} m/s")
-            self.mbs.SetMarkerParameter(ground, "localPosition", [float(pos[0]), 0.0, 0.0])
+            self.mbs.SetMarkerParameter(self._toe_ground, "localPosition", [float(pos[0]), 0.0, 0.0])
         if self._knee is not None:
             knee = int(np.flatnonzero(self.P[1])[0])
             if knee_lock and abs(dz0[knee]) > CONTACT_TOLERANCE:
@@ -1431,7 +1428,7 @@ class _PhaseRun:
             if self.model.toe_slide:
                 slip = self.toe_slip()
                 if k > 0 and slip <= 0.0:
-                    self.stop = ("stick", str(self.model.held_point))
+                    self.stop = ("stick", point)
                     return False
                 self.slip_prev = slip
         heights = self.heights[k]

@@ -435,7 +435,8 @@ class _Walk:
         caught: str | None = None,
     ) -> bool:
         """(4.21)–(4.23) for one impact; False when a violation was recorded. ``caught``: a point of the leaving
-        foot that the ground catches right after (a rear-toe contact, :meth:`catch_rear_toe`), left out of (4.23)."""
+        foot that the ground catches right after (a rear-toe or rear-heel contact, :meth:`catch_rear`), left out of
+        (4.23)."""
         if not self.s.check_contacts:
             return True
         mu, found = self.p.mu, []
@@ -867,28 +868,37 @@ class _Walk:
         :meth:`lift_off_tolerance`, which (4.23) would reject) while its heel rises, the foot turning about the
         toe. Measured on chapter-5 gait-1 optima at 1.2–1.4 m/s with the electric drive: toe 1.2–5 mm/s down,
         heel 10–30 mm/s up."""
-        if not self.s.rear_toe_contact:
-            return False
-        vel = self.models["floating"].point_velocities(qg, dq_plus, ("heel1", "toe1"))
-        v_tol = self.lift_off_tolerance()
-        return bool(vel["toe1"][1] < -v_tol <= vel["heel1"][1])
+        return self.s.rear_toe_contact and self._turns_down_about(qg, dq_plus, "toe1", "heel1")
 
     def catches_rear_heel(self, qg: np.ndarray, dq_plus: np.ndarray) -> bool:
         """The mirror of :meth:`catches_rear_toe` (``WalkSettings.rear_heel_contact``): the impact leaves the old
         stance foot's heel moving down while its toe rises, the foot tipping back about its heel."""
-        if not self.s.rear_heel_contact:
-            return False
-        vel = self.models["floating"].point_velocities(qg, dq_plus, ("heel1", "toe1"))
-        v_tol = self.lift_off_tolerance()
-        return bool(vel["heel1"][1] < -v_tol <= vel["toe1"][1])
+        return self.s.rear_heel_contact and self._turns_down_about(qg, dq_plus, "heel1", "toe1")
 
-    def catch_rear_toe(self, t: float, qg: np.ndarray, dqg: np.ndarray) -> tuple[str, np.ndarray, np.ndarray] | str:
-        """The rear-toe impact right after a flat touchdown whose old stance toe moves down (:meth:`catches_rear_toe`),
-        in the new labels (toe 2 the old stance toe): the new step starts with toe 2 held, as after a toe that comes
-        back onto the ground (:meth:`rear_toe`). Two impacts in sequence at one instant: the flat one, then this one,
-        each checked ((4.21)–(4.23)) and each never creating kinetic energy."""
+    def _turns_down_about(self, qg: np.ndarray, dq_plus: np.ndarray, down: str, up: str) -> bool:
+        """After an impact, foot 1's point ``down`` moves down faster than (4.23) accepts
+        (:meth:`lift_off_tolerance`) while its other end ``up`` does not."""
+        vel = self.models["floating"].point_velocities(qg, dq_plus, (down, up))
+        v_tol = self.lift_off_tolerance()
+        return bool(vel[down][1] < -v_tol <= vel[up][1])
+
+    def caught_point(self, qg: np.ndarray, dq_plus: np.ndarray) -> str | None:
+        """The point of the old stance foot 1 that the ground catches right after a flat touchdown: ``"toe1"``
+        (:meth:`catches_rear_toe`), ``"heel1"`` (:meth:`catches_rear_heel`) or None."""
+        if self.catches_rear_toe(qg, dq_plus):
+            return "toe1"
+        return "heel1" if self.catches_rear_heel(qg, dq_plus) else None
+
+    def catch_rear(
+        self, t: float, point: str, qg: np.ndarray, dqg: np.ndarray
+    ) -> tuple[str, np.ndarray, np.ndarray] | str:
+        """The rear-toe (rear-heel) impact right after a flat touchdown whose old stance toe (heel) moves down
+        (:meth:`caught_point`), in the new labels (``point``, toe 2 or heel 2, the old stance foot's): the new step
+        starts with it held, as after a point that comes back onto the ground (:meth:`rear_toe`). Two impacts in
+        sequence at one instant: the flat one, then this one, each checked ((4.21)–(4.23)) and each never creating
+        kinetic energy."""
         self.rear_toe_contacts = 1
-        return self.hold(t, "toe2", qg, dqg)
+        return self.hold(t, point, qg, dqg)
 
     def transition(self, support: str, rec: PhaseRecord) -> tuple[str, np.ndarray, np.ndarray] | str:
         """Impact and relabelling after a phase's event: the next phase, or a terminal status."""
@@ -911,13 +921,7 @@ class _Walk:
                 dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
                 level = self.level_energy(qg, q_raw, dqg)
                 self.log_event(t, kind, point, qg, dqg, dq_plus, impulse, labels, diff, level)
-                caught = (
-                    "toe1"
-                    if self.catches_rear_toe(qg, dq_plus)
-                    else "heel1"
-                    if self.catches_rear_heel(qg, dq_plus)
-                    else None
-                )
+                caught = self.caught_point(qg, dq_plus)
                 ok = self.check_impact(t, kind, impulse, labels, qg, dq_plus, caught)
                 ankle2 = model.point_positions(q_level, ("ankle2",))["ankle2"]
                 q_next, dq_next = _E @ qg, _E @ dq_plus
@@ -926,10 +930,7 @@ class _Walk:
                 self.stance_leg = "B" if self.stance_leg == "A" else "A"
                 nxt = ("single", q_next[1:7], dq_next[1:7])
                 if caught and (ok or not self.s.stop_on_violation):
-                    if caught == "heel1":
-                        self.rear_toe_contacts = 1
-                        return self.hold(t, "heel2", q_next, dq_next)
-                    return self.catch_rear_toe(t, q_next, dq_next)
+                    return self.catch_rear(t, f"{caught[:-1]}2", q_next, dq_next)
             else:
                 if point != "heel2":
                     self.violate(t, f"gait 3 expects a heel strike, but {point} reached the ground first")

@@ -11,6 +11,7 @@ not a design accident).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -617,32 +618,42 @@ def test_a_held_rear_toe_lets_go_where_its_normal_reaction_vanishes(biped: Biped
     assert r2y[-1] <= 0.0 and np.all(r2y[:-1] > 0.0)
 
 
-def test_a_flat_touchdown_that_leaves_the_old_toe_moving_down_is_caught_by_the_ground() -> None:
-    """A flat impact whose old stance foot turns about its toe, heel up and toe 1 down faster than (4.23) accepts
-    (measured 1.2–5 mm/s in chapter-5 gait-1 walks at 1.2–1.4 m/s with the electric drive): with the rear-toe
-    contact the ground catches that toe, a ``rear_toe`` impact in the new labels, and the step starts with it held.
-    The impact leaves toe 2 and foot 1 at rest and creates no kinetic energy. Without the contact it is (4.23)."""
-    from multibody import GENERAL_COORDINATES, HYDROID
-    from multibody.exudyn_simulation import _Walk
+def _turning_after_a_flat_touchdown(walk) -> tuple[np.ndarray, Callable[[float, float], np.ndarray]]:
+    """Both feet flat (general coordinates), and ``turning(v_heel, v_toe)``: a post-impact velocity with foot 2 (the
+    one that landed) at rest on the ground and foot 1 turning with these heel and toe speeds (m/s, vertical)."""
+    from multibody import GENERAL_COORDINATES
 
-    exchange = leg_exchange_matrix("general")
-    walk = _Walk(WalkSettings(rear_toe_contact=True, impulse_tolerance=0.05), HYDROID, None, None)
     q_ss = Biped().flat_feet_configuration(0.15, 0.66, 0.05, 0.3)[0]
     qg, _ = walk.models["single"].general_state(q_ss, np.zeros(6))
     floating = walk.models["floating"]
     n = len(GENERAL_COORDINATES)
     points = ("heel1", "toe1", "heel2", "toe2")
     columns = [floating.point_velocities(qg, np.eye(n)[i], points) for i in range(n)]
-    # rows: heel 1 and toe 1 vertical, then foot 2 (the one that landed) x and y at heel and toe, (6, 9)
+    # rows: heel 1 and toe 1 vertical, then foot 2 x and y at heel and toe, (6, 9)
     jac = np.array(
         [[c["heel1"][1] for c in columns], [c["toe1"][1] for c in columns]]
         + [[c[p][k] for c in columns] for p in ("heel2", "toe2") for k in (0, 1)]
     )
-    v_tol = walk.lift_off_tolerance()
 
     def turning(v_heel: float, v_toe: float) -> np.ndarray:
-        """A post-impact velocity: foot 2 at rest on the ground, foot 1 turning with these heel and toe speeds."""
         return np.linalg.pinv(jac) @ np.array([v_heel, v_toe, 0.0, 0.0, 0.0, 0.0])
+
+    return qg, turning
+
+
+def test_a_flat_touchdown_that_leaves_the_old_toe_moving_down_is_caught_by_the_ground() -> None:
+    """A flat impact whose old stance foot turns about its toe, heel up and toe 1 down faster than (4.23) accepts
+    (measured 1.2–5 mm/s in chapter-5 gait-1 walks at 1.2–1.4 m/s with the electric drive): with the rear-toe
+    contact the ground catches that toe, a ``rear_toe`` impact in the new labels, and the step starts with it held.
+    The impact leaves toe 2 and foot 1 at rest and creates no kinetic energy. Without the contact it is (4.23)."""
+    from multibody import HYDROID
+    from multibody.exudyn_simulation import _Walk
+
+    exchange = leg_exchange_matrix("general")
+    walk = _Walk(WalkSettings(rear_toe_contact=True, impulse_tolerance=0.05), HYDROID, None, None)
+    qg, turning = _turning_after_a_flat_touchdown(walk)
+    floating = walk.models["floating"]
+    v_tol = walk.lift_off_tolerance()
 
     labels, impulse = ("I2x", "I2y", "M2"), np.array([0.0, 3.0, 0.0])
     dq_plus = turning(10 * v_tol, -3 * v_tol)
@@ -657,7 +668,7 @@ def test_a_flat_touchdown_that_leaves_the_old_toe_moving_down_is_caught_by_the_g
     walk.violations.clear()
     assert walk.check_impact(0.0, "flat", impulse, labels, qg, dq_plus, caught="toe1")
     q_next, dq_next = exchange @ qg, exchange @ dq_plus
-    caught = walk.catch_rear_toe(0.0, q_next, dq_next)
+    caught = walk.catch_rear(0.0, "toe2", q_next, dq_next)
     assert not walk.violations, walk.violations
     support, q, dq = caught
     assert support == "single" and walk.toe_held and walk.events[-1]["kind"] == "rear_toe"
@@ -847,21 +858,11 @@ def test_a_flat_touchdown_that_leaves_the_old_heel_moving_down_is_caught_by_the_
     """The mirror of the toe's catch: a flat impact whose old stance foot tips back, heel 1 down faster than (4.23)
     accepts and toe 1 up: with the rear-heel contact the ground catches that heel, a ``rear_heel`` impact in the new
     labels, and the step starts with heel 2 held. Heel 2 and foot 1 end at rest, no kinetic energy is created."""
-    from multibody import GENERAL_COORDINATES
-
     walk = _rear_heel_walk()
-    q_ss = Biped().flat_feet_configuration(0.15, 0.66, 0.05, 0.3)[0]
-    qg, _ = walk.models["single"].general_state(q_ss, np.zeros(6))
+    qg, turning = _turning_after_a_flat_touchdown(walk)
     floating = walk.models["floating"]
-    n = len(GENERAL_COORDINATES)
-    points = ("heel1", "toe1", "heel2", "toe2")
-    columns = [floating.point_velocities(qg, np.eye(n)[i], points) for i in range(n)]
-    jac = np.array(
-        [[c["heel1"][1] for c in columns], [c["toe1"][1] for c in columns]]
-        + [[c[p][k] for c in columns] for p in ("heel2", "toe2") for k in (0, 1)]
-    )
     v_tol = walk.lift_off_tolerance()
-    dq_plus = np.linalg.pinv(jac) @ np.array([-3 * v_tol, 10 * v_tol, 0.0, 0.0, 0.0, 0.0])
+    dq_plus = turning(-3 * v_tol, 10 * v_tol)
     assert walk.catches_rear_heel(qg, dq_plus) and not walk.catches_rear_toe(qg, dq_plus)
     labels, impulse = ("I2x", "I2y", "M2"), np.array([0.0, 3.0, 0.0])
     assert walk.check_impact(0.0, "flat", impulse, labels, qg, dq_plus, caught="heel1")

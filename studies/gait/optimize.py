@@ -593,7 +593,8 @@ def optimize_gait(
             nit = int(found[0].nit) + int(res.nit)
             again = outcome(res, refined[level])
             again[0].nit = nit
-            again[0].message = f"{again[0].message} (grid refined to {refined[level].settings.n_grid} points)"
+            again[0].refined_grid = refined[level].settings.n_grid
+            again[0].message = f"{again[0].message} (grid refined to {again[0].refined_grid} points)"
             found = again
         return found
 
@@ -619,8 +620,8 @@ def optimize_gait(
     if feasible:
         best = min(feasible, key=lambda o: o[5])
         status, message = "optimal", "converged; every constraint holds on the fine grid"
-        if "(grid refined to" in str(best[0].message):
-            message += "; " + str(best[0].message).rsplit("(", 1)[1].rstrip(")")
+        if getattr(best[0], "refined_grid", None) is not None:
+            message += f"; grid refined to {best[0].refined_grid} points"
     else:
         best = min(outcomes, key=lambda o: (o[2], o[5]))
         if best[4]:

@@ -329,6 +329,20 @@ class _Locator:
         return ValueError(f"{where}: {name}: {problem}")
 
 
+def _reduced_optimizer_value(loc: object, where: tuple, table: dict, key: str) -> int | None:
+    """An OptimizerSettings field of the ``[reduced]`` table (``n_grid``, ``grid_refinements``), or None where it is
+    not given; a value the optimiser refuses is an error that names the key."""
+    value = _get(loc, where, table, key, int, default=None)
+    if value is not None:
+        from studies.gait.optimize import OptimizerSettings
+
+        try:
+            OptimizerSettings(**{key: value})
+        except ValueError as exc:
+            raise loc.error(where, key, str(exc)) from None
+    return value
+
+
 def load_study(path: str | Path) -> StudySpec:
     """Read and validate a study file; raises one :class:`ValueError` naming file, line, key and problem."""
     path = Path(path)
@@ -481,22 +495,9 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         reduced_steps = _get(loc, r, reduced_table, "steps", int, default=2)
         if reduced_steps < 1:
             raise loc.error(r, "steps", f"must be ≥ 1, got {reduced_steps}")
-        reduced_n_grid = _get(loc, r, reduced_table, "n_grid", int, default=None)
-        if reduced_n_grid is not None:
-            from studies.gait.optimize import OptimizerSettings
-
-            try:
-                OptimizerSettings(n_grid=reduced_n_grid)
-            except ValueError as exc:
-                raise loc.error(r, "n_grid", str(exc)) from None
-        reduced_refinements = _get(loc, r, reduced_table, "grid_refinements", int, default=None)
-        if reduced_refinements is not None:
-            from studies.gait.optimize import OptimizerSettings
-
-            try:
-                OptimizerSettings(grid_refinements=reduced_refinements)
-            except ValueError as exc:
-                raise loc.error(r, "grid_refinements", str(exc)) from None
+        reduced_n_grid, reduced_refinements = (
+            _reduced_optimizer_value(loc, r, reduced_table, key) for key in ("n_grid", "grid_refinements")
+        )
 
     stick_speed = None
     report = _table(loc, data, "report", required=False)
