@@ -19,7 +19,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-from .summary import model_summary
+from .study.threads import use_single_thread_defaults
+
+use_single_thread_defaults()  # before numpy and JAX are imported (studies.study.threads: why, and measured)
+
+from .summary import model_summary  # noqa: E402
 
 #: The main job's study: gait 2, the basic robot against the knee locked with storage, 3 speeds, IEHA walks.
 MAIN_STUDY = Path(__file__).resolve().parent / "examples" / "main.toml"

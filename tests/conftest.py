@@ -1,11 +1,19 @@
-"""Shared fixtures: the default biped and seeded random states (every generator is seeded)."""
+"""Shared fixtures: the default biped and seeded random states (every generator is seeded).
+
+Every test process computes on one thread (studies.study.threads): the test workers (pytest-xdist, `./dev test`)
+are the parallelism, and the default thread pools oversubscribe the two cores.
+"""
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
+from studies.study.threads import use_single_thread_defaults
 
-from multibody import Biped
+use_single_thread_defaults()  # before numpy and JAX are imported: one compute thread per test process
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from multibody import Biped  # noqa: E402
 
 SEED = 20261213
 

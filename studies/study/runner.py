@@ -51,6 +51,7 @@ import numpy as np
 
 from .spec import StudySpec
 from .store import COSIM_START, ResultStore, UnitKey, UnitRecord, settings_hash
+from .threads import SINGLE_THREAD_ENV
 
 #: The ``start`` of a warm-start unit's key (the previous speed's best optimum as its initial point).
 WARM_START = -2
@@ -88,14 +89,6 @@ UNIT_FORMAT = 1
 #: 23: rear-heel contact (a leaving foot that tips back onto its heel is held; it slides, rocks onto its toe).
 #: 24: a located rear contact above the ground (the event search's restarted step) is not taken up.
 COSIM_FORMAT = 24
-#: One compute thread per worker process: the units are the parallelism.
-SINGLE_THREAD_ENV = {
-    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
-    "OMP_NUM_THREADS": "1",
-    "OPENBLAS_NUM_THREADS": "1",
-    "MKL_NUM_THREADS": "1",
-    "NUMBA_NUM_THREADS": "1",
-}
 
 
 @dataclass
