@@ -621,12 +621,15 @@ def _initial_environment(_payload: object = None) -> dict[str, str]:
 
 
 @pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs /proc")
-def test_a_local_worker_starts_with_one_compute_thread(tmp_path: Path) -> None:
+def test_a_local_worker_starts_with_one_compute_thread(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The lanes' workers inherit the one-thread environment when they are spawned, before any import: set
     only by their initializer it came after numpy's OpenBLAS had started its threads, and two workers then ran
-    3–4× slower side by side (runner._spawning_with). The main process's environment is left as it was."""
+    3–4× slower side by side (runner._spawning_with). The main process's environment is left as it was.
+    The test process sets the same environment itself (tests/conftest.py), so it is removed here first."""
     from studies.study import runner
 
+    for key in runner.SINGLE_THREAD_ENV:
+        monkeypatch.delenv(key, raising=False)
     before = {k: os.environ.get(k) for k in runner.SINGLE_THREAD_ENV}
     old = runner.COMPILATION_CACHE
     runner.COMPILATION_CACHE = tmp_path / "cache"
