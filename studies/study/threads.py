@@ -1,7 +1,8 @@
 """One compute thread per process: the environment that keeps JAX/XLA, OpenBLAS and OpenMP single-threaded.
 
 Light on purpose (no numpy, no JAX): it must be read before those are imported, by the study runner's local
-workers (``studies.study.runner``) and by the test suite (``tests/conftest.py``).
+workers (``studies.study.runner``), the ``hydroid`` command line (``studies.cli``) and the test suite
+(``tests/conftest.py``).
 
 Why: on this 2-core machine the default thread pools oversubscribe the cores. Measured 2026-12-14: the
 knee-locked gait-3 optimisation of ``tests/test_gait3.py`` took 49.5 s (86.6 s of CPU) with the defaults and
