@@ -153,6 +153,7 @@ from .actuators import (
     working_modes,
 )
 from .reference import ReferenceGait, theta_of
+from .state_dynamics import StateDynamics
 from .zmp_guard import ZMP_GUARD_MARGIN, ZmpGuard
 
 STATUSES: tuple[str, ...] = (
@@ -288,6 +289,11 @@ class CoSimSettings:
             up its next role, in normal mode and with that role's first demand, the lock still carrying the knee
             (:meth:`_Law.unlock_demand`; an ideal actuator, which acts at once, is not armed). Default
             :data:`UNLOCK_LEAD`; 0: the actuator leaves its held or storage mode at the release itself.
+        computed_torque: in single support the controller adds the change of the inverse dynamics (3.9) from the
+            reference's state to the measured one, at the reference's accelerations (:class:`Controller`,
+            "Computed torque"), so that the error dynamics are the designed ones whatever gravity does. False: the
+            feed-forward at the reference's state plus the mass-matrix-shaped feedback (the law before 2026-12-15).
+            Only with the feedback on.
         progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
     """
 
@@ -312,6 +318,7 @@ class CoSimSettings:
     rear_heel_contact: bool = True
     zmp_guard_delivered: bool = True
     unlock_lead: float = UNLOCK_LEAD
+    computed_torque: bool = True
     progress: Callable[[float, int], None] | None = None
 
     def __post_init__(self) -> None:
@@ -403,6 +410,19 @@ class Controller:
     Everything that depends on τ only is tabulated once on the grid τ_k = t0 + k h (every phase starts its
     Exudyn steps at its own start, so the grid is the same for every step).
 
+    Computed torque (:attr:`CoSimSettings.computed_torque`, on by default), single support: the law above adds
+    ΔΓ = ID(q, q̇, q̈_ref(τ_k)) − ID(q_ref, q̇_ref, q̈_ref)(τ_k), the change of the inverse dynamics (3.9) from the
+    reference's state to the measured one (:class:`cosim.state_dynamics.StateDynamics`). Without it the error
+    dynamics are ë + 2ζω_n ė + (ω_n² + M_θ⁻¹ ∂G_θ/∂θ) e ≈ 0: gravity's stiffness about the reference adds to the
+    feedback's, and on the stance leg it is negative. Measured on the chapter-5 gait-1 optimum A at 0.4 m/s: the
+    eigenvalues of M_θ⁻¹ ∂G_θ/∂θ along the step reach −590 to −1020 s⁻² (the stance knee folding under the trunk),
+    against ω_n² = 900, so the loop was unstable over part of the step: a 0.3 rad/s error of the stance thigh's
+    rate grew to 0.36 rad within 0.1 s, and the electric drive's walk, started 15 mrad off by a 5 ms early
+    touchdown, kept that error over the next step and stopped with its ZMP past the toe. With ΔΓ the error
+    dynamics are the designed ones up to M_θ's own change, a second-order term. The parallel springs' K e is not
+    compensated: it only adds stiffness. With the stance knee locked its row is the lock's and is dropped, as the
+    feed-forward's.
+
     Gait 3 has one controller per support (:class:`_Law`): ``support="double"`` tracks the double-support
     phase in q_ds (θ = T_ds q_ds, (3.28) with the front foot angle q_p1), its feed-forward is (3.15)–(3.20)
     with R2x by annex D, as the optimiser; the single-support one starts its grid at t0 = T_ds. The
@@ -419,6 +439,7 @@ class Controller:
         horizon: float,
         lead: float = 0.0,
         support: str = "single",
+        dynamics: StateDynamics | None = None,
     ) -> None:
         self.ref, self.h = reference, h
         biped = Biped()
@@ -477,6 +498,12 @@ class Controller:
         if reference.knee_locked and not self.double:  # gait 3 locks the stance knee in single support only
             self.ff[:, 1] = 0.0
         self.n = n
+        #: computed torque (class docstring): the state's inverse dynamics, the reference's accelerations and its
+        #: inverse dynamics on the grid; None where it is off (double support, no feedback, or not asked for)
+        self.dynamics = dynamics if self.Kp is not None else None
+        if self.dynamics is not None:
+            self.ddq_ref = np.ascontiguousarray(ddq_k)
+            self.id_ref = self.dynamics.reference_torques(q_k, dq_k, ddq_k)
 
     @staticmethod
     def _mass(biped: Biped, q_k: np.ndarray, T_ss: np.ndarray) -> np.ndarray:
@@ -496,6 +523,8 @@ class Controller:
             e = self.theta_ref[k] - self.T @ q
             de = self.dtheta_ref[k] - self.T @ dq
             out += self.Kp[k] @ e + self.Kd[k] @ de
+            if self.dynamics is not None:
+                out += self.dynamics.joint_torques(q, dq, self.ddq_ref[k]) - self.id_ref[k]
         elif self.feedback_ds:
             a = self.P[k] @ (self.w2 * (self.q_ref[k] - q) + self.c * (self.dq_ref[k] - dq))
             out += self.G[k] @ a
@@ -529,16 +558,27 @@ class _Law:
         lead = settings.feed_forward_lead
         if lead is None:
             lead = 0.0 if (self.ideal or self.lookahead) else settings.h
+        #: the single-support inverse dynamics at the measured state, shared by the computed torque and the ZMP guard
+        self.dynamics = StateDynamics(HYDROID)
         self.controllers = {
             support: Controller(
-                reference, settings.h, settings.gains, settings.feedback, settings.max_phase_duration, lead, support
+                reference,
+                settings.h,
+                settings.gains,
+                settings.feedback,
+                settings.max_phase_duration,
+                lead,
+                support,
+                self.dynamics if settings.computed_torque else None,
             )
             for support in (("single", "double") if reference.double is not None else ("single",))
         }
         self.controller = self.controllers["double" if reference.double is not None else "single"]
         #: the stance-ankle limit that keeps the ZMP in the foot (cosim.zmp_guard), single support; None: off
         self.guard = (
-            None if settings.zmp_guard is None else ZmpGuard(settings.zmp_guard, reference.spring_model(), HYDROID)
+            None
+            if settings.zmp_guard is None
+            else ZmpGuard(settings.zmp_guard, reference.spring_model(), HYDROID, self.dynamics)
         )
         self.T = self.controller.T
         self.phase = -1

@@ -14,8 +14,8 @@ How (single support, stance foot flat)
 --------------------------------------
 At the sample's state (q, q̇) the joint torques and the ground reaction are affine in the accelerations
 (the inverse dynamics (3.9) and the centre-of-mass balance (3.11)): Γ_joint = L_Γ + K_Γ q̈ and
-R1 = L_R + K_R q̈, evaluated in one batch of 7 accelerations (0 and the unit vectors) with the analytic
-chain. With q̈ = K_Γ⁻¹ (Γ_joint − L_Γ) the reaction is affine in the torques, R1 = L_R + D (Γ_joint − L_Γ),
+R1 = L_R + K_R q̈ (:class:`cosim.state_dynamics.StateDynamics`, shared with the controller's computed torque).
+With q̈ = K_Γ⁻¹ (Γ_joint − L_Γ) the reaction is affine in the torques, R1 = L_R + D (Γ_joint − L_Γ),
 D = K_R K_Γ⁻¹, and so is the ZMP condition (3.14), (4.18) with a margin m:
 
     (−l_p + m) R1y ≤ Γ1 + S_px m_p g − h_p R1x ≤ (L_p − l_p − m) R1y.
@@ -41,14 +41,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from multibody import HYDROID, Biped, BipedParameters, Springs
-from multibody.kinematics import B_SS
+
+from .state_dynamics import StateDynamics
 
 #: Default margin (m) kept from the heel and toe edges: 2.5 % of the foot's 0.207 m length (Table 3.1).
 ZMP_GUARD_MARGIN = 0.005
-
-_BATCH_DDQ = np.vstack([np.zeros(6), np.eye(6)])
-#: Joint torques from the chain's generalised forces in single support, Γ = B_ss⁻¹ Q (3.9).
-_B_SS_INV = np.linalg.inv(B_SS)
 
 
 @dataclass
@@ -66,16 +63,23 @@ class ZmpGuard:
         margin: distance (m) kept from the heel and toe edges, ≥ 0 and less than half the foot.
         springs: the walk's parallel springs (their torque is part of the ankle's), or None.
         params: the robot.
+        dynamics: the state's inverse dynamics, shared with the walk's controller (None: the guard's own).
     """
 
-    def __init__(self, margin: float, springs: Springs | None = None, params: BipedParameters = HYDROID) -> None:
+    def __init__(
+        self,
+        margin: float,
+        springs: Springs | None = None,
+        params: BipedParameters = HYDROID,
+        dynamics: StateDynamics | None = None,
+    ) -> None:
         foot = params.L_p
         if not (np.isfinite(margin) and 0.0 <= margin < 0.5 * foot):
             raise ValueError(f"ZMP guard margin must be in [0, {0.5 * foot:.4f}) m (half the foot), got {margin!r}")
         self.p = params
         self.springs = springs
         self.biped = Biped(params)
-        self.chain = self.biped.chain("single")
+        self.dynamics = StateDynamics(params) if dynamics is None else dynamics
         self.heel, self.toe = -params.l_p, params.L_p - params.l_p  # the foot's edges from the ankle (4.18)
         self.margin = margin
         self.lo, self.hi = self.heel + margin, self.toe - margin
@@ -88,23 +92,19 @@ class ZmpGuard:
         self._free = [0, 2, 3, 4, 5]  # the joint rows without the locked knee
         self._rhs6, self._rhs5 = np.zeros((6, 2)), np.zeros((5, 2))
         self._rhs6[0, 1] = self._rhs5[0, 1] = 1.0  # the second column: ∂/∂Γ1
-        self._q7, self._dq7 = np.empty((7, 6)), np.empty((7, 6))
-        #: the state-dependent maps of the last state asked for (:meth:`_maps`): the master asks twice per step
-        self._state: tuple[bytes, bytes] | None = None
-        self._map: tuple = ()
+        #: the spring torque of the last state asked for (the master asks twice per step)
+        self._spring_state: bytes | None = None
+        self._spring: np.ndarray | None = None
 
     def _maps(self, q: np.ndarray, dq: np.ndarray) -> tuple:
-        """(L_Γ, L_R, K_Γ, K_R, spring torque) at the state (q, q̇), computed once per state (module docstring)."""
-        key = (np.asarray(q, dtype=float).tobytes(), np.asarray(dq, dtype=float).tobytes())
-        if key != self._state:
-            self._q7[:] = q
-            self._dq7[:] = dq
-            jt, reaction = self.chain.link_forces(self._q7, self._dq7, _BATCH_DDQ, transform=_B_SS_INV)
-            L_G, L_R = jt[0], reaction[0]
-            K_G, K_R = (jt[1:] - L_G).T, (reaction[1:] - L_R).T  # (6, 6), (2, 6)
-            spring = self.springs.torque((self.T @ q)[None, :])[0] if self.springs is not None else None
-            self._state, self._map = key, (L_G, L_R, K_G, K_R, spring)
-        return self._map
+        """(L_Γ, L_R, K_Γ, K_R, spring torque) at the state (q, q̇) (module docstring)."""
+        L_G, L_R, K_G, K_R = self.dynamics.maps(q, dq)
+        if self.springs is None:
+            return L_G, L_R, K_G, K_R, None
+        key = np.asarray(q, dtype=float).tobytes()
+        if key != self._spring_state:
+            self._spring_state, self._spring = key, self.springs.torque((self.T @ q)[None, :])[0]
+        return L_G, L_R, K_G, K_R, self._spring
 
     def limit(
         self,

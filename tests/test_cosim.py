@@ -121,6 +121,24 @@ def test_joint_mode_table_is_a_pure_function_of_the_log() -> None:
     assert table.residual_rel.max() < 1e-12
 
 
+def test_state_dynamics_is_the_inverse_dynamics_at_the_state() -> None:
+    """cosim.state_dynamics: L_Γ + K_Γ q̈ is (3.9) at any acceleration, to rounding; a new state is recomputed even
+    when its array is the one asked for before, changed in place (the cache keys on the values)."""
+    from cosim.state_dynamics import StateDynamics
+
+    rng = np.random.default_rng(7)
+    dynamics = StateDynamics()
+    q, dq = rng.uniform(-0.4, 0.4, 6), rng.uniform(-2.0, 2.0, 6)
+    for _ in range(2):
+        ddq = rng.uniform(-10.0, 10.0, 6)
+        direct = dynamics.reference_torques(q[None], dq[None], ddq[None])[0]
+        np.testing.assert_allclose(dynamics.joint_torques(q, dq, ddq), direct, rtol=1e-12, atol=1e-10)
+        q += 0.1  # in place
+    L_G, _, K_G, _ = dynamics.maps(q, dq)
+    A = Biped().mass_matrix(q, "single")
+    np.testing.assert_allclose(K_G, np.linalg.solve(Biped().actuation_matrix("single"), A), rtol=1e-10, atol=1e-10)
+
+
 # ------------------------------------------------------------------ ideal actuator
 def test_ideal_actuator_tracks_gait2_over_four_steps(ideal_walk) -> None:
     assert ideal_walk.status == "completed", ideal_walk.reason
@@ -129,6 +147,42 @@ def test_ideal_actuator_tracks_gait2_over_four_steps(ideal_walk) -> None:
     assert ideal_walk.distance_m == pytest.approx(4 * ideal_walk.reference.step_length, rel=0.02)
     # A walk that tracks its optimum never asks the stance ankle for more than the foot carries (cosim.zmp_guard).
     assert (ideal_walk.timeseries["zmp_guard"].fillna(0.0) == 0.0).all()
+
+
+#: How closely a kicked walk's tracking error follows the designed ë + 2ζω_n ė + ω_n² e = 0, as a share of its peak
+#: (sample-and-hold at ω_n h = 0.03 and M_θ's change along the step; measured 4.9 %).
+ERROR_DYNAMICS_TOLERANCE = 0.08
+
+
+def test_tracking_error_follows_the_designed_dynamics(gait2: ReferenceGait, monkeypatch) -> None:
+    """Computed torque (cosim.master.Controller): the walk started with the stance thigh's rate 0.1 rad/s off the
+    optimum's has, in every joint, the error e(t) = ė0 t exp(−ω_n t) of the critically damped design (ideal actuator,
+    contact checks and ZMP guard off: the controller alone). Without the state's inverse dynamics, gravity's negative
+    stiffness about the stance leg (eigenvalues of M_θ⁻¹ ∂G_θ/∂θ to −1000 s⁻², against ω_n² = 900) bends it away."""
+    kick = np.zeros(6)
+    kick[2] = 0.1  # q̇2, the stance thigh (q_ss = q_p2, q1..q5)
+    start = ReferenceGait.initial_state
+    monkeypatch.setattr(ReferenceGait, "initial_state", lambda self: (start(self)[0], start(self)[1] + kick))
+    theta_kick = Biped().joint_rates(kick, "single")
+    deviation = {}
+    for computed in (True, False):
+        settings = CoSimSettings(
+            n_steps=1,
+            computed_torque=computed,
+            check_contacts=False,
+            zmp_guard=None,
+            rear_toe_contact=False,
+            rear_heel_contact=False,
+        )
+        frame = run_cosim(gait2, settings).timeseries
+        early = frame[frame["t"] <= 0.2]
+        t = early["t"].to_numpy()
+        error = early[[f"theta_{i}" for i in range(1, 7)]].to_numpy() - early[[f"theta_ref_{i}" for i in range(1, 7)]]
+        omega = settings.gains.omega_n
+        designed = theta_kick[None, :] * (t * np.exp(-omega * t))[:, None]
+        deviation[computed] = float(np.max(np.abs(error.to_numpy() - designed)) / np.max(np.abs(designed)))
+    assert deviation[True] < ERROR_DYNAMICS_TOLERANCE
+    assert deviation[False] > 0.5, "without it gravity's stiffness shows (measured 148 % of the peak)"
 
 
 def test_ideal_actuator_mechanical_balance_closes(ideal_walk) -> None:
@@ -423,10 +477,16 @@ def test_ieha_stance_knee_stores_then_reuses(gait2_knee_locked: ReferenceGait) -
 @needs_fmus
 def test_ieha_knees_halving_h_keeps_the_energy_per_metre(gait2_knee_locked: ReferenceGait) -> None:
     """Issue #7's step-size check on the walk the IEHA can do (knees, case B2): h = 1 ms → 0.5 ms moves the
-    electrical energy per metre by less than 1 % (measured 0.07 %)."""
+    electrical energy per metre by less than 1 % (measured 0.07 %).
+
+    On the controller's law without computed torque: this walk lands near the 2 mrad flat-landing limit, driven by
+    the IEHA swing knee's tracking error, and with computed torque its second touchdown is 1.68 mrad off flat at
+    h = 1 ms and 2.16 mrad at 0.5 ms (1.14 and 1.60 mrad without; fmus/README.md, limitations). What this test
+    checks is the energy accounting's convergence in h, on a walk that completes at both steps."""
     per_metre = []
     for h in (1e-3, 5e-4):
-        res = run_cosim(gait2_knee_locked, CoSimSettings(n_steps=2, h=h, actuator=IEHA_KNEES_REUSE))
+        settings = CoSimSettings(n_steps=2, h=h, actuator=IEHA_KNEES_REUSE, computed_torque=False)
+        res = run_cosim(gait2_knee_locked, settings)
         assert res.status == "completed", res.reason
         table = joint_mode_table(res.actuator_log, res.output_names)
         assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE

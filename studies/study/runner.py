@@ -88,7 +88,8 @@ UNIT_FORMAT = 1
 #: 22: a start with its leaving foot within 1 µm below the ground is levelled onto it (START_LEVEL_TOLERANCE).
 #: 23: rear-heel contact (a leaving foot that tips back onto its heel is held; it slides, rocks onto its toe).
 #: 24: a located rear contact above the ground (the event search's restarted step) is not taken up.
-COSIM_FORMAT = 24
+#: 25: the controller's computed torque (cosim.master.Controller, CoSimSettings.computed_torque).
+COSIM_FORMAT = 25
 
 
 @dataclass
