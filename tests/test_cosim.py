@@ -135,8 +135,10 @@ def test_state_dynamics_is_the_inverse_dynamics_at_the_state() -> None:
         np.testing.assert_allclose(dynamics.joint_torques(q, dq, ddq), direct, rtol=1e-12, atol=1e-10)
         q += 0.1  # in place
     L_G, _, K_G, _ = dynamics.maps(q, dq)
-    A = Biped().mass_matrix(q, "single")
-    np.testing.assert_allclose(K_G, np.linalg.solve(Biped().actuation_matrix("single"), A), rtol=1e-10, atol=1e-10)
+    biped, B = Biped(), Biped.actuation_matrix("single")
+    A, C, G = biped.mass_matrix(q, "single"), biped.coriolis_matrix(q, dq, "single"), biped.gravity_vector(q, "single")
+    np.testing.assert_allclose(K_G, np.linalg.solve(B, A), rtol=1e-10, atol=1e-10)  # B⁻¹ A
+    np.testing.assert_allclose(L_G, np.linalg.solve(B, C @ dq + G), rtol=1e-10, atol=1e-10)  # B⁻¹ (C q̇ + G)
 
 
 # ------------------------------------------------------------------ ideal actuator
