@@ -153,7 +153,7 @@ from .actuators import (
     working_modes,
 )
 from .reference import ReferenceGait, theta_of
-from .state_dynamics import StateDynamics
+from .state_dynamics import StateDynamics, ideal_joint_compensation
 from .zmp_guard import ZMP_GUARD_MARGIN, ZmpGuard
 
 STATUSES: tuple[str, ...] = (
@@ -294,6 +294,12 @@ class CoSimSettings:
             "Computed torque"), so that the error dynamics are the designed ones whatever gravity does. False: the
             feed-forward at the reference's state plus the mass-matrix-shaped feedback (the law before 2026-12-15).
             Only with the feedback on.
+        decouple_ideal_joints: with mixed actuators (an FMU at some joints, the ideal actuator at others) and the
+            look-ahead coupling, in single support the ideal joints but the stance ankle take up the FMU joints'
+            torque errors over each step (:meth:`_Law.decouple_ideal`), so that an IEHA knee's error does not drag
+            the light swing foot with it. Measured on the chapter-7 gait-2 optima with IEHA knees (2026-12-15):
+            18 of the 28 walk 4 steps with it, 10 without; on the knee-locked walk of ``tests/test_cosim.py`` the
+            landings are 0.4–0.8 mrad off flat instead of 1.4–2.3. No effect where every joint has the same kind.
         progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
     """
 
@@ -319,6 +325,7 @@ class CoSimSettings:
     zmp_guard_delivered: bool = True
     unlock_lead: float = UNLOCK_LEAD
     computed_torque: bool = True
+    decouple_ideal_joints: bool = True
     progress: Callable[[float, int], None] | None = None
 
     def __post_init__(self) -> None:
@@ -560,6 +567,7 @@ class _Law:
             lead = 0.0 if (self.ideal or self.lookahead) else settings.h
         #: the single-support inverse dynamics at the measured state, shared by the computed torque and the ZMP guard
         self.dynamics = StateDynamics(HYDROID)
+        self._T_inv = np.linalg.inv(ExudynBiped("single").P @ ExudynBiped("single").S)
         self.controllers = {
             support: Controller(
                 reference,
@@ -748,6 +756,51 @@ class _Law:
         act.set_inputs(torque_ref, omega, theta, code)  # type: ignore[attr-defined]
         return max(0.0, -(tau_plus - tau_minus) / (2.0 * delta))
 
+    def decouple_ideal(self, t: float, q: np.ndarray, dq: np.ndarray, omega_phys: list, angle_phys: list) -> None:
+        """Mixed actuators (look-ahead coupling, single support): the ideal joints take up the FMU joints' torque
+        errors over the coming step, so that their own accelerations are those of the demands
+        (:attr:`CoSimSettings.decouple_ideal_joints`).
+
+        With W = M_θ⁻¹ at the measured state (on the free joints: without the locked stance knee), the ideal joints'
+        accelerations are unchanged by the FMU joints' errors ΔΓ_F = Γ_F,delivered − Γ_F,demand when the ideal
+        torques change by ΔΓ_I = −W_II⁻¹ W_IF ΔΓ_F (:func:`cosim.state_dynamics.ideal_joint_compensation`). A
+        controller with torque sensors on the FMU joints can do that. The stance ankle keeps its demand: it carries
+        the foot's ZMP, which the ZMP guard then checks with the torques that act.
+        """
+        ideal = [j for j in range(6) if self.is_ideal[j]]
+        if not ideal or len(ideal) == 6:
+            return
+        roles = [r for r in range(6) if not (self.knee_held and r == 1)]
+        role_of_phys = self.index
+        delta = np.zeros(6)
+        fmu_roles, ideal_roles = [], []
+        for j in range(6):
+            r = int(role_of_phys[j])
+            if r not in roles:
+                continue
+            if self.is_ideal[j]:
+                if r != 0:  # the stance ankle carries the foot's ZMP (cosim.zmp_guard): it keeps its demand
+                    ideal_roles.append(r)
+            else:
+                fmu_roles.append(r)
+                delta[r] = self.sign[j] * (self.acts[j].torque() - self.torque_ref_phys[j])
+        if not fmu_roles or not ideal_roles or not np.any(delta):
+            return
+        M = self.dynamics.maps(q, dq)[2] @ self._T_inv  # M_θ = K_Γ T⁻¹ (θ = T q_ss)
+        pos = {r: i for i, r in enumerate(roles)}
+        change = ideal_joint_compensation(
+            M[np.ix_(roles, roles)], [pos[r] for r in ideal_roles], [pos[r] for r in fmu_roles], delta[fmu_roles]
+        )
+        h = self.s.h
+        for r, c in zip(ideal_roles, change, strict=True):
+            j = int(np.flatnonzero(role_of_phys == r)[0])
+            act = self.acts[j]
+            act.restore_state()
+            pending = (self.torque_ref_phys[j] + self.sign[j] * c, omega_phys[j], angle_phys[j], self.held_codes[j])
+            self.pending[j] = pending
+            act.set_inputs(*pending)
+            act.step(t, h, omega_phys[j] * h)
+
     def guard_delivered(
         self, t: float, q: np.ndarray, dq: np.ndarray, k: int, omega_phys: list, angle_phys: list
     ) -> float:
@@ -839,6 +892,8 @@ class _Law:
                         c = self.sensitivity(act, t, pending, abs(omega_phys[j] - self.omega_prev[j]))
                         c_phys[j] = 0.0 if c_limit is not None and c <= c_limit[j] else c
                     act.step(t, h, omega_phys[j] * h)
+                if self.s.decouple_ideal_joints and not self.controller.double:
+                    self.decouple_ideal(t, q, dq, omega_phys, angle_phys)
                 if self.guard is not None and not self.controller.double and self.s.zmp_guard_delivered:
                     guard_change += self.guard_delivered(t, q, dq, k, omega_phys, angle_phys)
                     ref[0] = self.sign[self.stance_ankle] * self.torque_ref_phys[self.stance_ankle]

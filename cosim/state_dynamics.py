@@ -59,4 +59,19 @@ class StateDynamics:
         return self.chain.link_forces(q, dq, ddq, transform=B_SS_INV)[0]
 
 
-__all__ = ["B_SS_INV", "StateDynamics"]
+def ideal_joint_compensation(mass: np.ndarray, ideal: list[int], fmu: list[int], fmu_error: np.ndarray) -> np.ndarray:
+    """The change ΔΓ_I of the ideal joints' torques that keeps their accelerations when the FMU joints deliver
+    ``fmu_error`` (ΔΓ_F = delivered − demanded) more than asked: ΔΓ_I = −W_II⁻¹ W_IF ΔΓ_F with W = M⁻¹.
+
+    From M θ̈ = Γ − h: θ̈_I changes by W_II ΔΓ_I + W_IF ΔΓ_F, which is 0 for that ΔΓ_I.
+
+    Args:
+        mass: the joint-space mass matrix M ``(m, m)`` of the free joints (symmetric positive definite).
+        ideal, fmu: positions in ``mass`` of the ideal joints that compensate and of the FMU joints.
+        fmu_error: ``(len(fmu),)`` ΔΓ_F.
+    """
+    W = np.linalg.inv(mass)
+    return -np.linalg.solve(W[np.ix_(ideal, ideal)], W[np.ix_(ideal, fmu)] @ np.asarray(fmu_error, dtype=float))
+
+
+__all__ = ["B_SS_INV", "StateDynamics", "ideal_joint_compensation"]

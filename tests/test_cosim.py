@@ -141,6 +141,28 @@ def test_state_dynamics_is_the_inverse_dynamics_at_the_state() -> None:
     np.testing.assert_allclose(L_G, np.linalg.solve(B, C @ dq + G), rtol=1e-10, atol=1e-10)  # B⁻¹ (C q̇ + G)
 
 
+def test_ideal_joints_compensation_keeps_their_accelerations() -> None:
+    """cosim.state_dynamics.ideal_joint_compensation: with the FMU joints' torques off by ΔΓ_F and the ideal ones
+    changed by its ΔΓ_I, the forward dynamics θ̈ = M_θ⁻¹ (Γ − h) of the ideal joints are those of the demands, to
+    rounding; the FMU joints' own accelerations change."""
+    from cosim.state_dynamics import StateDynamics, ideal_joint_compensation
+
+    rng = np.random.default_rng(3)
+    q, dq = rng.uniform(-0.4, 0.4, 6), rng.uniform(-2.0, 2.0, 6)
+    L_G, _, K_G, _ = StateDynamics().maps(q, dq)
+    T_inv = np.linalg.inv(Biped().joint_rates(np.eye(6), "single").T)
+    M = K_G @ T_inv  # joint space: Γ = M θ̈ + L_Γ
+    demand = rng.uniform(-20.0, 20.0, 6)
+    ideal, fmu = [2, 3, 5], [1, 4]
+    error = np.array([3.0, -1.5])
+    applied = demand.copy()
+    applied[fmu] += error
+    applied[ideal] += ideal_joint_compensation(M, ideal, fmu, error)
+    before, after = np.linalg.solve(M, demand - L_G), np.linalg.solve(M, applied - L_G)
+    np.testing.assert_allclose(after[ideal], before[ideal], rtol=0, atol=1e-9 * np.abs(before).max())
+    assert np.abs(after[fmu] - before[fmu]).min() > 1e-3
+
+
 # ------------------------------------------------------------------ ideal actuator
 def test_ideal_actuator_tracks_gait2_over_four_steps(ideal_walk) -> None:
     assert ideal_walk.status == "completed", ideal_walk.reason
@@ -477,18 +499,32 @@ def test_ieha_stance_knee_stores_then_reuses(gait2_knee_locked: ReferenceGait) -
 
 
 @needs_fmus
+def test_ideal_joints_take_up_the_ieha_knees_errors(gait2_knee_locked: ReferenceGait) -> None:
+    """CoSimSettings.decouple_ideal_joints: with IEHA knees and ideal ankles and hips, the ideal joints take up the
+    knees' torque errors, so that in single support their own tracking errors are a tenth or less of those without
+    (measured on this walk: the ideal swing ankle 9e-5 rad against 1.06e-2, every ideal joint ≤ 2.3e-4 against
+    ≥ 1.7e-3), and the IEHA swing knee's own error falls too (1.45e-3 against 6.26e-3 rad)."""
+    errors = {}
+    for decouple in (True, False):
+        res = run_cosim(
+            gait2_knee_locked, CoSimSettings(n_steps=2, actuator=IEHA_KNEES_REUSE, decouple_ideal_joints=decouple)
+        )
+        assert res.status == "completed", res.reason
+        single = res.timeseries[res.timeseries["support"] == "single"]
+        theta = single[[f"theta_{i}" for i in range(1, 7)]].to_numpy()
+        errors[decouple] = np.abs(theta - single[[f"theta_ref_{i}" for i in range(1, 7)]].to_numpy()).max(axis=0)
+    ideal_roles = [0, 2, 3, 5]  # stance ankle, stance hip, swing hip, swing ankle (θ1, θ3, θ4, θ6)
+    assert np.all(errors[True][ideal_roles] < 0.15 * errors[False][ideal_roles]), errors
+    assert errors[True][4] < errors[False][4], "the IEHA swing knee (θ5) tracks better too"
+
+
+@needs_fmus
 def test_ieha_knees_halving_h_keeps_the_energy_per_metre(gait2_knee_locked: ReferenceGait) -> None:
     """Issue #7's step-size check on the walk the IEHA can do (knees, case B2): h = 1 ms → 0.5 ms moves the
-    electrical energy per metre by less than 1 % (measured 0.07 %).
-
-    On the controller's law without computed torque: this walk lands near the 2 mrad flat-landing limit, driven by
-    the IEHA swing knee's tracking error, and with computed torque its second touchdown is 1.68 mrad off flat at
-    h = 1 ms and 2.16 mrad at 0.5 ms (1.14 and 1.60 mrad without; fmus/README.md, limitations). What this test
-    checks is the energy accounting's convergence in h, on a walk that completes at both steps."""
+    electrical energy per metre by less than 1 % (measured 0.07 %)."""
     per_metre = []
     for h in (1e-3, 5e-4):
-        settings = CoSimSettings(n_steps=2, h=h, actuator=IEHA_KNEES_REUSE, computed_torque=False)
-        res = run_cosim(gait2_knee_locked, settings)
+        res = run_cosim(gait2_knee_locked, CoSimSettings(n_steps=2, h=h, actuator=IEHA_KNEES_REUSE))
         assert res.status == "completed", res.reason
         table = joint_mode_table(res.actuator_log, res.output_names)
         assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE

@@ -89,7 +89,8 @@ UNIT_FORMAT = 1
 #: 23: rear-heel contact (a leaving foot that tips back onto its heel is held; it slides, rocks onto its toe).
 #: 24: a located rear contact above the ground (the event search's restarted step) is not taken up.
 #: 25: the controller's computed torque (cosim.master.Controller, CoSimSettings.computed_torque).
-COSIM_FORMAT = 25
+#: 26: with mixed actuators the ideal joints take up the FMU joints' torque errors (decouple_ideal_joints).
+COSIM_FORMAT = 26
 
 
 @dataclass
