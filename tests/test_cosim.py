@@ -521,7 +521,8 @@ def test_ideal_joints_take_up_the_ieha_knees_errors(gait2_knee_locked: Reference
 @needs_fmus
 def test_ieha_knees_halving_h_keeps_the_energy_per_metre(gait2_knee_locked: ReferenceGait) -> None:
     """Issue #7's step-size check on the walk the IEHA can do (knees, case B2): h = 1 ms → 0.5 ms moves the
-    electrical energy per metre by less than 1 % (measured 0.07 %)."""
+    electrical energy per metre by less than 1 % (measured 0.21 %; 0.07 % before the computed torque and the
+    ideal joints' take-up of the knees' errors)."""
     per_metre = []
     for h in (1e-3, 5e-4):
         res = run_cosim(gait2_knee_locked, CoSimSettings(n_steps=2, h=h, actuator=IEHA_KNEES_REUSE))
