@@ -392,6 +392,10 @@ STICK_VELOCITY_TOLERANCE = 1e-9
 CONTACT_TOLERANCE = 1e-8
 #: At most this many secant iterations to locate an event inside a step.
 EVENT_MAX_ITERATIONS = 60
+#: A located event's restarted step shorter than this share of the step h that the solver cannot take (measured: it
+#: fails at 9e-16 s, the regula falsi's step when the slip at the last sample is already about 0) is replaced by the
+#: bracket's converged end (``_PhaseRun._locate``).
+EVENT_MIN_STEP = 1e-6
 
 
 @dataclass(frozen=True)
@@ -1595,7 +1599,15 @@ class _PhaseRun:
                 if abs(g) <= tolerance or hi - lo < 1e-15 or g_hi > 0.0:
                     break
                 tau = hi - g_hi * (hi - lo) / (g_hi - g_lo)
-                g = value_after(tau)  # the system now holds the state at t_a + tau
+                try:
+                    g = value_after(tau)  # the system now holds the state at t_a + tau
+                except _EventLocationError:
+                    if tau >= EVENT_MIN_STEP * self.h:
+                        raise
+                    # A crossing within EVENT_MIN_STEP·h of sample k − 1 (its value there already about 0): the
+                    # solver does not take a step that short, so the bracket's converged end is taken instead.
+                    tau, g = hi, value_after(hi)
+                    break
                 if g > 0.0:  # Illinois variant of regula falsi: halve the stale end's value
                     lo, g_lo = tau, g
                     if side == -1:

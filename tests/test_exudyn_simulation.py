@@ -787,6 +787,27 @@ def test_a_sliding_toe_that_stops_is_held_again_at_the_instant_its_slip_vanishes
         assert abs(velocity[0]) <= STICK_VELOCITY_TOLERANCE
 
 
+def test_a_toe_that_stops_right_after_a_sample_is_located_without_a_solver_failure(
+    biped: Biped, rng: np.random.Generator
+) -> None:
+    """The stop of a toe that slips at 1e-14 m/s lies 1e-15 s after the phase's start: a restarted step the solver
+    cannot take (chapter 5's gait-1 D at 0.1 m/s stopped there as a solver failure). The locator takes the bracket's
+    converged end instead (EVENT_MIN_STEP): the phase ends in a stick at the end of its first step, where the slip,
+    reversed by the friction of one step, is then held."""
+    from multibody import HYDROID
+
+    slide = ExudynBiped("single", rear_toe=True, toe_slide=True)
+    h = slide.settings.step
+    q, dq = (a[0] for a in _toe_contact_states(biped, rng, 1))
+    dq = dq + np.linalg.pinv(biped.jacobian("toe2", q, "single")) @ np.array([1e-14, 0.0])
+    rec = slide.simulate(
+        q, dq, 0.05, lambda t, x, v: np.zeros(6), "step", toe_friction=(-HYDROID.mu, 100.0), ground_check=False
+    )
+    assert rec.status == "ok", rec.reason
+    assert rec.contact_event == "stick" and rec.event == "toe2"
+    assert rec.t[-1] == pytest.approx(h, rel=1e-9)
+
+
 def test_a_zmp_on_the_edge_to_rounding_is_on_it_and_a_micrometre_past_it_is_named() -> None:
     """(4.18) with ZMP_EDGE_TOLERANCE (1 nm): a ZMP past the heel by its quotient's rounding (1.5e-14 m, as walked in
     chapter 5's gait-1 D at 1.1 m/s) or by half the tolerance is on the edge; 2 µm past it is a violation whose reason

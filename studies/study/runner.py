@@ -90,7 +90,8 @@ UNIT_FORMAT = 1
 #: 24: a located rear contact above the ground (the event search's restarted step) is not taken up.
 #: 25: the controller's computed torque (cosim.master.Controller, CoSimSettings.computed_torque).
 #: 26: with mixed actuators the ideal joints take up the FMU joints' torque errors (decouple_ideal_joints).
-COSIM_FORMAT = 26
+#: 27: a located event's restarted step too short for the solver takes the bracket's end (EVENT_MIN_STEP).
+COSIM_FORMAT = 27
 
 
 @dataclass
