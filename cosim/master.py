@@ -567,7 +567,6 @@ class _Law:
             lead = 0.0 if (self.ideal or self.lookahead) else settings.h
         #: the single-support inverse dynamics at the measured state, shared by the computed torque and the ZMP guard
         self.dynamics = StateDynamics(HYDROID)
-        self._T_inv = np.linalg.inv(ExudynBiped("single").P @ ExudynBiped("single").S)
         self.controllers = {
             support: Controller(
                 reference,
@@ -582,6 +581,7 @@ class _Law:
             for support in (("single", "double") if reference.double is not None else ("single",))
         }
         self.controller = self.controllers["double" if reference.double is not None else "single"]
+        self._T_inv = np.linalg.inv(self.controllers["single"].T)  # θ = T q_ss (3.28), for decouple_ideal
         #: the stance-ankle limit that keeps the ZMP in the foot (cosim.zmp_guard), single support; None: off
         self.guard = (
             None
