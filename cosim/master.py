@@ -549,6 +549,8 @@ class _Law:
         self.ref, self.s, self.acts, self.mode_inputs = reference, settings, actuators, mode_inputs
         self.ideal = all(isinstance(a, IdealActuator) for a in actuators)
         self.is_ideal = [isinstance(a, IdealActuator) for a in actuators]
+        #: ideal actuators at some joints, FMUs at the others (decouple_ideal)
+        self.mixed = any(self.is_ideal) and not self.ideal
         self.lookahead = (
             not self.ideal
             and settings.coupling == "lookahead"
@@ -767,33 +769,28 @@ class _Law:
         controller with torque sensors on the FMU joints can do that. The stance ankle keeps its demand: it carries
         the foot's ZMP, which the ZMP guard then checks with the torques that act.
         """
-        ideal = [j for j in range(6) if self.is_ideal[j]]
-        if not ideal or len(ideal) == 6:
-            return
         roles = [r for r in range(6) if not (self.knee_held and r == 1)]
-        role_of_phys = self.index
         delta = np.zeros(6)
-        fmu_roles, ideal_roles = [], []
+        fmu_roles, ideal = [], []  # ideal: (role, physical joint)
         for j in range(6):
-            r = int(role_of_phys[j])
+            r = int(self.index[j])
             if r not in roles:
                 continue
             if self.is_ideal[j]:
                 if r != 0:  # the stance ankle carries the foot's ZMP (cosim.zmp_guard): it keeps its demand
-                    ideal_roles.append(r)
+                    ideal.append((r, j))
             else:
                 fmu_roles.append(r)
                 delta[r] = self.sign[j] * (self.acts[j].torque() - self.torque_ref_phys[j])
-        if not fmu_roles or not ideal_roles or not np.any(delta):
+        if not fmu_roles or not ideal or not np.any(delta):
             return
         M = self.dynamics.maps(q, dq)[2] @ self._T_inv  # M_θ = K_Γ T⁻¹ (θ = T q_ss)
         pos = {r: i for i, r in enumerate(roles)}
         change = ideal_joint_compensation(
-            M[np.ix_(roles, roles)], [pos[r] for r in ideal_roles], [pos[r] for r in fmu_roles], delta[fmu_roles]
+            M[np.ix_(roles, roles)], [pos[r] for r, _ in ideal], [pos[r] for r in fmu_roles], delta[fmu_roles]
         )
         h = self.s.h
-        for r, c in zip(ideal_roles, change, strict=True):
-            j = int(np.flatnonzero(role_of_phys == r)[0])
+        for (_, j), c in zip(ideal, change, strict=True):
             act = self.acts[j]
             act.restore_state()
             pending = (self.torque_ref_phys[j] + self.sign[j] * c, omega_phys[j], angle_phys[j], self.held_codes[j])
@@ -892,7 +889,7 @@ class _Law:
                         c = self.sensitivity(act, t, pending, abs(omega_phys[j] - self.omega_prev[j]))
                         c_phys[j] = 0.0 if c_limit is not None and c <= c_limit[j] else c
                     act.step(t, h, omega_phys[j] * h)
-                if self.s.decouple_ideal_joints and not self.controller.double:
+                if self.mixed and self.s.decouple_ideal_joints and not self.controller.double:
                     self.decouple_ideal(t, q, dq, omega_phys, angle_phys)
                 if self.guard is not None and not self.controller.double and self.s.zmp_guard_delivered:
                     guard_change += self.guard_delivered(t, q, dq, k, omega_phys, angle_phys)

@@ -201,10 +201,11 @@ def test_tracking_error_follows_the_designed_dynamics(gait2: ReferenceGait, monk
         frame = run_cosim(gait2, settings).timeseries
         early = frame[frame["t"] <= 0.2]
         t = early["t"].to_numpy()
-        error = early[[f"theta_{i}" for i in range(1, 7)]].to_numpy() - early[[f"theta_ref_{i}" for i in range(1, 7)]]
+        theta = early[[f"theta_{i}" for i in range(1, 7)]].to_numpy()
+        error = theta - early[[f"theta_ref_{i}" for i in range(1, 7)]].to_numpy()
         omega = settings.gains.omega_n
         designed = theta_kick[None, :] * (t * np.exp(-omega * t))[:, None]
-        deviation[computed] = float(np.max(np.abs(error.to_numpy() - designed)) / np.max(np.abs(designed)))
+        deviation[computed] = float(np.max(np.abs(error - designed)) / np.max(np.abs(designed)))
     assert deviation[True] < ERROR_DYNAMICS_TOLERANCE
     assert deviation[False] > 0.5, "without it gravity's stiffness shows (measured 148 % of the peak)"
 
