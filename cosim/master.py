@@ -289,11 +289,11 @@ class CoSimSettings:
             up its next role, in normal mode and with that role's first demand, the lock still carrying the knee
             (:meth:`_Law.unlock_demand`; an ideal actuator, which acts at once, is not armed). Default
             :data:`UNLOCK_LEAD`; 0: the actuator leaves its held or storage mode at the release itself.
-        computed_torque: in single support the controller adds the change of the inverse dynamics (3.9) from the
-            reference's state to the measured one, at the reference's accelerations (:class:`Controller`,
-            "Computed torque"), so that the error dynamics are the designed ones whatever gravity does. False: the
-            feed-forward at the reference's state plus the mass-matrix-shaped feedback (the law before 2026-12-15).
-            Only with the feedback on.
+        computed_torque: the controller adds the change of the inverse dynamics ((3.9); in double support
+            (3.15)–(3.20) with annex D's R2x) from the reference's state to the measured one, at the reference's
+            accelerations (:class:`Controller`, "Computed torque"), so that the error dynamics are the designed ones
+            whatever gravity does. False: the feed-forward at the reference's state plus the mass-matrix-shaped (in
+            double support, projected) feedback (the law before 2026-12-15). Only with the feedback on.
         decouple_ideal_joints: with mixed actuators (an FMU at some joints, the ideal actuator at others) and the
             look-ahead coupling, in single support the ideal joints but the stance ankle take up the FMU joints'
             torque errors over each step (:meth:`_Law.decouple_ideal`), so that an IEHA knee's error does not drag
@@ -417,7 +417,7 @@ class Controller:
     Everything that depends on τ only is tabulated once on the grid τ_k = t0 + k h (every phase starts its
     Exudyn steps at its own start, so the grid is the same for every step).
 
-    Computed torque (:attr:`CoSimSettings.computed_torque`, on by default), single support: the law above adds
+    Computed torque (:attr:`CoSimSettings.computed_torque`, on by default): in single support the law above adds
     ΔΓ = ID(q, q̇, q̈_ref(τ_k)) − ID(q_ref, q̇_ref, q̈_ref)(τ_k), the change of the inverse dynamics (3.9) from the
     reference's state to the measured one (:class:`cosim.state_dynamics.StateDynamics`). Without it the error
     dynamics are ë + 2ζω_n ė + (ω_n² + M_θ⁻¹ ∂G_θ/∂θ) e ≈ 0: gravity's stiffness about the reference adds to the
@@ -428,7 +428,12 @@ class Controller:
     touchdown, kept that error over the next step and stopped with its ZMP past the toe. With ΔΓ the error
     dynamics are the designed ones up to M_θ's own change, a second-order term. The parallel springs' K e is not
     compensated: it only adds stiffness. With the stance knee locked its row is the lock's and is dropped, as the
-    feed-forward's.
+    feed-forward's. In double support (gait 3) the law adds the same change of the double-support inverse dynamics
+    (3.15)–(3.20), R2x by annex D at each state, so the split of the load between the feet is that of the measured
+    state too. Measured on the chapter-7 gait-3 optima (14 walks, 2026-12-15): with the ideal actuator 12 walk 4
+    steps with it, 10 without (two stopped at a double support's first sample with the front heel pulled, R1y =
+    −140 N: the feed-forward of the reference's state at the state after a heel strike that differed from it); with
+    the electric drive 2 and 0. Its cost: one inverse dynamics per double-support step (about 0.3 ms).
 
     Gait 3 has one controller per support (:class:`_Law`): ``support="double"`` tracks the double-support
     phase in q_ds (θ = T_ds q_ds, (3.28) with the front foot angle q_p1), its feed-forward is (3.15)–(3.20)
@@ -459,7 +464,7 @@ class Controller:
         self.double = support == "double"
         if self.double:
             self.T = theta_of(np.eye(7)).T  # θ = T_ds q_ds
-            q_ds, dq_ds, _ = reference.double.state(tau)  # type: ignore[union-attr]
+            q_ds, dq_ds, ddq_ds = reference.double.state(tau)  # type: ignore[union-attr]
             q_k = q_ds[:, 1:]
             # The step that ends at the toe impact takes the feed-forward at T_ds, not extrapolated past it.
             self.ff = reference.double_feed_forward(np.minimum(mid, reference.double_time), biped)
@@ -511,6 +516,13 @@ class Controller:
         if self.dynamics is not None:
             self.ddq_ref = np.ascontiguousarray(ddq_k)
             self.id_ref = self.dynamics.reference_torques(q_k, dq_k, ddq_k)
+        #: computed torque in double support (class docstring): the biped whose inverse dynamics (3.15)–(3.20)
+        #: with annex D's R2x is taken at the measured state; None where it is off
+        self.biped_ds = None
+        if self.feedback_ds and dynamics is not None:
+            self.biped_ds = biped
+            self.ddq_ref = np.ascontiguousarray(ddq_ds)
+            self.id_ref = np.array(biped.double_support(q_ds, dq_ds, ddq_ds).torque)
 
     @staticmethod
     def _mass(biped: Biped, q_k: np.ndarray, T_ss: np.ndarray) -> np.ndarray:
@@ -535,6 +547,9 @@ class Controller:
         elif self.feedback_ds:
             a = self.P[k] @ (self.w2 * (self.q_ref[k] - q) + self.c * (self.dq_ref[k] - dq))
             out += self.G[k] @ a
+            if self.biped_ds is not None:
+                now = self.biped_ds.double_support(q[None], dq[None], self.ddq_ref[k][None]).torque
+                out += np.asarray(now)[0] - self.id_ref[k]
         return out
 
 

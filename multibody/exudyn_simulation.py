@@ -454,7 +454,10 @@ class _Walk:
                 if iy <= 0.0:
                     found.append(f"{kind} impact: normal impulse {fy_label} = {iy:.4g} N·s ≤ 0 (4.21)")
                 elif abs(ix) > mu * iy:
-                    found.append(f"{kind} impact: impulse {fx_label}, {fy_label} outside the friction cone (4.21)")
+                    found.append(
+                        f"{kind} impact: impulse {fx_label}, {fy_label} outside the friction cone μ = {mu}, "
+                        f"|{fx_label}|/{fy_label} = {abs(ix) / iy:.4g} (4.21)"
+                    )
         for m_label, fy_label in (("M2", "I2y"), ("M1", "I1y")):
             if m_label in labels and impulse[labels.index(fy_label)] > self.s.impulse_tolerance:
                 cop = impulse[labels.index(m_label)] / impulse[labels.index(fy_label)]

@@ -25,6 +25,7 @@ from cosim.energy import (
     robot_balance,
 )
 from cosim.master import STATUSES
+from cosim.reference import theta_of
 from multibody import HYDROID, Biped
 
 #: Issue #7: the ideal actuator tracks the optimal trajectory within this over 4 steps (rad).
@@ -573,6 +574,36 @@ def test_ideal_actuator_walks_a_gait3_step(gait3: ReferenceGait) -> None:
         assert checked.t_status == pytest.approx(gait3.double_time, abs=STEP)
         last = checked.timeseries.iloc[-1]
         assert abs(last["R2x"]) / last["R2y"] < HYDROID.mu * (1 + ACTIVE_CONE_EXCESS)
+
+
+#: As ERROR_DYNAMICS_TOLERANCE, in gait 3's double support at h = 0.25 ms (ω_n h = 0.0075; measured 7.2 %; at 1 ms the
+#: sample-and-hold of the 56 ms phase alone leaves 17 %).
+DOUBLE_SUPPORT_ERROR_TOLERANCE = 0.10
+
+
+def test_double_support_tracking_error_follows_the_designed_dynamics(gait3: ReferenceGait, monkeypatch) -> None:
+    """Computed torque in double support (cosim.master.Controller): the gait-3 walk started with its rates 0.1 rad/s
+    off the optimum's along a free motion of the closed chain (rear toe held, front heel a pivot) has, in every
+    joint, the error e(t) = ė0 t exp(−ω_n t) of the critically damped design (ideal actuator, checks off). Without
+    the inverse dynamics at the measured state (annex D's split of the load included) it deviates (measured 26 %)."""
+    q0 = gait3.initial_state()[0]
+    free = np.linalg.svd(Biped().jacobian("toe2", q0[None], "double")[0])[2][2:]  # (5, 7): J_toe2 N = 0
+    kick = 0.1 * free[0] / np.abs(free[0]).max()
+    start = ReferenceGait.initial_state
+    monkeypatch.setattr(ReferenceGait, "initial_state", lambda self: (start(self)[0], start(self)[1] + kick))
+    theta_kick = theta_of(kick[None])[0]
+    deviation = {}
+    for computed in (True, False):
+        settings = CoSimSettings(n_steps=1, h=2.5e-4, computed_torque=computed, check_contacts=False, zmp_guard=None)
+        frame = run_cosim(gait3, settings).timeseries
+        double = frame[frame["support"] == "double"]
+        t = double["t"].to_numpy()
+        error = double[[f"theta_{i}" for i in range(1, 7)]].to_numpy()
+        error -= double[[f"theta_ref_{i}" for i in range(1, 7)]].to_numpy()
+        designed = theta_kick[None, :] * (t * np.exp(-settings.gains.omega_n * t))[:, None]
+        deviation[computed] = float(np.max(np.abs(error - designed)) / np.max(np.abs(designed)))
+    assert deviation[True] < DOUBLE_SUPPORT_ERROR_TOLERANCE, deviation
+    assert deviation[False] > 2 * DOUBLE_SUPPORT_ERROR_TOLERANCE, deviation
 
 
 # ------------------------------------------------------------------ falls
