@@ -139,7 +139,7 @@ import numpy as np
 import pandas as pd
 
 from multibody import HYDROID, Biped
-from multibody.exudyn_model import ExudynBiped, SolverSettings
+from multibody.exudyn_model import SolverSettings
 from multibody.exudyn_simulation import WalkSettings, simulate_walk
 from multibody.kinematics import B_DS, GENERAL_COORDINATES
 
@@ -459,8 +459,7 @@ class Controller:
         t0 = reference.double_time if support == "single" else 0.0
         tau = t0 + np.arange(n) * h
         mid = tau + h + lead  # see the class docstring; lead: the actuator's known delay
-        ex = ExudynBiped("single")
-        T_ss = ex.P @ ex.S  # θ = T q_ss (3.28)
+        T_ss = np.array(biped.joint_angles(np.eye(6), "single")).T  # θ = T q_ss (3.28), as the ZMP guard's
         self.double = support == "double"
         if self.double:
             self.T = theta_of(np.eye(7)).T  # θ = T_ds q_ds
