@@ -433,7 +433,8 @@ class Controller:
     state too. Measured on the chapter-7 gait-3 optima (14 walks, 2026-12-15): with the ideal actuator 12 walk 4
     steps with it, 10 without (two stopped at a double support's first sample with the front heel pulled, R1y =
     −140 N: the feed-forward of the reference's state at the state after a heel strike that differed from it); with
-    the electric drive 2 and 0. Its cost: one inverse dynamics per double-support step (about 0.3 ms).
+    the electric drive 2 and 0. Its cost: one inverse dynamics per double-support step, 1.1 ms on this machine
+    (``benchmarks/cosim_computed_torque.py``: a 4-step gait-3 walk at 0.8 m/s takes 1.86 s instead of 1.44 s).
 
     Gait 3 has one controller per support (:class:`_Law`): ``support="double"`` tracks the double-support
     phase in q_ds (θ = T_ds q_ds, (3.28) with the front foot angle q_p1), its feed-forward is (3.15)–(3.20)
