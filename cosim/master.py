@@ -300,6 +300,13 @@ class CoSimSettings:
             the light swing foot with it. Measured on the chapter-7 gait-2 optima with IEHA knees (2026-12-15):
             18 of the 28 walk 4 steps with it, 10 without; on the knee-locked walk of ``tests/test_cosim.py`` the
             landings are 0.4–0.8 mrad off flat instead of 1.4–2.3. No effect where every joint has the same kind.
+        knee_latch: knee-locked flat-foot gaits (gaits 1, 2: cases C1, C2, D; chapter 7's B): the knee lock is a stop
+            at β that engages when the landing knee gets there, not at the touchdown where the knee then is
+            (``multibody.exudyn_simulation``, "Knee latch"); until then the knee's actuator drives it, with the
+            feed-forward of the reference's lock torque. Measured on the chapter-5 gait-1 optima C1, C2, D at
+            0.4–0.9 m/s (2026-12-15): with the electric drive 18 of the 18 walk 4 steps with it, none without (each
+            touchdown a few ms early locked the knee 13–28 mrad off β, and the next landing was off flat); with the
+            ideal actuator 17 and 10. False: the lock engages at the touchdown (3.43)–(3.45).
         progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
     """
 
@@ -326,6 +333,7 @@ class CoSimSettings:
     unlock_lead: float = UNLOCK_LEAD
     computed_torque: bool = True
     decouple_ideal_joints: bool = True
+    knee_latch: bool = True
     progress: Callable[[float, int], None] | None = None
 
     def __post_init__(self) -> None:
@@ -507,6 +515,9 @@ class Controller:
                 biped.single_support(q_k, dq_k, ddq_k, springs=reference.spring_model()).zmp, dtype=float
             )
         self.feedback_ds = self.double and feedback and (gains.omega_n > 0 or gains.zeta > 0)
+        #: the stance knee's feed-forward before the knee lock zeroes it: the lock's torque in a knee-locked gait,
+        #: which the knee's actuator takes while a landing knee is on its way to its latch (CoSimSettings.knee_latch)
+        self.ff_knee = self.ff[:, 1].copy()
         if reference.knee_locked and not self.double:  # gait 3 locks the stance knee in single support only
             self.ff[:, 1] = 0.0
         self.n = n
@@ -611,6 +622,7 @@ class _Law:
         #: the start of each phase's step timeline (a rear-toe contact's phases continue their step's)
         self.phase_starts: dict[int, float] = {}
         self.stance = "left"
+        self.lock_engaged = True
         self.support = ""
         self.k = 0
         self.t_prev: float | None = None
@@ -624,12 +636,20 @@ class _Law:
         self.held_modes = self.modes
         self.held_codes = self.mode_codes
 
+    def set_knee_lock(self, engaged: bool) -> None:
+        """Called by the walk before each phase: whether the stance knee's lock is engaged in it (False while a
+        landing knee is on its way to its latch, :attr:`CoSimSettings.knee_latch`). The knee is then driven by its
+        actuator in normal mode, with the reference's lock torque as its feed-forward (:attr:`Controller.ff_knee`)."""
+        if engaged != self.lock_engaged:
+            self.lock_engaged = engaged
+            self.set_roles()
+
     @property
     def knee_held(self) -> bool:
         """The stance knee is locked now: in every phase of a knee-locked flat-foot gait, in single support only
         for gait 3 (locked from the toe impact (3.46) to the heel strike)."""
         support = self.support or ("double" if self.ref.double is not None else "single")
-        return self.ref.knee_locked and support == "single"
+        return self.ref.knee_locked and support == "single" and self.lock_engaged
 
     def set_roles(self) -> None:
         self.index, self.sign = role_maps(self.stance)
@@ -865,6 +885,8 @@ class _Law:
         ref = self.controller.torque_ref(k, q, dq)
         if self.knee_held:
             ref[1] = 0.0  # the lock carries the stance knee (model.md §3); its actuator is asked for nothing
+        elif self.ref.knee_locked and not self.controller.double:  # the knee still on its way to the latch
+            ref[1] += self.controller.ff_knee[k]
         guard_change = 0.0
         if self.guard is not None and not self.controller.double:
             limited = self.guard.limit(q, dq, ref, self.knee_held, float(self.controller.zmp_ref[k]))
@@ -1016,6 +1038,11 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
         rear_toe_contact=settings.rear_toe_contact,
         rear_toe_sliding=settings.rear_toe_sliding and settings.rear_toe_contact,
         rear_heel_contact=settings.rear_heel_contact,
+        knee_latch=(
+            float(reference.theta(np.zeros(1))[0][0, 1])  # β: the stance knee's angle, constant while locked
+            if (settings.knee_latch and reference.knee_locked and reference.double is None)
+            else None
+        ),
     )
     q0, dq0 = reference.initial_state()
     aborted = ""

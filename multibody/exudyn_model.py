@@ -390,6 +390,11 @@ MAX_TANGENTIAL_TOUCHDOWN = 0.01
 STICK_VELOCITY_TOLERANCE = 1e-9
 #: A contact that a phase starts from must hold to this (m, m/s, rad/s), and no point may sink deeper (m).
 CONTACT_TOLERANCE = 1e-8
+#: The knee latch engages once the stance knee is within this of its latch angle β (rad): an assumption, a tenth of a
+#: milliradian, 1/20 of the flat-landing tolerance on the swing foot's angle (cosim.CoSimSettings.knee_latch).
+LATCH_TOLERANCE = 1e-4
+#: The latch instant is located to this (rad) on the knee angle.
+LATCH_LOCATION_TOLERANCE = 1e-9
 #: At most this many secant iterations to locate an event inside a step.
 EVENT_MAX_ITERATIONS = 60
 #: A located event's restarted step shorter than this share of the step h that the solver cannot take (measured: it
@@ -960,6 +965,7 @@ class ExudynBiped:
         contacts: tuple[str, ...] = (),
         toe_cone: float | None = None,
         toe_friction: tuple[float, float] | None = None,
+        latch: tuple[float, float, float] | None = None,
     ) -> PhaseRecord:
         """Integrate one contact phase with Exudyn's implicit solver from (q0, q̇0) for ``duration`` or until an event.
 
@@ -1008,6 +1014,12 @@ class ExudynBiped:
                 through zero within a step, and a stop taken at the sample leaves the toe the speed it reached past
                 zero, which the rear-toe impact that holds it again then removes with an impulse (measured: 0.15 N·s
                 against a 0.06 N·s normal one, outside the friction cone, in a chapter-5 gait-1 walk).
+            latch: single support with the stance knee free (``knee_lock`` False): ``(β, side, deadline)``. The phase
+                also ends where the stance knee θ2, coming from the ``side`` (+1: θ2 < β) of its latch angle β, gets
+                within :data:`LATCH_TOLERANCE` of it (``contact_event="latch"``, event ``"knee"``), located inside the
+                step by secant iteration; or at the first sample at or after the absolute time ``deadline`` (at the
+                sample), or at the first sample if it is already there. The caller then engages the knee lock with
+                its impact (:mod:`multibody.exudyn_simulation`, "Knee latch").
 
         The rear-toe model (``ExudynBiped("single", rear_toe=True)``) holds toe 2 on the ground where it is (it must
         be there and at rest), foot 2 free to turn about it: the rear-toe contact of a leaving foot that came back
@@ -1035,6 +1047,11 @@ class ExudynBiped:
             raise ValueError(f"torque must be a callable torque(t, q, dq) -> (6,) or None, got {type(torque).__name__}")
         for name in (*events, *watch):
             choice("events/watch point", name, POINTS)
+        if latch is not None:
+            if self.support != "single" or knee_lock:
+                raise ValueError("latch: single support with the stance knee free (knee_lock=False) only")
+            if not (len(latch) == 3 and all(math.isfinite(float(v)) for v in latch) and abs(latch[1]) == 1.0):
+                raise ValueError(f"latch: (β (rad), side ±1, deadline (s)), finite; got {latch!r}")
         if knee_lock and self.support == "floating":
             raise ValueError("knee_lock: the floating model has no stance knee to lock")
         if not set(contacts) <= {"toe2", "heel2"} or not set(contacts) <= set(events):
@@ -1077,6 +1094,7 @@ class ExudynBiped:
             tuple(contacts),
             toe_cone,
             toe_friction,
+            latch,
         )
         embed = run.sys.embed.T  # tree coordinates → coordinates of the integrated system
         return run.execute(embed @ z0, embed @ dz0, float(duration))
@@ -1261,6 +1279,7 @@ class _PhaseRun:
         contacts: tuple[str, ...] = (),
         toe_cone: float | None = None,
         toe_friction: tuple[float, float] | None = None,
+        latch: tuple[float, float, float] | None = None,
     ) -> None:
         self.model, self.torque, self.sampling, self.t0 = model, torque, sampling, t0
         self.events, self.watch, self.knee_lock, self.ground_check = events, watch, knee_lock, ground_check
@@ -1291,6 +1310,10 @@ class _PhaseRun:
         self.sys = model._rooted if self.explicit else model._main
         self.h = model.settings.step
         self.L = model._q_from_z @ self.sys.embed  # multibody coordinates from system coordinates
+        #: the stance knee's latch (simulate's latch): (β, side, deadline) or None; the knee angle θ2 = w·x (q_ss)
+        self.latch = latch
+        self.latch_w = self.L[2] - self.L[1]
+        self.latch_prev = 0.0
         self.PT = self.sys.embed.T @ model.P.T  # joint torques Γ → generalised forces on the system coordinates
         self.solver = exu.MainSolverExplicit() if self.explicit else exu.MainSolverImplicitSecondOrder()
         self.samples: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
@@ -1467,7 +1490,21 @@ class _PhaseRun:
             if y < -CONTACT_TOLERANCE:
                 self.stop = ("violation", f"{name} reached the ground (y = {y:.3e} m)")
                 return False
+        if self.latch is not None:
+            g = self.latch_gap(self.samples[k][1])
+            if g <= 0.0:  # located between the samples, or at the phase's first one (reached at its start)
+                self.stop = ("latch", "knee") if k > 0 and self.latch_prev > 0.0 else ("latch_late", "knee")
+                return False
+            if self.samples[k][0] >= self.latch[2] - 1e-12:
+                self.stop = ("latch_late", "knee")
+                return False
+            self.latch_prev = g
         return True
+
+    def latch_gap(self, x: np.ndarray) -> float:
+        """How far the stance knee still is from engaging its latch: side (β − θ2) − LATCH_TOLERANCE, > 0 before."""
+        beta, side, _ = self.latch
+        return side * (beta - float(self.latch_w @ x)) - LATCH_TOLERANCE
 
     # --------------------------------------------------------------- solve
     def solve(self, x: np.ndarray, dx: np.ndarray, t_start: float, n_steps: int, step: float) -> bool:
@@ -1529,6 +1566,13 @@ class _PhaseRun:
             elif self.stop[0] == "stick" and len(self.samples) > 1 and self.slip_prev > 0.0:
                 event, contact = self.stop[1], "stick"
                 status, reason = self.locate_stick()
+            elif self.stop[0] == "latch_late":  # at the sample (simulate's latch)
+                event, contact = "knee", "latch"
+            elif self.stop[0] == "latch":
+                event, contact = "knee", "latch"
+                status, reason = self._locate(
+                    lambda: self.latch_gap(self.current()[0]), self.latch_prev, LATCH_LOCATION_TOLERANCE, "the latch"
+                )
             elif self.stop[0] in ("release", "slide", "stick"):  # at the sample, not located (docstring)
                 event, contact = self.stop[1], self.stop[0]
             elif self.stop[0] == "contact" and len(self.samples) > 1:

@@ -4,7 +4,8 @@
 
 * ``gait="flat"`` (gaits 1 and 2, §4): single support until the swing sole lands (heel 2 or toe 2
   reaching the ground, with the foot flat to ``flat_landing_tolerance``); flat-foot impact (3.35)
-  (``"flat_knee_locked"`` (3.45) with the knee lock); leg exchange E (3.47)–(3.48); next single support.
+  (``"flat_knee_locked"`` (3.45) with the knee lock, or the knee latch below); leg exchange E (3.47)–(3.48);
+  next single support.
 * ``gait="heel_toe"`` (gait 3): single support until heel 2 strikes; legs exchanged *before* the heel
   impact as (4.12) does, heel impact (3.39) holding heel 1 and toe 2; double support until toe 1 lands;
   toe impact (3.42) (``"toe_knee_locked"`` (3.46) with the knee lock); single support on foot 1.
@@ -69,6 +70,20 @@ held end lets go: the foot then rocks onto the other end (:meth:`_Walk.rocks_ont
 energy booked as ``E_level``). A point let go and caught again at one instant slides (:meth:`_Walk.take_up`): its
 sticking contact would pull, and free it goes straight back down.
 
+Knee latch (``WalkSettings.knee_latch`` = β, with the knee lock). The knee-locked flat-foot gaits lock the landing
+knee at its touchdown ((3.43)–(3.45)), where the optimum has it reach β with a fast extension (about 7 rad/s in the
+chapter-5 gait-1 optima C1, C2, D). A walk's touchdown comes a few ms early or late (gait 1 lands at zero velocity:
+tangentially, so 0.2 mm of height moves it by ms), and a lock that engages where the knee then is holds it 10–30
+mrad off β for the whole next step, whose swing foot lands off flat (measured: every one of those optima at
+0.4–0.9 m/s, walked with the electric drive, stopped so in its second step). With the latch the lock is a stop at β
+that engages when the knee gets there. A touchdown whose landing knee is still more than :data:`LATCH_TOLERANCE`
+short of β and, after the flat impact (3.35) without the knee row, turns towards it, leaves the knee free: single
+support goes on (the torque law's ``set_knee_lock(False)``, then ``continue_phase`` as for a rear-toe contact) until
+the knee is within :data:`LATCH_TOLERANCE` of β, located inside the step, or for :data:`LATCH_WINDOW` at most. There
+the lock engages with its impact (:meth:`_Walk.latch_knee`, the knee row of (3.43)–(3.46) with foot 1 held), and
+the locked single support goes on in the same step. A knee that has already reached or passed β at the touchdown
+(a late one), or that turns away from it, is locked at the touchdown, as without the latch.
+
 The start. A single-support start state whose foot 2 lies below the ground by at most
 :data:`START_LEVEL_TOLERANCE` (the optimiser's accepted landing height) is first levelled onto it
 (:meth:`_Walk.level_start`, ``WalkResult.start_level``); a deeper one stops at t = 0.
@@ -92,6 +107,7 @@ from ._checks import as_samples, choice
 from .biped import Biped
 from .exudyn_model import (
     CONTACT_TOLERANCE,
+    LATCH_TOLERANCE,
     MAX_TANGENTIAL_TOUCHDOWN,
     ExudynBiped,
     PhaseRecord,
@@ -125,6 +141,11 @@ def _past_edge(x: float, rear: float, front: float, edges: tuple[str, str]) -> s
     a ZMP a few µm past an edge does not read as sitting on it."""
     past, edge = (x - front, edges[1]) if x > front else (rear - x, edges[0])
     return f"x = {x:.4f} m, {1e3 * past:.3g} mm past the {edge}"
+
+
+#: The longest a landing knee may take to reach its latch after an early touchdown (s), an assumption (an early
+#: touchdown is a few ms early); then the lock engages where the knee is (module docstring, "Knee latch").
+LATCH_WINDOW = 0.02
 
 
 @dataclass(frozen=True)
@@ -166,6 +187,8 @@ class WalkSettings:
             tips toe up), or that a flat impact leaves turning down about its heel: heel 2 is held (module
             docstring, "Rear-heel contact"); with ``rear_toe_sliding`` it slides as the toe does. False: that heel is
             a violation.
+        knee_latch: with ``knee_lock`` (gait ``"flat"``): the knee's latch angle β (rad), the angle the stance knee
+            is locked at (module docstring, "Knee latch"); None: the lock engages at the touchdown, where the knee is.
     """
 
     gait: str = "flat"
@@ -184,6 +207,7 @@ class WalkSettings:
     rear_toe_contact: bool = False
     rear_toe_sliding: bool = False
     rear_heel_contact: bool = False
+    knee_latch: float | None = None
 
     def __post_init__(self) -> None:
         choice("WalkSettings.gait", self.gait, GAITS)
@@ -214,6 +238,13 @@ class WalkSettings:
             raise ValueError("WalkSettings.rear_toe_contact needs solver method 'trapezoidal' (a constraint)")
         if self.solver.method == "rk44" and self.rear_heel_contact:
             raise ValueError("WalkSettings.rear_heel_contact needs solver method 'trapezoidal' (a constraint)")
+        if self.knee_latch is not None:
+            if not (self.knee_lock and self.gait == "flat"):
+                raise ValueError(
+                    "WalkSettings.knee_latch needs knee_lock and gait 'flat' (a knee-locked flat-foot gait)"
+                )
+            if not (isinstance(self.knee_latch, (int, float)) and math.isfinite(self.knee_latch)):
+                raise ValueError(f"WalkSettings.knee_latch must be a finite angle in rad, got {self.knee_latch!r}")
 
 
 @dataclass(frozen=True)
@@ -333,6 +364,10 @@ class _Walk:
         self.steps = 0
         self.x_origin = 0.0
         self.stance_leg = "A"
+        #: a knee-locked landing came before its knee reached β: the knee is free until its latch (module docstring,
+        #: "Knee latch"), which is (β, side, deadline) for ExudynBiped.simulate
+        self.latching = False
+        self.latch: tuple[float, float, float] | None = None
         #: the phase holds the rear toe (WalkSettings.rear_toe_contact); contacts taken up in this step
         self.toe_held = False
         self.rear_toe_contacts = 0
@@ -433,10 +468,13 @@ class _Walk:
         qg: np.ndarray,
         dq_plus: np.ndarray,
         caught: str | None = None,
+        grounded_only: bool = False,
     ) -> bool:
         """(4.21)–(4.23) for one impact; False when a violation was recorded. ``caught``: a point of the leaving
         foot that the ground catches right after (a rear-toe or rear-heel contact, :meth:`catch_rear`), left out of
-        (4.23)."""
+        (4.23). ``grounded_only``: (4.23) only for the leaving foot's points still on the ground (to
+        ``CONTACT_TOLERANCE``): the knee latch's impact comes a few ms after the touchdown, when the leaving foot may
+        already be in the air (:meth:`latch_knee`)."""
         if not self.s.check_contacts:
             return True
         mu, found = self.p.mu, []
@@ -463,11 +501,14 @@ class _Walk:
                 cop = impulse[labels.index(m_label)] / impulse[labels.index(fy_label)]
                 if not -self.p.l_p <= cop <= self.p.toe_length:
                     found.append(f"{kind} impact: impulse centre of pressure {cop:.4f} m outside the foot (4.22)")
-        leaving = {"flat": 1, "flat_knee_locked": 1, "toe": 2, "toe_knee_locked": 2}.get(kind)
+        leaving = {"flat": 1, "flat_knee_locked": 1, "toe": 2, "toe_knee_locked": 2, "knee_latch": 2}.get(kind)
         if leaving is not None:
             points = tuple(p for p in (f"heel{leaving}", f"toe{leaving}") if p != caught)
-            vel = self.models["floating"].point_velocities(qg, dq_plus, points)
-            v_min = min(vel[p][1] for p in points)
+            if grounded_only:
+                height = self.models["floating"].point_positions(qg, points)
+                points = tuple(p for p in points if height[p][1] <= CONTACT_TOLERANCE)
+            vel = self.models["floating"].point_velocities(qg, dq_plus, points) if points else {}
+            v_min = min((vel[p][1] for p in points), default=0.0)
             # The old stance foot's lift-off velocity is checked to within the velocity an impulse of impulse_tolerance
             # gives the robot, impulse_tolerance / total mass (1.1 mm/s at 0.05 N·s). After a touchdown without
             # impact it leaves from rest, (4.9), and the next phase's acceleration makes the lift-off. After an
@@ -557,6 +598,9 @@ class _Walk:
         ``continuing``: the phase goes on with the previous one's step (a rear-toe contact taken up or let go): the
         torque law's ``continue_phase`` is called instead of its ``start_phase``."""
         model = self.model(support)
+        knee = self.s.knee_lock and support == "single" and not self.latching
+        if hasattr(self.torque, "set_knee_lock"):  # a landing knee on its way to its latch is free (knee latch)
+            self.torque.set_knee_lock(not self.latching)
         if continuing:
             if hasattr(self.torque, "continue_phase"):
                 self.torque.continue_phase(self.phase, t)
@@ -573,7 +617,6 @@ class _Walk:
         else:
             events, watch = ("toe1",), ("heel2",)
         duration = min(self.s.max_phase_duration, self.s.t_end - t)
-        knee = self.s.knee_lock and support == "single"
         tangential = self.s.tangential_touchdown if support == "single" else 0.0
         cone = friction = None
         if support == "single" and (self.toe_held or self.heel_held) and self.s.rear_toe_sliding:
@@ -596,6 +639,7 @@ class _Walk:
             contacts=contacts,
             toe_cone=cone,
             toe_friction=friction,
+            latch=self.latch if (self.latching and support == "single") else None,
         )
         forces, toe_x = self.record(support, rec)
         first = self.check_samples(support, rec, forces, toe_x)
@@ -750,7 +794,7 @@ class _Walk:
         """The impact kind that holds ``point`` of foot 2 (``"toe2"``, ``"heel2"``) beside foot 1: knee-locked under
         the lock."""
         kind = {"toe2": "rear_toe", "heel2": "rear_heel"}[point]
-        return f"{kind}_knee_locked" if self.s.knee_lock else kind
+        return f"{kind}_knee_locked" if self.s.knee_lock and not self.latching else kind
 
     def point_impact(
         self, t: float, point: str, qg: np.ndarray, dqg: np.ndarray
@@ -903,8 +947,53 @@ class _Walk:
         self.rear_toe_contacts = 1
         return self.hold(t, point, qg, dqg)
 
+    def latch_knee(self, rec: PhaseRecord) -> tuple[str, np.ndarray, np.ndarray] | str:
+        """The stance knee reached its latch (module docstring, "Knee latch"): the lock engages with its impact, the
+        knee row of (3.43)–(3.46) with foot 1 held, beside the rear toe or heel where one is held (sliding through the
+        impact where it slides), and the step goes on. Logged as ``knee_latch`` (``knee_latch_rear_toe``,
+        ``knee_latch_rear_heel``), point ``knee``, and checked (4.21)–(4.23); a point of the leaving foot that the
+        impulse sends down on the ground is caught there (:meth:`caught_rear_point`)."""
+        t = float(rec.t[-1])
+        self.latching, self.latch = False, None
+        qg, dqg = self.models["single"].general_state(rec.q[-1], rec.dq[-1])
+        held = "toe2" if self.toe_held else "heel2" if self.heel_held else None
+        kind = "toe_knee_locked" if held is None else self.rear_kind(held)  # the lock now engaged: knee-locked rows
+        label = "knee_latch" if held is None else f"knee_latch_{kind.removesuffix('_knee_locked')}"
+        dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg, self.toe_slide if held and self.toe_slide else None)
+        self.log_event(t, label, "knee", qg, dqg, dq_plus, impulse, labels, diff)
+        caught = None if held is not None else self.caught_rear_point(qg, dq_plus)
+        if not self.check_impact(t, label, impulse, labels, qg, dq_plus, caught, True) and self.s.stop_on_violation:
+            return "violation"
+        if caught is not None:
+            level = 0.0
+            if float(self.models["floating"].point_positions(qg, (caught,))[caught][1]) < 0.0:
+                q_level = self._put_at_height(np.array(qg[1:7], dtype=float), caught, 0.0, keep_foot_angle=False)
+                q_raw = qg
+                qg, _ = self.models["single"].general_state(q_level, dq_plus[1:7])
+                level = self.level_energy(qg, q_raw, dq_plus)
+            self.rear_toe_contacts = 1
+            return self.hold(t, caught, qg, dq_plus, level=level)
+        return ("single", qg[1:7], dq_plus[1:7])
+
+    def caught_rear_point(self, qg: np.ndarray, dq_plus: np.ndarray) -> str | None:
+        """The point of the leaving foot 2 that the ground catches right after the latch's impact: on the ground
+        (to :data:`CONTACT_TOLERANCE`, or below it) and moving down faster than (4.23) accepts
+        (:meth:`lift_off_tolerance`), with the rear-toe (rear-heel) contact on; None otherwise. Found in the ideal
+        actuator's chapter-5 gait-1 walks: the foot that left at 0 m/s is still on the ground a ms later, and the
+        latch's impulse sends its toe down at mm/s."""
+        floating = self.models["floating"]
+        pos = floating.point_positions(qg, ("toe2", "heel2"))
+        vel = floating.point_velocities(qg, dq_plus, ("toe2", "heel2"))
+        v_tol = self.lift_off_tolerance()
+        for point, on in (("toe2", self.s.rear_toe_contact), ("heel2", self.s.rear_heel_contact)):
+            if on and pos[point][1] <= CONTACT_TOLERANCE and vel[point][1] < -v_tol:
+                return point
+        return None
+
     def transition(self, support: str, rec: PhaseRecord) -> tuple[str, np.ndarray, np.ndarray] | str:
         """Impact and relabelling after a phase's event: the next phase, or a terminal status."""
+        if rec.contact_event == "latch":
+            return self.latch_knee(rec)
         if rec.contact_event is not None:
             return self.rear_toe(rec)
         self.toe_held, self.heel_held = False, False
@@ -922,6 +1011,17 @@ class _Walk:
                 q_raw = qg
                 qg, _ = model.general_state(q_level, rec.dq[-1])
                 dq_plus, impulse, labels, diff = self.impact(kind, qg, dqg)
+                if self.s.knee_lock and self.s.knee_latch is not None:
+                    # The landing knee (θ2 in the new labels) short of β and still turning towards it after a flat
+                    # impact without the knee row: the knee stays free until it gets there (module docstring).
+                    free = self.impact("flat", qg, dqg)
+                    qn, dqn = (_E @ qg)[1:7], (_E @ free[0])[1:7]
+                    gap = self.s.knee_latch - (qn[2] - qn[1])
+                    if abs(gap) > LATCH_TOLERANCE and gap * (dqn[2] - dqn[1]) > 0.0:
+                        kind = "flat"
+                        dq_plus, impulse, labels, diff = free
+                        self.latching = True
+                        self.latch = (self.s.knee_latch, math.copysign(1.0, gap), t + LATCH_WINDOW)
                 level = self.level_energy(qg, q_raw, dqg)
                 self.log_event(t, kind, point, qg, dqg, dq_plus, impulse, labels, diff, level)
                 caught = self.caught_point(qg, dq_plus)
@@ -982,7 +1082,10 @@ def simulate_walk(
             ``"heel_toe"`` only) to start in double support, with its rates.
         torque: the torque law ``torque(t, q, dq) -> (6,)`` (N·m), t absolute (s), q, dq in the
             coordinates of the current phase (6 in single, 7 in double support). If it has a method
-            ``start_phase(phase: int, support: str, t: float)``, that is called before each phase.
+            ``start_phase(phase: int, support: str, t: float)``, that is called before each phase (or
+            ``continue_phase(phase, t)`` for one that goes on with its step), and with a method
+            ``set_knee_lock(engaged: bool)`` it is told before each phase whether a knee-locked gait's lock is
+            engaged (False while a landing knee is on its way to its latch, ``WalkSettings.knee_latch``).
             None: passive. Γ2 is 0 while the knee is locked.
         settings: :class:`WalkSettings` (gait, steps, solver, impact map, checks).
         params: the robot.

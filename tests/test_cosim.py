@@ -27,6 +27,8 @@ from cosim.energy import (
 from cosim.master import STATUSES
 from cosim.reference import theta_of
 from multibody import HYDROID, Biped
+from multibody.exudyn_model import LATCH_LOCATION_TOLERANCE, LATCH_TOLERANCE
+from multibody.exudyn_simulation import WalkSettings
 
 #: Issue #7: the ideal actuator tracks the optimal trajectory within this over 4 steps (rad).
 TRACKING_TOLERANCE = 1e-3
@@ -421,6 +423,51 @@ def test_missing_or_bad_actuator_is_a_status(gait2: ReferenceGait, tmp_path: Pat
 def gait2_knee_locked() -> ReferenceGait:
     """Case C1 (stance knee locked, β optimised), stored with chapter 7's storage on (case B2)."""
     return _reference(_optimum(2, "C1", "torque"), storage=True)
+
+
+@pytest.fixture(scope="module")
+def gait1_knee_locked() -> ReferenceGait:
+    """Case C1 of gait 1 at 0.5 m/s: the stance knee locked at β (optimised), the landing knee reaching β at about
+    7 rad/s, the swing foot landing at zero velocity (tangentially)."""
+    return _reference(_optimum(1, "C1", "torque"))
+
+
+#: How close to β a latched knee is held (rad): the latch's tolerance plus its location's.
+LATCHED_KNEE_TOLERANCE = LATCH_TOLERANCE + LATCH_LOCATION_TOLERANCE
+
+
+def test_knee_latch_locks_an_early_landing_knee_at_beta(gait1_knee_locked: ReferenceGait) -> None:
+    """CoSimSettings.knee_latch: with the electric drive every touchdown comes a few ms early, the landing knee still
+    short of β. The latch lets it reach β and locks it there with an impact that stops the knee and takes kinetic
+    energy; the walk completes. Locked at the touchdown instead, the knee stays 17 mrad off β for the next step and
+    its swing foot lands off flat."""
+    beta = float(gait1_knee_locked.theta(np.zeros(1))[0][0, 1])
+    walks = {
+        latch: run_cosim(
+            gait1_knee_locked, CoSimSettings(n_steps=4, actuator=ActuatorSpec("electric"), knee_latch=latch)
+        )
+        for latch in (True, False)
+    }
+    walk = walks[True]
+    assert walk.completed, walk.reason
+    latches = walk.events[walk.events["point"] == "knee"]
+    assert len(latches) >= 1 and set(latches["kind"]) <= {"knee_latch", "knee_latch_rear_toe", "knee_latch_rear_heel"}
+    for _, latch in latches.iterrows():
+        q, dq_minus, dq_plus = (np.asarray(latch[c]) for c in ("q_minus", "dq_minus", "dq_plus"))
+        assert abs(q[3] - q[2] - beta) <= LATCHED_KNEE_TOLERANCE  # θ2 = q2 − q1 (general coordinates)
+        assert abs(dq_minus[3] - dq_minus[2]) > 0.1, "the knee arrives moving"
+        assert abs(dq_plus[3] - dq_plus[2]) < 1e-9, "the lock stops it"
+        assert latch["ke_plus"] <= latch["ke_minus"] * (1.0 + 1e-12), "an impact never creates kinetic energy"
+    frame = walk.timeseries
+    locked = frame["knee_lock_torque"] != 0.0
+    assert np.abs(frame.loc[locked, "theta_2"] - beta).max() <= LATCHED_KNEE_TOLERANCE
+    assert robot_balance(frame, walk.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    old = walks[False]
+    assert old.status == "fall" and "not flat" in old.reason, old.reason
+    held = old.timeseries[old.timeseries["knee_lock_torque"] != 0.0]
+    assert np.abs(held["theta_2"] - beta).max() > 100 * LATCHED_KNEE_TOLERANCE  # measured 16.7 mrad
+    with pytest.raises(ValueError, match="knee_latch needs knee_lock"):
+        WalkSettings(knee_latch=beta)
 
 
 def test_knee_locked_gait_holds_the_stance_knee(gait2_knee_locked: ReferenceGait) -> None:

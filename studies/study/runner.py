@@ -92,7 +92,8 @@ UNIT_FORMAT = 1
 #: 26: with mixed actuators the ideal joints take up the FMU joints' torque errors (decouple_ideal_joints).
 #: 27: a located event's restarted step too short for the solver takes the bracket's end (EVENT_MIN_STEP).
 #: 28: computed torque in double support too (gait 3; (3.15)–(3.20) with annex D's R2x at the measured state).
-COSIM_FORMAT = 28
+#: 29: the knee latch: a knee-locked landing knee short of β is locked when it gets there (CoSimSettings.knee_latch).
+COSIM_FORMAT = 29
 
 
 @dataclass
