@@ -76,10 +76,11 @@ chapter-5 gait-1 optima C1, C2, D). A walk's touchdown comes a few ms early or l
 tangentially, so 0.2 mm of height moves it by ms), and a lock that engages where the knee then is holds it 10–30
 mrad off β for the whole next step, whose swing foot lands off flat (measured: every one of those optima at
 0.4–0.9 m/s, walked with the electric drive, stopped so in its second step). With the latch the lock is a stop at β
-that engages when the knee gets there. A touchdown whose landing knee is still more than :data:`LATCH_TOLERANCE`
-short of β and, after the flat impact (3.35) without the knee row, turns towards it, leaves the knee free: single
-support goes on (the torque law's ``set_knee_lock(False)``, then ``continue_phase`` as for a rear-toe contact) until
-the knee is within :data:`LATCH_TOLERANCE` of β, located inside the step, or for :data:`LATCH_WINDOW` at most. There
+that engages when the knee gets there. A touchdown whose landing knee is still more than :data:`LATCH_AT_TOUCHDOWN`
+short of β (nearer, it is locked at the touchdown, the knee-locked impact (3.45)) and, after the flat impact (3.35)
+without the knee row, turns towards it, leaves the knee free: single support goes on (the torque law's
+``set_knee_lock(False)``, then ``continue_phase`` as for a rear-toe contact) until the knee is within
+``exudyn_model.LATCH_TOLERANCE`` of β, located inside the step, or for :data:`LATCH_WINDOW` at most. There
 the lock engages with its impact (:meth:`_Walk.latch_knee`, the knee row of (3.43)–(3.46) with foot 1 held), and
 the locked single support goes on in the same step. A knee that has already reached or passed β at the touchdown
 (a late one), or that turns away from it, is locked at the touchdown, as without the latch.
@@ -107,7 +108,6 @@ from ._checks import as_samples, choice
 from .biped import Biped
 from .exudyn_model import (
     CONTACT_TOLERANCE,
-    LATCH_TOLERANCE,
     MAX_TANGENTIAL_TOUCHDOWN,
     ExudynBiped,
     PhaseRecord,
@@ -146,6 +146,10 @@ def _past_edge(x: float, rear: float, front: float, edges: tuple[str, str]) -> s
 #: The longest a landing knee may take to reach its latch after an early touchdown (s), an assumption (an early
 #: touchdown is a few ms early); then the lock engages where the knee is (module docstring, "Knee latch").
 LATCH_WINDOW = 0.02
+#: A landing knee within this of β (rad) is locked at the touchdown, the thesis' knee-locked impact (3.45), an
+#: assumption: half the flat-landing tolerance on the swing foot's angle (2 mrad), and the foot angle at the next
+#: landing moves by a fifth of the knee's error (measured: 2.9 mrad for 16.7 mrad).
+LATCH_AT_TOUCHDOWN = 1e-3
 
 
 @dataclass(frozen=True)
@@ -1017,7 +1021,7 @@ class _Walk:
                     free = self.impact("flat", qg, dqg)
                     qn, dqn = (_E @ qg)[1:7], (_E @ free[0])[1:7]
                     gap = self.s.knee_latch - (qn[2] - qn[1])
-                    if abs(gap) > LATCH_TOLERANCE and gap * (dqn[2] - dqn[1]) > 0.0:
+                    if abs(gap) > LATCH_AT_TOUCHDOWN and gap * (dqn[2] - dqn[1]) > 0.0:
                         kind = "flat"
                         dq_plus, impulse, labels, diff = free
                         self.latching = True

@@ -28,7 +28,7 @@ from cosim.master import STATUSES
 from cosim.reference import theta_of
 from multibody import HYDROID, Biped
 from multibody.exudyn_model import LATCH_LOCATION_TOLERANCE, LATCH_TOLERANCE
-from multibody.exudyn_simulation import WalkSettings
+from multibody.exudyn_simulation import LATCH_AT_TOUCHDOWN, WalkSettings
 
 #: Issue #7: the ideal actuator tracks the optimal trajectory within this over 4 steps (rad).
 TRACKING_TOLERANCE = 1e-3
@@ -460,7 +460,8 @@ def test_knee_latch_locks_an_early_landing_knee_at_beta(gait1_knee_locked: Refer
         assert latch["ke_plus"] <= latch["ke_minus"] * (1.0 + 1e-12), "an impact never creates kinetic energy"
     frame = walk.timeseries
     locked = frame["knee_lock_torque"] != 0.0
-    assert np.abs(frame.loc[locked, "theta_2"] - beta).max() <= LATCHED_KNEE_TOLERANCE
+    # every lock holds the knee at β: to the latch's tolerance, or where a landing knee was that near, at the touchdown
+    assert np.abs(frame.loc[locked, "theta_2"] - beta).max() <= max(LATCHED_KNEE_TOLERANCE, LATCH_AT_TOUCHDOWN)
     assert robot_balance(frame, walk.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
     old = walks[False]
     assert old.status == "fall" and "not flat" in old.reason, old.reason

@@ -93,7 +93,8 @@ UNIT_FORMAT = 1
 #: 27: a located event's restarted step too short for the solver takes the bracket's end (EVENT_MIN_STEP).
 #: 28: computed torque in double support too (gait 3; (3.15)–(3.20) with annex D's R2x at the measured state).
 #: 29: the knee latch: a knee-locked landing knee short of β is locked when it gets there (CoSimSettings.knee_latch).
-COSIM_FORMAT = 29
+#: 30: a landing knee within 1 mrad of β is locked at the touchdown (LATCH_AT_TOUCHDOWN), as before the latch.
+COSIM_FORMAT = 30
 
 
 @dataclass
