@@ -1310,11 +1310,12 @@ class _PhaseRun:
         self.sys = model._rooted if self.explicit else model._main
         self.h = model.settings.step
         self.L = model._q_from_z @ self.sys.embed  # multibody coordinates from system coordinates
-        #: the stance knee's latch (simulate's latch): (β, side, deadline) or None; the knee angle θ2 = w·x (q_ss)
-        self.latch = latch
-        self.latch_w = self.L[2] - self.L[1]
-        self.latch_prev = 0.0
         self.PT = self.sys.embed.T @ model.P.T  # joint torques Γ → generalised forces on the system coordinates
+        #: the stance knee's latch (simulate's latch): (β, side, deadline) or None; the knee angle θ2 = w·x, the row of
+        #: θ = T q (3.28), T = P S, on the multibody coordinates q = L x
+        self.latch = latch
+        self.latch_w = (model.P @ model.S)[1] @ self.L
+        self.latch_prev = 0.0
         self.solver = exu.MainSolverExplicit() if self.explicit else exu.MainSolverImplicitSecondOrder()
         self.samples: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         self.held = np.zeros(N_JOINTS)  # step mode: the torque held over the running step

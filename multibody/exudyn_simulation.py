@@ -369,8 +369,7 @@ class _Walk:
         self.x_origin = 0.0
         self.stance_leg = "A"
         #: a knee-locked landing came before its knee reached β: the knee is free until its latch (module docstring,
-        #: "Knee latch"), which is (β, side, deadline) for ExudynBiped.simulate
-        self.latching = False
+        #: "Knee latch"), (β, side, deadline) for ExudynBiped.simulate; None otherwise (see :attr:`latching`)
         self.latch: tuple[float, float, float] | None = None
         #: the phase holds the rear toe (WalkSettings.rear_toe_contact); contacts taken up in this step
         self.toe_held = False
@@ -387,6 +386,11 @@ class _Walk:
         self.w_friction = 0.0
 
     # -------------------------------------------------------------- checks
+    @property
+    def latching(self) -> bool:
+        """A landing knee is on its way to its latch: free, its lock not yet engaged."""
+        return self.latch is not None
+
     def violate(self, t: float, reason: str) -> None:
         self.violations.append(Violation(float(t), self.phase, reason))
 
@@ -958,7 +962,7 @@ class _Walk:
         ``knee_latch_rear_heel``), point ``knee``, and checked (4.21)–(4.23); a point of the leaving foot that the
         impulse sends down on the ground is caught there (:meth:`caught_rear_point`)."""
         t = float(rec.t[-1])
-        self.latching, self.latch = False, None
+        self.latch = None
         qg, dqg = self.models["single"].general_state(rec.q[-1], rec.dq[-1])
         held = "toe2" if self.toe_held else "heel2" if self.heel_held else None
         kind = "toe_knee_locked" if held is None else self.rear_kind(held)  # the lock now engaged: knee-locked rows
@@ -1019,12 +1023,12 @@ class _Walk:
                     # The landing knee (θ2 in the new labels) short of β and still turning towards it after a flat
                     # impact without the knee row: the knee stays free until it gets there (module docstring).
                     free = self.impact("flat", qg, dqg)
-                    qn, dqn = (_E @ qg)[1:7], (_E @ free[0])[1:7]
-                    gap = self.s.knee_latch - (qn[2] - qn[1])
-                    if abs(gap) > LATCH_AT_TOUCHDOWN and gap * (dqn[2] - dqn[1]) > 0.0:
+                    knee = float(self.biped.joint_angles((_E @ qg)[1:7], "single")[1])
+                    knee_rate = float(self.biped.joint_rates((_E @ free[0])[1:7], "single")[1])
+                    gap = self.s.knee_latch - knee
+                    if abs(gap) > LATCH_AT_TOUCHDOWN and gap * knee_rate > 0.0:
                         kind = "flat"
                         dq_plus, impulse, labels, diff = free
-                        self.latching = True
                         self.latch = (self.s.knee_latch, math.copysign(1.0, gap), t + LATCH_WINDOW)
                 level = self.level_energy(qg, q_raw, dqg)
                 self.log_event(t, kind, point, qg, dqg, dq_plus, impulse, labels, diff, level)
