@@ -62,6 +62,10 @@ _SWING_ROLE = {"hip": 3, "knee": 4, "ankle": 5}
 
 #: The outputs every FMU of the common interface has (fmus/README.md "Interface").
 COMMON_OUTPUTS: tuple[str, ...] = ("torque", "P_el", "E_el", "E_mech", "E_loss", "E_stored", "E_unmet")
+#: An optional output of the common interface: the torque's mean over the last communication step, its angular
+#: impulse over the step divided by the step (fmus/README.md "Interface"). The look-ahead coupling applies it over
+#: the step where the FMU has it (cosim.master, CoSimSettings.step_mean_torque).
+STEP_MEAN_TORQUE = "torque_mean"
 COMMON_INPUTS: tuple[str, ...] = ("torque_ref", "omega", "theta")
 
 
@@ -175,6 +179,12 @@ class IdealActuator:
         """Advance over [t, t + h]; the joint turned by ``delta_theta`` under the held torque."""
         self.e_mech += self.torque_ref * delta_theta
         self._p = self.torque_ref * delta_theta / h if h > 0 else 0.0
+
+    #: its torque is held over the step, so the step's mean is the torque itself
+    has_step_mean = True
+
+    def use_step_mean(self, on: bool) -> None:
+        """No-op: the held torque is its own mean over the step."""
 
     def torque(self) -> float:
         return self.torque_ref
@@ -299,6 +309,9 @@ class FMUActuator:
         ]
         #: every Real output: the common ones first, then the model's own.
         self.output_names: tuple[str, ...] = (*COMMON_OUTPUTS, *real_outputs)
+        #: the FMU has the optional STEP_MEAN_TORQUE output
+        self.has_step_mean = STEP_MEAN_TORQUE in self.output_names
+        self._torque_at = 0  # the output torque() returns: 0 (torque) or the step mean's (use_step_mean)
         self.int_output_names = tuple(
             v.name for v in md.modelVariables if v.causality == "output" and v.type in ("Integer", "Enumeration")
         )
@@ -393,8 +406,16 @@ class FMUActuator:
     def _get_outputs(self) -> None:
         self._get_real(self._c, self._vr_out, len(self.output_names), self._out)
 
+    def use_step_mean(self, on: bool) -> None:
+        """Whether :meth:`torque` is the torque's mean over the last step (STEP_MEAN_TORQUE, which the FMU must
+        have) or its value at the step's end (``torque``, the default)."""
+        if on and not self.has_step_mean:
+            raise ActuatorError(f"actuator {self.path.name}: no output {STEP_MEAN_TORQUE!r} (mean torque over a step)")
+        self._torque_at = self.output_names.index(STEP_MEAN_TORQUE) if on else 0
+
     def torque(self) -> float:
-        return self._out[0]
+        """The torque that acts on the joint over the last step (:meth:`use_step_mean`)."""
+        return self._out[self._torque_at]
 
     def outputs(self) -> np.ndarray:
         return np.frombuffer(self._out, dtype=np.float64).copy()

@@ -12,13 +12,46 @@ working mode, ω and θ, and returns the actuators' torque to Exudyn. Two scheme
 (:attr:`CoSimSettings.coupling`):
 
 * ``"lookahead"`` (default): every FMU is stepped at once over [t_k, t_k + h] (``doStep(t_k, h)``)
-  and its end-of-step torque acts over the step. The step that ends at a touchdown is shorter than h
+  and its mean torque over the step acts over it (where the FMU has the output, else its end-of-step torque;
+  "Step-mean torque" below). The step that ends at a touchdown is shorter than h
   (the walk locates the impact inside it): at the next call the FMU state kept before the step
   (``fmi2GetFMUstate``) is restored and the step redone with the actual length τ
   (``canHandleVariableCommunicationStepSize``; both FMUs of ``fmus/`` have both capabilities).
 * ``"delayed"``: the FMUs follow the multibody step just taken, [t_k−1, t_k], with the mean rate
   ω = Δθ/Δt (their ∫ torque·ω dt is then the multibody work of that torque), and their torque acts one
   step later. Used automatically for an FMU without FMU-state support.
+
+Step-mean torque (look-ahead, :attr:`CoSimSettings.step_mean_torque`, on by default)
+-------------------------------------------------------------------------------------
+The plant is given each FMU's mean torque over the step, ``torque_mean`` (its angular impulse over the step / h,
+an optional output of the common interface that both FMUs of ``fmus/`` have), and the FMU is given the joint rate
+predicted for the time that torque acts. Why both: Exudyn's trapezoidal rule applies a torque held over step k as
+½ (Γ_k−1 + Γ_k) (:mod:`cosim.energy`), so the step means reach the plant as the FMU's torque history delayed by
+h/2, and the FMU's step k acts on the plant over [t_k + h/2, t_k+1 + h/2], centred on t_k+1. The controller's
+feed-forward is sampled at τ_k + h for the same reason (:class:`Controller`), so the demand is on time for it. The
+FMU's rate for the step is then the plant's rate at t_k+1, predicted with the reference's acceleration,
+ω_k + h θ̈_ref (:meth:`_Law.fmu_rates`), and its ∫ τ ω dt is the plant's work of its torque to second order; the
+interface damper's offset is that rate. The scheme before, the end-of-step torque τ(t_k+1) with the rate ω_k held,
+is first order where the actuator's response within a step is not resolved by h (the electric drive's 0.5 ms
+current loop at h = 1 ms: the trapezoid of its end values overstates the step's lag).
+Measured with the electric drive, 4 steps at h = 1, 0.5 and 0.25 ms (2026-12-15), E_el per metre, first touchdown
+and coupling residual (:func:`cosim.energy.coupling_table`, of the gross work):
+
+- chapter-5 gait-1 optimum of case A at 0.5 m/s:
+  - step mean, predicted rate: 64.266, 64.310, 64.279 J/m (+0.07 %, −0.05 %); 0.40897, 0.40902, 0.40904 s;
+    −0.10, −0.007, +0.02 %;
+  - step mean, rate ω_k held: 63.589, 63.968, 64.107 J/m (+0.60 %, +0.22 %); 0.40891, 0.40900, 0.40904 s;
+    2.0, 1.0, 0.54 %;
+  - end-of-step torque, ω_k held: 59.911, 62.589, 63.596 J/m (+4.5 %, +1.6 %); 0.41302, 0.41124, 0.41019 s;
+    1.1, 0.47, 0.25 %;
+  - the rate extrapolated from the measured ones, 2 ω_k − ω_k−1, converged as well on this walk, but fed the rates'
+    step-to-step noise into the stiff IEHA: the all-IEHA gait-2 walk then scuffed its swing heel at 0.068 s instead
+    of 0.276 s (``tests/test_cosim.py``).
+- chapter-5 gait-2 optima: A at 0.5 m/s 16.766 J/m at every h (before: +0.24 %, +0.11 %), C1 at 0.8 m/s 42.091,
+  42.107, 42.115 J/m (before: +0.16 %, +0.07 %).
+
+Gait 1 lands tangentially, so its touchdown time is ill-conditioned and shows the coupling's order plainly. False:
+the end-of-step torque and the held measured rate (the coupling before 2026-12-15).
 
 Interface damping (look-ahead, :attr:`CoSimSettings.interface_damping`, on by default)
 ---------------------------------------------------------------------------------------
@@ -246,8 +279,8 @@ class CoSimSettings:
             in the steady state of the gait's initial torque and motion instead of at rest (the IEHA needs
             about 0.1 s to build its pressures); the energies are counted from t = 0.
         coupling: ``"lookahead"`` (default): at t_k every FMU is stepped over [t_k, t_k + h] with the demand and
-            the joint state at t_k, and its end-of-step torque acts over the step; when an impact cuts the
-            step to τ < h, the FMU state kept before the step is restored (fmi2Get/SetFMUstate) and the
+            the joint state at t_k, and its torque over the step (``step_mean_torque``) acts over the step; when an
+            impact cuts the step to τ < h, the FMU state kept before the step is restored (fmi2Get/SetFMUstate) and the
             step redone with τ. ``"delayed"``: the FMU follows the multibody step with its mean rate
             Δθ/Δt, and its torque acts one step later (for FMUs without FMU-state support, used
             automatically then). See the module docstring.
@@ -307,6 +340,14 @@ class CoSimSettings:
             0.4–0.9 m/s (2026-12-15): with the electric drive 18 of the 18 walk 4 steps with it, none without (each
             touchdown a few ms early locked the knee 13–28 mrad off β, and the next landing was off flat); with the
             ideal actuator 17 and 10. False: the lock engages at the touchdown (3.43)–(3.45).
+        step_mean_torque: with the look-ahead coupling, the torque held on the plant over a step is the FMU's mean
+            torque over it (the optional output ``torque_mean``, :data:`cosim.actuators.STEP_MEAN_TORQUE`), where the
+            FMU has it, and that FMU is given the joint rate predicted for the time its step acts on the plant
+            (:meth:`_Law.fmu_rates`); an FMU without the output keeps its end-of-step torque and the measured rate.
+            Second order in h where the end-of-step torque is first order (module docstring, "Step-mean torque":
+            on a gait-1 walk with the electric drive, halving h from 1 ms changes E_el per metre by 0.05 % instead
+            of 4.5 %). False: the end-of-step torque and the measured rate at every FMU (the coupling before
+            2026-12-15).
         progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
     """
 
@@ -334,6 +375,7 @@ class CoSimSettings:
     computed_torque: bool = True
     decouple_ideal_joints: bool = True
     knee_latch: bool = True
+    step_mean_torque: bool = True
     progress: Callable[[float, int], None] | None = None
 
     def __post_init__(self) -> None:
@@ -481,6 +523,8 @@ class Controller:
             q_k, dq_k, ddq_k = reference.state(tau)
             self.ff = reference.feed_forward(mid, biped)
         self.theta_ref, self.dtheta_ref = reference.theta(tau, support)
+        #: the reference's joint accelerations θ̈_ref = T q̈_ref on the grid (n, 6) (the step-mean joints' rate, _Law)
+        self.ddtheta_ref = (ddq_ds if self.double else ddq_k) @ self.T.T
         if self.double:
             self.q_ref, self.dq_ref = q_ds, dq_ds
         if self.double and feedback and (gains.omega_n > 0 or gains.zeta > 0):
@@ -585,6 +629,18 @@ class _Law:
         self.pending: list[tuple] = [()] * len(actuators)
         #: joints whose FMU gets the interface damper (look-ahead coupling only)
         self.damped = [self.lookahead and settings.interface_damping and not i for i in self.is_ideal]
+        #: joints whose FMU's step-mean torque acts over the step (CoSimSettings.step_mean_torque)
+        self.step_mean = [
+            self.lookahead and settings.step_mean_torque and not i and getattr(a, "has_step_mean", False)
+            for a, i in zip(actuators, self.is_ideal, strict=True)
+        ]
+        for act, mean in zip(actuators, self.step_mean, strict=True):
+            if mean:
+                act.use_step_mean(True)
+        self._step_mean_phys = np.array(self.step_mean, dtype=bool)
+        self._any_step_mean = bool(self._step_mean_phys.any())
+        #: the rates the FMUs were given for the coming step, by role (the interface damper's offset)
+        self.omega_fmu_role = np.zeros(6)
         self.c_role = np.zeros(6)
         self.omega_role = np.zeros(6)
         self.omega_prev = [0.0] * 6  # the physical rates at the previous call (the secant of sensitivity)
@@ -767,19 +823,34 @@ class _Law:
         ``_PhaseRun.set_damping``; module docstring, "Interface damping")."""
         return self.c_role, self.omega_role
 
-    def sensitivity(self, act: object, t: float, inputs: tuple, delta: float = 0.0) -> float:
-        """c = −∂τ(t + h)/∂ω of one FMU over the coming step, by central difference on copies of its state.
+    def sensitivity(self, act: object, t: float, inputs: tuple, delta: float = 0.0, mean: bool = False) -> float:
+        """c = −∂τ/∂ω of one FMU over the coming step, by central difference on copies of its state: of its
+        end-of-step torque τ(t + h), or with ``mean`` of its step-mean torque (CoSimSettings.step_mean_torque).
 
-        The FMU's state was just saved (``save_state``) with ``inputs`` set: it is stepped over [t, t + h/2] with ω
-        and that state kept in the probe slot; from there, for each sign, over [t + h/2, t + h] with ω ± δ, then
-        back to the probe slot; finally back to the saved state, inputs set again. The late perturbation weighs a
-        response that integrates ω (the chambers' spring: ½ δ h) as the plant's linear rate change over the step
-        does, and a direct one (the friction) fully. δ = max(``delta``, :data:`SENSITIVITY_DELTA`), ``delta``
-        being the joint's last change of rate (a secant across the friction's kink). A negative value (the
-        actuator pushing along an unexpected motion) is not applied: returns max(c, 0)."""
+        The FMU's state was just saved (``save_state``) with ``inputs`` set. End-of-step torque: it is stepped over
+        [t, t + h/2] with ω and that state kept in the probe slot; from there, for each sign, over [t + h/2, t + h]
+        with ω ± δ, then back to the probe slot; finally back to the saved state, inputs set again. The late
+        perturbation weighs a response that integrates ω (the chambers' spring: ½ δ h at the step's end) as the
+        plant's linear rate change over the step does, and a direct one (the friction) fully. Step-mean torque:
+        for each sign it is stepped over [t, t + h] with ω ± δ from the saved state; the mean weighs the friction
+        fully and the spring by ½ δ h (the linear rate change gives ⅓ δ h: the damper errs on the stable side).
+        δ = max(``delta``, :data:`SENSITIVITY_DELTA`), ``delta`` being the joint's last change of rate (a secant
+        across the friction's kink). A negative value (the actuator pushing along an unexpected motion) is not
+        applied: returns max(c, 0)."""
         torque_ref, omega, theta, code = inputs
         h = self.s.h
         delta = max(SENSITIVITY_DELTA, delta)
+        if mean:
+            act.set_inputs(torque_ref, omega + delta, theta, code)  # type: ignore[attr-defined]
+            act.step(t, h, (omega + delta) * h)  # type: ignore[attr-defined]
+            tau_plus = act.torque()  # type: ignore[attr-defined]
+            act.restore_state(0, read_outputs=False)  # type: ignore[attr-defined]
+            act.set_inputs(torque_ref, omega - delta, theta, code)  # type: ignore[attr-defined]
+            act.step(t, h, (omega - delta) * h)  # type: ignore[attr-defined]
+            tau_minus = act.torque()  # type: ignore[attr-defined]
+            act.restore_state(0, read_outputs=False)  # type: ignore[attr-defined]
+            act.set_inputs(torque_ref, omega, theta, code)  # type: ignore[attr-defined]
+            return max(0.0, -(tau_plus - tau_minus) / (2.0 * delta))
         act.step(t, 0.5 * h, omega * 0.5 * h)  # type: ignore[attr-defined]
         act.save_state(1)  # type: ignore[attr-defined]
         act.set_inputs(torque_ref, omega + delta, theta, code)  # type: ignore[attr-defined]
@@ -792,6 +863,22 @@ class _Law:
         act.restore_state(0, read_outputs=False)  # type: ignore[attr-defined]
         act.set_inputs(torque_ref, omega, theta, code)  # type: ignore[attr-defined]
         return max(0.0, -(tau_plus - tau_minus) / (2.0 * delta))
+
+    def fmu_rates(self, rate_phys: np.ndarray, k: int) -> np.ndarray:
+        """The joint rates the FMUs are given for the coming step (look-ahead coupling), physical joints.
+
+        The measured rate ω_k, but at a step-mean joint (CoSimSettings.step_mean_torque) the rate at the time its
+        step acts on the plant: Exudyn's trapezoidal rule applies the torque held over step k as ½ (Γ_k−1 + Γ_k), so
+        the step means τ̄ reach the plant h/2 late, and the FMU's step k acts there centred on t_k+1 (module
+        docstring, "Step-mean torque"). Its rate is predicted with the reference's acceleration, ω_k + h θ̈_ref(τ_k)
+        (grid point k): smooth, where an extrapolation of the measured rates would feed their step-to-step noise
+        back into a stiff actuator."""
+        omega = rate_phys.copy()
+        if self._any_step_mean:
+            mean = self._step_mean_phys
+            acc = self.sign * self.controller.ddtheta_ref[k][self.index]
+            omega[mean] += self.s.h * acc[mean]
+        return omega
 
     def decouple_ideal(self, t: float, q: np.ndarray, dq: np.ndarray, omega_phys: list, angle_phys: list) -> None:
         """Mixed actuators (look-ahead coupling, single support): the ideal joints take up the FMU joints' torque
@@ -838,8 +925,9 @@ class _Law:
     ) -> float:
         """The ZMP guard on the torques the actuators deliver over the coming step (look-ahead coupling).
 
-        Every FMU has just been stepped over [t, t + h] with its demand. Where the ZMP that their end-of-step
-        torques give leaves the guard's bounds (the guard's prediction is exact for the torques that act: measured
+        Every FMU has just been stepped over [t, t + h] with its demand. Where the ZMP that the torques they apply
+        over the step (``FMUActuator.torque``: the step mean or the end-of-step torque) give leaves the guard's
+        bounds (the guard's prediction is exact for the torques that act: measured
         to 1e-15 m against the walk's recorded ZMP), the stance ankle's demand is corrected by what its torque
         misses over the gain its FMU shows over the step: one probe step from the saved state with the change
         itself, then the step again with the corrected demand (a linear drive lands on the bound). Returns the
@@ -909,9 +997,11 @@ class _Law:
         self.held_modes, self.held_codes = modes, codes
         c_phys = np.zeros(6)
         inertia = None if self.controller.inertia is None else self.controller.inertia[k]
-        if self.lookahead:  # step the FMUs over [t, t + h] now; their end-of-step torque acts over the step
+        if self.lookahead:  # step the FMUs over [t, t + h] now; their torque over it acts over the step
             # Python floats for the per-joint FMI calls (one conversion each, not one per call).
-            omega_phys = (self.sign * dtheta[self.index]).tolist()
+            omega = self.fmu_rates(self.sign * dtheta[self.index], k)
+            omega_phys = omega.tolist()
+            self.omega_fmu_role[self.index] = self.sign * omega
             torque_phys, angle_phys = self.torque_ref_phys.tolist(), theta_phys.tolist()
             h = self.s.h
             # Left explicit where the held coupling is stable (h c / J ≤ MAX_DAMPING_STEP, as the PD).
@@ -923,7 +1013,9 @@ class _Law:
                     act.set_inputs(*pending)
                     act.save_state()
                     if self.damped[j]:
-                        c = self.sensitivity(act, t, pending, abs(omega_phys[j] - self.omega_prev[j]))
+                        c = self.sensitivity(
+                            act, t, pending, abs(omega_phys[j] - self.omega_prev[j]), self.step_mean[j]
+                        )
                         c_phys[j] = 0.0 if c_limit is not None and c <= c_limit[j] else c
                     act.step(t, h, omega_phys[j] * h)
                 if self.mixed and self.s.decouple_ideal_joints and not self.controller.double:
@@ -947,7 +1039,8 @@ class _Law:
         self.c_role[self.index] = c_phys
         if self.knee_held:
             self.c_role[1] = 0.0  # the lock carries the stance knee (simulate_walk gives it no damper either)
-        self.omega_role = np.array(dtheta, dtype=float)
+        # the damper's offset: the rate each FMU was given (the measured one but at the step-mean joints)
+        self.omega_role = self.omega_fmu_role.copy() if self.lookahead else np.array(dtheta, dtype=float)
 
         self.records.append(
             (

@@ -1443,6 +1443,11 @@ class _PhaseRun:
 
     def check_points(self, k: int) -> bool:
         """Continue (True) or stop (False) after sample k; sets ``self.stop``."""
+        if self.latch is not None and k > 0 and self.latch_prev > 0.0 and self.latch_gap(self.samples[k][1]) <= 0.0:
+            # The knee reached its latch inside this step: located there, before a held rear point's release, slide
+            # or stop noticed at this sample (those are taken at the sample, and the latch's impulse changes them).
+            self.stop = ("latch", "knee")
+            return False
         if self.model.rear_contact:
             point = str(self.model.held_point)
             lam = self.samples[k][4]

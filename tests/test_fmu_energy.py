@@ -308,3 +308,55 @@ def test_electric_brake_holds_at_no_electrical_cost():
     assert np.all(np.abs(rec["current"][held]) < 1e-6)
     assert rec["E_el"][-1] - rec["E_el"][120] == pytest.approx(0.0, abs=1e-6)
     s.free()
+
+
+@pytest.mark.parametrize("model", FMUS)
+def test_step_mean_torque_is_the_impulse_of_the_step(model):
+    """``torque_mean`` is the torque's angular impulse over the last step divided by h (fmus/README.md,
+    Interface; the look-ahead coupling applies it over the step, cosim/master.py "Step-mean torque").
+
+    Three properties no bookkeeping slip can fake:
+    - work: with ω held over the step, torque_mean·ω·h is the step's ΔE_mech (the FMU's own ∫ torque·ω dt) to
+      rounding (1e-9 of the step's work scale);
+    - additivity (electric drive): the same inputs over two half steps give two means whose average is the whole
+      step's, to 1e-9 relative (its integration of a held input is exact, so independent of the step's split; the
+      IEHA's is not: on this input sequence its two half-step means differ from the whole step's by up to 12 %);
+    - it is not the end-of-step torque: after a jump of the demand, the electric drive's current loop rises
+      monotonically over the step, so the mean lies strictly between the torques at the step's start and end."""
+    rng = np.random.default_rng(SEED)
+    whole, halves = Slave(FMUS[model]), Slave(FMUS[model])
+    tau_max, omega_max = whole.get("tau_max", "omega_max")
+    n = 400
+    u = random_inputs(rng, n, hold=20, tau_max=0.8 * tau_max, omega=omega_max / 2, mode=0)
+    u["omega"] = np.where(np.abs(u["omega"]) < 0.05 * omega_max, 0.05 * omega_max, u["omega"])
+    names = ["torque", "torque_mean", "E_mech"]
+    worst_work = worst_split = 0.0
+    for k in range(n):
+        inputs = {name: v[k] for name, v in u.items()}
+        e0 = whole.get("E_mech")[0]
+        whole.set(**inputs)
+        whole.step(H)
+        _, mean, e1 = whole.get(*names)
+        worst_work = max(worst_work, abs(mean * inputs["omega"] * H - (e1 - e0)) / (abs(e1 - e0) + 1e-3 * H))
+        means = []
+        for _ in range(2):
+            halves.set(**inputs)
+            halves.step(0.5 * H)
+            means.append(halves.get("torque_mean")[0])
+        worst_split = max(worst_split, abs(0.5 * sum(means) - mean) / max(abs(mean), 1.0))
+    assert worst_work <= 1e-9, f"torque_mean·ω·h against ΔE_mech: {worst_work:.2e}"
+    if model == "ElectricDrive":
+        assert worst_split <= 1e-9, f"torque_mean over h against the mean of its halves: {worst_split:.2e}"
+    whole.free()
+    halves.free()
+
+    if model == "ElectricDrive":
+        s = Slave(FMUS[model])
+        s.set(torque_ref=0.0, omega=1.0, mode=0)
+        s.step(H)
+        start = s.get("torque")[0]
+        s.set(torque_ref=0.5 * tau_max, omega=1.0, mode=0)
+        s.step(H)
+        end, mean = s.get("torque", "torque_mean")
+        assert start + 0.05 * (end - start) < mean < end - 0.05 * (end - start), (start, mean, end)
+        s.free()

@@ -120,6 +120,9 @@ static void compute_outputs(ModelInstance* inst, const Inputs* in, double didt) 
     M(E_loss) = M(E_loss_joule) + M(E_loss_gear) + M(E_loss_brake);
 }
 
+/* ME and initialisation: no step to average over, the mean is the instantaneous torque. */
+static void instantaneous_mean(ModelInstance* inst) { M(torque_mean) = M(torque); }
+
 void model_initialize(ModelInstance* inst) {
     M(J_reflected) = M(J_rotor) * M(N) * M(N);
     M(current) = 0.0;
@@ -131,6 +134,7 @@ void model_initialize(ModelInstance* inst) {
     M(limited) = limited;
     M(P_el) = 0.0;
     compute_outputs(inst, &in, 0.0);
+    instantaneous_mean(inst);
 }
 
 fmi2Status model_tunable_changed(ModelInstance* inst, fmi2ValueReference vr) {
@@ -178,7 +182,7 @@ fmi2Status model_do_step(ModelInstance* inst, double h) {
     cut[ncut++] = h;
 
     const double eta = M(eta_gear), Kw = M(K_t) * omega_m;
-    double joule = 0, gear = 0, mech = 0, el = 0, chopper = 0;
+    double joule = 0, gear = 0, mech = 0, el = 0, chopper = 0, impulse = 0;
     for (int k = 0; k + 1 < ncut; ++k) {
         const double t1 = cut[k], t2 = cut[k + 1];
         if (t2 <= t1) continue;
@@ -190,11 +194,14 @@ fmi2Status model_do_step(ModelInstance* inst, double h) {
         const double i_mid = a + b * xm, v_mid = c + d * xm;
         joule += M(R) * int_i2;
         const double p_em = Kw * int_i; /* electromagnetic work delivered by the motor */
+        const double NK_int_i = M(N) * M(K_t) * int_i; /* the motor's angular impulse at the gear's input */
         if (i_mid * in.omega >= 0.0) {  /* motoring: the gear passes eta of it to the joint */
             mech += eta * p_em;
             gear += (1.0 - eta) * p_em;
+            impulse += eta * NK_int_i; /* as motor_torque: the sign of i is constant on a segment */
         } else { /* back-driven: the joint gives p_em/eta, the motor receives p_em */
             mech += p_em / eta;
+            impulse += NK_int_i / eta;
             gear += (1.0 / eta - 1.0) * (-p_em);
         }
         if (M(regen) || v_mid * i_mid >= 0.0) el += int_vi;
@@ -218,6 +225,7 @@ fmi2Status model_do_step(ModelInstance* inst, double h) {
     M(P_el) = el / h;
     M(limited) = limited;
     compute_outputs(inst, &in, didt1);
+    M(torque_mean) = impulse / h + tau_b;
     return status;
 }
 
@@ -260,6 +268,7 @@ void model_outputs(ModelInstance* inst) {
     (void)read_inputs(inst, &in);
     M(P_el) = M(der_E_el);
     compute_outputs(inst, &in, M(der_current));
+    instantaneous_mean(inst);
 }
 
 /* z0 changes sign where the current limit starts or stops capping the reference. */

@@ -598,6 +598,7 @@ static void algebraic_outputs(ModelInstance* inst, const Inputs* in) {
     M(Q_load) = load_flow(&net, y);
     M(p_acc) = acc_pressure(inst, M(V_acc));
     M(torque) = M(D_a) * (M(p_1) - M(p_2)) - in->tau_f;
+    M(torque_mean) = M(torque); /* ME and initialisation; a CS step sets its mean after this */
     M(E_stored) = acc_energy(inst, M(V_acc)) + chamber_energy(inst, M(p_1), M(p_2));
     M(E_loss) = M(E_loss_motor) + M(E_loss_pump) + M(E_loss_leak) + M(E_loss_valve) + M(E_loss_relief) +
                 M(E_loss_friction);
@@ -728,6 +729,7 @@ fmi2Status model_do_step(ModelInstance* inst, double h) {
     const double tau_f = in.tau_f;
     double pA = M(p_A), pB = M(p_B);
     double E_el0 = M(E_el);
+    double impulse = 0.0; /* ∫ torque dt over the step, midpoint torque of each sub-step (as E_mech) */
     int limited_any = 0;
 
     for (int k = 0; k < (n > 0 ? n : 1); ++k) {
@@ -793,6 +795,7 @@ fmi2Status model_do_step(ModelInstance* inst, double h) {
         /* vane */
         const double tau_mid = M(D_a) * (y[N1] - y[N2]) - tau_f;
         M(E_mech) += (P.act_hyd - tau_f * in.omega) * hs;
+        impulse += tau_mid * hs;
         M(E_loss_friction) += tau_f * in.omega * hs;
         if (in.tau_ref * in.omega > 0.0) M(E_unmet) += fmax(0.0, (in.tau_ref - tau_mid) * in.omega) * hs;
 
@@ -801,6 +804,7 @@ fmi2Status model_do_step(ModelInstance* inst, double h) {
     M(P_el) = (M(E_el) - E_el0) / h;
     M(distributor) = distributor_of(inst, M(spool));
     algebraic_outputs(inst, &in);
+    M(torque_mean) = impulse / h;
     M(limited) = limited_any;
     if (note_limited(inst, limited_any, &in)) status = fmi2Warning;
     note_events(inst, &in);

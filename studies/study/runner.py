@@ -94,7 +94,9 @@ UNIT_FORMAT = 1
 #: 28: computed torque in double support too (gait 3; (3.15)–(3.20) with annex D's R2x at the measured state).
 #: 29: the knee latch: a knee-locked landing knee short of β is locked when it gets there (CoSimSettings.knee_latch).
 #: 30: a landing knee within 1 mrad of β is locked at the touchdown (LATCH_AT_TOUCHDOWN), as before the latch.
-COSIM_FORMAT = 30
+#: 31: the step-mean torque coupling (CoSimSettings.step_mean_torque: the FMUs' torque_mean, the rate predicted with
+#:     the reference's acceleration); a latch reached in the step of a held rear point's release is located.
+COSIM_FORMAT = 31
 
 
 @dataclass
