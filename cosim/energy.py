@@ -12,7 +12,8 @@ impacts (3.35). The work uses the torque Exudyn's trapezoidal rule actually appl
 over step k acts as (Γ_k−1 + Γ_k)/2, except on the first step of a phase and on the located last step,
 which start from freshly computed accelerations (:class:`cosim.master.Controller`). With the look-ahead
 coupling's interface damper (:mod:`cosim.master`, "Interface damping") the torque that acted is Γ + c (ω_k − θ̇)
-(:func:`applied_torque`); the FMUs' own E_mech integrate their held ω_k, and the difference per joint is the
+(:func:`applied_torque`); the FMUs' own E_mech integrate the rate they were given over each step (held; with the
+step-mean torque the rate predicted for the time it acts, :mod:`cosim.master`), and the difference per joint is the
 coupling residual (:func:`coupling_table`).
 """
 

@@ -30,7 +30,7 @@ predicted for the time that torque acts. Why both: Exudyn's trapezoidal rule app
 h/2, and the FMU's step k acts on the plant over [t_k + h/2, t_k+1 + h/2], centred on t_k+1. The controller's
 feed-forward is sampled at τ_k + h for the same reason (:class:`Controller`), so the demand is on time for it. The
 FMU's rate for the step is then the plant's rate at t_k+1, predicted with the reference's acceleration,
-ω_k + h θ̈_ref (:meth:`_Law.fmu_rates`), and its ∫ τ ω dt is the plant's work of its torque to second order; the
+ω_k + h θ̈_ref (:meth:`_Law.fmu_rates`; ω_k on a phase's first step, which Exudyn starts afresh), and its ∫ τ ω dt is the plant's work of its torque to second order; the
 interface damper's offset is that rate. The scheme before, the end-of-step torque τ(t_k+1) with the rate ω_k held,
 is first order where the actuator's response within a step is not resolved by h (the electric drive's 0.5 ms
 current loop at h = 1 ms: the trapezoid of its end values overstates the step's lag).
@@ -38,8 +38,8 @@ Measured with the electric drive, 4 steps at h = 1, 0.5 and 0.25 ms (2026-12-15)
 and coupling residual (:func:`cosim.energy.coupling_table`, of the gross work):
 
 - chapter-5 gait-1 optimum of case A at 0.5 m/s:
-  - step mean, predicted rate: 64.266, 64.310, 64.279 J/m (+0.07 %, −0.05 %); 0.40897, 0.40902, 0.40904 s;
-    −0.10, −0.007, +0.02 %;
+  - step mean, predicted rate: 64.296, 64.322, 64.283 J/m (+0.04 %, −0.06 %); 0.40897, 0.40902, 0.40904 s;
+    −0.06, +0.007, +0.03 %;
   - step mean, rate ω_k held: 63.589, 63.968, 64.107 J/m (+0.60 %, +0.22 %); 0.40891, 0.40900, 0.40904 s;
     2.0, 1.0, 0.54 %;
   - end-of-step torque, ω_k held: 59.911, 62.589, 63.596 J/m (+4.5 %, +1.6 %); 0.41302, 0.41124, 0.41019 s;
@@ -50,8 +50,15 @@ and coupling residual (:func:`cosim.energy.coupling_table`, of the gross work):
 - chapter-5 gait-2 optima: A at 0.5 m/s 16.766 J/m at every h (before: +0.24 %, +0.11 %), C1 at 0.8 m/s 42.091,
   42.107, 42.115 J/m (before: +0.16 %, +0.07 %).
 
-Gait 1 lands tangentially, so its touchdown time is ill-conditioned and shows the coupling's order plainly. False:
-the end-of-step torque and the held measured rate (the coupling before 2026-12-15).
+Gait 1 lands tangentially, so its touchdown time is ill-conditioned and shows the coupling's order plainly.
+What it costs: the FMUs' torques reach the plant h/2 later than with the end-of-step torque, a delay in the
+tracking and ZMP-guard loops at h = 1 ms. Walks that sit on a ZMP edge can stop at 1 ms where they complete at
+0.25 ms (measured on chapter-5 gait-2 walks that stopped after the change: 4 of 6 complete at 0.25 ms, with either
+coupling). Most walks the change stopped completed with the old coupling at 1 ms only (chapter-5 gait 1: 7 of 8
+sampled fail at 0.25 ms with it). Tried and left out: applying 1.5 τ̄_k − 0.5 τ̄_k−1, which cancels the h/2 delay
+(8 of 12 such gait-2 walks complete again), but overshoots with the IEHA's stiff torque (three IEHA-knee tests of
+``tests/test_cosim.py`` failed). False: the end-of-step torque and the held measured rate (the coupling before
+2026-12-15).
 
 Interface damping (look-ahead, :attr:`CoSimSettings.interface_damping`, on by default)
 ---------------------------------------------------------------------------------------
@@ -872,9 +879,11 @@ class _Law:
         the step means τ̄ reach the plant h/2 late, and the FMU's step k acts there centred on t_k+1 (module
         docstring, "Step-mean torque"). Its rate is predicted with the reference's acceleration, ω_k + h θ̈_ref(τ_k)
         (grid point k): smooth, where an extrapolation of the measured rates would feed their step-to-step noise
-        back into a stiff actuator."""
+        back into a stiff actuator. On a phase's first step the rate is ω_k: Exudyn starts a phase from freshly
+        computed accelerations, so that step's torque acts over the step itself, not h/2 late (:mod:`cosim.energy`),
+        and the FMU goes on from the rate it had (the warm-up's, at the walk's start)."""
         omega = rate_phys.copy()
-        if self._any_step_mean:
+        if self._any_step_mean and self.k > 0:
             mean = self._step_mean_phys
             acc = self.sign * self.controller.ddtheta_ref[k][self.index]
             omega[mean] += self.s.h * acc[mean]
