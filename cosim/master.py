@@ -30,7 +30,8 @@ predicted for the time that torque acts. Why both: Exudyn's trapezoidal rule app
 h/2, and the FMU's step k acts on the plant over [t_k + h/2, t_k+1 + h/2], centred on t_k+1. The controller's
 feed-forward is sampled at τ_k + h for the same reason (:class:`Controller`), so the demand is on time for it. The
 FMU's rate for the step is then the plant's rate at t_k+1, predicted with the reference's acceleration,
-ω_k + h θ̈_ref (:meth:`_Law.fmu_rates`; ω_k on a phase's first step, which Exudyn starts afresh), and its ∫ τ ω dt is the plant's work of its torque to second order; the
+ω_k + h θ̈_ref (:meth:`_Law.fmu_rates`; ω_k on a phase's first step, which Exudyn starts afresh), and its
+∫ τ ω dt is the plant's work of its torque to second order; the
 interface damper's offset is that rate. The scheme before, the end-of-step torque τ(t_k+1) with the rate ω_k held,
 is first order where the actuator's response within a step is not resolved by h (the electric drive's 0.5 ms
 current loop at h = 1 ms: the trapezoid of its end values overstates the step's lag).
