@@ -589,6 +589,46 @@ def test_ieha_knees_halving_h_keeps_the_energy_per_metre(gait2_knee_locked: Refe
     assert per_metre[1] == pytest.approx(per_metre[0], rel=1e-2)
 
 
+#: The step-mean torque coupling's h-convergence on the electric gait-1 walk (cosim.master, "Step-mean torque"): halving
+#: h from 1 ms moves E_el per metre by less than this (measured 0.04 %; 4.5 % with the end-of-step torque).
+STEP_MEAN_H_TOLERANCE = 5e-3
+#: ... and the first (tangential) touchdown by less than this (s; measured 0.05 ms, 1.8 ms with the end-of-step torque).
+STEP_MEAN_TOUCHDOWN_TOLERANCE = 2e-4
+#: ... and the coupling residual Σ_j (W_plant − E_mech) stays below this share of the gross work (measured 0.06 %).
+STEP_MEAN_COUPLING_TOLERANCE = 2e-3
+
+
+@needs_fmus
+def test_step_mean_torque_converges_the_electric_gait1_walk_in_h() -> None:
+    """CoSimSettings.step_mean_torque: the plant gets each FMU's mean torque over the step (its impulse, h/2 late under
+    Exudyn's trapezoidal rule) and the FMU the rate predicted for when it acts. On gait 1 (A, 0.5 m/s), whose
+    tangential landing makes the touchdown time ill-conditioned, halving h then leaves the energy per metre and the
+    touchdown where they were; the end-of-step torque with the measured rate moves them at first order, by more than
+    ten times as much. The actuators' own work and the plant's agree to the stated share of the gross work."""
+    reference = _reference(_optimum(1, "A", "torque"))
+    walks = {
+        (mean, h): run_cosim(
+            reference, CoSimSettings(n_steps=4, h=h, actuator=ActuatorSpec("electric"), step_mean_torque=mean)
+        )
+        for mean in (True, False)
+        for h in (1e-3, 5e-4)
+    }
+    per_metre, touchdown = {}, {}
+    for key, res in walks.items():
+        assert res.status == "completed", (key, res.reason)
+        per_metre[key] = joint_mode_table(res.actuator_log, res.output_names).E_el.sum() / res.distance_m
+        touchdown[key] = float(res.events["t"].iloc[0])
+    change = {mean: abs(per_metre[mean, 5e-4] / per_metre[mean, 1e-3] - 1.0) for mean in (True, False)}
+    shift = {mean: abs(touchdown[mean, 5e-4] - touchdown[mean, 1e-3]) for mean in (True, False)}
+    assert change[True] < STEP_MEAN_H_TOLERANCE and change[False] > 10 * change[True], change
+    assert shift[True] < STEP_MEAN_TOUCHDOWN_TOLERANCE and shift[False] > 5 * shift[True], shift
+    res = walks[True, 1e-3]
+    robot = robot_balance(res.timeseries, res.events)
+    assert robot["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    residual = coupling_table(res.timeseries, res.actuator_log).residual.sum()
+    assert abs(residual) < STEP_MEAN_COUPLING_TOLERANCE * (robot["W_pos"] - robot["W_neg"])
+
+
 # ------------------------------------------------------------------ gait 3 (double support)
 @pytest.fixture(scope="module")
 def gait3() -> ReferenceGait:
