@@ -96,7 +96,8 @@ UNIT_FORMAT = 1
 #: 30: a landing knee within 1 mrad of β is locked at the touchdown (LATCH_AT_TOUCHDOWN), as before the latch.
 #: 31: the step-mean torque coupling (CoSimSettings.step_mean_torque: the FMUs' torque_mean, the rate predicted with
 #:     the reference's acceleration); a latch reached in the step of a held rear point's release is located.
-COSIM_FORMAT = 31
+#: 32: the step-mean joints' rate prediction starts at a phase's second step (the first acts at once).
+COSIM_FORMAT = 32
 
 
 @dataclass
