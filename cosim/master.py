@@ -935,13 +935,15 @@ class _Law:
     ) -> float:
         """The ZMP guard on the torques the actuators deliver over the coming step (look-ahead coupling).
 
-        Every FMU has just been stepped over [t, t + h] with its demand. Where the ZMP that the torques they apply
-        over the step (``FMUActuator.torque``: the step mean or the end-of-step torque) give leaves the guard's
-        bounds (the guard's prediction is exact for the torques that act: measured
-        to 1e-15 m against the walk's recorded ZMP), the stance ankle's demand is corrected by what its torque
-        misses over the gain its FMU shows over the step: one probe step from the saved state with the change
-        itself, then the step again with the corrected demand (a linear drive lands on the bound). Returns the
-        change of the stance ankle's demand (role, N·m).
+        Every FMU has just been stepped over [t, t + h] with its demand. Where the ZMP that the torques they apply over
+        the step (``FMUActuator.torque``: the step mean or the end-of-step torque) give leaves the guard's bounds, the
+        stance ankle's demand is corrected by what its torque misses over the gain its FMU shows over the step: one
+        probe step from the saved state with the change itself, then the step again with the corrected demand (a linear
+        drive lands on the bound). Returns the change of the stance ankle's demand (role, N·m). The prediction is that
+        of those torques at the step's start state; the walk records the ZMP of the torque held over a step at the state
+        the step ends in (Exudyn's end-of-step accelerations; measured to 1e-6 m). After an exchange the state can move
+        that ZMP by millimetres per step (chapter-5 gait-2 B2-ankle at 0.9 m/s: 2.5–5 mm towards the toe), which the
+        guard's margin takes where it has one (not where the optimum's own ZMP runs along an edge).
 
         Why: at an exchange every joint's demand jumps, and a drive with a lag delivers only part of the jump
         within the step (the electric drive's 0.5 ms current loop: 86 % over 1 ms), so a ZMP the guard kept
