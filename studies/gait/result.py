@@ -117,13 +117,21 @@ class GaitResult:
         data["step_time"] = self.step_time
         return _finite_json(data)
 
-    def save(self, directory: str | Path) -> Path:
-        """Write ``result.json`` and ``trajectory.csv`` (full float precision) into ``directory``."""
+    def trajectory_csv(self) -> str:
+        """The text of ``trajectory.csv`` (full float precision), as :meth:`save` writes it."""
+        return self.trajectory.to_csv(index=False, float_format="%.17g")
+
+    def save(self, directory: str | Path, trajectory_csv: str | None = None) -> Path:
+        """Write ``result.json`` and ``trajectory.csv`` (full float precision) into ``directory``.
+
+        ``trajectory_csv``: the file's text when already rendered by :meth:`trajectory_csv` (the study runner's
+        workers render it, so that the process that writes the store does not format every trajectory)."""
         out = Path(directory)
         out.mkdir(parents=True, exist_ok=True)
         tmp = out / (RESULT_FILE + ".tmp")
         tmp.write_text(json.dumps(self.to_json_dict(), indent=2, allow_nan=False))
-        self.trajectory.to_csv(out / TRAJECTORY_FILE, index=False, float_format="%.17g")
+        text = self.trajectory_csv() if trajectory_csv is None else trajectory_csv
+        (out / TRAJECTORY_FILE).write_text(text)
         tmp.replace(out / RESULT_FILE)
         return out
 

@@ -425,6 +425,8 @@ def run_unit(payload: dict) -> dict:
             "status": result.status,
             "reason": result.message,
             "result": result,
+            # rendered here, in parallel, not by the process that writes the store (benchmarks/study_speedup.md)
+            "trajectory_csv": result.trajectory_csv(),
             "wall_time_s": time.perf_counter() - t0,
             "worker": worker,
         }
@@ -764,7 +766,14 @@ def run_study(
             obj = result.criteria.get(payload["objective"], math.inf) if result.criteria else math.inf
             inputs["objective_value"] = obj if math.isfinite(obj) else None
         rec = store.put(
-            key, inputs, result, outcome["status"], outcome["reason"], outcome["wall_time_s"], outcome["worker"]
+            key,
+            inputs,
+            result,
+            outcome["status"],
+            outcome["reason"],
+            outcome["wall_time_s"],
+            outcome["worker"],
+            outcome.get("trajectory_csv"),
         )
         if rec.inputs.get("objective_value") is None:
             rec.inputs["objective_value"] = math.inf

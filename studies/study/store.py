@@ -115,12 +115,14 @@ class ResultStore:
         reason: str,
         wall_time_s: float,
         worker: str = "",
+        trajectory_csv: str | None = None,
     ) -> UnitRecord:
-        """Write one unit atomically: a temporary directory, then ``os.replace`` into place."""
+        """Write one unit atomically: a temporary directory, then ``os.replace`` into place. ``trajectory_csv``: the
+        result's trajectory file already rendered (:meth:`GaitResult.trajectory_csv`, by the worker)."""
         return self._write(
             key,
             inputs,
-            (lambda tmp: result.save(tmp)) if result is not None else None,
+            (lambda tmp: result.save(tmp, trajectory_csv)) if result is not None else None,
             status,
             reason,
             wall_time_s,
