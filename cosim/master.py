@@ -51,13 +51,13 @@ and coupling residual (:func:`cosim.energy.coupling_table`, of the gross work):
 - chapter-5 gait-2 optima: A at 0.5 m/s 16.766 J/m at every h (before: +0.24 %, +0.11 %), C1 at 0.8 m/s 42.091,
   42.107, 42.115 J/m (before: +0.16 %, +0.07 %).
 
-Gait 1 lands tangentially, so its touchdown time is ill-conditioned and shows the coupling's order plainly.
-What it costs: the FMUs' torques reach the plant h/2 later than with the end-of-step torque, a delay in the
-tracking and ZMP-guard loops at h = 1 ms. Walks that sit on a ZMP edge can stop at 1 ms where they complete at
-0.25 ms (measured on chapter-5 gait-2 walks that stopped after the change: 4 of 6 complete at 0.25 ms, with either
-coupling). Most walks the change stopped completed with the old coupling at 1 ms only (chapter-5 gait 1: 7 of 8
-sampled fail at 0.25 ms with it). Tried and left out: applying 1.5 τ̄_k − 0.5 τ̄_k−1, which cancels the h/2 delay
-(8 of 12 such gait-2 walks complete again), but overshoots with the IEHA's stiff torque (three IEHA-knee tests of
+Gait 1 lands tangentially, so its touchdown time is ill-conditioned and shows the coupling's order plainly. What it
+costs: the FMUs' torques reach the plant h/2 later than with the end-of-step torque, a delay in the tracking and
+ZMP-guard loops at h = 1 ms. Walks that sit on a ZMP edge can stop at 1 ms where they complete at 0.25 ms (measured
+on chapter-5 gait-2 walks that stopped after the change: 3 of 6 complete at 0.25 ms with either coupling, 1 with the
+old one only). Most walks the change stopped completed with the old coupling at 1 ms only (chapter-5 gait 1: 7 of 8
+sampled fail at 0.25 ms with it). Tried and left out: applying 1.5 τ̄_k − 0.5 τ̄_k−1, which cancels the h/2 delay (8
+of 12 such gait-2 walks complete again), but overshoots with the IEHA's stiff torque (three IEHA-knee tests of
 ``tests/test_cosim.py`` failed). False: the end-of-step torque and the held measured rate (the coupling before
 2026-12-15).
 
