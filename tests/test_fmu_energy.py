@@ -318,9 +318,10 @@ def test_step_mean_torque_is_the_impulse_of_the_step(model):
     Three properties no bookkeeping slip can fake:
     - work: with ω held over the step, torque_mean·ω·h is the step's ΔE_mech (the FMU's own ∫ torque·ω dt) to
       rounding (1e-9 of the step's work scale);
-    - additivity (electric drive): the same inputs over two half steps give two means whose average is the whole
-      step's, to 1e-9 relative (its integration of a held input is exact, so independent of the step's split; the
-      IEHA's is not: on this input sequence its two half-step means differ from the whole step's by up to 12 %);
+    - additivity: the same inputs over two half steps give two means whose average is the whole step's. The electric
+      drive integrates a held input exactly, independently of the step's split: to 1e-9 of the torque. The IEHA's
+      trajectory depends a little on the split (its end-of-step torques differ as much as its means, 0.16 N·m on this
+      sequence's 113 N·m range): to 0.5 % of the range;
     - it is not the end-of-step torque: after a jump of the demand, the electric drive's current loop rises
       monotonically over the step, so the mean lies strictly between the torques at the step's start and end."""
     rng = np.random.default_rng(SEED)
@@ -330,7 +331,7 @@ def test_step_mean_torque_is_the_impulse_of_the_step(model):
     u = random_inputs(rng, n, hold=20, tau_max=0.8 * tau_max, omega=omega_max / 2, mode=0)
     u["omega"] = np.where(np.abs(u["omega"]) < 0.05 * omega_max, 0.05 * omega_max, u["omega"])
     names = ["torque", "torque_mean", "E_mech"]
-    worst_work = worst_split = 0.0
+    worst_work = worst_split = scale = 0.0
     for k in range(n):
         inputs = {name: v[k] for name, v in u.items()}
         e0 = whole.get("E_mech")[0]
@@ -343,10 +344,11 @@ def test_step_mean_torque_is_the_impulse_of_the_step(model):
             halves.set(**inputs)
             halves.step(0.5 * H)
             means.append(halves.get("torque_mean")[0])
-        worst_split = max(worst_split, abs(0.5 * sum(means) - mean) / max(abs(mean), 1.0))
+        worst_split = max(worst_split, abs(0.5 * sum(means) - mean))
+        scale = max(scale, abs(mean))
     assert worst_work <= 1e-9, f"torque_mean·ω·h against ΔE_mech: {worst_work:.2e}"
-    if model == "ElectricDrive":
-        assert worst_split <= 1e-9, f"torque_mean over h against the mean of its halves: {worst_split:.2e}"
+    split_tolerance = 1e-9 if model == "ElectricDrive" else 5e-3
+    assert worst_split <= split_tolerance * scale, f"torque_mean over h against its halves: {worst_split:.2e} N·m"
     whole.free()
     halves.free()
 
