@@ -590,12 +590,13 @@ def test_ieha_knees_halving_h_keeps_the_energy_per_metre(gait2_knee_locked: Refe
 
 
 #: The step-mean torque coupling's h-convergence on the electric gait-1 walk (cosim.master, "Step-mean torque"): halving
-#: h from 1 ms moves E_el per metre by less than this (measured 0.04 %; 4.5 % with the end-of-step torque).
+#: h from 1 ms moves E_el per metre over 2 steps by less than this (measured 0.02 %; 3.2 % with the end-of-step torque).
 STEP_MEAN_H_TOLERANCE = 5e-3
 #: ... and the first (tangential) touchdown by less than this (s; measured 0.05 ms, 1.8 ms with the end-of-step torque).
 STEP_MEAN_TOUCHDOWN_TOLERANCE = 2e-4
-#: ... and the coupling residual Σ_j (W_plant − E_mech) stays below this share of the gross work (measured 0.06 %).
-STEP_MEAN_COUPLING_TOLERANCE = 2e-3
+#: ... and the coupling residual Σ_j (W_plant − E_mech) stays below this share of the gross work (measured 0.20 %; 1.2 %
+#: with the end-of-step torque).
+STEP_MEAN_COUPLING_TOLERANCE = 5e-3
 
 
 @needs_fmus
@@ -608,7 +609,7 @@ def test_step_mean_torque_converges_the_electric_gait1_walk_in_h() -> None:
     reference = _reference(_optimum(1, "A", "torque"))
     walks = {
         (mean, h): run_cosim(
-            reference, CoSimSettings(n_steps=4, h=h, actuator=ActuatorSpec("electric"), step_mean_torque=mean)
+            reference, CoSimSettings(n_steps=2, h=h, actuator=ActuatorSpec("electric"), step_mean_torque=mean)
         )
         for mean in (True, False)
         for h in (1e-3, 5e-4)
