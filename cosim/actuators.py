@@ -180,12 +180,6 @@ class IdealActuator:
         self.e_mech += self.torque_ref * delta_theta
         self._p = self.torque_ref * delta_theta / h if h > 0 else 0.0
 
-    #: its torque is held over the step, so the step's mean is the torque itself
-    has_step_mean = True
-
-    def use_step_mean(self, on: bool) -> None:
-        """No-op: the held torque is its own mean over the step."""
-
     def torque(self) -> float:
         return self.torque_ref
 

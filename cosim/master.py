@@ -647,8 +647,6 @@ class _Law:
                 act.use_step_mean(True)
         self._step_mean_phys = np.array(self.step_mean, dtype=bool)
         self._any_step_mean = bool(self._step_mean_phys.any())
-        #: the rates the FMUs were given for the coming step, by role (the interface damper's offset)
-        self.omega_fmu_role = np.zeros(6)
         self.c_role = np.zeros(6)
         self.omega_role = np.zeros(6)
         self.omega_prev = [0.0] * 6  # the physical rates at the previous call (the secant of sensitivity)
@@ -848,25 +846,18 @@ class _Law:
         torque_ref, omega, theta, code = inputs
         h = self.s.h
         delta = max(SENSITIVITY_DELTA, delta)
-        if mean:
-            act.set_inputs(torque_ref, omega + delta, theta, code)  # type: ignore[attr-defined]
-            act.step(t, h, (omega + delta) * h)  # type: ignore[attr-defined]
-            tau_plus = act.torque()  # type: ignore[attr-defined]
-            act.restore_state(0, read_outputs=False)  # type: ignore[attr-defined]
-            act.set_inputs(torque_ref, omega - delta, theta, code)  # type: ignore[attr-defined]
-            act.step(t, h, (omega - delta) * h)  # type: ignore[attr-defined]
-            tau_minus = act.torque()  # type: ignore[attr-defined]
-            act.restore_state(0, read_outputs=False)  # type: ignore[attr-defined]
-            act.set_inputs(torque_ref, omega, theta, code)  # type: ignore[attr-defined]
-            return max(0.0, -(tau_plus - tau_minus) / (2.0 * delta))
-        act.step(t, 0.5 * h, omega * 0.5 * h)  # type: ignore[attr-defined]
-        act.save_state(1)  # type: ignore[attr-defined]
+        if mean:  # the whole step perturbed, from the saved state
+            start, span, slot = t, h, 0
+        else:  # its second half perturbed, from the state at t + h/2 kept in the probe slot
+            act.step(t, 0.5 * h, omega * 0.5 * h)  # type: ignore[attr-defined]
+            act.save_state(1)  # type: ignore[attr-defined]
+            start, span, slot = t + 0.5 * h, 0.5 * h, 1
         act.set_inputs(torque_ref, omega + delta, theta, code)  # type: ignore[attr-defined]
-        act.step(t + 0.5 * h, 0.5 * h, (omega + delta) * 0.5 * h)  # type: ignore[attr-defined]
+        act.step(start, span, (omega + delta) * span)  # type: ignore[attr-defined]
         tau_plus = act.torque()  # type: ignore[attr-defined]
-        act.restore_state(1, read_outputs=False)  # type: ignore[attr-defined]
+        act.restore_state(slot, read_outputs=False)  # type: ignore[attr-defined]
         act.set_inputs(torque_ref, omega - delta, theta, code)  # type: ignore[attr-defined]
-        act.step(t + 0.5 * h, 0.5 * h, (omega - delta) * 0.5 * h)  # type: ignore[attr-defined]
+        act.step(start, span, (omega - delta) * span)  # type: ignore[attr-defined]
         tau_minus = act.torque()  # type: ignore[attr-defined]
         act.restore_state(0, read_outputs=False)  # type: ignore[attr-defined]
         act.set_inputs(torque_ref, omega, theta, code)  # type: ignore[attr-defined]
@@ -1013,7 +1004,9 @@ class _Law:
             # Python floats for the per-joint FMI calls (one conversion each, not one per call).
             omega = self.fmu_rates(self.sign * dtheta[self.index], k)
             omega_phys = omega.tolist()
-            self.omega_fmu_role[self.index] = self.sign * omega
+            # the interface damper's offset, by role: the rate each FMU was given (predicted at the step-mean joints)
+            omega_role = np.empty(6)
+            omega_role[self.index] = self.sign * omega
             torque_phys, angle_phys = self.torque_ref_phys.tolist(), theta_phys.tolist()
             h = self.s.h
             # Left explicit where the held coupling is stable (h c / J ≤ MAX_DAMPING_STEP, as the PD).
@@ -1051,8 +1044,7 @@ class _Law:
         self.c_role[self.index] = c_phys
         if self.knee_held:
             self.c_role[1] = 0.0  # the lock carries the stance knee (simulate_walk gives it no damper either)
-        # the damper's offset: the rate each FMU was given (the measured one but at the step-mean joints)
-        self.omega_role = self.omega_fmu_role.copy() if self.lookahead else np.array(dtheta, dtype=float)
+        self.omega_role = omega_role if self.lookahead else np.array(dtheta, dtype=float)
 
         self.records.append(
             (

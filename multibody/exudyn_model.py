@@ -1443,7 +1443,8 @@ class _PhaseRun:
 
     def check_points(self, k: int) -> bool:
         """Continue (True) or stop (False) after sample k; sets ``self.stop``."""
-        if self.latch is not None and k > 0 and self.latch_prev > 0.0 and self.latch_gap(self.samples[k][1]) <= 0.0:
+        gap = None if self.latch is None else self.latch_gap(self.samples[k][1])
+        if gap is not None and gap <= 0.0 and k > 0 and self.latch_prev > 0.0:
             # The knee reached its latch inside this step: located there, before a held rear point's release, slide
             # or stop noticed at this sample (those are taken at the sample, and the latch's impulse changes them).
             self.stop = ("latch", "knee")
@@ -1496,15 +1497,14 @@ class _PhaseRun:
             if y < -CONTACT_TOLERANCE:
                 self.stop = ("violation", f"{name} reached the ground (y = {y:.3e} m)")
                 return False
-        if self.latch is not None:
-            g = self.latch_gap(self.samples[k][1])
-            if g <= 0.0:  # located between the samples, or at the phase's first one (reached at its start)
-                self.stop = ("latch", "knee") if k > 0 and self.latch_prev > 0.0 else ("latch_late", "knee")
+        if gap is not None:
+            if gap <= 0.0:  # at the phase's first sample (reached at its start): a crossing inside a step is above
+                self.stop = ("latch_late", "knee")
                 return False
             if self.samples[k][0] >= self.latch[2] - 1e-12:
                 self.stop = ("latch_late", "knee")
                 return False
-            self.latch_prev = g
+            self.latch_prev = gap
         return True
 
     def latch_gap(self, x: np.ndarray) -> float:
