@@ -353,7 +353,7 @@ class CoSimSettings:
             FMU has it, and that FMU is given the joint rate predicted for the time its step acts on the plant
             (:meth:`_Law.fmu_rates`); an FMU without the output keeps its end-of-step torque and the measured rate.
             Second order in h where the end-of-step torque is first order (module docstring, "Step-mean torque":
-            on a gait-1 walk with the electric drive, halving h from 1 ms changes E_el per metre by 0.05 % instead
+            on a gait-1 walk with the electric drive, halving h from 1 ms changes E_el per metre by 0.04 % instead
             of 4.5 %). False: the end-of-step torque and the measured rate at every FMU (the coupling before
             2026-12-15).
         progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
