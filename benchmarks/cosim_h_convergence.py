@@ -37,7 +37,7 @@ def main() -> None:
     if args.actuator is not None:
         actuator = ActuatorSpec(args.actuator)
     elif spec.cosim is not None:
-        actuator = ActuatorSpec(spec.cosim.actuator, joints=spec.cosim.joints, parameters=spec.cosim.parameters)
+        actuator = spec.cosim.actuator_spec()
     else:
         raise SystemExit(f"{args.store}: the study walks no optimum; name an --actuator")
     steps = [float(h) for h in args.h.split(",")]

@@ -5,6 +5,7 @@
 * :mod:`cosim.master` — :class:`CoSimSettings`, :class:`Gains`, the controller and :func:`run_cosim`;
 * :mod:`cosim.zmp_guard` — the stance-ankle limit that keeps the controller's ZMP inside the foot (4.18);
 * :mod:`cosim.energy` — energy balances per physical joint × working mode and for the whole robot;
+* :mod:`cosim.diagnosis` — why a walk stopped: its largest actuator torque error, the same walk with ideal actuators;
 * :mod:`cosim.output` — CSV/Parquet/PNG files and the JSON summary.
 """
 

@@ -11,6 +11,7 @@ import pandas as pd
 
 from multibody import HYDROID
 
+from .diagnosis import torque_shortfall
 from .energy import STEP_COLUMNS, joint_mode_table, robot_balance, step_table, totals
 from .master import CoSimResult
 
@@ -23,8 +24,9 @@ PLOT_BALANCE = "energy_balance.png"
 PLOT_TRACKING = "torque_tracking.png"
 
 
-def summarise(result: CoSimResult) -> tuple[dict, pd.DataFrame, dict]:
-    """The JSON summary (issue #7's keys), the per-joint × mode table and the whole-robot balance."""
+def summarise(result: CoSimResult, extra: dict | None = None) -> tuple[dict, pd.DataFrame, dict]:
+    """The JSON summary (issue #7's keys; a stopped walk's ``torque_shortfall``, :mod:`cosim.diagnosis`; then
+    ``extra``), the per-joint × mode table and the whole-robot balance."""
     table = joint_mode_table(result.actuator_log, result.output_names) if len(result.actuator_log) else pd.DataFrame()
     robot = (
         robot_balance(result.timeseries, result.events)
@@ -40,6 +42,7 @@ def summarise(result: CoSimResult) -> tuple[dict, pd.DataFrame, dict]:
         theta = frame[[f"theta_{i}" for i in range(1, 7)]].to_numpy()
         ref = frame[[f"theta_ref_{i}" for i in range(1, 7)]].to_numpy()
         err = float(np.nanmax(np.abs(theta - ref)))
+    shortfall = torque_shortfall(result)
     summary = {
         "status": result.status,
         "reason": result.reason,
@@ -57,6 +60,8 @@ def summarise(result: CoSimResult) -> tuple[dict, pd.DataFrame, dict]:
         "real_time_factor": (result.t_status / result.wall_time_s) if result.wall_time_s > 0 else None,
         "joints": table.to_dict(orient="records"),
         "steps": per_step.to_dict(orient="records"),
+        "torque_shortfall": None if shortfall is None else shortfall.as_dict(),
+        **(extra or {}),
     }
     return _finite(summary), table, robot
 
@@ -73,11 +78,12 @@ def _finite(value: object) -> object:
     return value
 
 
-def save(result: CoSimResult, directory: str | Path, plots: bool = True) -> dict:
-    """Write the time series, the tables (CSV + Parquet), ``summary.json`` and the figures; returns the summary."""
+def save(result: CoSimResult, directory: str | Path, plots: bool = True, extra: dict | None = None) -> dict:
+    """Write the time series, the tables (CSV + Parquet), ``summary.json`` (with ``extra``'s keys) and the figures;
+    returns the summary."""
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
-    summary, table, robot = summarise(result)
+    summary, table, robot = summarise(result, extra)
     frame = result.timeseries.copy()
     for col in frame.columns:  # Parquet needs one type per column
         if frame[col].dtype == object:

@@ -5,7 +5,9 @@
 :class:`cosim.ReferenceGait` and runs :func:`cosim.run_cosim`. Files: ``timeseries``,
 ``energy_joints``, ``energy_robot`` (CSV + Parquet), ``summary.json``, ``energy_balance.png``,
 ``torque_tracking.png``. The exit status is 0 when the walk completes, 1 for a fall or another stop
-(the status and reason are printed), 2 for bad arguments.
+(the status and reason are printed, with the largest actuator torque error before the stop, and with
+``--compare-ideal`` the status of the same walk with the ideal actuator at every joint: :mod:`cosim.diagnosis`),
+2 for bad arguments.
 """
 
 from __future__ import annotations
@@ -55,6 +57,11 @@ def add_parser(sub: argparse._SubParsersAction, positive_float) -> None:
     cos.add_argument("--h", type=positive_float("--h"), default=1e-3, help="communication step (s)")
     cos.add_argument("--out", type=Path, required=True, help="output directory")
     cos.add_argument("--json", action="store_true", help="print the summary JSON")
+    cos.add_argument(
+        "--compare-ideal",
+        action="store_true",
+        help="when the walk stops, walk it again with the ideal actuator at every joint (summary: ideal_actuator_walk)",
+    )
     cos.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -152,6 +159,7 @@ def _actuator_spec(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     """Run ``hydroid cosim`` (module docstring)."""
     from cosim import CoSimSettings, run_cosim
+    from cosim.diagnosis import IDEAL_WALK, ideal_walk_summary, torque_shortfall
     from cosim.output import save
 
     if args.steps < 1:
@@ -165,7 +173,8 @@ def run(args: argparse.Namespace) -> int:
     result = run_cosim(reference, settings)
     if bar is not None:
         print(file=sys.stderr)
-    summary = save(result, args.out)
+    ideal = ideal_walk_summary(result) if args.compare_ideal else None
+    summary = save(result, args.out, extra=None if ideal is None else {IDEAL_WALK: ideal})
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -179,5 +188,10 @@ def run(args: argparse.Namespace) -> int:
         )
     if result.status != "completed":
         print(f"hydroid: {result.status}: {result.reason} (t = {result.t_status:.4f} s)", file=sys.stderr)
+        if (shortfall := torque_shortfall(result)) is not None:
+            print(f"  {shortfall.describe()}", file=sys.stderr)
+        if ideal is not None:
+            said = ideal["status"] if ideal["status"] == "completed" else f"{ideal['status']}: {ideal['reason']}"
+            print(f"  with the ideal actuator at every joint: {said}", file=sys.stderr)
         return EXIT_STOPPED
     return 0

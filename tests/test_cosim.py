@@ -14,6 +14,7 @@ import pytest
 
 from cosim import ActuatorSpec, CoSimSettings, Gains, ReferenceGait, run_cosim
 from cosim.actuators import FMU_BUILD, PHYSICAL_JOINTS, ActuatorError, role_of, working_modes
+from cosim.diagnosis import IDEAL_WALK, STOP_WINDOW, ideal_walk_summary, torque_shortfall
 from cosim.energy import (
     JOINT_BALANCE_TOLERANCE,
     ROBOT_BALANCE_TOLERANCE,
@@ -25,6 +26,7 @@ from cosim.energy import (
     robot_balance,
 )
 from cosim.master import STATUSES
+from cosim.output import save
 from cosim.reference import theta_of
 from multibody import HYDROID, Biped
 from multibody.exudyn_model import LATCH_LOCATION_TOLERANCE, LATCH_TOLERANCE
@@ -298,6 +300,52 @@ def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGai
         table = joint_mode_table(res.actuator_log, res.output_names)
         per_metre.append(table.E_el.sum() / res.distance_m)
     assert per_metre[1] == pytest.approx(per_metre[0], rel=1e-2)
+
+
+@needs_fmus
+def test_a_stopped_walk_names_its_largest_actuator_torque_error(
+    gait2: ReferenceGait, ideal_walk, tmp_path: Path
+) -> None:
+    """cosim.diagnosis: the all-IEHA gait-2 walk stops in its first swing (the strict xfail above). Its torque
+    shortfall is the largest |delivered − demanded| of the FMU steps in normal mode that end in the window before the
+    stop (recomputed here from the actuator log), the delivered torque is the one the plant was given over that step
+    (the timeseries' Γ of the joint's role at the step's start), and the same walk with the ideal actuator at every
+    joint completes: the stop is the actuator's."""
+    res = run_cosim(gait2, CoSimSettings(n_steps=1, actuator=ActuatorSpec("ieha")))
+    assert res.status != "completed"
+    shortfall = torque_shortfall(res)
+    assert shortfall is not None and shortfall.actuator == "ieha" and shortfall.window_s == STOP_WINDOW
+    log = res.actuator_log
+    window = log.iloc[1:][log["t"].iloc[1:] >= res.t_status - STOP_WINDOW - 1e-12]
+    errors = {
+        joint: (window[f"{joint}.torque_mean"] - window[f"{joint}.torque_ref"])[
+            window[f"{joint}.working_mode"] == "normal"
+        ].abs()
+        for joint in PHYSICAL_JOINTS
+    }
+    worst = max(errors, key=lambda joint: errors[joint].max())
+    assert shortfall.joint == worst and abs(shortfall.error) == errors[worst].max() > 0
+    # The plant's record of the same steps: Γ_role = s Γ_phys, sampled where each step starts (the log's row before);
+    # the walk's last step, cut short where the stop was located, is stepped again by the FMU over the shorter span.
+    frame = res.timeseries.drop_duplicates("t", keep="last").set_index("t")
+    t_log = log["t"].to_numpy()
+    full = [i for i in window.index if t_log[i] - t_log[i - 1] > res.settings.h * (1 - 1e-9)]
+    assert len(full) >= 0.9 * STOP_WINDOW / res.settings.h
+    for i in full:
+        start = frame.loc[t_log[i - 1]]
+        role, sign = role_of(shortfall.joint, start["stance_leg_phys"])
+        assert start[f"Gamma_{role + 1}"] == pytest.approx(sign * log[f"{shortfall.joint}.torque_mean"][i], abs=1e-9)
+        assert start[f"Gamma_ref_{role + 1}"] == pytest.approx(sign * log[f"{shortfall.joint}.torque_ref"][i], abs=1e-9)
+    unmet = log[f"{shortfall.joint}.E_unmet"]
+    assert shortfall.unmet_J == pytest.approx(max(unmet.iloc[-1] - unmet[log["t"] < window["t"].iloc[0]].iloc[-1], 0))
+    ideal = ideal_walk_summary(res)
+    assert ideal is not None and ideal["status"] == "completed", ideal
+    summary = save(res, tmp_path, plots=False, extra={IDEAL_WALK: ideal})
+    assert summary["torque_shortfall"]["joint"] == shortfall.joint and summary[IDEAL_WALK]["status"] == "completed"
+    # Nothing to diagnose on a completed walk, nor on a stopped walk with the ideal actuator at every joint.
+    assert torque_shortfall(ideal_walk) is None and ideal_walk_summary(ideal_walk) is None
+    fall = run_cosim(gait2.time_scaled(2.0), CoSimSettings(n_steps=1, feedback=False))
+    assert fall.status != "completed" and torque_shortfall(fall) is None and ideal_walk_summary(fall) is None
 
 
 #: The interface damper (cosim.master, "Interface damping") on the all-IEHA walk: the fall is the actuator's, not the
@@ -765,6 +813,25 @@ def test_cli_cosim_writes_the_balance_and_prints_json(gait2_result, tmp_path: Pa
     assert (out / "energy_balance.png").stat().st_size > 0 and (out / "torque_tracking.png").stat().st_size > 0
     table = pd.read_parquet(out / "energy_joints.parquet")
     assert set(table.joint) == set(PHYSICAL_JOINTS)
+
+
+@needs_fmus
+def test_cli_cosim_explains_a_stop(gait2_result, tmp_path: Path, capsys) -> None:
+    """A stopped walk exits 1 and prints its reason, its largest actuator torque error and, with --compare-ideal, the
+    same walk's status with the ideal actuator at every joint (cosim.diagnosis); summary.json has both."""
+    import json
+
+    from studies.cli import main
+
+    gait_dir = gait2_result.save(tmp_path / "gait")
+    out = tmp_path / "cosim"
+    args = ["cosim", "--result", str(gait_dir), "--actuator", "ieha", "--steps", "1", "--out", str(out)]
+    assert main([*args, "--quiet", "--compare-ideal"]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err[1].startswith("  largest actuator torque error in the 20 ms before the stop: ") and "(ieha)" in err[1]
+    assert err[2] == "  with the ideal actuator at every joint: completed", err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["torque_shortfall"]["actuator"] == "ieha" and summary[IDEAL_WALK]["steps_completed"] == 1
 
 
 def test_cli_cosim_bad_arguments_are_one_line_errors(tmp_path: Path, capsys) -> None:

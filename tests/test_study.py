@@ -365,6 +365,27 @@ def test_cosim_step_walks_each_best_optimum_and_resumes(
     row = table[(table.case == walk.key.case) & (table.speed == walk.key.speed)].iloc[0]
     assert row.cosim_status == "recheck_failed" and "robot energy balance" in row.cosim_reason
     assert math.isnan(row.cosim_vs_criterion_pct)
+    # A stopped walk's diagnosis (cosim.diagnosis) reaches the table and the report's list of stopped walks.
+    other = next(r for r in again.records if r.key.start == COSIM_START and r is not walk)
+    data = json.loads((other.path / "summary.json").read_text())
+    data["torque_shortfall"] = {"joint": "right_knee", "t": 0.123, "demand": 10.0, "delivered": 93.1, "unmet_J": 0.2}
+    data["ideal_actuator_walk"] = {"status": "completed", "reason": "", "t_status_s": 1.0, "steps_completed": 1}
+    (other.path / "summary.json").write_text(json.dumps(data))
+    records = [dataclasses.replace(r, status="slip", reason="toe slid") if r is other else r for r in again.records]
+    table, _ = study_table(spec, records)
+    row = table[(table.case == other.key.case) & (table.speed == other.key.speed)].iloc[0]
+    assert (row.cosim_shortfall_joint, row.cosim_shortfall_delivered_Nm, row.cosim_ideal_status) == (
+        "right_knee",
+        93.1,
+        "completed",
+    )
+    report = write_report(spec, records, out).read_text()
+    assert (
+        f"- {other.key.case} at {other.key.speed:g} m/s: slip: toe slid; largest actuator torque error in the 20 ms "
+        "before the stop: right knee (ideal) 93.1 N·m delivered against 10.0 N·m asked at t = 0.123 s; power limit: "
+        "0.2 J asked and not delivered; with the ideal actuator at every joint: completed"
+    ) in report, report
+    assert "Of the 1 walks that stopped with an actuator FMU at some joint, 1 complete 1 steps" in report
     # An actuator rebuilt from changed sources (cosim.actuators.build_digest) re-runs the walks, and only them.
     import cosim.actuators
 

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cosim.diagnosis import IDEAL_WALK, STOP_WINDOW, TorqueShortfall
 from cosim.energy import balance_failure
 from studies.gait.result import GaitResult
 
@@ -95,7 +96,11 @@ TABLE_COLUMNS: tuple[str, ...] = (
 #: :func:`cosim.energy.robot_balance`), cosim_E_friction_J (lost by a rear toe that slid on the ground,
 #: ``CoSimSettings.rear_toe_sliding``; 0 without a slide), cosim_criterion (the criterion the walk is compared with,
 #: :data:`COSIM_COMPARISON`), cosim_criterion_value (its value, J/m) and cosim_vs_criterion_pct =
-#: 100 (E/m co-simulated − criterion) / criterion.
+#: 100 (E/m co-simulated − criterion) / criterion. A walk that stopped also has (:mod:`cosim.diagnosis`) the largest
+#: torque error of an FMU joint in the 20 ms before the stop: cosim_shortfall_joint, cosim_shortfall_demand_Nm,
+#: cosim_shortfall_delivered_Nm, cosim_shortfall_t_s and cosim_shortfall_unmet_J (motoring work asked for and not
+#: delivered in that window); and cosim_ideal_status, cosim_ideal_reason: the same walk with the ideal actuator at
+#: every joint (completed: the stop is the actuators').
 COSIM_COLUMNS: tuple[str, ...] = (
     "cosim_status",
     "cosim_reason",
@@ -117,6 +122,13 @@ COSIM_COLUMNS: tuple[str, ...] = (
     "cosim_criterion",
     "cosim_criterion_value",
     "cosim_vs_criterion_pct",
+    "cosim_shortfall_joint",
+    "cosim_shortfall_demand_Nm",
+    "cosim_shortfall_delivered_Nm",
+    "cosim_shortfall_t_s",
+    "cosim_shortfall_unmet_J",
+    "cosim_ideal_status",
+    "cosim_ideal_reason",
 )
 #: The criterion (J/m) a walk's measured electrical energy per metre is set beside, by the case's
 #: objective: one actuator per physical joint measures the physical versions (model.md §6).
@@ -299,7 +311,14 @@ def _walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
     """The :data:`COSIM_COLUMNS` of one (case, speed) from its co-simulation unit."""
     out: dict = {c: math.nan for c in COSIM_COLUMNS}
     criterion = COSIM_COMPARISON[objective]
-    out.update(cosim_criterion=criterion, cosim_criterion_value=row.get(criterion, math.nan), cosim_reason="")
+    out.update(
+        cosim_criterion=criterion,
+        cosim_criterion_value=row.get(criterion, math.nan),
+        cosim_reason="",
+        cosim_shortfall_joint="",
+        cosim_ideal_status="",
+        cosim_ideal_reason="",
+    )
     if walk is None:
         out["cosim_status"] = "missing"
         return out
@@ -332,6 +351,17 @@ def _walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
         cosim_E_spring_switch_J=float(robot.get("E_spring_switch", 0.0) or 0.0),
         cosim_E_friction_J=-float(robot.get("W_friction", 0.0) or 0.0),
     )
+    if shortfall := summary.get("torque_shortfall"):
+        out.update(
+            cosim_shortfall_joint=shortfall["joint"],
+            cosim_shortfall_demand_Nm=float(shortfall["demand"]),
+            cosim_shortfall_delivered_Nm=float(shortfall["delivered"]),
+            cosim_shortfall_t_s=float(shortfall["t"]),
+            cosim_shortfall_unmet_J=float(shortfall["unmet_J"]),
+        )
+    if ideal := summary.get(IDEAL_WALK):
+        said = "" if ideal["status"] == "completed" else (ideal.get("reason") or "")
+        out.update(cosim_ideal_status=ideal["status"], cosim_ideal_reason=said)
     if walk.status == "completed" and (problem := balance_failure(summary)):
         # the co-simulation's physics check (issue #9): a walk whose balances do not close is not reported
         out.update(cosim_status=RECHECK_FAILED, cosim_reason=problem)
@@ -780,6 +810,31 @@ def _k_sweep_section(spec: StudySpec, sweep: pd.DataFrame) -> list[str]:
     return lines
 
 
+def _stop_diagnosis(spec: StudySpec, row) -> str:
+    """``"; largest actuator torque error …; with the ideal actuator at every joint: …"`` for a stopped walk's report
+    line (:mod:`cosim.diagnosis`), empty where the walk has neither."""
+    assert spec.cosim is not None
+    text = ""
+    if isinstance(row.cosim_shortfall_joint, str) and row.cosim_shortfall_joint:
+        kind = row.cosim_shortfall_joint.split("_")[1]
+        shortfall = TorqueShortfall(
+            row.cosim_shortfall_joint,
+            dict(spec.cosim.joints).get(kind, spec.cosim.actuator),
+            row.cosim_shortfall_t_s,
+            row.cosim_shortfall_demand_Nm,
+            row.cosim_shortfall_delivered_Nm,
+            row.cosim_shortfall_unmet_J,
+            STOP_WINDOW,
+        )
+        text += f"; {shortfall.describe()}"
+    if isinstance(row.cosim_ideal_status, str) and row.cosim_ideal_status:
+        said = row.cosim_ideal_status
+        if said != "completed":
+            said += f" ({row.cosim_ideal_reason})"
+        text += f"; with the ideal actuator at every joint: {said}"
+    return text
+
+
 def _cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord]) -> list[str]:
     """report.md: each best optimum walked with the study's actuator, beside the criterion it estimates."""
     assert spec.cosim is not None
@@ -820,9 +875,20 @@ def _cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord]
     if len(stopped):
         lines += ["", "Walks that did not complete:", ""]
         lines += [
-            f"- {r.case} at {r.speed:g} m/s: {r.cosim_status}: {r.cosim_reason}"
+            f"- {r.case} at {r.speed:g} m/s: {r.cosim_status}: {r.cosim_reason}{_stop_diagnosis(spec, r)}"
             for r in stopped.itertuples(index=False)
         ]
+        compared = stopped[stopped["cosim_ideal_status"].fillna("") != ""]
+        if len(compared):
+            ideal_ok = int((compared["cosim_ideal_status"] == "completed").sum())
+            lines += [
+                "",
+                f"Of the {len(compared)} walks that stopped with an actuator FMU at some joint, {ideal_ok} complete "
+                f"{spec.cosim.steps} steps with the ideal actuator (torque = demand) at every joint: those stops are "
+                "the actuators', whose largest torque error before the stop is given above (`cosim.diagnosis`). The "
+                f"other {len(compared) - ideal_ok} stop with ideal actuators too: there the gait or the co-simulation "
+                "is the cause.",
+            ]
     by_key = {(w.key.case, w.key.speed): w for w in walks}
     far = table[table["cosim_vs_criterion_pct"].abs() > COSIM_DISAGREEMENT_PCT]
     if len(far):

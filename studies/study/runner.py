@@ -97,7 +97,9 @@ UNIT_FORMAT = 1
 #: 31: the step-mean torque coupling (CoSimSettings.step_mean_torque: the FMUs' torque_mean, the rate predicted with
 #:     the reference's acceleration); a latch reached in the step of a held rear point's release is located.
 #: 32: the step-mean joints' rate prediction starts at a phase's second step (the first acts at once).
-COSIM_FORMAT = 32
+#: 33: a walk's summary.json has its torque_shortfall and, when it stopped with an FMU at some joint, the status of
+#:     the same walk with the ideal actuator at every joint (cosim.diagnosis); the walk itself is unchanged.
+COSIM_FORMAT = 33
 
 
 @dataclass
@@ -451,12 +453,15 @@ def run_cosim_unit(payload: dict) -> dict:
             ),
         )
         walk = run_cosim(reference, settings)
+        from cosim.diagnosis import IDEAL_WALK, ideal_walk_summary
         from studies._git import git_commit
 
+        ideal = ideal_walk_summary(walk)  # a stopped walk: is the stop the actuators'? (cosim.diagnosis)
         return {
             "status": walk.status,
             "reason": walk.reason,
             "result": walk,
+            "summary_extra": None if ideal is None else {IDEAL_WALK: ideal},
             "git_commit": git_commit(),
             "wall_time_s": time.perf_counter() - t0,
             "worker": worker,
@@ -757,7 +762,14 @@ def run_study(
             inputs = {k: v for k, v in payload.items() if k != "result"}
             inputs["git_commit"] = outcome.get("git_commit", "unknown")  # the walking code; not in the key
             return store.put_cosim(
-                key, inputs, result, outcome["status"], outcome["reason"], outcome["wall_time_s"], outcome["worker"]
+                key,
+                inputs,
+                result,
+                outcome["status"],
+                outcome["reason"],
+                outcome["wall_time_s"],
+                outcome["worker"],
+                outcome.get("summary_extra"),
             )
         inputs = dict(payload)
         if result is not None:

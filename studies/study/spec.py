@@ -206,6 +206,16 @@ class CosimSpec:
         params = [f"{kind} {name} = {value:g}" for kind, values in self.parameters for name, value in values]
         return ", ".join([self.actuator, *(f"{kind}: {name}" for kind, name in self.joints), *params])
 
+    def actuator_spec(self):  # -> cosim.ActuatorSpec (imported here: the spec module stays light)
+        """The walk's :class:`cosim.ActuatorSpec`: the actuator, its per-joint choices and FMU parameters."""
+        from cosim import ActuatorSpec
+
+        return ActuatorSpec(
+            self.actuator,
+            joints=dict(self.joints) or None,
+            parameters={kind: dict(values) for kind, values in self.parameters} or None,
+        )
+
 
 @dataclass(frozen=True)
 class KSweepSpec:

@@ -138,14 +138,16 @@ class ResultStore:
         reason: str,
         wall_time_s: float,
         worker: str = "",
+        summary_extra: dict | None = None,
     ) -> UnitRecord:
         """Write one co-simulation unit atomically: :func:`cosim.output.save`'s files of ``walk`` (a
-        :class:`cosim.CoSimResult`, None when it did not run) and ``unit.json``."""
+        :class:`cosim.CoSimResult`, None when it did not run; ``summary_extra``: more keys of its ``summary.json``)
+        and ``unit.json``."""
 
         def write(tmp: Path) -> None:
             from cosim.output import save
 
-            save(walk, tmp)
+            save(walk, tmp, extra=summary_extra)
 
         return self._write(key, inputs, write if walk is not None else None, status, reason, wall_time_s, worker)
 
