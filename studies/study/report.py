@@ -881,14 +881,19 @@ def _cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord]
         compared = stopped[stopped["cosim_ideal_status"].fillna("") != ""]
         if len(compared):
             ideal_ok = int((compared["cosim_ideal_status"] == "completed").sum())
-            lines += [
-                "",
-                f"Of the {len(compared)} walks that stopped with an actuator FMU at some joint, {ideal_ok} complete "
-                f"{spec.cosim.steps} steps with the ideal actuator (torque = demand) at every joint: those stops are "
-                "the actuators', whose largest torque error before the stop is given above (`cosim.diagnosis`). The "
-                f"other {len(compared) - ideal_ok} stop with ideal actuators too: there the gait or the co-simulation "
-                "is the cause.",
-            ]
+            rest = len(compared) - ideal_ok
+            text = (
+                f"Of the {len(compared)} walks that stopped with an actuator FMU at some joint, {ideal_ok} "
+                f"complete {spec.cosim.steps} steps with the ideal actuator (torque = demand) at every joint: those "
+                "stops are the actuators', whose largest torque error before the stop is given above "
+                "(`cosim.diagnosis`)."
+            )
+            if rest:
+                text += (
+                    f" The other {rest} stop{'s' if rest == 1 else ''} with ideal actuators too: there the gait or "
+                    "the co-simulation is the cause."
+                )
+            lines += ["", text]
     by_key = {(w.key.case, w.key.speed): w for w in walks}
     far = table[table["cosim_vs_criterion_pct"].abs() > COSIM_DISAGREEMENT_PCT]
     if len(far):
