@@ -27,6 +27,9 @@ from .master import CoSimResult, run_cosim
 #: The span before a stop (s) over which :func:`torque_shortfall` looks: 20 communication steps at the default h,
 #: about the electric drive's and the IEHA's torque-loop settling times (fmus/README.md) and short against a phase.
 STOP_WINDOW = 0.02
+#: Unmet motoring work (J) below which :meth:`TorqueShortfall.describe` does not name the power limit: the FMUs'
+#: cumulative E_unmet carries rounding of order 1e-18 J where the limit never acted.
+UNMET_NOTED = 1e-6
 
 
 def fmu_joints(spec: ActuatorSpec) -> dict[str, str]:
@@ -69,7 +72,7 @@ class TorqueShortfall:
             f"({self.actuator}) {self.delivered:.1f} N·m delivered against {self.demand:.1f} N·m asked at "
             f"t = {self.t:.3f} s"
         )
-        if self.unmet_J > 0.0:
+        if self.unmet_J > UNMET_NOTED:
             text += f"; power limit: {self.unmet_J:.3g} J asked and not delivered"
         return text
 
@@ -142,6 +145,7 @@ def ideal_walk_summary(result: CoSimResult) -> dict | None:
 __all__ = [
     "IDEAL_WALK",
     "STOP_WINDOW",
+    "UNMET_NOTED",
     "TorqueShortfall",
     "fmu_joints",
     "ideal_counterpart",

@@ -5,6 +5,7 @@ The gaits come from the optimiser at test time (a few seconds each), never from 
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -338,6 +339,9 @@ def test_a_stopped_walk_names_its_largest_actuator_torque_error(
         assert start[f"Gamma_ref_{role + 1}"] == pytest.approx(sign * log[f"{shortfall.joint}.torque_ref"][i], abs=1e-9)
     unmet = log[f"{shortfall.joint}.E_unmet"]
     assert shortfall.unmet_J == pytest.approx(max(unmet.iloc[-1] - unmet[log["t"] < window["t"].iloc[0]].iloc[-1], 0))
+    # The power limit is named where it left work unmet, not for the FMU's rounding of E_unmet (UNMET_NOTED).
+    assert "power limit: 0.1 J asked" in dataclasses.replace(shortfall, unmet_J=0.1).describe()
+    assert "power limit" not in dataclasses.replace(shortfall, unmet_J=2e-18).describe()
     ideal = ideal_walk_summary(res)
     assert ideal is not None and ideal["status"] == "completed", ideal
     summary = save(res, tmp_path, plots=False, extra={IDEAL_WALK: ideal})
