@@ -173,7 +173,11 @@ def run(args: argparse.Namespace) -> int:
     result = run_cosim(reference, settings)
     if bar is not None:
         print(file=sys.stderr)
-    ideal = ideal_walk_summary(result) if args.compare_ideal else None
+    ideal = None
+    if args.compare_ideal and not result.completed:
+        if not args.quiet:
+            print("walking it again with the ideal actuator at every joint ...", file=sys.stderr)
+        ideal = ideal_walk_summary(result)
     summary = save(result, args.out, extra=None if ideal is None else {IDEAL_WALK: ideal})
     if args.json:
         print(json.dumps(summary, indent=2))
