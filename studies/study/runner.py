@@ -456,7 +456,15 @@ def run_cosim_unit(payload: dict) -> dict:
         from cosim.diagnosis import IDEAL_WALK, ideal_walk_summary
         from studies._git import git_commit
 
-        ideal = ideal_walk_summary(walk)  # a stopped walk: is the stop the actuators'? (cosim.diagnosis)
+        try:  # a stopped walk: is the stop the actuators'? (cosim.diagnosis)
+            ideal = ideal_walk_summary(walk)
+        except Exception as exc:  # the walk itself is kept; its diagnosis says what went wrong
+            ideal = {
+                "status": "error",
+                "reason": f"{type(exc).__name__}: {exc}",
+                "t_status_s": None,
+                "steps_completed": 0,
+            }
         return {
             "status": walk.status,
             "reason": walk.reason,
