@@ -92,11 +92,14 @@ balance uses the torque that really acted on the plant, Γ_k + c_k (ω_k − θ�
 difference between the two works per joint, W_plant − E_mech, is the coupling residual
 (:func:`cosim.energy.coupling_table`): energy the discrete coupling made or removed (the held ω, the damper's
 linearisation), reported per joint and kept below 1 % of the gross work in the tests (measured on the all-IEHA
-walk: 0.4 % at h = 1 ms, 0.25 % at 0.5 ms; the damper's own work is below 1e-4 J there).
-Measured: the all-IEHA gait-2 walk that fell at t = 10 ms now runs to t = 0.276 s at h = 1 ms, 0.5 ms and
-0.25 ms alike (the same mid-swing heel scuff, q_p2 = 0.060–0.063 rad): the coupling is converged and the fall is
-the actuator's tracking of the swing leg's small torques (fmus/README.md, limitations). The cost: two probe
-steps (four half steps) per damped FMU and step.
+walk: 0.43 % at h = 0.5 ms, 0.23 % at 0.25 ms; the damper's own work is below 1e-4 J there).
+Measured: the all-IEHA gait-2 walk that fell at t = 12, 53 and 106 ms at h = 1, 0.5 and 0.25 ms now runs to
+t = 0.278 s at h = 0.5 ms and 0.25 ms alike (the same mid-swing heel scuff, q_p2 = 0.059 rad): there the coupling is
+converged and the fall is the actuator's tracking of the swing leg's small torques (fmus/README.md, limitations).
+At h = 1 ms it falls at 0.125 s: the swing ankle's chambers' spring acts as a stiffness over more than a step
+(k h²/J ≈ 11), which a damper measured over one step does not stand in for. (The 1 ms walk reached 0.276 s too
+while the IEHA's sub-steps started from lagged line pressures, before 2026-12-15.) The cost: two probe steps per
+damped FMU and step.
 
 The ideal built-in acts at once in both. Before t = 0 the FMUs are run for ``warmup`` with the first
 demand and the initial joint rates (ramped up from rest), so that a hydraulic actuator starts pressurised, in

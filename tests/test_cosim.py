@@ -285,12 +285,14 @@ def test_ieha_balances_close_per_joint_and_for_the_robot(gait2: ReferenceGait) -
 @needs_fmus
 @pytest.mark.xfail(
     strict=True,
-    reason="the coupling is stable and converged in h (interface damper, test_ieha_at_every_joint_is_stable_with_"
-    "the_interface_damper), but the IEHA does not track the swing leg's small torques: swing knee 2.0 N·m rms "
+    reason="at h ≤ 0.5 ms the coupling is stable and converged in h (interface damper, test_ieha_at_every_joint_is_"
+    "stable_with_the_interface_damper), but the IEHA does not track the swing leg's small torques: swing knee 2.0 N·m "
+    "rms "
     "(stuck in its seal friction, 1.08 N·m, while asked 2–3.8 N·m), swing ankle 0.19 N·m rms on 0.1–0.8 N·m "
     "demands (below its seal friction, 1.57 N·m, and inside the controller's 0.79 N·m 'no torque' band where the "
-    "distributor S2 locks the vane); the foot drifts 0.078 rad and its heel scuffs the ground mid-swing at t = 0.276 s "
-    "(52 % of the swing, where the optimum clears it by 4 mm; q_p2 = 0.061 rad) at h = 1 ms and 0.5 ms alike "
+    "distributor S2 locks the vane); the foot drifts and its heel scuffs the ground mid-swing at t = 0.278 s "
+    "(53 % of the swing, where the optimum clears it by 4 mm; q_p2 = 0.059 rad) at h = 0.5 ms and 0.25 ms alike; at "
+    "1 ms the interface damper does not hold the swing ankle and the walk falls at 0.125 s "
     "(fmus/README.md, co-simulation limits)",
 )
 def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGait) -> None:
@@ -353,23 +355,33 @@ def test_a_stopped_walk_names_its_largest_actuator_torque_error(
 
 
 #: The interface damper (cosim.master, "Interface damping") on the all-IEHA walk: the fall is the actuator's, not the
-#: coupling's, when halving h moves it by less than this (s); measured 0.1 ms between h = 1 ms and 0.5 ms.
+#: coupling's, when halving h moves it by less than this (s); measured 0.3 ms between h = 0.5 ms and 0.25 ms.
 CONVERGED_FALL_TIME = 2e-3
 #: The coupling residual Σ_j (W_plant − E_mech) over the gross plant work (cosim.energy.coupling_table); measured
-#: 0.4 % at h = 1 ms, 0.25 % at 0.5 ms (first order in h: the FMUs integrate the held ω_k, the plant the trapezoid).
+#: 0.43 % at h = 0.5 ms, 0.23 % at 0.25 ms (first order in h: the FMUs integrate the given ω_k, the plant the
+#: trapezoid).
 COUPLING_RESIDUAL_TOLERANCE = 1e-2
 
 
 @needs_fmus
 def test_ieha_at_every_joint_is_stable_with_the_interface_damper(gait2: ReferenceGait) -> None:
     """Issue #7: with ω held over the step the IEHA swing ankle (seal friction T_c/ω_s = 157 N·m·s/rad near rest,
-    hydraulic spring 2β D_a²/V_c = 2.9e4 N·m/rad) on the 2.6e-3 kg·m² foot is unstable at h = 1 ms (h c/J ≈ 60): the
-    walk falls within 20 ms. With the FMU's sensitivity c = −∂τ/∂ω applied as an implicit joint damper the coupling is
-    stable; what remains is the IEHA's own tracking (the strict xfail above), the same at h = 1 ms and 0.5 ms."""
-    explicit = run_cosim(gait2, CoSimSettings(n_steps=1, actuator=ActuatorSpec("ieha"), interface_damping=False))
-    assert explicit.status != "completed" and explicit.t_status < 0.02, (explicit.status, explicit.t_status)
-    runs = {}
+    hydraulic spring 2β D_a²/V_c = 2.9e4 N·m/rad) on the 2.6e-3 kg·m² foot is unstable (h c/J ≈ 60 at h = 1 ms): the
+    walk falls within 20 ms at h = 1 ms, within 60 ms at 0.5 ms. With the FMU's sensitivity c = −∂τ/∂ω applied as an
+    implicit joint damper the coupling is stable at h = 0.5 and 0.25 ms, and what remains is the IEHA's own tracking
+    (the strict xfail above), the same at both. At h = 1 ms the damper lasts ten times longer than the explicit
+    coupling but does not hold the swing ankle: there the chambers' spring acts as a stiffness (k h²/J ≈ 11), which a
+    damper measured over one step cannot stand in for (fmus/README.md, limitations)."""
+    explicit = {}
     for h in (1e-3, 5e-4):
+        res = run_cosim(gait2, CoSimSettings(n_steps=1, h=h, actuator=ActuatorSpec("ieha"), interface_damping=False))
+        assert res.status != "completed", res.reason
+        explicit[h] = res.t_status
+    assert explicit[1e-3] < 0.02 and explicit[5e-4] < 0.06, explicit
+    damped = run_cosim(gait2, CoSimSettings(n_steps=1, actuator=ActuatorSpec("ieha")))
+    assert damped.t_status > 5 * explicit[1e-3], (damped.status, damped.reason, damped.t_status)
+    runs = {}
+    for h in (5e-4, 2.5e-4):
         res = run_cosim(gait2, CoSimSettings(n_steps=1, h=h, actuator=ActuatorSpec("ieha")))
         assert res.status in STATUSES
         assert res.t_status > 0.25, (res.status, res.reason, res.t_status)
@@ -387,7 +399,7 @@ def test_ieha_at_every_joint_is_stable_with_the_interface_damper(gait2: Referenc
         gross = robot["W_pos"] - robot["W_neg"]
         assert abs(coupling.residual.sum()) < COUPLING_RESIDUAL_TOLERANCE * gross
         runs[h] = res
-    assert runs[5e-4].t_status == pytest.approx(runs[1e-3].t_status, abs=CONVERGED_FALL_TIME)
+    assert runs[2.5e-4].t_status == pytest.approx(runs[5e-4].t_status, abs=CONVERGED_FALL_TIME)
 
 
 def test_applied_torque_adds_the_interface_damper() -> None:

@@ -318,10 +318,11 @@ def test_step_mean_torque_is_the_impulse_of_the_step(model):
     Three properties no bookkeeping slip can fake:
     - work: with ω held over the step, torque_mean·ω·h is the step's ΔE_mech (the FMU's own ∫ torque·ω dt) to
       rounding (1e-9 of the step's work scale);
-    - additivity: the same inputs over two half steps give two means whose average is the whole step's. The electric
-      drive integrates a held input exactly, independently of the step's split: to 1e-9 of the torque. The IEHA's
-      trajectory depends a little on the split (its end-of-step torques differ as much as its means, 0.16 N·m on this
-      sequence's 113 N·m range): to 0.5 % of the range;
+    - additivity: the same inputs over two half steps give two means whose average is the whole step's, to 1e-9 of the
+      torque. The electric drive integrates a held input exactly; the IEHA's sub-steps (0.1 ms) are the same either
+      way, and a step starts from the line pressures its previous sub-step ended with (fmus/ieha/config.h; until
+      2026-12-15 it started from their re-solve at the step's end state, and its torques depended on the split by up
+      to 0.16 N·m on this sequence's 113 N·m range);
     - it is not the end-of-step torque: after a jump of the demand, the electric drive's current loop rises
       monotonically over the step, so the mean lies strictly between the torques at the step's start and end."""
     rng = np.random.default_rng(SEED)
@@ -347,7 +348,7 @@ def test_step_mean_torque_is_the_impulse_of_the_step(model):
         worst_split = max(worst_split, abs(0.5 * sum(means) - mean))
         scale = max(scale, abs(mean))
     assert worst_work <= 1e-9, f"torque_mean·ω·h against ΔE_mech: {worst_work:.2e}"
-    split_tolerance = 1e-9 if model == "ElectricDrive" else 5e-3
+    split_tolerance = 1e-9
     assert worst_split <= split_tolerance * scale, f"torque_mean over h against its halves: {worst_split:.2e} N·m"
     whole.free()
     halves.free()

@@ -800,6 +800,15 @@ fmi2Status model_do_step(ModelInstance* inst, double h) {
         if (in.tau_ref * in.omega > 0.0) M(E_unmet) += fmax(0.0, (in.tau_ref - tau_mid) * in.omega) * hs;
 
         if (c.integrate) M(ctrl_I) += c.err * hs;
+        if (k + 1 < n) { /* the next sub-step starts from the lines at this one's end state, as the next step does */
+            Network end;
+            double ye[NNODES];
+            unsigned relief, anticav;
+            Control ce;
+            (void)me_lines(inst, &in, &end, ye, &relief, &anticav, &ce);
+            pA = ye[NA];
+            pB = ye[NB];
+        }
     }
     M(P_el) = (M(E_el) - E_el0) / h;
     M(distributor) = distributor_of(inst, M(spool));
