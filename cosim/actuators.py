@@ -131,6 +131,10 @@ class ActuatorSpec:
     joints: dict[str, str] | None = None
     mode_inputs: dict[str, int] | None = None
 
+    def name_for(self, kind: str) -> str:
+        """The actuator (a name or an FMU path) at the joints of ``kind`` (``"ankle"``, ``"knee"``, ``"hip"``)."""
+        return (self.joints or {}).get(kind, self.name)
+
     def resolve(self, name: str | None = None) -> Path | None:
         """The FMU path of ``name`` (default: :attr:`name`), None for the ideal actuator; a clear error
         when the file is missing."""
@@ -454,7 +458,7 @@ def make_actuators(spec: ActuatorSpec, start_time: float = 0.0) -> tuple[list, l
     try:
         for joint in PHYSICAL_JOINTS:
             kind = JOINT_KIND[joint]
-            name = choice.get(kind, spec.name)
+            name = spec.name_for(kind)
             path = spec.resolve(name)
             if path is None:
                 acts.append(IdealActuator(joint))

@@ -34,7 +34,7 @@ UNMET_NOTED = 1e-6
 
 def fmu_joints(spec: ActuatorSpec) -> dict[str, str]:
     """Physical joint → actuator name, for the joints that are not the ideal actuator."""
-    chosen = {joint: (spec.joints or {}).get(JOINT_KIND[joint], spec.name) for joint in PHYSICAL_JOINTS}
+    chosen = {joint: spec.name_for(JOINT_KIND[joint]) for joint in PHYSICAL_JOINTS}
     return {joint: name for joint, name in chosen.items() if name != "ideal"}
 
 

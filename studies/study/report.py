@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cosim.actuators import JOINT_KIND
 from cosim.diagnosis import IDEAL_WALK, STOP_WINDOW, TorqueShortfall
 from cosim.energy import balance_failure
 from studies.gait.result import GaitResult
@@ -816,10 +817,9 @@ def _stop_diagnosis(spec: StudySpec, row) -> str:
     assert spec.cosim is not None
     text = ""
     if isinstance(row.cosim_shortfall_joint, str) and row.cosim_shortfall_joint:
-        kind = row.cosim_shortfall_joint.split("_")[1]
         shortfall = TorqueShortfall(
             row.cosim_shortfall_joint,
-            dict(spec.cosim.joints).get(kind, spec.cosim.actuator),
+            spec.cosim.actuator_spec().name_for(JOINT_KIND[row.cosim_shortfall_joint]),
             row.cosim_shortfall_t_s,
             row.cosim_shortfall_demand_Nm,
             row.cosim_shortfall_delivered_Nm,
