@@ -92,7 +92,7 @@ def torque_shortfall(result: CoSimResult, window: float = STOP_WINDOW) -> Torque
         return None
     t = log["t"].to_numpy()
     ends = np.flatnonzero(t[1:] >= result.t_status - window - 1e-12) + 1  # rows that end a step in the window
-    lookahead = result.settings.coupling == "lookahead"
+    lookahead = result.coupling == "lookahead"  # the master's own choice (an FMU without FMU states: delayed)
     best: TorqueShortfall | None = None
     for joint, name in joints.items():
         mean = f"{joint}.{STEP_MEAN_TORQUE}"

@@ -442,6 +442,8 @@ class CoSimResult:
         wall_time_s: wall time of the walk.
         start_level_m: how far (m) the start state's leaving foot was raised onto the ground, within the optimiser's
             tolerance (``multibody.exudyn_simulation.START_LEVEL_TOLERANCE``); 0 where it was not below it.
+        coupling: the coupling the walk used, ``"lookahead"`` or ``"delayed"`` (:attr:`CoSimSettings.coupling`, or
+            ``"delayed"`` where an FMU cannot save its state); empty with the ideal actuator at every joint.
     """
 
     status: str
@@ -459,6 +461,7 @@ class CoSimResult:
     messages: dict[str, list[tuple[str, str]]]
     wall_time_s: float
     start_level_m: float = 0.0
+    coupling: str = ""
 
     @property
     def completed(self) -> bool:
@@ -1186,6 +1189,7 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
         messages=messages,
         wall_time_s=time.perf_counter() - start,
         start_level_m=float(getattr(walk, "start_level", 0.0)) if walk is not None else 0.0,
+        coupling="" if law.ideal else ("lookahead" if law.lookahead else "delayed"),
     )
 
 

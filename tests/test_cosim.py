@@ -354,6 +354,30 @@ def test_a_stopped_walk_names_its_largest_actuator_torque_error(
     assert fall.status != "completed" and torque_shortfall(fall) is None and ideal_walk_summary(fall) is None
 
 
+@needs_fmus
+def test_torque_shortfall_follows_the_coupling_the_walk_used(gait2: ReferenceGait, monkeypatch) -> None:
+    """An FMU that cannot save its state gets the delayed coupling whatever CoSimSettings.coupling says (its torque at a
+    step's start acts over the step): the walk records that choice (CoSimResult.coupling), and torque_shortfall takes
+    the delivered torque from the log's row before, not the step mean."""
+    from cosim.actuators import FMUActuator
+
+    init = FMUActuator.__init__
+
+    def without_states(self, *args, **kwargs) -> None:
+        init(self, *args, **kwargs)
+        self.can_rollback = False
+
+    monkeypatch.setattr(FMUActuator, "__init__", without_states)
+    res = run_cosim(gait2, CoSimSettings(n_steps=1, actuator=ActuatorSpec("electric"), check_contacts=False))
+    assert res.settings.coupling == "lookahead" and res.coupling == "delayed"
+    stopped = dataclasses.replace(res, status="fall", t_status=float(res.actuator_log["t"].iloc[-1]))
+    shortfall = torque_shortfall(stopped)
+    log = stopped.actuator_log
+    i = int(np.flatnonzero(np.isclose(log["t"], shortfall.t, rtol=0, atol=1e-12))[-1])
+    assert shortfall.delivered == log[f"{shortfall.joint}.torque"].iloc[i - 1]
+    assert shortfall.demand == log[f"{shortfall.joint}.torque_ref"].iloc[i]
+
+
 #: The interface damper (cosim.master, "Interface damping") on the all-IEHA walk: the fall is the actuator's, not the
 #: coupling's, when halving h moves it by less than this (s); measured 0.3 ms between h = 0.5 ms and 0.25 ms.
 CONVERGED_FALL_TIME = 2e-3
