@@ -24,8 +24,9 @@ Ground-contact validity is checked on every sample and every impact, with the co
 Exudyn's constraint multipliers:
 
 * normal reaction > 0 on every foot in contact (4.17); friction cone |R_x| ≤ μ R_y (4.19), μ = ``params.mu``;
-* ZMP inside the support: −l_p ≤ ZMP ≤ L_p − l_p from the stance ankle in single support (4.18),
-  between toe 2 and heel 1 in double support;
+* ZMP inside the support: −l_p ≤ ZMP ≤ L_p − l_p from the stance ankle in single support (4.18), to the
+  optimiser's own tolerance on its scaled row (:data:`ZMP_ROW_TOLERANCE`), between toe 2 and heel 1 in double
+  support (to :data:`ZMP_EDGE_TOLERANCE`);
 * impacts: normal impulses > 0 inside the friction cone (4.21), the impulse's centre of pressure under
   a flat landing foot (4.22), the foot that leaves the ground leaves upward (4.23);
 * swing points above the ground (4.20): a watched point reaching the ground ends the phase.
@@ -128,6 +129,15 @@ _E = leg_exchange_matrix("general")
 #: quotient. An optimum whose ZMP sits on the heel edge at a leg exchange ((4.18) active) was walked with its ZMP
 #: 1.5e-14 m past the heel there and stopped (chapter 5, gait 1, D at 1.1 m/s); a real excursion is µm and more.
 ZMP_EDGE_TOLERANCE = 1e-9
+#: In single support the walk accepts the ZMP where the gait optimiser accepts it: its scaled (4.18) row
+#: (ZMP + l_p)(L_p − l_p − ZMP) R1y² / (w L_p)² (``studies.gait.single_support_gait.flat_foot_conditions``) down to
+#: −``feasibility_tolerance`` = −1e-5 (``studies.gait.optimize.OptimizerSettings``; a test ties the two), as
+#: :data:`START_LEVEL_TOLERANCE` does for the landing height. Under the robot's weight that is 1e-5 L_p ≈ 2 µm past
+#: an edge. The optima sit on that tolerance where (4.18) is active: chapter 5's gait-2 C1 and C2 at 1.4 m/s were walked
+#: by ideal actuators with the ZMP 1.4–1.9 µm past the heel and stopped at the 1 nm edge tolerance that was the only
+#: check until COSIM format 34. Double support keeps the 1 nm edge check (the optimiser has no ZMP row there: its
+#: ZMP lies between the feet while both normal reactions push).
+ZMP_ROW_TOLERANCE = 1e-5
 #: A single-support start whose leaving foot (foot 2) lies below the ground by at most this (m) is levelled onto it
 #: (:meth:`_Walk.level_start`). The gait optimiser accepts its equality "swing foot on the ground at landing" to
 #: ``feasibility_tolerance`` × ``Scales.length`` = 1e-5 × 0.1 m (studies.gait.optimize, studies.gait.tuning; a test
@@ -419,9 +429,13 @@ class _Walk:
             bad.append((outside, reason))
             return outside
 
-        def zmp_within(rear: float, front: float, support_text: str, edges: tuple[str, str]) -> None:
-            """(4.18): the ZMP in [rear, front], to ZMP_EDGE_TOLERANCE."""
+        def zmp_within(rear: float, front: float, support_text: str, edges: tuple[str, str], scaled: bool) -> None:
+            """(4.18): the ZMP in [rear, front], to ZMP_EDGE_TOLERANCE; with ``scaled``, to the optimiser's
+            tolerance on its scaled row (ZMP_ROW_TOLERANCE)."""
             outside = (zmp < rear - ZMP_EDGE_TOLERANCE) | (zmp > front + ZMP_EDGE_TOLERANCE)
+            if scaled:
+                row = (zmp - rear) * (front - zmp) * (r1[:, 1] / (p.weight * (front - rear))) ** 2
+                outside &= row < -ZMP_ROW_TOLERANCE
             bad.append(
                 (outside, lambda k: f"ZMP outside {support_text}: {_past_edge(zmp[k], rear, front, edges)} (4.18)")
             )
@@ -442,12 +456,15 @@ class _Walk:
                 p.toe_length,
                 f"the stance foot [−l_p, L_p − l_p] = [{-p.l_p:.4f}, {p.toe_length:.4f}] m",
                 ("heel", "toe"),
+                scaled=True,
             )
         else:
             r2 = forces["R2"]
             lift_off("R2", "rear-toe", r2)
             cone("R2", "rear-toe", r2)
-            zmp_within(toe_x, 0.0, f"the support [toe 2, heel 1] = [{toe_x:.4f}, 0] m", ("toe 2", "heel 1"))
+            zmp_within(
+                toe_x, 0.0, f"the support [toe 2, heel 1] = [{toe_x:.4f}, 0] m", ("toe 2", "heel 1"), scaled=False
+            )
         first = -1
         for mask, reason in bad:
             hits = np.flatnonzero(mask)

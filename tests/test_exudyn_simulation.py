@@ -809,25 +809,54 @@ def test_a_toe_that_stops_right_after_a_sample_is_located_without_a_solver_failu
 
 
 def test_a_zmp_on_the_edge_to_rounding_is_on_it_and_a_micrometre_past_it_is_named() -> None:
-    """(4.18) with ZMP_EDGE_TOLERANCE (1 nm): a ZMP past the heel by its quotient's rounding (1.5e-14 m, as walked in
-    chapter 5's gait-1 D at 1.1 m/s) or by half the tolerance is on the edge; 2 µm past it is a violation whose reason
-    gives the ZMP and its distance past the heel."""
+    """(4.18) in double support, with ZMP_EDGE_TOLERANCE (1 nm): a ZMP past heel 1 by its quotient's rounding
+    (1.5e-14 m, as walked in chapter 5's gait-1 D at 1.1 m/s) or by half the tolerance is on the edge; 2 µm past it
+    is a violation whose reason gives the ZMP and its distance past the heel."""
     from types import SimpleNamespace
 
     from multibody import HYDROID
     from multibody.exudyn_simulation import ZMP_EDGE_TOLERANCE, _Walk
 
     walk = _Walk(WalkSettings(), HYDROID, None, None)
-    heel = -HYDROID.l_p
+    heel, toe2 = 0.0, -0.3
     rec = SimpleNamespace(t=np.array([0.0, 1e-3, 2e-3]), contact_event=None)
-    forces = {"R1": np.tile([0.0, 300.0], (3, 1))}
-    on_edge = np.array([heel + 0.01, heel - 1.5e-14, heel - 0.5 * ZMP_EDGE_TOLERANCE])
-    assert walk.check_samples("single", rec, forces | {"zmp": on_edge}, toe_x=0.0) == -1 and not walk.violations
+    forces = {"R1": np.tile([0.0, 300.0], (3, 1)), "R2": np.tile([0.0, 300.0], (3, 1))}
+    on_edge = np.array([heel - 0.01, heel + 1.5e-14, heel + 0.5 * ZMP_EDGE_TOLERANCE])
+    assert walk.check_samples("double", rec, forces | {"zmp": on_edge}, toe_x=toe2) == -1 and not walk.violations
     past = on_edge.copy()
-    past[2] = heel - 2e-6
-    assert walk.check_samples("single", rec, forces | {"zmp": past}, toe_x=0.0) == 2
+    past[2] = heel + 2e-6
+    assert walk.check_samples("double", rec, forces | {"zmp": past}, toe_x=toe2) == 2
     assert walk.violations[-1].t == 2e-3
-    assert walk.violations[-1].reason.endswith(f"x = {past[2]:.4f} m, 0.002 mm past the heel (4.18)")
+    assert walk.violations[-1].reason.endswith(f"x = {past[2]:.4f} m, 0.002 mm past the heel 1 (4.18)")
+
+
+def test_the_walk_accepts_the_single_support_zmp_where_the_optimiser_accepts_it() -> None:
+    """(4.18) in single support: the walk stops where the optimiser's own scaled row (ZMP + l_p)(L_p − l_p − ZMP)
+    R1y² / (w L_p)² (flat_foot_conditions, the same function) is below −feasibility_tolerance, no sooner: under the
+    robot's weight 1.9 µm past the heel is accepted (ch5-gait2 C2 at 1.4 m/s was walked so by ideal actuators),
+    2.2 µm is not; under half the weight the accepted distance is four times longer (the row goes with R1y²)."""
+    from types import SimpleNamespace
+
+    from multibody import HYDROID
+    from multibody.exudyn_simulation import ZMP_ROW_TOLERANCE, _Walk
+    from studies.gait.optimize import OptimizerSettings
+    from studies.gait.single_support_gait import flat_foot_conditions
+
+    assert OptimizerSettings().feasibility_tolerance == ZMP_ROW_TOLERANCE
+    p, heel = HYDROID, -HYDROID.l_p
+    limit = ZMP_ROW_TOLERANCE * p.L_p  # m past an edge at R1y = w, to first order
+    rec = SimpleNamespace(t=np.array([0.0, 1e-3, 2e-3]), contact_event=None)
+    for load, factor in ((p.weight, 1.0), (0.5 * p.weight, 4.0)):
+        walk = _Walk(WalkSettings(), p, None, None)
+        r1 = np.tile([0.0, load], (3, 1))
+        zmp = np.array([heel + 0.01, heel - 0.95 * factor * limit, heel - 1.05 * factor * limit])
+        rows = dict(flat_foot_conditions(p, r1, zmp * r1[:, 1]))["ZMP in the foot (4.18)"]
+        assert rows[1] > -ZMP_ROW_TOLERANCE > rows[2]
+        assert walk.check_samples("single", rec, {"R1": r1, "zmp": zmp}, toe_x=0.0) == 2
+        assert walk.violations[-1].reason.endswith(f"{1e3 * 1.05 * factor * limit:.3g} mm past the heel (4.18)")
+        toe_past = np.array([0.0, p.toe_length + 0.95 * factor * limit, 0.0])
+        assert walk.check_samples("single", rec, {"R1": r1, "zmp": toe_past}, toe_x=0.0) == -1
+    assert limit == pytest.approx(2.07e-6)
 
 
 def test_a_start_with_the_leaving_foot_a_rounding_in_the_ground_is_levelled_onto_it(biped: Biped) -> None:

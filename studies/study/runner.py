@@ -99,7 +99,9 @@ UNIT_FORMAT = 1
 #: 32: the step-mean joints' rate prediction starts at a phase's second step (the first acts at once).
 #: 33: a walk's summary.json has its torque_shortfall and, when it stopped with an FMU at some joint, the status of
 #:     the same walk with the ideal actuator at every joint (cosim.diagnosis); the walk itself is unchanged.
-COSIM_FORMAT = 33
+#: 34: in single support the walk accepts the ZMP to the optimiser's tolerance on its scaled (4.18) row
+#:     (multibody.exudyn_simulation.ZMP_ROW_TOLERANCE; about 2 µm past an edge under the robot's weight).
+COSIM_FORMAT = 34
 
 
 @dataclass
