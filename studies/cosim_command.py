@@ -98,8 +98,8 @@ def reference_gait(result, storage: bool | None = None):
     """
     from cosim import ReferenceGait
 
-    if not result.ok:
-        raise ValueError(f"the gait is not optimal ({result.status}: {result.message}); nothing to walk")
+    if not result.is_gait:
+        raise ValueError(f"the result is not a gait ({result.status}: {result.message}); nothing to walk")
     locked = result.knee_lock_angle is not None
     storage = (result.objective == "storage") if storage is None else bool(storage)
     return ReferenceGait.from_trajectory(

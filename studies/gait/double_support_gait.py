@@ -78,6 +78,7 @@ from multibody.support_dynamics import double_support_terms, optimal_r2x, zmp_mo
 
 from .cases import CaseOptions
 from .criteria import Criteria, compute_criteria, peak_power_cost, smooth_abs
+from .design import DesignAxis, nominal_values
 from .layout import Block, ParameterLayout
 from .result import COORDINATES
 from .single_support_gait import (
@@ -616,45 +617,89 @@ class DoubleSupportGait:
         """D₀ (m) walked per step for the default guess: clip(0.3 + 0.25 v, 0.35, 0.75) (an assumption)."""
         return float(np.clip(0.3 + 0.25 * self.speed, 0.35, 0.75))
 
-    def default_guess(self, step_length: float | None = None, crouch: float = 0.97) -> np.ndarray:
-        """A documented start: a kinematically consistent step from the inverse geometric model (annex B).
+    def design_axes(self) -> tuple[DesignAxis, ...]:
+        """The physical quantities a start is drawn over (:mod:`studies.gait.design`), nominal = the default guess.
+
+        Ranges: step lengths and postures of a walk; the double-support share over its bounds; K over
+        [0, k_max]; β over its bounds (nominal: the free-knee guess' mean stance knee, see :meth:`design_point`).
+        """
+        case = self.case
+        axes = [
+            DesignAxis("step_length", 0.3, 0.95, self.nominal_step_length(), "m", "D, walked per step"),
+            DesignAxis("crouch", 0.88, 1.0, 0.97, "1", "hip height / the legs' reach (knees bent)"),
+            DesignAxis("ds_fraction", *self.FRACTION_BOUNDS, self.GUESS_FRACTION, "1", "f = T_ds / T"),
+            DesignAxis("contact_angle", 0.0, 0.5, self.GUESS_CONTACT_ANGLE, "rad", "swing foot toe-up at heel contact"),
+            DesignAxis("toe_off_angle", -0.6, 0.0, self.GUESS_TOE_OFF_ANGLE, "rad", "rear foot heel-up at toe impact"),
+            DesignAxis("torso_lean", -0.2, 0.2, 0.0, "rad", "q5 at the toe impact and the heel contact"),
+            DesignAxis("via_torso", -0.3, 0.3, 0.0, "rad", "q5 at mid-single-support"),
+        ]
+        if case.optimise_stiffness:
+            axes.append(DesignAxis("K", 0.0, case.k_max, 0.0, "N·m/rad", "spring stiffness"))
+        if case.optimise_knee_angle:
+            axes.append(DesignAxis("beta", 0.0, 1.2, self._free_knee_beta(None), "rad", "knee lock angle β"))
+        return tuple(axes)
+
+    def _free_knee_beta(self, values: dict[str, float] | None) -> float:
+        """β₀: the mean stance-knee angle of the free-knee design point of ``values`` (nominal: None) at the two
+        instants the knee locks at."""
+        free = DoubleSupportGait(self.speed, CaseOptions(), "torque", self.biped, r2x_closed_form=True)
+        axes = free.design_axes()
+        point = nominal_values(axes) if values is None else {a.name: values[a.name] for a in axes}
+        named = free.layout.named(free.design_point(point))
+        return 0.5 * (named["ds_q2"] - named["ds_q1"] + named["ss_q2"] - named["ss_q1"])
+
+    def default_guess(self, step_length: float | None = None, crouch: float | None = None) -> np.ndarray:
+        """The documented start: the design point at the nominal values (:meth:`design_axes`, :meth:`design_point`),
+        optionally with another step length D₀ or crouch."""
+        values = nominal_values(self.design_axes())
+        if step_length is not None:
+            values["step_length"] = step_length
+        if crouch is not None:
+            values["crouch"] = crouch
+        if self.case.optimise_knee_angle and (step_length is not None or crouch is not None):
+            values["beta"] = self._free_knee_beta(values)
+        return self.design_point(values)
+
+    def design_point(self, values: dict[str, float]) -> np.ndarray:
+        """A kinematically consistent step from the inverse geometric model (annex B) for one design point.
 
         The hip at ``crouch`` × the height the legs reach
         (gait 3 bends the knees :attr:`GUESS_CROUCH_SCALE` as much as gaits 1/2; with the knee locked
-        the stance leg sets the height with its knee at β, β₀ = the mean stance knee of the free-knee
-        guess at the toe impact and the heel contact); D₀ walked per step
-        (:meth:`nominal_step_length`), f₀ = :attr:`GUESS_FRACTION`:
+        the stance leg sets the height with its knee at β); D walked per step, f = ``ds_fraction``:
 
-        * heel contact: stance foot flat, swing heel D₀ − l_p ahead of ankle 1, swing foot toe-up
-          :attr:`GUESS_CONTACT_ANGLE`, hip v·T_ss / 2 ahead of ankle 1 (so that the stance leg is
+        * heel contact: stance foot flat, swing heel D − l_p ahead of ankle 1, swing foot toe-up
+          ``contact_angle``, hip v·T_ss / 2 ahead of ankle 1 (so that the stance leg is
           upright at mid-single-support, where the via-point q_int has it);
         * toe impact: the hip v·T_ds further, front foot flat, rear foot heel-up
-          :attr:`GUESS_TOE_OFF_ANGLE` on its toe at (−d, 0), d = D₀ − L_p;
+          ``toe_off_angle`` on its toe at (−d, 0), d = D − L_p;
         * rates at both instants: the configuration differentiated (central differences of the
           inverse geometric model) along that motion, the hip moving like an inverted pendulum on the
           flat foot (horizontal speed v) and the feet turning at constant rate through the double
           support (front foot from the contact angle to flat, rear foot from flat to toe-off);
-        * via torso angle 0; R2x 0; K₀ = 0 (the first start of a spring case is the basic one);
-          peak powers just above the guess' own.
+        * torso at ``torso_lean`` at both instants, still; via torso angle ``via_torso``; R2x 0; K; peak powers
+          just above the motion's own.
+
+        The default guess (:meth:`default_guess`) is this at the nominal values: D₀ = :meth:`nominal_step_length`,
+        f₀ = :attr:`GUESS_FRACTION`, the angles :attr:`GUESS_CONTACT_ANGLE` and :attr:`GUESS_TOE_OFF_ANGLE`,
+        torso upright, K₀ = 0 (the first start of a spring case is the basic one).
         """
         from multibody.inverse_geometry import two_link
 
         p, case, layout = self.biped.params, self.case, self.layout
-        crouch = 1.0 - (1.0 - crouch) * self.GUESS_CROUCH_SCALE
-        big_d = step_length if step_length is not None else self.nominal_step_length()
+        crouch = 1.0 - (1.0 - values["crouch"]) * self.GUESS_CROUCH_SCALE
+        big_d = values["step_length"]
         gap = big_d - p.L_p
         v = self.speed
         duration = big_d / v
-        t_ds = self.GUESS_FRACTION * duration
-        a_c, a_t = self.GUESS_CONTACT_ANGLE, self.GUESS_TOE_OFF_ANGLE
+        fraction = values["ds_fraction"]
+        t_ds = fraction * duration
+        a_c, a_t = values["contact_angle"], values["toe_off_angle"]
+        torso = values["torso_lean"]
         beta = 0.0
         if case.knee_angle is not None:
             beta = case.knee_angle
         elif case.knee_locked:
-            # β₀: the mean stance-knee angle of the free-knee guess at the two instants it locks at.
-            free = DoubleSupportGait(self.speed, CaseOptions(), "torque", self.biped, r2x_closed_form=True)
-            named = free.layout.named(free.default_guess(step_length, crouch / 1.0))
-            beta = 0.5 * (named["ds_q2"] - named["ds_q1"] + named["ss_q2"] - named["ss_q1"])
+            beta = values["beta"]
         reach = 0.999 * (p.l1 + p.l2)
         # Capped at ``reach``: with β = 0 (C2 at a straight knee) the exact length puts the hip at the
         # straight leg's reach, where the guess' differentiated inverse geometry has no solution.
@@ -731,32 +776,32 @@ class DoubleSupportGait:
         dq_t = (toe_off(eps) - toe_off(-eps)) / (2 * eps)  # [q1, q2, q3, q4]
         dqp1_t = -a_c / t_ds
         if case.knee_locked:
-            ss_end = [a_c, q_c[1], q_c[3], q_c[4], 0.0] + ([beta] if case.optimise_knee_angle else [])
+            ss_end = [a_c, q_c[1], q_c[3], q_c[4], torso] + ([beta] if case.optimise_knee_angle else [])
             ss_vel = [dq_c[1], dq_c[3], 0.0]
-            ds_end = [q_t[0], q_t[2], 0.0]
+            ds_end = [q_t[0], q_t[2], torso]
             ds_vel = [dqp1_t, dq_t[0], dq_t[2], 0.0]
         else:
-            ss_end = [a_c, q_c[1], q_c[2], q_c[3], q_c[4], 0.0]
+            ss_end = [a_c, q_c[1], q_c[2], q_c[3], q_c[4], torso]
             ss_vel = [dq_c[1], dq_c[2], dq_c[3], 0.0]
-            ds_end = [q_t[0], q_t[1], q_t[2], 0.0]
+            ds_end = [q_t[0], q_t[1], q_t[2], torso]
             ds_vel = [dqp1_t, dq_t[0], dq_t[1], dq_t[2], 0.0]
-        values: dict[str, np.ndarray] = {
+        blocks: dict[str, np.ndarray] = {
             "ds_end": np.array(ds_end),
             "ds_velocity": np.array(ds_vel),
             "ss_end": np.array(ss_end),
             "ss_velocity": np.array(ss_vel),
-            "via": np.array([0.0]),
-            "timing": np.array([self.GUESS_FRACTION]),
+            "via": np.array([values["via_torso"]]),
+            "timing": np.array([fraction]),
         }
         if layout.has("stiffness"):
-            values["stiffness"] = np.array([0.0])
+            blocks["stiffness"] = np.array([values["K"] / self.scales.stiffness])
         if layout.has("r2x"):
-            values["r2x"] = np.zeros(4)
+            blocks["r2x"] = np.zeros(4)
         if layout.has("peak_power"):
             n_peak = len(layout.get(np.zeros(layout.size), "peak_power"))
-            values["peak_power"] = np.zeros(n_peak)
-            return self.with_motion_peaks(np.clip(layout.pack(values), layout.lower, layout.upper))
-        return np.clip(layout.pack(values), layout.lower, layout.upper)
+            blocks["peak_power"] = np.zeros(n_peak)
+            return self.with_motion_peaks(np.clip(layout.pack(blocks), layout.lower, layout.upper))
+        return np.clip(layout.pack(blocks), layout.lower, layout.upper)
 
     def with_motion_peaks(self, x: np.ndarray, n_grid: int = 21) -> np.ndarray:
         """``x`` with its peak-power variables just above its motion's own: 1.1 × the sampled peak + 1 W

@@ -51,15 +51,38 @@ jax.config.update("jax_enable_x64", True)
 AUXILIARY_GROUPS: frozenset[str] = frozenset({"peak power epigraph"})
 
 
+#: Start designs of :func:`optimize_gait`: the space-filling design over the gait's physical quantities
+#: (:mod:`studies.gait.design`), or the plain multi-start of Gaussian variations of the default guess.
+DESIGNS: tuple[str, ...] = ("space-filling", "perturbed")
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 @dataclass(frozen=True)
 class OptimizerSettings:
-    """Options of :func:`optimize_gait`.
+    """Options of :func:`optimize_gait`: the search budget, then the local solver's.
+
+    The defaults were chosen from measurements (``benchmarks/global_search.md``): they reach the best optimum
+    known at every benchmarked point with every seed tried.
 
     Attributes:
+        starts: the starts of the design, the documented default guess first.
+        design: one of :data:`DESIGNS`; ``"space-filling"`` draws starts 1.. from a scrambled Sobol design over
+            the gait's physical quantities (:mod:`studies.gait.design`), ``"perturbed"`` the plain multi-start of
+            Gaussian variations of the default guess (:func:`starting_points`).
+        seed: seed of the design's scramble and of the hops.
+        hops: basin hopping (:mod:`studies.gait.search`) stops after this many hops in a row that do not improve
+            on the best optimum; 0: no hopping.
+        hop_scale: a hop moves each parameter by a Gaussian of this × its block's spread.
+        time_limit: seconds after which the search stops with the best point so far (status ``cut_short``);
+            None: no limit. Checked between local solves.
+        continuation: speeds (m/s) to continue from: the search runs there first, and its optimum is carried to
+            this speed in steps of ``continuation_step`` (one local solve per step); the result is one more start.
+        continuation_step: the speed step of a continuation (m/s).
         n_grid: samples of the optimisation grid over one step (constraints are imposed there).
         check_refinement: the fine re-check grid has ``check_refinement × (n_grid − 1) + 1`` samples.
-        starts: number of seeded starts (the first is the documented default guess).
-        seed: seed of the start perturbations.
         max_iterations: SLSQP iteration cap per start.
         ftol: SLSQP's objective tolerance.
         feasibility_tolerance: largest accepted violation on the fine grid, in scaled units.
@@ -78,10 +101,16 @@ class OptimizerSettings:
             3e-4 (scaled) between its points; on 81 points 1.0 m/s is optimal.
     """
 
+    starts: int = 32
+    design: str = "space-filling"
+    seed: int = 0
+    hops: int = 16
+    hop_scale: float = 3.0
+    time_limit: float | None = None
+    continuation: tuple[float, ...] = ()
+    continuation_step: float = 0.1
     n_grid: int = 41
     check_refinement: int = 4
-    starts: int = 4
-    seed: int = 0
     max_iterations: int = 400
     ftol: float = 1e-9
     feasibility_tolerance: float = 1e-5
@@ -91,19 +120,31 @@ class OptimizerSettings:
     grid_refinements: int = 0
 
     def __post_init__(self) -> None:
-        if self.n_grid < 5:
-            raise ValueError(f"n_grid must be ≥ 5, got {self.n_grid}")
-        if self.check_refinement < 1:
-            raise ValueError(f"check_refinement must be ≥ 1, got {self.check_refinement}")
-        if self.starts < 1:
-            raise ValueError(f"starts must be ≥ 1, got {self.starts}")
-        if self.restarts < 0:
-            raise ValueError(f"restarts must be ≥ 0, got {self.restarts}")
-        if self.max_iterations < 1:
-            raise ValueError(f"max_iterations must be ≥ 1, got {self.max_iterations}")
+        for name, least in (("starts", 1), ("hops", 0), ("n_grid", 5), ("check_refinement", 1), ("restarts", 0)):
+            value = getattr(self, name)
+            if not _is_int(value) or value < least:
+                raise ValueError(f"{name} must be an integer ≥ {least}, got {value!r}")
+        if not _is_int(self.max_iterations) or self.max_iterations < 1:
+            raise ValueError(f"max_iterations must be an integer ≥ 1, got {self.max_iterations!r}")
+        if not _is_int(self.seed) or self.seed < 0:
+            raise ValueError(f"seed must be an integer ≥ 0, got {self.seed!r}")
+        if self.design not in DESIGNS:
+            raise ValueError(f"design must be one of {', '.join(DESIGNS)}; got {self.design!r}")
+        if not (isinstance(self.hop_scale, (int, float)) and math.isfinite(self.hop_scale) and self.hop_scale > 0):
+            raise ValueError(f"hop_scale must be a positive number, got {self.hop_scale!r}")
+        if self.time_limit is not None and not (
+            isinstance(self.time_limit, (int, float)) and math.isfinite(self.time_limit) and self.time_limit > 0
+        ):
+            raise ValueError(f"time_limit must be a positive number of seconds (or None), got {self.time_limit!r}")
+        speeds = tuple(self.continuation)
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in speeds):
+            raise ValueError(f"continuation must be positive speeds (m/s), got {self.continuation!r}")
+        object.__setattr__(self, "continuation", tuple(float(v) for v in speeds))
+        if not (math.isfinite(self.continuation_step) and self.continuation_step > 0):
+            raise ValueError(f"continuation_step must be a positive speed (m/s), got {self.continuation_step!r}")
         if not (self.feasibility_tolerance > 0 and self.margin >= 0):
             raise ValueError("feasibility_tolerance must be > 0 and margin ≥ 0")
-        if not (isinstance(self.grid_refinements, int) and 0 <= self.grid_refinements <= 3):
+        if not (_is_int(self.grid_refinements) and 0 <= self.grid_refinements <= 3):
             raise ValueError(f"grid_refinements must be an integer in [0, 3], got {self.grid_refinements!r}")
 
 
@@ -369,67 +410,10 @@ class CompiledProblem:
         return worst, worst_name, violated
 
 
-def _leg_length(biped: Biped, knee: float) -> float:
-    p = biped.params
-    return math.sqrt(p.l1**2 + p.l2**2 + 2 * p.l1 * p.l2 * math.cos(knee))
-
-
-def default_guess(problem: GaitProblem, step_length: float | None = None, crouch: float = 0.97) -> np.ndarray:
-    """The documented initial guess: a symmetric step from the inverse geometric model.
-
-    Gait 3: :meth:`DoubleSupportGait.default_guess`. Gaits 1/2:
-
-    * end configuration: both feet flat (annex B.1), the hip midway between the ankles at
-      ``crouch`` × the height a straight leg would reach (knees slightly bent), torso upright;
-      with the knee locked, both knees at β (β₀ = 0.15 rad when optimised), the hip at the height
-      the locked legs reach;
-    * step length d₀ = clip(0.25 + 0.25 v, 0.2, 0.55) m;
-    * end velocities: the legs rotate forward at −v / (l1 + l2) (model.md §9), torso and foot still;
-    * via-point: stance leg upright under the hip, swing thigh forward 0.1 rad, swing knee bent 0.5 rad;
-    * springs: K₀ = 0, so that the first start of a spring case is the basic case's start (the other
-      starts draw K); peak-power variables just above the guess' own peaks.
-    """
-    if not isinstance(problem, SingleSupportGait):
-        return problem.default_guess(step_length, crouch)
-    biped, case, layout = problem.biped, problem.case, problem.layout
-    v = problem.speed
-    d = step_length if step_length is not None else float(np.clip(0.25 + 0.25 * v, 0.2, 0.55))
-    rate = -v / (biped.params.l1 + biped.params.l2)
-    values: dict[str, np.ndarray] = {}
-    if case.knee_locked:
-        beta = case.knee_angle if case.knee_angle is not None else 0.15
-        height = math.sqrt(max(_leg_length(biped, beta) ** 2 - (d / 2) ** 2, 0.01))
-        q = biped.flat_feet_configuration(d / 2, height, 0.0, d)[0]
-        end = [q[1], q[4], q[5]] + ([beta] if case.optimise_knee_angle else [])
-    else:
-        beta = 0.0
-        height = crouch * math.sqrt(max(_leg_length(biped, 0.0) ** 2 - (d / 2) ** 2, 0.01))
-        q = biped.flat_feet_configuration(d / 2, height, 0.0, d)[0]
-        end = list(q[1:])
-    values["end"] = np.array(end)
-    if problem.gait == 2:
-        full = {"q_p2": 0.0, "q1": rate, "q2": rate, "q3": rate, "q4": rate, "q5": 0.0}
-        keys = ["q_p2", "q1", "q3", "q4", "q5"] if case.knee_locked else list(full)
-    else:
-        full = {"q1": rate, "q2": rate, "q5": 0.0}
-        keys = ["q1", "q5"] if case.knee_locked else list(full)
-    values["velocity"] = np.array([full[k] for k in keys])
-    via = {"q_p2": 0.0, "q1": -beta / 2, "q2": beta / 2, "q3": 0.1, "q4": -0.4, "q5": 0.0}
-    keys = ["q_p2", "q1", "q3", "q4", "q5"] if case.knee_locked else list(via)
-    values["via"] = np.array([via[k] for k in keys])
-    if layout.has("stiffness"):
-        values["stiffness"] = np.array([0.0])
-    if layout.has("peak_power"):
-        n_peak = len(layout.get(np.zeros(layout.size), "peak_power"))
-        values["peak_power"] = np.zeros(n_peak)
-        x = layout.pack(values)
-        basis = SplineBasis.with_via_point(uniform_grid(21))
-        power = np.abs(problem.step(x, basis, np)["power"])
-        peaks = power.max(axis=0)
-        if n_peak == 5:
-            peaks = np.array([peaks[0], peaks[2], peaks[3], peaks[5], peaks[4]])
-        values["peak_power"] = 1.1 * peaks + 1.0
-    return np.clip(layout.pack(values), layout.lower, layout.upper)
+def default_guess(problem: GaitProblem, step_length: float | None = None, crouch: float | None = None) -> np.ndarray:
+    """The documented initial guess of ``problem`` (:meth:`SingleSupportGait.default_guess`,
+    :meth:`DoubleSupportGait.default_guess`): its design point at the nominal values, start 0 of every search."""
+    return problem.default_guess(step_length, crouch)
 
 
 def starting_points(problem: GaitProblem, settings: OptimizerSettings) -> list[np.ndarray]:
@@ -504,8 +488,15 @@ def optimize_gait(
     biped: Biped | None = None,
     progress: object | None = None,
     initial_points: list[np.ndarray] | None = None,
+    seed_results: list[GaitResult] | None = None,
 ) -> GaitResult:
     """Find the optimal cyclic step of gait 1, 2 or 3 at ``speed`` for ``case`` and ``objective``.
+
+    The search (:mod:`studies.gait.search`): a local solve (SLSQP, exact Jacobians) from every start, then
+    basin hopping from the best. The starts: the default guess and the space-filling design
+    (``settings.starts``, ``settings.design``), or ``initial_points`` instead; then the optima of
+    ``seed_results`` projected onto this case (:func:`studies.gait.projection.project`), and the optima carried
+    here from the speeds of ``settings.continuation``.
 
     Args:
         gait: 1, 2 (:class:`SingleSupportGait`) or 3 (:class:`DoubleSupportGait`).
@@ -514,13 +505,20 @@ def optimize_gait(
         objective: ``"torque"``, ``"energy"``, ``"hydraulic"`` or ``"storage"``.
         settings: :class:`OptimizerSettings`.
         biped: the robot (HYDROID by default).
-        progress: optional callable ``progress(start_index, n_starts, message)``.
-        initial_points: the starts to run instead of :func:`starting_points` (e.g. one warm start,
-            or one chosen start of a study's work unit); each a vector of the problem's layout.
+        progress: optional callable ``progress(done, planned, message)`` after each local solve.
+        initial_points: the starts to run instead of the design (e.g. one warm start, or one chosen start of a
+            study's work unit); each a vector of the problem's layout.
+        seed_results: optima of other cases or speeds (same gait), each one more start, projected.
 
     Returns:
-        A :class:`GaitResult`; check ``.status`` (only ``"optimal"`` is a gait).
+        A :class:`GaitResult`; check ``.status`` (``"optimal"`` is a gait; ``"cut_short"`` is the best gait found
+        before the time limit or an interrupt) and ``.search`` (the distinct optima found, how many solves
+        reached the best).
     """
+    from .design import hop, space_filling_starts
+    from .projection import project
+    from .search import LocalOutcome, run_search
+
     case = case or CaseOptions()
     settings = settings or OptimizerSettings()
     biped = biped or Biped(HYDROID)
@@ -534,11 +532,14 @@ def optimize_gait(
     if isinstance(problem, DoubleSupportGait) and objective == "torque":
         report = DoubleSupportGait(speed, case, objective, biped, r2x_closed_form=True)
         checker = CompiledProblem(report, settings)
-    outcomes = []
     if initial_points is None:
-        points = starting_points(problem, settings)
+        if settings.design == "space-filling":
+            points = space_filling_starts(problem, settings.starts, settings.seed)
+        else:
+            points = starting_points(problem, settings)
+        starts = [("default guess" if k == 0 else f"design {k}", x) for k, x in enumerate(points)]
     else:
-        points = []
+        starts = []
         for i, point in enumerate(initial_points):
             arr = np.asarray(point, dtype=float)
             if arr.shape != (problem.layout.size,) or not np.all(np.isfinite(arr)):
@@ -546,9 +547,20 @@ def optimize_gait(
                     f"initial_points[{i}]: expected {problem.layout.size} finite values "
                     f"({', '.join(problem.layout.names)}), got shape {arr.shape}"
                 )
-            points.append(np.clip(arr, problem.layout.lower, problem.layout.upper))
-        if not points:
+            starts.append((f"initial point {i}", np.clip(arr, problem.layout.lower, problem.layout.upper)))
+        if not starts:
             raise ValueError("initial_points: give at least one start, or None for the default starts")
+    for other in seed_results or []:
+        if other.gait != gait:
+            raise ValueError(f"seed_results: a gait-{other.gait} optimum cannot start a gait-{gait} search")
+        starts.append((f"seed: case {other.case} at {other.speed:g} m/s", project(other, problem)))
+    for source_speed in settings.continuation:
+        starts.append(
+            (
+                f"continuation from {source_speed:g} m/s",
+                _continued(gait, speed, source_speed, case, objective, settings, biped),
+            )
+        )
     # Gait 3 with a peak criterion (C_hex, C_s): a start that SLSQP does not take to an accepted gait
     # is run a second time through the C_Γ search problem of the same case, with the peaks then set
     # just above that motion's own (:func:`_torque_prelude`); the better of the two outcomes counts.
@@ -575,7 +587,8 @@ def optimize_gait(
             if finite
             else (math.inf, "non-finite model", ["non-finite"])
         )
-        objective_value = float(solved.values(x)[0]) if finite else math.inf
+        # The value of the criterion as reported (gait 3's C_Γ with annex D's R2x), to rank the outcomes.
+        objective_value = float(checker.values(x_check)[0]) if finite else math.inf
         return (res, x, worst, worst_name, violated, objective_value)
 
     refined: list[CompiledProblem] = []  # the denser grids, compiled when first needed
@@ -598,7 +611,9 @@ def optimize_gait(
             found = again
         return found
 
-    for k, x0 in enumerate(points):
+    scale = report.scales.objective_scale(objective)
+
+    def solve(x0: np.ndarray, origin: str) -> LocalOutcome:
         found = outcome(_solve_start(compiled, x0, settings))
         if prelude is not None and not (found[0].success and not found[4]):
             start, spent = _torque_prelude(problem, prelude, x0, settings)
@@ -610,34 +625,116 @@ def optimize_gait(
                 found = second
             found[0].nit = total
         found = refine(found)
-        outcomes.append(found)
-        res, worst = found[0], found[2]
-        if progress is not None:
-            progress(k + 1, settings.starts, f"start {k + 1}: {res.message} (violation {worst:.1e})")
-    wall = time.perf_counter() - t0
+        res, x, worst, _name, violated, value = found
+        feasible = bool(res.success and not violated)
+        x_report = _project(problem, report, x)
+        d, duration, criteria = _evaluate(report, x_report, checker.fine_basis if feasible else checker.basis)
+        if feasible:  # ranked and listed by the criterion as reported (exact, on the fine grid)
+            value = criteria.get(objective, math.inf)
+        return LocalOutcome(origin, x, feasible, value * (1.0 if feasible else scale), worst, d, duration, found)
 
-    feasible = [o for o in outcomes if o[0].success and not o[4]]
-    if feasible:
-        best = min(feasible, key=lambda o: o[5])
+    def report_progress(o: LocalOutcome, done: int, planned: int) -> None:
+        if progress is None:
+            return
+        res = o.detail[0]
+        what = f"{_CRITERION_SYMBOL[objective]} = {o.value:.6g}" if o.feasible else f"violation {o.violation:.1e}"
+        progress(done, planned, f"{o.origin}: {res.message} ({what})")
+
+    log = run_search(
+        starts,
+        solve,
+        lambda x, rng: hop(problem, x, rng, settings.hop_scale),
+        settings.hops,
+        settings.seed,
+        settings.time_limit,
+        report_progress,
+    )
+    wall = time.perf_counter() - t0
+    if not log.outcomes:
+        raise ValueError(f"the time limit ({settings.time_limit:g} s) ended the search before its first start")
+    best = log.best
+    assert best is not None
+    res, x, worst, worst_name, violated, _ = best.detail
+    if best.feasible:
         status, message = "optimal", "converged; every constraint holds on the fine grid"
-        if getattr(best[0], "refined_grid", None) is not None:
-            message += f"; grid refined to {best[0].refined_grid} points"
+        if getattr(res, "refined_grid", None) is not None:
+            message += f"; grid refined to {res.refined_grid} points"
+        if log.cut_short:
+            status = "cut_short"
+            message = f"{log.stop_reason} after {len(log.outcomes)} local solves; best so far: {message}"
     else:
-        best = min(outcomes, key=lambda o: (o[2], o[5]))
-        if best[4]:
+        # No feasible start: the least violating one, say why.
+        if violated:
             status = "infeasible"
-            message = "no start reached a feasible point; violated: " + "; ".join(best[4])
+            message = "no start reached a feasible point; violated: " + "; ".join(violated)
         else:
             status = "not_converged"
-            message = f"the optimiser stopped without converging: {best[0].message}"
-    res, x, worst, worst_name, _violated, _ = best
+            message = f"the optimiser stopped without converging: {res.message}"
+        if log.cut_short:
+            message += f" ({log.stop_reason} after {len(log.outcomes)} local solves)"
     result = _package(
         report, checker, settings, _project(problem, report, x), res, status, message, worst, worst_name, wall
     )
+    result.search = {"design": settings.design if initial_points is None else "initial points", **log.summary()}
     if report is not problem:
         result.parameters = {**problem.layout.named(x), **result.parameters}
         result.message += "; R2x by annex D's closed form (searched as a cubic)"
     return result
+
+
+#: The criterion's symbol in progress lines.
+_CRITERION_SYMBOL = {"torque": "C_Γ", "energy": "C_E", "hydraulic": "C_hex", "storage": "C_s"}
+
+
+def _evaluate(problem: GaitProblem, x: np.ndarray, basis: object) -> tuple[float, float, dict]:
+    """d (gaits 1/2) or D walked per step (gait 3), T, and every criterion of the step of ``x`` on ``basis``
+    (empty where the model is not finite)."""
+    with np.errstate(all="ignore"):
+        step = problem.step(x, basis, np)
+        return float(step["d"]), float(step["T"]), _criteria(problem, step)
+
+
+def _criteria(problem: GaitProblem, step: dict) -> dict:
+    """Every criterion of ``step`` (:func:`compute_criteria`, exact definitions); {} where the model is not finite."""
+    if isinstance(problem, SingleSupportGait):
+        if not (bool(np.all(np.isfinite(step["torque"]))) and float(step["d"]) > 0):
+            return {}
+        return compute_criteria(
+            step["t"],
+            step["torque"],
+            step["theta_rate"],
+            float(step["d"]),
+            problem.biped.params.weight,
+            problem.case.knee_locked,
+        ).as_dict()
+    _t, torque, _rate = problem.series(step)
+    if not (bool(np.all(np.isfinite(torque))) and float(step["d"]) > 0):
+        return {}
+    return problem.criteria(step).as_dict()
+
+
+def _continued(
+    gait: int,
+    speed: float,
+    source_speed: float,
+    case: CaseOptions,
+    objective: str,
+    settings: OptimizerSettings,
+    biped: Biped,
+) -> np.ndarray:
+    """The optimum of the search at ``source_speed``, carried to ``speed`` by one local solve per
+    ``settings.continuation_step`` (each from the previous step's optimum, or its best point); the start it gives
+    at ``speed``."""
+    inner = replace(settings, continuation=(), time_limit=None)
+    found = optimize_gait(gait, source_speed, case, objective, inner, biped)
+    n = max(1, math.ceil(abs(speed - source_speed) / settings.continuation_step - 1e-9))
+    names = make_problem(gait, speed, case, objective, biped).layout.names
+    x = np.array([found.parameters[name] for name in names])
+    local = replace(inner, hops=0)
+    for u in np.linspace(source_speed, speed, n + 1)[1:-1]:
+        found = optimize_gait(gait, float(u), case, objective, local, biped, initial_points=[x])
+        x = np.array([found.parameters[name] for name in names])
+    return x
 
 
 def _solve_start(compiled: CompiledProblem, x0: np.ndarray, settings: OptimizerSettings) -> object:
@@ -721,10 +818,9 @@ def _package(
     step = problem.step(x, compiled.fine_basis, np)
     gait3 = not isinstance(problem, SingleSupportGait)
     extra: dict = {}
+    criteria = _criteria(problem, step)
+    finite = bool(criteria)
     if gait3:
-        _t, torque, _rate = problem.series(step)
-        finite = bool(np.all(np.isfinite(torque))) and float(step["d"]) > 0
-        criteria = problem.criteria(step).as_dict() if finite else {}
         impact = problem.impact_summary(step) if finite else {}
         beta = float(problem.beta(x)) if problem.case.knee_locked else None
         springs = [float(k) for k in np.asarray(problem.stiffness(x, np, "single"))]
@@ -735,19 +831,6 @@ def _package(
             "springs_double_support": [float(k) for k in np.asarray(problem.stiffness(x, np, "double"))],
         }
     else:
-        finite = bool(np.all(np.isfinite(step["torque"]))) and float(step["d"]) > 0
-        criteria = (
-            compute_criteria(
-                step["t"],
-                step["torque"],
-                step["theta_rate"],
-                float(step["d"]),
-                problem.biped.params.weight,
-                problem.case.knee_locked,
-            ).as_dict()
-            if finite
-            else {}
-        )
         impact = {}
         if problem.impact_kind is not None and finite:
             impact = {lab: float(v) for lab, v in zip(step["impulse_labels"], step["impulse"], strict=True)}

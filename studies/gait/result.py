@@ -13,8 +13,12 @@ RESULT_FILE = "result.json"
 TRAJECTORY_FILE = "trajectory.csv"
 COORDINATES = ("q_p2", "q1", "q2", "q3", "q4", "q5")
 
-#: Status values: only ``"optimal"`` is a gait; the others say why not.
-STATUSES = ("optimal", "infeasible", "not_converged")
+#: Status values: ``"optimal"`` is a gait, and so is ``"cut_short"``: the best gait found before the search's time
+#: limit or an interrupt stopped it (a converged, feasible point, but the search behind it did not finish). The
+#: others say why there is no gait.
+STATUSES = ("optimal", "cut_short", "infeasible", "not_converged")
+#: The statuses whose point is a gait (converged, every constraint holds on the fine grid).
+GAIT_STATUSES = ("optimal", "cut_short")
 
 
 @dataclass
@@ -45,6 +49,9 @@ class GaitResult:
             ``step_length`` being the distance walked per step, d + L_p.
         spring_mode: gait 3: the spring activation mode (§5.5); springs_double_support: gait 3: per-role
             K engaged in double support (``springs``: in single support).
+        search: how the search went (:meth:`studies.gait.search.SearchLog.summary`): starts, hops, local solves,
+            the distinct optima found (value, step length, step time, how many solves reached each), how many
+            reached the best within 0.1 % (``best_reached``), and whether a time limit cut it short.
     """
 
     status: str
@@ -74,26 +81,51 @@ class GaitResult:
     foot_gap: float | None = None
     spring_mode: int | None = None
     springs_double_support: list[float] | None = None
+    search: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
+        """The search ran to its end and found a gait."""
         return self.status == "optimal"
+
+    @property
+    def is_gait(self) -> bool:
+        """The point is a gait (:data:`GAIT_STATUSES`), possibly from a search cut short."""
+        return self.status in GAIT_STATUSES
+
+    def certainty(self) -> str:
+        """One line on how sure the best is: distinct optima found, solves that reached the best."""
+        s = self.search
+        if not s:
+            return "no search record"
+        line = (
+            f"{s['best_reached']} of {s['local_solves']} local solves reached the best within 0.1 %; "
+            f"{s['distinct_optima']} distinct optima found ({s['starts']} starts, {s['hops']} hops)"
+        )
+        if s.get("cut_short"):
+            line += f"; cut short: {s['stop_reason']}"
+        return line
 
     def summary(self) -> str:
         """A short human summary."""
         head = f"gait {self.gait}, case {self.case}, v = {self.speed:g} m/s, objective {self.objective}: {self.status}"
-        if not self.ok:
-            return f"{head}\n  {self.message}"
+        if not self.is_gait:
+            return f"{head}\n  {self.message}" + (f"\n  search: {self.certainty()}" if self.search else "")
         c = self.criteria
         lines = [
             head,
             f"  step length d = {self.step_length:.4f} m, step time T = {self.step_time:.4f} s",
             f"  C_Γ = {c['torque']:.2f} N²·m·s   C_E = {c['energy']:.3f} J/m   C_hex = {c['hydraulic']:.3f} J/m   "
             f"C_s = {c['storage']:.3f} J/m   CoT = {c['cost_of_transport']:.4f}",
-            f"  converged in {self.iterations} iterations (best of {self.starts} starts, seed {self.seed}), "
-            f"{self.wall_time_s:.2f} s; max violation on the fine grid {self.max_violation:.2e} "
-            f"({self.worst_constraint})",
+            f"  converged in {self.iterations} iterations, {self.wall_time_s:.2f} s in all (seed {self.seed}); "
+            f"max violation on the fine grid {self.max_violation:.2e} ({self.worst_constraint})",
         ]
+        if self.search:
+            lines.append(f"  search: {self.certainty()}")
+            if self.search.get("best_found_by"):
+                lines.append(f"  best found by: {self.search['best_found_by']}")
+        if self.status == "cut_short":
+            lines.append(f"  {self.message}")
         if self.double_support_time is not None:
             lines.append(
                 f"  double support T_ds = {self.double_support_time:.4f} s, heel-to-toe gap d = {self.foot_gap:.4f} m"

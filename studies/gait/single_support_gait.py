@@ -27,6 +27,7 @@ construction. Every array expression runs with numpy (results) and JAX
 
 from __future__ import annotations
 
+import math
 from types import ModuleType
 
 import numpy as np
@@ -38,8 +39,9 @@ from multibody.support_dynamics import zmp_moment
 
 from .cases import CaseOptions
 from .criteria import peak_power_cost, smooth_abs
+from .design import DesignAxis, nominal_values
 from .layout import Block, ParameterLayout
-from .spline import SplineBasis
+from .spline import SplineBasis, uniform_grid
 from .tuning import SPRING_ROLES, GaitTuning, Scales
 
 OBJECTIVES: tuple[str, ...] = ("torque", "energy", "hydraulic", "storage")
@@ -205,6 +207,155 @@ class SingleSupportGait:
                 Block("peak_power", tuple(f"P{i}" for i in range(n_peak)), (0.0,) * n_peak, (5.0e3,) * n_peak, 10.0)
             )
         return ParameterLayout(tuple(blocks))
+
+    # ------------------------------------------------------------ design
+    def nominal_step_length(self) -> float:
+        """d₀ = clip(0.25 + 0.25 v, 0.2, 0.55) m, the default guess' step length (an assumption)."""
+        return float(np.clip(0.25 + 0.25 * self.speed, 0.2, 0.55))
+
+    def design_axes(self) -> tuple[DesignAxis, ...]:
+        """The physical quantities a start is drawn over (:mod:`studies.gait.design`), nominal = the default guess.
+
+        Ranges: the step lengths and postures of a walk (Table 3.2's joint ranges are wider); knee directions both
+        ways (Table 3.2 allows ±90°, and optima bend either way); end rates within Table 3.2's rate limits; K over
+        [0, k_max]; β over its bounds. Rates of the stance leg scale the inverted pendulum's −v / (l1 + l2)
+        (model.md §9).
+        """
+        case, locked = self.case, self.case.knee_locked
+        beta0 = case.knee_angle if case.knee_angle is not None else self.GUESS_KNEE_ANGLE
+        axes = [
+            DesignAxis("step_length", 0.1, 0.8, self.nominal_step_length(), "m", "d, stance ankle to swing ankle"),
+            DesignAxis("hip_share", 0.25, 0.75, 0.5, "1", "hip's horizontal place between the ankles at landing"),
+            DesignAxis("torso_lean", -0.3, 0.3, 0.0, "rad", "q5 at landing"),
+        ]
+        if not locked:
+            axes += [
+                DesignAxis("crouch", 0.88, 1.0, self.GUESS_CROUCH, "1", "hip height / the straight legs' reach"),
+                DesignAxis("stance_knee_direction", -1.0, 1.0, 1.0, "1", "> 0: stance knee bent forward at landing"),
+                DesignAxis("swing_knee_direction", -1.0, 1.0, 1.0, "1", "> 0: swing knee bent forward at landing"),
+            ]
+        axes += [
+            DesignAxis("stance_rate", 0.0, 3.5, 1.0, "1", "q̇1 at landing / the pendulum's −v / (l1 + l2)"),
+            DesignAxis("torso_rate", -1.5, 1.5, 0.0, "rad/s", "q̇5 at landing"),
+        ]
+        if not locked:
+            axes.append(DesignAxis("stance_knee_rate", -5.0, 5.0, 0.0, "rad/s", "θ̇2 at landing"))
+        if self.gait == 2:
+            axes += [
+                DesignAxis("swing_thigh_rate", -3.0, 3.0, -self.speed / self._leg_reach(), "rad/s", "q̇3 at landing"),
+                DesignAxis("swing_knee_rate", -5.0, 5.0, 0.0, "rad/s", "θ̇5 at landing"),
+                DesignAxis("swing_foot_rate", -3.0, 3.0, 0.0, "rad/s", "q̇p2 at landing"),
+            ]
+        axes += [
+            DesignAxis("via_stance_shin", -0.3, 0.3, -beta0 / 2 if locked else 0.0, "rad", "q1 at mid-step"),
+            DesignAxis("via_swing_thigh", -0.6, 0.8, 0.1, "rad", "q3 at mid-step"),
+            DesignAxis("via_swing_knee", -1.2, 1.2, -0.5, "rad", "θ5 at mid-step (< 0: bent forward)"),
+            DesignAxis("via_swing_foot", -0.6, 0.6, 0.0, "rad", "q_p2 at mid-step"),
+            DesignAxis("via_torso", -0.3, 0.3, 0.0, "rad", "q5 at mid-step"),
+        ]
+        if not locked:
+            axes.append(DesignAxis("via_stance_knee", -0.8, 0.8, 0.0, "rad", "θ2 at mid-step (> 0: bent forward)"))
+        if case.optimise_stiffness:
+            axes.append(DesignAxis("K", 0.0, case.k_max, 0.0, "N·m/rad", "spring stiffness"))
+        if case.optimise_knee_angle:
+            axes.append(DesignAxis("beta", 0.0, 1.2, self.GUESS_KNEE_ANGLE, "rad", "knee lock angle β"))
+        return tuple(axes)
+
+    #: Default guess: the hip at this share of the straight legs' reach (knees slightly bent).
+    GUESS_CROUCH = 0.97
+    #: Default guess' knee lock angle β₀ (rad) when β is optimised.
+    GUESS_KNEE_ANGLE = 0.15
+
+    def _leg_reach(self) -> float:
+        p = self.biped.params
+        return p.l1 + p.l2
+
+    def _leg_length(self, knee: float) -> float:
+        p = self.biped.params
+        return math.sqrt(p.l1**2 + p.l2**2 + 2 * p.l1 * p.l2 * math.cos(knee))
+
+    def design_point(self, values: dict[str, float]) -> np.ndarray:
+        """The parameter vector of one design point (``values`` by :meth:`design_axes` name), inside the bounds.
+
+        End configuration: both feet flat d apart (annex B.1), the hip at ``hip_share`` · d from the stance
+        ankle and at ``crouch`` × the height both legs reach, each knee bent forward (direction > 0) or backward;
+        with the knee locked both knees at β and the hip where the locked legs reach. Raises a ValueError when
+        the legs cannot reach the feet.
+        """
+        biped, case, layout = self.biped, self.case, self.layout
+        locked = case.knee_locked
+        d = values["step_length"]
+        x_h = values["hip_share"] * d
+        if locked:
+            beta = case.knee_angle if case.knee_angle is not None else values["beta"]
+            length, crouch = self._leg_length(beta), 1.0
+            elbows = (1, 1)
+        else:
+            beta, length, crouch = 0.0, self._leg_length(0.0), values["crouch"]
+            elbows = (
+                1 if values["stance_knee_direction"] >= 0 else -1,
+                1 if values["swing_knee_direction"] >= 0 else -1,
+            )
+        height = crouch * math.sqrt(max(min(length**2 - x_h**2, length**2 - (d - x_h) ** 2), 0.01))
+        q = biped.flat_feet_configuration(x_h, height, values["torso_lean"], d, elbows[0], elbows[1])[0]
+        out: dict[str, np.ndarray] = {}
+        out["end"] = np.array([q[1], q[4], q[5]] + ([beta] if case.optimise_knee_angle else []) if locked else q[1:])
+        stance = values["stance_rate"] * (-self.speed / self._leg_reach())
+        thigh_rate = stance + (0.0 if locked else values["stance_knee_rate"])
+        rates = {"q1": stance, "q2": thigh_rate, "q5": values["torso_rate"]}
+        if self.gait == 2:
+            swing = values["swing_thigh_rate"]
+            rates.update(q_p2=values["swing_foot_rate"], q3=swing, q4=swing + values["swing_knee_rate"])
+        names = [n.removeprefix("end_d") for n in layout.names[layout.index("velocity")]]
+        out["velocity"] = np.array([rates[n] for n in names])
+        shin = values["via_stance_shin"]
+        thigh = values["via_swing_thigh"]
+        via = {
+            "q_p2": values["via_swing_foot"],
+            "q1": shin,
+            "q2": shin + (beta if locked else values["via_stance_knee"]),
+            "q3": thigh,
+            "q4": thigh + values["via_swing_knee"],
+            "q5": values["via_torso"],
+        }
+        out["via"] = np.array([via[n.removeprefix("via_")] for n in layout.names[layout.index("via")]])
+        if layout.has("stiffness"):
+            out["stiffness"] = np.array([values["K"]])
+        if layout.has("peak_power"):
+            out["peak_power"] = np.zeros(layout.index("peak_power").stop - layout.index("peak_power").start)
+            return self.with_motion_peaks(np.clip(layout.pack(out), layout.lower, layout.upper))
+        return np.clip(layout.pack(out), layout.lower, layout.upper)
+
+    def default_guess(self, step_length: float | None = None, crouch: float | None = None) -> np.ndarray:
+        """The documented initial guess: the design point at the nominal values (:meth:`design_axes`).
+
+        A symmetric step: both feet flat d₀ apart (:meth:`nominal_step_length`), the hip midway at
+        :attr:`GUESS_CROUCH` × the straight legs' height (knees slightly bent forward), torso upright; knee locked:
+        both knees at β (β₀ = :attr:`GUESS_KNEE_ANGLE` when optimised); end velocities: the legs rotating at
+        −v / (l1 + l2) (model.md §9), torso and foot still; via-point: stance leg upright, swing thigh forward
+        0.1 rad, swing knee bent 0.5 rad; K₀ = 0, so that the first start of a spring case is the basic case's;
+        peak-power variables just above the guess' own peaks.
+        """
+        values = nominal_values(self.design_axes())
+        if step_length is not None:
+            values["step_length"] = step_length
+        if crouch is not None and "crouch" in values:
+            values["crouch"] = crouch
+        return self.design_point(values)
+
+    def with_motion_peaks(self, x: np.ndarray, n_grid: int = 21) -> np.ndarray:
+        """``x`` with its peak-power variables (if any) at 1.1 × its motion's sampled peaks + 1 W (the knee of C_s
+        with the knee locked: the swing knee's, the stance knee being locked)."""
+        x = np.array(x, dtype=float)
+        if not self.layout.has("peak_power"):
+            return x
+        index = self.layout.index("peak_power")
+        basis = SplineBasis.with_via_point(uniform_grid(n_grid))
+        peaks = np.abs(self.step(x, basis, np)["power"]).max(axis=0)
+        if index.stop - index.start == 5:
+            peaks = np.array([peaks[0], peaks[2], peaks[3], peaks[5], peaks[4]])
+        x[index] = 1.1 * peaks + 1.0
+        return np.clip(x, self.layout.lower, self.layout.upper)
 
     # ------------------------------------------------------------ unpacking
     def _beta(self, x: object) -> object:
