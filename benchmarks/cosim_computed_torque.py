@@ -28,7 +28,7 @@ def main() -> None:
     from studies.gait.cases import CaseOptions
     from studies.gait.optimize import OptimizerSettings, optimize_gait
 
-    result = optimize_gait(3, args.speed, CaseOptions("A"), "torque", OptimizerSettings(starts=args.starts))
+    result = optimize_gait(3, args.speed, CaseOptions("A"), "torque", OptimizerSettings(starts=args.starts, hops=0))
     assert result.ok, result.message
     ref = ReferenceGait.from_trajectory(result.trajectory, result.step_length, label="gait 3 A")
     print(f"machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}")

@@ -35,7 +35,7 @@ def main() -> None:
     from studies.gait.cases import CaseOptions
     from studies.gait.optimize import OptimizerSettings, optimize_gait
 
-    result = optimize_gait(2, 0.5, CaseOptions(), "torque", OptimizerSettings(starts=2))
+    result = optimize_gait(2, 0.5, CaseOptions(), "torque", OptimizerSettings(starts=2, hops=0, design="perturbed"))
     assert result.ok, result.message
     ref = ReferenceGait.from_trajectory(result.trajectory, result.step_length)
     print(f"machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}")

@@ -50,7 +50,7 @@ def main() -> int:
     if args.repeats < 1:
         parser.error("--repeats must be ≥ 1")
 
-    settings = OptimizerSettings(starts=1)
+    settings = OptimizerSettings(starts=1, hops=0)
     problem = make_problem(3, SPEED, CaseOptions(), "torque", Biped())
     bounds = list(zip(problem.layout.lower, problem.layout.upper, strict=True))
     options = {"maxiter": settings.max_iterations, "ftol": settings.ftol}

@@ -49,7 +49,7 @@ def main() -> int:
     if args.repeats < 1:
         parser.error("--repeats must be ≥ 1")
 
-    settings = OptimizerSettings(starts=1)
+    settings = OptimizerSettings(starts=1, hops=0)
     problem = SingleSupportGait(2, 0.5, CaseOptions(), "torque", Biped())
     x0 = default_guess(problem)
     bounds = list(zip(problem.layout.lower, problem.layout.upper, strict=True))

@@ -23,6 +23,7 @@ from .study.threads import use_single_thread_defaults
 
 use_single_thread_defaults()  # before numpy and JAX are imported (studies.study.threads: why, and measured)
 
+from .gait.search import DEFAULT_HOPS, DEFAULT_STARTS  # noqa: E402
 from .summary import model_summary  # noqa: E402
 
 #: The main job's study: gait 2, the basic robot against the knee locked with storage, 3 speeds, IEHA walks.
@@ -30,6 +31,8 @@ MAIN_STUDY = Path(__file__).resolve().parent / "examples" / "main.toml"
 MAIN_OUT = Path("results") / "main"
 EXIT_INFEASIBLE = 1
 EXIT_USAGE = 2
+#: A search stopped by Ctrl-C (its best gait so far is saved): the shell's code for SIGINT.
+EXIT_INTERRUPTED = 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -48,6 +51,19 @@ def _positive_float(name: str):
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
         if not math.isfinite(value) or value <= 0:
             raise argparse.ArgumentTypeError(f"{name} must be positive, got {text}")
+        return value
+
+    return parse
+
+
+def _int_at_least(name: str, least: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if value < least:
+            raise argparse.ArgumentTypeError(f"{name} must be ≥ {least}, got {value}")
         return value
 
     return parse
@@ -74,9 +90,53 @@ def _build_parser() -> argparse.ArgumentParser:
     opt.add_argument("--k-max", type=_positive_float("--k-max"), help="upper bound of an optimised stiffness")
     opt.add_argument("--knee-angle", type=float, help="fixed knee lock angle β in degrees (C2; optional for D)")
     opt.add_argument("--objective", default="torque", choices=("torque", "energy", "hydraulic", "storage"))
-    opt.add_argument("--starts", type=int, default=4, help="number of seeded starts")
-    opt.add_argument("--seed", type=int, default=0)
-    opt.add_argument("--grid", type=int, default=41, help="samples of the optimisation grid")
+    search = opt.add_argument_group("search budget (the defaults reach the best known optima: README, Optimising)")
+    search.add_argument(
+        "--starts",
+        type=_int_at_least("--starts", 1),
+        default=DEFAULT_STARTS,
+        help=f"starts: the default guess, then a space-filling design (default {DEFAULT_STARTS})",
+    )
+    search.add_argument(
+        "--hops",
+        type=_int_at_least("--hops", 0),
+        default=DEFAULT_HOPS,
+        help=f"basin hopping stops after this many hops in a row without improvement (default {DEFAULT_HOPS}; 0: none)",
+    )
+    search.add_argument(
+        "--quick", action="store_true", help="one local solve from the default guess (--starts 1 --hops 0)"
+    )
+    search.add_argument(
+        "--time-limit",
+        type=_positive_float("--time-limit"),
+        metavar="SECONDS",
+        help="stop the search after this long with the best gait so far (status cut_short)",
+    )
+    search.add_argument(
+        "--design",
+        choices=("space-filling", "perturbed"),
+        default="space-filling",
+        help="the starts after the default guess: a Sobol design over the gait's physical quantities (default), or "
+        "the plain multi-start of Gaussian variations of the default guess",
+    )
+    search.add_argument("--seed", type=_int_at_least("--seed", 0), default=0, help="seed of the design and the hops")
+    search.add_argument(
+        "--seed-from",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="one more start from the optimum saved in DIR (another case or speed of the same gait; repeatable)",
+    )
+    search.add_argument(
+        "--continue-from",
+        type=_positive_float("--continue-from"),
+        action="append",
+        default=[],
+        metavar="SPEED",
+        help="one more start: the search's optimum at SPEED (m/s), carried to --speed in 0.1 m/s steps (repeatable)",
+    )
+    opt.add_argument("--grid", type=_int_at_least("--grid", 5), default=41, help="samples of the optimisation grid")
     opt.add_argument("--json", action="store_true", help="print the result JSON instead of a summary")
     opt.add_argument(
         "--mode", type=int, choices=(1, 2, 3, 4, 5, 6), help="gait 3: spring activation mode (default B1 6, B2 3, B3 4)"
@@ -120,6 +180,7 @@ def _build_parser() -> argparse.ArgumentParser:
 def _optimize(args: argparse.Namespace) -> int:
     from .gait.cases import DEFAULT_K_MAX, CaseOptions
     from .gait.optimize import OptimizerSettings, optimize_gait
+    from .gait.result import GaitResult
 
     knee = math.radians(args.knee_angle) if args.knee_angle is not None else None
     joint = args.joint
@@ -138,13 +199,24 @@ def _optimize(args: argparse.Namespace) -> int:
         knee_angle=knee,
         mode=None if sweep is not None else args.mode,
     )
-    settings = OptimizerSettings(n_grid=args.grid, starts=args.starts, seed=args.seed)
+    starts, hops = (1, 0) if args.quick else (args.starts, args.hops)
+    settings = OptimizerSettings(
+        n_grid=args.grid,
+        starts=starts,
+        hops=hops,
+        seed=args.seed,
+        design=args.design,
+        time_limit=args.time_limit,
+        continuation=tuple(args.continue_from),
+    )
+    seeds = [GaitResult.load(path) for path in args.seed_from]
+    out = _writable_directory(args.out)
 
     def progress(k: int, n: int, message: str) -> None:
         print(f"[{k}/{n}] {message}", file=sys.stderr, flush=True)
 
-    result = optimize_gait(args.gait, args.speed, case, args.objective, settings, progress=progress)
-    result.save(args.out)
+    result = optimize_gait(args.gait, args.speed, case, args.objective, settings, progress=progress, seed_results=seeds)
+    result.save(out)
     if args.json:
         print(json.dumps(result.to_json_dict(), indent=2))
     else:
@@ -158,10 +230,25 @@ def _optimize(args: argparse.Namespace) -> int:
         table.to_csv(Path(args.out) / "k_sweep.csv", index=False, float_format="%.17g")
         if not args.json:
             print(f"  K-sweep ({len(table)} rows, modes {', '.join(map(str, modes))}) saved to {args.out}/k_sweep.csv")
+    if result.status == "cut_short":
+        print(f"hydroid: cut short: {result.message}", file=sys.stderr)
+        return EXIT_INTERRUPTED if "interrupted" in result.search.get("stop_reason", "") else 0
     if not result.ok:
         print(f"hydroid: {result.status}: {result.message}", file=sys.stderr)
         return EXIT_INFEASIBLE
     return 0
+
+
+def _writable_directory(path: Path) -> Path:
+    """``path`` as a directory results can be written into, checked before any work (a ValueError names why not)."""
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"--out {path}: is a file, not a directory")
+    parent = next((p for p in (path, *path.parents) if p.exists()), Path("."))
+    if not parent.is_dir():
+        raise ValueError(f"--out {path}: {parent} is a file, not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {path}: {parent} is not writable")
+    return path
 
 
 def _k_sweep(text: str) -> list[float]:
@@ -217,7 +304,7 @@ def _study(args: argparse.Namespace) -> int:
         "cores": os.cpu_count(),
         "git_commit": git_commit(),
     }
-    write_manifest(spec, out, summary.records, run)
+    write_manifest(spec, out, summary.records, run, summary.closure)
     path = write_report(spec, summary.records, out)
     print(
         f"study {spec.name}: {summary.planned} units ({summary.computed} computed, {summary.reused} from the store, "

@@ -18,6 +18,8 @@ import math
 import sys
 from pathlib import Path
 
+from .gait.search import DEFAULT_HOPS, DEFAULT_STARTS
+
 EXIT_STOPPED = 1
 
 
@@ -31,7 +33,12 @@ def add_parser(sub: argparse._SubParsersAction, positive_float) -> None:
     cos.add_argument("--joint", choices=("ankle", "knee", "hip"), help="spring joint (cases B1, B2)")
     cos.add_argument("--speed", type=positive_float("--speed"), help="walking speed (m/s), with --gait")
     cos.add_argument("--objective", default="torque", choices=("torque", "energy", "hydraulic", "storage"))
-    cos.add_argument("--starts", type=int, default=2, help="optimiser starts, with --gait")
+    cos.add_argument(
+        "--starts",
+        type=int,
+        default=DEFAULT_STARTS,
+        help=f"with --gait: the search's starts (default {DEFAULT_STARTS}, then basin hopping; 1: one local solve)",
+    )
     cos.add_argument(
         "--storage",
         action=argparse.BooleanOptionalAction,
@@ -82,7 +89,7 @@ def _reference(args: argparse.Namespace):
             args.speed,
             CaseOptions(args.case, joint=args.joint),
             args.objective,
-            OptimizerSettings(starts=args.starts),
+            OptimizerSettings(starts=args.starts, hops=0 if args.starts == 1 else DEFAULT_HOPS),
         )
         result.save(Path(args.out) / "gait")
     return reference_gait(result, args.storage)

@@ -33,6 +33,10 @@ from multibody import HYDROID, Biped
 from multibody.exudyn_model import LATCH_LOCATION_TOLERANCE, LATCH_TOLERANCE
 from multibody.exudyn_simulation import LATCH_AT_TOUCHDOWN, WalkSettings
 
+#: The walks below are of the gaits of the plain two-start multi-start (no design, no hops), as measured before the
+#: global search: their tolerances were set on those gaits.
+PLAIN_TWO_STARTS = {"starts": 2, "hops": 0, "design": "perturbed"}  # OptimizerSettings
+
 #: Issue #7: the ideal actuator tracks the optimal trajectory within this over 4 steps (rad).
 TRACKING_TOLERANCE = 1e-3
 
@@ -45,7 +49,9 @@ def _optimum(gait: int, case: str, objective: str, speed: float = 0.5, joint: st
     from studies.gait.cases import CaseOptions
     from studies.gait.optimize import OptimizerSettings, optimize_gait
 
-    result = optimize_gait(gait, speed, CaseOptions(case, joint=joint), objective, OptimizerSettings(starts=2))
+    result = optimize_gait(
+        gait, speed, CaseOptions(case, joint=joint), objective, OptimizerSettings(**PLAIN_TWO_STARTS)
+    )
     assert result.ok, result.message
     return result
 
@@ -725,7 +731,7 @@ def gait3() -> ReferenceGait:
     from studies.gait.cases import CaseOptions
     from studies.gait.optimize import OptimizerSettings, optimize_gait
 
-    result = optimize_gait(3, 1.2, CaseOptions("A"), "torque", OptimizerSettings(starts=1))
+    result = optimize_gait(3, 1.2, CaseOptions("A"), "torque", OptimizerSettings(starts=1, hops=0))
     assert result.ok, result.message
     return ReferenceGait.from_trajectory(result.trajectory, result.step_length, label="gait 3 A")
 
@@ -992,7 +998,7 @@ def test_support_leg_spring_engagement_is_booked_in_the_robot_balance() -> None:
     from studies.gait.cases import CaseOptions
     from studies.gait.optimize import OptimizerSettings, optimize_gait
 
-    result = optimize_gait(2, 0.5, CaseOptions("B1", joint="ankle"), "torque", OptimizerSettings(starts=2))
+    result = optimize_gait(2, 0.5, CaseOptions("B1", joint="ankle"), "torque", OptimizerSettings(**PLAIN_TWO_STARTS))
     assert result.ok, result.message
     reference = _reference(result)
     K = reference.springs[0]

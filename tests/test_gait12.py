@@ -21,7 +21,7 @@ FEASIBLE = OptimizerSettings().feasibility_tolerance
 CYCLIC = 1e-8
 #: Criteria re-integrated from the CSV (issue #4).
 CRITERIA_RTOL = 1e-6
-FAST = OptimizerSettings(starts=2, seed=1)
+FAST = OptimizerSettings(starts=2, seed=1, hops=0)
 
 
 @pytest.fixture(scope="module")
@@ -173,7 +173,7 @@ def test_knee_locked_gait_has_a_still_knee_and_no_knee_power(biped: Biped) -> No
 
 
 def test_zero_stiffness_spring_gives_the_basic_criterion() -> None:
-    one = OptimizerSettings(starts=1)
+    one = OptimizerSettings(starts=1, hops=0)
     basic = optimize_gait(2, 0.5, CaseOptions(), "torque", one)
     spring = optimize_gait(2, 0.5, CaseOptions("B1", joint="knee", stiffness=0.0), "torque", one)
     assert basic.status == spring.status == "optimal"
@@ -195,7 +195,7 @@ def test_gait1_swing_foot_lands_with_zero_velocity(biped: Biped) -> None:
 
 
 def test_impossible_speed_is_reported_infeasible() -> None:
-    result = optimize_gait(2, 6.0, CaseOptions(), "torque", OptimizerSettings(starts=1, max_iterations=60))
+    result = optimize_gait(2, 6.0, CaseOptions(), "torque", OptimizerSettings(starts=1, hops=0, max_iterations=60))
     assert result.status in ("infeasible", "not_converged") and not result.ok
     if result.status == "infeasible":
         assert "violated:" in result.message  # the violated constraints are named
@@ -284,9 +284,9 @@ def test_a_start_that_dips_between_grid_points_is_refined_onto_a_denser_grid() -
     (4.20). With ``grid_refinements`` the converged start is solved again on 81 points from where it ended, and
     the same fine re-check accepts it; the result says so."""
     case = CaseOptions("B1", joint="hip")
-    plain = optimize_gait(2, 1.0, case, "torque", OptimizerSettings(starts=1))
+    plain = optimize_gait(2, 1.0, case, "torque", OptimizerSettings(starts=1, hops=0))
     assert plain.status == "infeasible" and "swing heel and toe above the ground (4.20)" in plain.message
-    refined = optimize_gait(2, 1.0, case, "torque", OptimizerSettings(starts=1, grid_refinements=1))
+    refined = optimize_gait(2, 1.0, case, "torque", OptimizerSettings(starts=1, hops=0, grid_refinements=1))
     assert refined.status == "optimal", refined.message
     assert refined.message.endswith("grid refined to 81 points")
     assert refined.max_violation <= OptimizerSettings().feasibility_tolerance

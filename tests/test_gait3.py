@@ -43,7 +43,7 @@ DYNAMICS = 1e-8
 #: Criteria re-integrated from the CSV.
 CRITERIA_RTOL = 1e-6
 SPEED = 1.2
-ONE = OptimizerSettings(starts=1)
+ONE = OptimizerSettings(starts=1, hops=0)
 COORDS = ("q_p1", "q_p2", "q1", "q2", "q3", "q4", "q5")
 
 

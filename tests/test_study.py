@@ -18,6 +18,7 @@ import pandas as pd
 import pytest
 
 from studies.cli import main
+from studies.study.nesting import NESTING_TOLERANCE
 from studies.study.report import (
     COSIM_COLUMNS,
     FIGURE_FILES,
@@ -36,7 +37,6 @@ from studies.study.runner import (
     AffinityLanes,
     Progress,
     Unit,
-    case_start_point,
     derived_knee_angle,
     plan_units,
     run_study,
@@ -45,7 +45,7 @@ from studies.study.runner import (
     unit_payload,
 )
 from studies.study.spec import load_study
-from studies.study.store import COSIM_START, ResultStore
+from studies.study.store import COSIM_START, RESEED_START, ResultStore
 
 ROOT = Path(__file__).resolve().parents[1]
 #: 2 cases × 2 speeds × 1 start on a coarse grid: 4 optimisations.
@@ -583,15 +583,25 @@ def test_case_start_begins_from_the_source_cases_optimum(tiny: tuple[Path, Path]
         if r.key.case == "A" and r.key.speed == 0.4:
             shutil.copytree(r.path, out / r.path.relative_to(reference_out))
     summary = run_study(spec, out, workers=1, progress=False)
-    assert summary.reused == 1 and summary.computed == 2
+    planned = [r for r in summary.records if r.key.start != RESEED_START]
+    assert summary.reused == 1 and summary.computed == len(summary.records) - 1 and len(planned) == 3
+    assert summary.closure["closed"], summary.closure
     source = next(r for r in summary.records if r.key.case == "A")
     (start,) = [r for r in summary.records if r.key.start == CASE_START]
-    assert start.inputs["x0_named"] == {"case": "A", "parameters": source.result().parameters}
+    assert start.inputs["x0_named"] == {
+        "case": "A",
+        "digest": source.key.digest,
+        "parameters": source.result().parameters,
+        "knee_angle": None,
+    }
+    # the closure does not start B1 from A's optimum again: the case start did
+    assert all(r.inputs["reseeded_from"]["case"] == "B1" for r in summary.records if r.key.start == RESEED_START)
     assert start.status == "optimal", start.reason
-    # no worse, to SLSQP's stopping tolerance (measured: K stays 0 here, the objectives equal to 9e-9 relative)
-    assert start.inputs["objective_value"] <= source.inputs["objective_value"] * (1 + 1e-7)
+    # no worse, to the nesting tolerance (measured: K stays 0 here, the objectives equal to 3e-7 relative)
+    assert start.inputs["objective_value"] <= source.inputs["objective_value"] * (1 + NESTING_TOLERANCE)
     table, _ = study_table(spec, summary.records)
     assert table.loc[table["case"] == "B1", "starts"].item() == 2
+    assert table.loc[table["case"] == "A", "reseeded_from"].item() == "B1"
     message = _bad(text.replace('start_from = "A"', 'start_from = "Z"'), tmp_path)
     assert "cases.B1.start_from" in message and "unknown case 'Z'" in message, message
     message = _bad(text.replace('[cases.A]\ncase = "A"', '[cases.A]\ncase = "A"\nstart_from = "B1"'), tmp_path)
@@ -602,13 +612,28 @@ def test_case_start_begins_from_the_source_cases_optimum(tiny: tuple[Path, Path]
 
 
 def test_case_start_maps_the_parameters_by_name() -> None:
-    """A case start takes the source's values by name: a spring's K it lacks is 0, a β it optimises and the case
-    fixes is left out; anything else missing is an error that names it."""
-    source = {"end_q1": 0.1, "end_beta": 0.3, "via_q1": 0.2}
-    point = case_start_point(("end_q1", "via_q1", "K"), "C1", source)
-    assert point.tolist() == [0.1, 0.2, 0.0]
-    with pytest.raises(ValueError, match=r"start_from = 'C1'.*no end_q2"):
-        case_start_point(("end_q1", "end_q2"), "C1", source)
+    """A case start takes the source's values by name (studies.gait.projection): a spring's K it lacks is 0, a β it
+    lacks is the source's lock angle, a β it optimises and the case fixes is left out, peak-power variables are
+    set from the motion; anything else missing is an error that names it."""
+    import numpy as np
+
+    from studies.gait.layout import Block, ParameterLayout
+    from studies.gait.projection import project_parameters
+
+    class Target:
+        gait = 2
+
+        def __init__(self, *names: str) -> None:
+            self.layout = ParameterLayout((Block("all", names, (-9.0,) * len(names), (9.0,) * len(names), 1.0),))
+
+        def with_motion_peaks(self, x: np.ndarray) -> np.ndarray:
+            return x
+
+    source = {"end_q1": 0.1, "beta": 0.3, "via_q1": 0.2}
+    assert project_parameters(source, Target("end_q1", "via_q1", "K")).tolist() == [0.1, 0.2, 0.0]
+    assert project_parameters({"end_q1": 0.1}, Target("end_q1", "beta"), knee_angle=0.25).tolist() == [0.1, 0.25]
+    with pytest.raises(ValueError, match=r"case 'C1' has no end_q2"):
+        project_parameters(source, Target("end_q1", "end_q2"), source="case 'C1'")
 
 
 def test_derived_beta_is_the_mean_of_the_source_cases_best_optima(tiny: tuple[Path, Path]) -> None:
@@ -631,7 +656,7 @@ def test_example_study_files_are_valid(path: Path) -> None:
     walks = len(spec.cases) * len(spec.speeds) if spec.cosim is not None else 0
     warm = len(spec.cases) * (len(spec.speeds) - 1) * (int(spec.warm_start) + int(spec.warm_start_down))
     case_starts = sum(c.start_from is not None for c in spec.cases.values()) * len(spec.speeds)
-    assert len(units) == len(spec.cases) * len(spec.speeds) * spec.starts + walks + warm + case_starts
+    assert len(units) == len(spec.cases) * len(spec.speeds) + walks + warm + case_starts  # one search unit each
     assert spec.reference in spec.cases
 
 
@@ -735,14 +760,15 @@ def test_a_nested_case_cheaper_than_its_container_marks_a_local_optimum(tiny: tu
     assert (beaten_by_nested(nested, both) == "").all(), "within the optimiser's tolerance: the same optimum"
 
 
-def test_an_optimiser_option_added_later_leaves_old_unit_keys_unchanged() -> None:
+def test_an_optimiser_option_added_later_leaves_old_unit_keys_unchanged(monkeypatch: pytest.MonkeyPatch) -> None:
     """A unit's key holds its optimiser settings; a field added after stores were written (``ADDED_SETTINGS``) is left
     out at its old-behaviour value, so adding the option invalidates no stored unit, and kept where it is set."""
     from studies.gait.optimize import OptimizerSettings
-    from studies.study.runner import ADDED_SETTINGS, settings_payload
+    from studies.study import runner
 
-    plain = settings_payload(OptimizerSettings())
-    assert not set(ADDED_SETTINGS) & set(plain)
+    monkeypatch.setattr(runner, "ADDED_SETTINGS", {"grid_refinements": 0})
+    plain = runner.settings_payload(OptimizerSettings())
+    assert "grid_refinements" not in plain
     assert OptimizerSettings(**plain) == OptimizerSettings(), "the worker rebuilds the same settings"
-    refined = settings_payload(OptimizerSettings(grid_refinements=1))
+    refined = runner.settings_payload(OptimizerSettings(grid_refinements=1))
     assert refined["grid_refinements"] == 1 and OptimizerSettings(**refined).grid_refinements == 1

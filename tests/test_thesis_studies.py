@@ -39,14 +39,22 @@ def test_every_thesis_study_has_a_file_with_a_reduced_variant() -> None:
         assert reduced.starts == 1 and reduced.name == f"{name}-reduced" and reduced.variant == "reduced"
 
 
+#: Columns the global search added to the table (issue #26); the reports published before it lack them, until they
+#: are republished on the global search (issue #31).
+SEARCH_COLUMNS = ("cheaper_elsewhere", "best_from", "reseeded_from", "local_solves", "local_optima", "best_reached")
+
+
 def _expected_columns(spec: StudySpec) -> list[str]:
     return list(TABLE_COLUMNS) + (list(COSIM_COLUMNS) if spec.cosim is not None else [])
 
 
-def _check_table(spec: StudySpec, table: pd.DataFrame, report: str) -> None:
+def _check_table(spec: StudySpec, table: pd.DataFrame, report: str, published: bool = False) -> None:
     """One row per case × speed (nothing dropped), the documented columns, and every point that is not
     optimal named in report.md with its speed."""
-    assert list(table.columns) == _expected_columns(spec)
+    expected = _expected_columns(spec)
+    if published and not set(SEARCH_COLUMNS) & set(table.columns):
+        expected = [c for c in expected if c not in SEARCH_COLUMNS]
+    assert list(table.columns) == expected
     keys = sorted(zip(table["case"], table["speed"], strict=True))
     assert keys == sorted((c, v) for c in spec.cases for v in spec.speeds)
     assert set(table["status"]) <= ROW_STATUSES, set(table["status"])
@@ -105,6 +113,6 @@ def test_published_report_is_valid_for_the_current_study_file(folder: Path) -> N
     spec = parse_study(tomllib.loads(provenance["study_text"]), current, provenance["study_text"])
     table = pd.read_csv(folder / RESULTS_CSV)
     report = (folder / REPORT_MD).read_text()
-    _check_table(spec, table, report)
+    _check_table(spec, table, report, published=True)
     for figure in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report):
         assert (folder / figure).is_file(), figure

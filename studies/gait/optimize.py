@@ -36,6 +36,7 @@ from .cases import CaseOptions
 from .criteria import compute_criteria
 from .double_support_gait import DoubleSupportGait
 from .result import COORDINATES, GaitResult
+from .search import DEFAULT_HOPS, DEFAULT_STARTS
 from .single_support_gait import SingleSupportGait
 from .spline import SplineBasis, uniform_grid
 
@@ -101,10 +102,10 @@ class OptimizerSettings:
             3e-4 (scaled) between its points; on 81 points 1.0 m/s is optimal.
     """
 
-    starts: int = 32
+    starts: int = DEFAULT_STARTS
     design: str = "space-filling"
     seed: int = 0
-    hops: int = 16
+    hops: int = DEFAULT_HOPS
     hop_scale: float = 3.0
     time_limit: float | None = None
     continuation: tuple[float, ...] = ()
@@ -638,7 +639,7 @@ def optimize_gait(
             return
         res = o.detail[0]
         what = f"{_CRITERION_SYMBOL[objective]} = {o.value:.6g}" if o.feasible else f"violation {o.violation:.1e}"
-        progress(done, planned, f"{o.origin}: {res.message} ({what})")
+        progress(done, planned, f"{o.origin}: {res.message}, {int(res.nit)} iterations ({what})")
 
     log = run_search(
         starts,
@@ -735,6 +736,38 @@ def _continued(
         found = optimize_gait(gait, float(u), case, objective, local, biped, initial_points=[x])
         x = np.array([found.parameters[name] for name in names])
     return x
+
+
+def assess_point(
+    gait: int,
+    speed: float,
+    case: CaseOptions,
+    objective: str,
+    x: np.ndarray,
+    settings: OptimizerSettings | None = None,
+    biped: Biped | None = None,
+) -> dict:
+    """Whether the point ``x`` of the problem's layout is itself feasible (every constraint on the fine grid
+    within ``feasibility_tolerance``, as an optimum is accepted) and its criterion there: ``{"feasible",
+    "objective_value", "max_violation", "worst_constraint"}`` (the nesting closure's check of a projected optimum).
+    """
+    settings = settings or OptimizerSettings()
+    biped = biped or Biped(HYDROID)
+    problem = make_problem(gait, speed, case, objective, biped)
+    report = problem
+    if isinstance(problem, DoubleSupportGait) and objective == "torque":
+        report = DoubleSupportGait(speed, case, objective, biped, r2x_closed_form=True)
+    checker = CompiledProblem(report, settings)
+    x_check = _project(problem, report, np.clip(np.asarray(x, dtype=float), problem.layout.lower, problem.layout.upper))
+    worst, worst_name, violated = checker.violations(x_check, checker.fine_basis)
+    _d, _t, criteria = _evaluate(report, x_check, checker.fine_basis)
+    value = criteria.get(objective, math.inf)
+    return {
+        "feasible": bool(not violated and math.isfinite(value)),
+        "objective_value": value if math.isfinite(value) else None,
+        "max_violation": worst if math.isfinite(worst) else None,
+        "worst_constraint": worst_name,
+    }
 
 
 def _solve_start(compiled: CompiledProblem, x0: np.ndarray, settings: OptimizerSettings) -> object:

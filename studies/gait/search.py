@@ -23,6 +23,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+#: The default budget (``OptimizerSettings.starts``, ``.hops``), chosen from measurements
+#: (``benchmarks/global_search.md``): it reached the best optimum known at every benchmarked point with every seed.
+DEFAULT_STARTS = 32
+DEFAULT_HOPS = 16
 #: Two outcomes within this relative objective difference and :data:`SAME_STEP_LENGTH` are one optimum.
 SAME_VALUE_RTOL = 1e-3
 #: ... and step lengths within this (m).

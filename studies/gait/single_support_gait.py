@@ -241,8 +241,9 @@ class SingleSupportGait:
         if not locked:
             axes.append(DesignAxis("stance_knee_rate", -5.0, 5.0, 0.0, "rad/s", "θ̇2 at landing"))
         if self.gait == 2:
+            pendulum = -self.speed / self._leg_reach()
             axes += [
-                DesignAxis("swing_thigh_rate", -3.0, 3.0, -self.speed / self._leg_reach(), "rad/s", "q̇3 at landing"),
+                DesignAxis("swing_thigh_rate", min(-3.0, pendulum), 3.0, pendulum, "rad/s", "q̇3 at landing"),
                 DesignAxis("swing_knee_rate", -5.0, 5.0, 0.0, "rad/s", "θ̇5 at landing"),
                 DesignAxis("swing_foot_rate", -3.0, 3.0, 0.0, "rad/s", "q̇p2 at landing"),
             ]

@@ -1,4 +1,4 @@
-"""Nested cases: where one case's optimum proves another's a local one.
+"""Nested cases: where one case's optimum proves another's a local one, and the closure that repairs it.
 
 A case *contains* another when every gait the smaller one can walk the larger one can walk too, under the
 same gait and criterion, so the larger case's global optimum can be no dearer than the smaller one's:
@@ -12,6 +12,14 @@ Where the larger case's optimum at a speed is dearer than the smaller case's (be
 :data:`NESTING_TOLERANCE`), the smaller case's optimum is a feasible point of the larger case that the
 larger one's starts missed: its optimum there is a local one. :func:`beaten_by_nested` names it, row by row,
 so that a saving computed from it is read as a bound, not as the case's optimum.
+
+The closure (``run_study``, ``[study] nesting_closure``) repairs this in both directions before anything is
+reported: every case is re-seeded from every other case's best optimum whose parameters map onto it
+(:func:`reseed_sources`, :func:`studies.gait.projection.project_parameters`: A's optimum onto a spring case at
+K = 0, a spring case's motion onto A, C2's onto C1 with its β, ...), in rounds, until a round changes no best
+optimum. A re-seed also records whether the projected optimum is itself feasible in the target and what it
+costs there, so the report can show any case whose optimum still lies in another case's feasible set at a lower
+cost (:func:`cheaper_elsewhere`).
 """
 
 from __future__ import annotations
@@ -25,6 +33,9 @@ from .spec import CaseSpec, StudySpec
 #: Relative margin of a nested comparison: above SLSQP's stopping tolerance (the same optimum reached from two
 #: starts agrees to 1e-8 relative, tests/test_study.py, case start).
 NESTING_TOLERANCE = 1e-6
+
+#: The closure stops after this many rounds even if a best optimum still changed (the report says so).
+MAX_CLOSURE_ROUNDS = 8
 
 #: A knee-locked case with β fixed, and the case code that optimises β with the same robot otherwise.
 _FREE_BETA = {"C2": "C1", "C1": "C1", "D": "D"}
@@ -74,4 +85,51 @@ def beaten_by_nested(spec: StudySpec, table: pd.DataFrame) -> pd.Series:
                 if own > cheaper * (1 + NESTING_TOLERANCE) + 1e-12:
                     beaten.append(label)
         out.append(", ".join(beaten))
+    return pd.Series(out, index=table.index, dtype=object)
+
+
+def _layout(case: CaseSpec) -> object:
+    """The parameter layout of ``case``'s problem (independent of the speed; a derived β stands in as 0.1 rad)."""
+    from multibody import Biped
+    from studies.gait.optimize import make_problem
+
+    knee = 0.1 if case.knee_angle_from is not None and case.knee_angle is None else None
+    return make_problem(case.gait, 1.0, case.options(knee_angle=knee), case.objective, Biped()).layout
+
+
+def reseed_sources(spec: StudySpec) -> dict[str, list[str]]:
+    """For each case, the other cases of the same gait whose optima map onto its parameters (by name, a missing K
+    at 0, a missing β from the source's lock angle; :func:`studies.gait.projection.missing_parameters`)."""
+    from studies.gait.projection import missing_parameters
+
+    layouts = {label: _layout(case) for label, case in spec.cases.items()}
+    out: dict[str, list[str]] = {}
+    for target, case in spec.cases.items():
+        out[target] = [
+            label
+            for label, other in spec.cases.items()
+            if label != target
+            and other.gait == case.gait
+            and not missing_parameters(set(layouts[label].names), layouts[target], other.knee_locked)
+        ]
+    return out
+
+
+def cheaper_elsewhere(table: pd.DataFrame, points: dict[tuple[str, float], list[tuple[str, float]]]) -> pd.Series:
+    """For each row, the source cases whose optimum, projected onto this row's case, is feasible here at a lower cost
+    than this row's optimum (beyond :data:`NESTING_TOLERANCE`); ", "-joined, "" where none is.
+
+    ``points``: per (case, speed), the re-seeds' (source case, cost of the projected optimum here) for the
+    projected optima that were feasible (``inputs["start_point"]`` of the re-seed units)."""
+    out = []
+    for r in table.itertuples(index=False):
+        own = float(r.objective_value) if r.status == "optimal" else math.inf
+        cheaper = sorted(
+            {
+                source
+                for source, value in points.get((r.case, r.speed), [])
+                if value < own * (1 - NESTING_TOLERANCE) - 1e-12
+            }
+        )
+        out.append(", ".join(cheaper))
     return pd.Series(out, index=table.index, dtype=object)

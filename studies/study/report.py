@@ -24,9 +24,9 @@ from cosim.diagnosis import IDEAL_WALK, STOP_WINDOW, TorqueShortfall
 from cosim.energy import balance_failure
 from studies.gait.result import GaitResult
 
-from .nesting import beaten_by_nested
+from .nesting import beaten_by_nested, cheaper_elsewhere
 from .spec import CRITERIA, StudySpec, load_study
-from .store import COSIM_START, ResultStore, UnitRecord
+from .store import COSIM_START, GAIT_STATUSES, RESEED_START, ResultStore, UnitRecord, best_record
 from .verify import recheck_result
 
 MANIFEST = "manifest.json"
@@ -51,8 +51,12 @@ FIGURES = "figures"
 #: knee_impulse (N·m·s, knee locked); converged, iterations, max_violation, worst_constraint;
 #: saving_criterion, reference_value and saving_pct = 100 (C_ref − C) / C_ref against the reference
 #: case at the same speed; beaten_by_nested: the cases this case contains whose optimum at the same speed is
-#: cheaper, so that this optimum is a local one (:mod:`studies.study.nesting`; "" for none). With ``[cosim]``:
-#: the walk of the best optimum (:data:`COSIM_COLUMNS`).
+#: cheaper, so that this optimum is a local one (:mod:`studies.study.nesting`; "" for none); cheaper_elsewhere: the
+#: cases whose optimum, projected onto this case, is a feasible point here at a lower cost ("" for none); the search
+#: behind the row (:mod:`studies.gait.search`): best_from (the unit that found the best: the search, a warm start,
+#: a case start, a re-seed), reseeded_from (the cases the nesting closure re-seeded this row from), local_solves (over
+#: all its units), local_optima (the distinct optima they found) and best_reached (how many of the solves reached the
+#: best within 0.1 %). With ``[cosim]``: the walk of the best optimum (:data:`COSIM_COLUMNS`).
 TABLE_COLUMNS: tuple[str, ...] = (
     "study",
     "gait",
@@ -85,6 +89,12 @@ TABLE_COLUMNS: tuple[str, ...] = (
     "reference_value",
     "saving_pct",
     "beaten_by_nested",
+    "cheaper_elsewhere",
+    "best_from",
+    "reseeded_from",
+    "local_solves",
+    "local_optima",
+    "best_reached",
 )
 #: Co-simulation columns (present when the study has ``[cosim]``): cosim_status (completed, a fall …,
 #: not_walked, error), cosim_reason, cosim_steps, cosim_distance_m, cosim_E_el_J (electrical energy of
@@ -160,9 +170,12 @@ def saving_column(criterion: str) -> str:
     return "objective_value" if criterion == "objective" else criterion
 
 
-def write_manifest(spec: StudySpec, out: Path, records: list[UnitRecord], run: dict | None = None) -> Path:
-    """Record which stored units make up the study as last run (``report DIR`` reads it), and how the
-    last run went (``run``: workers, wall time, units computed and reused)."""
+def write_manifest(
+    spec: StudySpec, out: Path, records: list[UnitRecord], run: dict | None = None, closure: dict | None = None
+) -> Path:
+    """Record which stored units make up the study as last run (``report DIR`` reads it), how the
+    last run went (``run``: workers, wall time, units computed and reused) and its nesting closure
+    (``closure``: :attr:`studies.study.runner.RunSummary.closure`)."""
     previous = json.loads((out / MANIFEST).read_text()).get("run", {}) if (out / MANIFEST).is_file() else {}
     if run is not None and not run.get("computed") and previous.get("computed"):
         run = {**previous, "later_runs_reused_everything": True}  # keep the run that did the work
@@ -173,6 +186,7 @@ def write_manifest(spec: StudySpec, out: Path, records: list[UnitRecord], run: d
         "variant": spec.variant,
         "units": [str(r.path.relative_to(out)) for r in records],
         "run": run or {},
+        "nesting_closure": closure,
     }
     path = out / MANIFEST
     tmp = out / (MANIFEST + ".tmp")
@@ -218,9 +232,41 @@ def _impulses(impact: dict[str, float]) -> dict[str, float]:
     return out
 
 
-def _objective(rec: UnitRecord) -> float:
-    v = rec.inputs.get("objective_value")
-    return math.inf if v is None else float(v)
+def _best_from(record: UnitRecord, spec: StudySpec) -> str:
+    """How a row's best unit started (the unit kinds of :mod:`studies.study.runner`)."""
+    start = record.key.start
+    if start == RESEED_START:
+        return f"re-seeded from {record.inputs.get('reseeded_from', {}).get('case', '?')}"
+    if start == -4:
+        return f"case start from {spec.cases[record.key.case].start_from}"
+    if start == -2:
+        return "warm start from the previous speed"
+    if start == -3:
+        return "warm start from the next speed"
+    return "search" if start == 0 else f"start {start}"
+
+
+def _search_columns(records: list[UnitRecord], best_value: float) -> dict:
+    """local_solves, local_optima and best_reached over every unit of a row (:mod:`studies.gait.search`)."""
+    from studies.gait.search import SAME_STEP_LENGTH, SAME_VALUE_RTOL
+
+    solves, merged = 0, []
+    for r in records:
+        search = r.inputs.get("search") or {}
+        solves += int(search.get("local_solves", 0))
+        for o in search.get("optima", []):
+            for m in merged:
+                if abs(o["value"] - m["value"]) <= SAME_VALUE_RTOL * abs(m["value"]) and (
+                    abs(o["step_length"] - m["step_length"]) <= SAME_STEP_LENGTH
+                ):
+                    m["count"] += int(o["count"])
+                    break
+            else:
+                merged.append(
+                    {"value": float(o["value"]), "step_length": float(o["step_length"]), "count": int(o["count"])}
+                )
+    reached = sum(m["count"] for m in merged if m["value"] <= best_value * (1 + SAME_VALUE_RTOL))
+    return {"local_solves": solves, "local_optima": len(merged), "best_reached": reached if merged else 0}
 
 
 def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFrame, dict[tuple[str, float], GaitResult]]:
@@ -234,12 +280,12 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
             groups.setdefault((r.key.case, r.key.speed), []).append(r)
     columns = list(TABLE_COLUMNS) + (list(COSIM_COLUMNS) if spec.cosim is not None else [])
     rows, best_results = [], {}
+    projected: dict[tuple[str, float], list[tuple[str, float]]] = {}
     for label in spec.cases:
         case = spec.cases[label]
         for speed in spec.speeds:
-            # The cold starts first: a failed row reports its start 0, not the warm start (start −2).
-            recs = sorted(groups.get((label, speed), []), key=lambda r: (r.key.start < 0, r.key.start))
-            ok = [r for r in recs if r.status == "optimal"]
+            recs = groups.get((label, speed), [])
+            ok = [r for r in recs if r.status in GAIT_STATUSES]
             row: dict = {c: math.nan for c in columns}
             row.update(
                 study=spec.name,
@@ -253,18 +299,26 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
                 saving_criterion=spec.saving_criterion,
                 reason="",
                 worst_constraint="",
+                cheaper_elsewhere="",
+                best_from="",
+                reseeded_from=", ".join(
+                    sorted({r.inputs["reseeded_from"]["case"] for r in recs if "reseeded_from" in r.inputs})
+                ),
             )
-            if ok:
-                best = min(ok, key=lambda r: (_objective(r), r.key.start))
-            elif recs:
-                best = recs[0]
-            else:
-                best = None
+            for r in recs:
+                point = r.inputs.get("start_point")
+                if point and point.get("feasible") and "reseeded_from" in r.inputs:
+                    projected.setdefault((label, speed), []).append(
+                        (r.inputs["reseeded_from"]["case"], float(point["objective_value"]))
+                    )
+            # A failed row reports its search unit (start 0) before the warm and case starts.
+            best = best_record(recs) if ok else min(recs, key=lambda r: (r.key.start < 0, -r.key.start), default=None)
             if best is not None:
                 row["status"] = best.status
                 row["best_start"] = best.key.start
+                row["best_from"] = _best_from(best, spec)
                 result = best.result()
-                if best.status != "optimal":
+                if best.status not in GAIT_STATUSES:
                     row["reason"] = best.reason.splitlines()[0] if best.reason else ""
                 if result is not None:
                     row.update(
@@ -273,11 +327,12 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
                         max_violation=result.max_violation,
                         worst_constraint=result.worst_constraint,
                     )
-                check = recheck_result(result) if result is not None and best.status == "optimal" else None
+                is_gait = best.status in GAIT_STATUSES
+                check = recheck_result(result) if result is not None and is_gait else None
                 if check is not None and not check.ok:
                     row["status"], row["reason"] = RECHECK_FAILED, check.reason
                     row["max_violation"], row["worst_constraint"] = check.max_violation, check.worst_constraint
-                elif result is not None and best.status == "optimal":
+                elif result is not None and is_gait:
                     best_results[(label, speed)] = result
                     row.update({c: result.criteria.get(c, math.nan) for c in CRITERIA})
                     row["objective_value"] = result.criteria.get(case.objective, math.nan)
@@ -285,11 +340,12 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
                     if result.double_support_time is not None:
                         row["T_ds"] = result.double_support_time
                     options = case.options(knee_angle=result.knee_lock_angle if case.knee_angle_from else None)
-                    row["K"] = max(result.springs) if options.has_springs else math.nan
+                    row["K"] = _stiffness(result) if options.has_springs else math.nan
                     if result.knee_lock_angle is not None:
                         row["beta"] = result.knee_lock_angle
                         row["beta_deg"] = math.degrees(result.knee_lock_angle)
                     row.update(_impulses(result.impact))
+                    row.update(_search_columns(recs, float(row["objective_value"])))
             else:
                 row["status"] = "missing"
             if spec.cosim is not None:
@@ -302,10 +358,26 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
     value = table[column].astype(float)
     table["saving_pct"] = 100.0 * (table["reference_value"] - value) / table["reference_value"]
     table["beaten_by_nested"] = beaten_by_nested(spec, table)
-    for col in ("best_start", "starts", "optimal_starts", "iterations", "gait"):
+    table["cheaper_elsewhere"] = cheaper_elsewhere(table, projected)
+    for col in (
+        "best_start",
+        "starts",
+        "optimal_starts",
+        "iterations",
+        "gait",
+        "local_solves",
+        "local_optima",
+        "best_reached",
+    ):
         table[col] = table[col].astype("Int64")
     table["converged"] = table["converged"].astype("boolean")
     return table, best_results
+
+
+def _stiffness(result: GaitResult) -> float:
+    """The optimised K of a spring case: the largest engaged stiffness in any phase (gait 3's mode 6 engages its
+    spring in double support only)."""
+    return max([*result.springs, *(result.springs_double_support or [])])
 
 
 def _walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
@@ -670,12 +742,13 @@ def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) ->
     lines = [
         f"# Study {spec.name}" + (f": {spec.title}" if spec.title else ""),
         "",
-        f"Gait {gaits}; speeds {', '.join(f'{v:g}' for v in spec.speeds)} m/s; "
-        f"{spec.starts} start(s) per case and speed (seed {spec.seed}); reference case {spec.reference}; "
+        f"Gait {gaits}; speeds {', '.join(f'{v:g}' for v in spec.speeds)} m/s; reference case {spec.reference}; "
         f"savings in {CRITERION_LABELS[crit]}. Study file: `{spec.path.name}`"
         + (" (its reduced variant)." if spec.variant == "reduced" else "."),
         "",
-        f"{len(opt)} optimisation units, {sum(r.status == 'optimal' for r in opt)} optimal"
+        _search_line(spec, _closure(out)),
+        "",
+        f"{len(opt)} optimisation units, {sum(r.status in GAIT_STATUSES for r in opt)} found a gait"
         + (f"; {len(walks)} walks, {sum(r.status == 'completed' for r in walks)} completed" if walks else "")
         + ". "
         f"Full table: `{TABLE_CSV}` / `{TABLE_PARQUET}`; every unit: `{UNITS_CSV}`.",
@@ -693,6 +766,7 @@ def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) ->
     if len(failed):
         lines += ["", "Not optimal:", ""]
         lines += [f"- {r.case} at {r.speed:g} m/s: {r.status}: {r.reason}" for r in failed.itertuples(index=False)]
+    lines += _certainty_section(table)
     lines += _nesting_section(table)
     if spec.cosim is not None:
         lines += _cosim_section(spec, table, walks)
@@ -708,6 +782,77 @@ def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) ->
     tmp.write_text("\n".join(lines), encoding="utf-8")
     os.replace(tmp, path)
     return path
+
+
+def _closure(out: Path) -> dict | None:
+    """The nesting closure of the study's last run, from its manifest (None: not recorded, or turned off)."""
+    path = out / MANIFEST
+    if not path.is_file():
+        return None
+    return json.loads(path.read_text()).get("nesting_closure")
+
+
+def _search_line(spec: StudySpec, closure: dict | None) -> str:
+    """What searched each (case, speed): the search's budget, the warm starts and the nesting closure."""
+    from studies.gait.search import DEFAULT_HOPS
+
+    hops = spec.optimizer.get("hops", DEFAULT_HOPS)
+    extra = [
+        name
+        for name, on in (
+            ("a warm start from the previous speed's optimum", spec.warm_start),
+            ("one from the next speed's", spec.warm_start_down),
+        )
+        if on
+    ]
+    text = (
+        f"Search at each case and speed (`studies/gait/search.py`): {spec.starts} start(s) (the default guess and a "
+        f"space-filling design, seed {spec.seed}), then basin hopping until {hops} hops in a row bring nothing"
+        + (f"; {' and '.join(extra)}" if extra else "")
+        + "."
+    )
+    if not spec.nesting_closure:
+        return text + " Nesting closure: off."
+    if closure is None:
+        return text + " Nesting closure: on (its rounds are recorded by `hydroid study run`)."
+    state = "closed" if closure["closed"] else "stopped before closing"
+    return (
+        text + f" Nesting closure (`studies/study/nesting.py`): {state} after {closure['rounds']} round(s) of "
+        f"re-seeds ({closure['units']} units)."
+    )
+
+
+def _certainty_section(table: pd.DataFrame) -> list[str]:
+    """How sure each optimum is: how many local solves reached it, and the rows found by one solve only."""
+    ok = table[(table["status"] == "optimal") & table["best_reached"].notna()]
+    if not len(ok):
+        return []
+    once = ok[ok["best_reached"] <= 1]
+    lines = [
+        "",
+        "How sure the optima are: the best of "
+        f"{len(ok)} rows was reached by a median of {int(ok['best_reached'].median())} local solves "
+        f"(of {int(ok['local_solves'].median())}) within 0.1 %; the columns `best_reached`, `local_optima`, "
+        "`best_from` give each row's.",
+    ]
+    if len(once):
+        lines += ["", "Reached by one local solve only (the least sure):", ""]
+        lines += [
+            f"- {r.case} at {r.speed:g} m/s: {_fmt(r.objective_value)}, from the {r.best_from}; "
+            f"{_fmt_count(r.local_optima)} distinct optima in {_fmt_count(r.local_solves)} solves"
+            for r in once.itertuples(index=False)
+        ]
+    open_rows = table[table["cheaper_elsewhere"].fillna("") != ""]
+    if len(open_rows):
+        lines += [
+            "",
+            "Still open after the nesting closure (another case's optimum is a cheaper feasible point here):",
+            "",
+        ]
+        lines += [
+            f"- {r.case} at {r.speed:g} m/s: from {r.cheaper_elsewhere}" for r in open_rows.itertuples(index=False)
+        ]
+    return lines
 
 
 def _nesting_section(table: pd.DataFrame) -> list[str]:

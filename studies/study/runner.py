@@ -29,6 +29,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -50,9 +51,21 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 
 from .spec import StudySpec
-from .store import COSIM_START, ResultStore, UnitKey, UnitRecord, settings_hash
+from .store import (
+    COSIM_START,
+    GAIT_STATUSES,
+    RESEED_START,
+    ResultStore,
+    UnitKey,
+    UnitRecord,
+    best_record,
+    settings_hash,
+)
 from .threads import SINGLE_THREAD_ENV
 
+#: The ``start`` of a (case, speed)'s search unit: the default guess, the space-filling design and basin hopping
+#: (:func:`studies.gait.optimize.optimize_gait` with the study's ``starts`` and ``[optimizer]``).
+SEARCH = 0
 #: The ``start`` of a warm-start unit's key (the previous speed's best optimum as its initial point).
 WARM_START = -2
 #: The ``start`` of a downward warm-start unit (``warm_start_down``: from the next speed's best optimum).
@@ -63,7 +76,8 @@ CASE_START = -4
 SKIPPED = "skipped"
 
 #: Bump when the meaning of a unit's inputs changes: every stored unit is then recomputed.
-UNIT_FORMAT = 1
+#: 2: a (case, speed)'s cold starts are one search unit (start 0: the space-filling design and basin hopping).
+UNIT_FORMAT = 2
 #: Bump when the co-simulation's meaning changes (master, FMUs): every stored walk is then re-run.
 #: 2: the robot balance books the spring energy gained at the leg exchanges (E_spring_switch).
 #: 3: gait 1's zero-velocity landing is found as a tangential touchdown (CoSimSettings.tangential_touchdown).
@@ -113,9 +127,13 @@ class Unit:
     start: int
     depends_on: list[tuple[str, float, int]] = field(default_factory=list)
     needs_case: str | None = None
+    #: A re-seed unit (start :data:`RESEED_START`): the source case and its optimum at this speed.
+    source: UnitRecord | None = None
 
     @property
-    def ident(self) -> tuple[str, float, int]:
+    def ident(self) -> tuple:
+        if self.source is not None:  # one re-seed unit per source optimum
+            return (self.case, self.speed, self.start, self.source.key.case, self.source.key.digest)
         return (self.case, self.speed, self.start)
 
     @property
@@ -123,8 +141,16 @@ class Unit:
         return self.start == COSIM_START
 
     def label(self) -> str:
-        tags = {COSIM_START: "cosim", WARM_START: "warm", WARM_START_DOWN: "warm-down", CASE_START: "from-case"}
+        tags = {
+            COSIM_START: "cosim",
+            SEARCH: "search",
+            WARM_START: "warm",
+            WARM_START_DOWN: "warm-down",
+            CASE_START: "from-case",
+        }
         tag = tags.get(self.start, f"s{self.start}")
+        if self.source is not None:
+            tag = f"re-seeded from {self.source.key.case}"
         return f"{self.case} v={self.speed:g} {tag}"
 
 
@@ -139,6 +165,8 @@ class RunSummary:
     wall_time_s: float
     out: Path
     records: list[UnitRecord]
+    #: The nesting closure: {"closed", "rounds", "units"}; None when the study turns it off.
+    closure: dict | None = None
 
 
 #: Status of a co-simulation unit whose (case, speed) has no optimum to walk.
@@ -154,8 +182,10 @@ class _SkippedError(ValueError):
 
 
 def _succeeded(record: UnitRecord) -> bool:
-    """An optimisation that is optimal, or a walk that completed."""
-    return record.status == ("completed" if record.key.start == COSIM_START else "optimal")
+    """An optimisation that found a gait, or a walk that completed."""
+    if record.key.start == COSIM_START:
+        return record.status == "completed"
+    return record.status in GAIT_STATUSES
 
 
 def _interleaved(units: list[Unit]) -> list[Unit]:
@@ -176,9 +206,9 @@ def _interleaved(units: list[Unit]) -> list[Unit]:
 
 
 def planned_starts(spec: StudySpec, label: str, i: int) -> list[int]:
-    """The starts :func:`plan_units` gives case ``label`` at the i-th speed: the cold ones, the case start
+    """The starts :func:`plan_units` gives case ``label`` at the i-th speed: the search, the case start
     (``start_from``), the upward and the downward warm start."""
-    starts = list(range(spec.starts))
+    starts = [SEARCH]
     if spec.cases[label].start_from is not None:
         starts.append(CASE_START)
     if spec.warm_start and i > 0:
@@ -197,11 +227,10 @@ def plan_units(spec: StudySpec) -> list[Unit]:
         case = spec.cases[label]
         source = case.start_from
         for i, speed in enumerate(spec.speeds):
-            for start in range(spec.starts):
-                unit = Unit(label, speed, start)
-                if case.knee_angle_from is not None:
-                    unit.needs_case = case.knee_angle_from
-                units.append(unit)
+            unit = Unit(label, speed, SEARCH)
+            if case.knee_angle_from is not None:
+                unit.needs_case = case.knee_angle_from
+            units.append(unit)
             if source is not None:  # every start of the source case at this speed (it never waits for this one)
                 sources = [(source, speed, k) for k in planned_starts(spec, source, i)]
                 units.append(Unit(label, speed, CASE_START, sources, case.knee_angle_from))
@@ -223,10 +252,10 @@ def plan_units(spec: StudySpec) -> list[Unit]:
     return units
 
 
-#: OptimizerSettings fields added after stores were first written, with the value that keeps the old behaviour: at
-#: that value a unit's key leaves them out (:func:`settings_payload`), so that adding an option does not invalidate
-#: every stored unit ("a changed setting invalidates only what it changes").
-ADDED_SETTINGS: dict[str, object] = {"grid_refinements": 0}
+#: OptimizerSettings fields added after stores of the current :data:`UNIT_FORMAT` were first written, with the value
+#: that keeps the old behaviour: at that value a unit's key leaves them out (:func:`settings_payload`), so that adding
+#: an option does not invalidate every stored unit ("a changed setting invalidates only what it changes").
+ADDED_SETTINGS: dict[str, object] = {}
 
 
 def settings_payload(settings: Any) -> dict:
@@ -239,19 +268,15 @@ def settings_payload(settings: Any) -> dict:
     return out
 
 
-def settings_for(spec: StudySpec) -> Any:
-    """The :class:`OptimizerSettings` of one unit: the study's optimiser table, one start, the study seed."""
+def settings_for(spec: StudySpec, single_point: bool = False) -> Any:
+    """The :class:`OptimizerSettings` of one unit: the study's optimiser table, its starts and seed; a unit from one
+    given point (a warm start, a case start, a re-seed) is one local solve, without hops."""
     from studies.gait.optimize import OptimizerSettings
 
-    return OptimizerSettings(**spec.optimizer, starts=1, seed=spec.seed)
-
-
-def best_record(records: list[UnitRecord]) -> UnitRecord | None:
-    """The optimal record with the least objective (ties: lowest start), or None."""
-    ok = [r for r in records if r.status == "optimal"]
-    if not ok:
-        return None
-    return min(ok, key=lambda r: (float(r.inputs["objective_value"]), r.key.start))
+    settings = OptimizerSettings(**{"starts": spec.starts, "seed": spec.seed, **spec.optimizer})
+    if single_point:
+        settings = dataclasses.replace(settings, starts=1, hops=0)
+    return settings
 
 
 def derived_knee_angle(records: list[UnitRecord]) -> float | None:
@@ -274,7 +299,7 @@ def unit_payload(
     (``{"case", "parameters"}``, :func:`case_start_point`), in the payload only when given."""
     case = spec.cases[unit.case]
     options = case.options(knee_angle=knee_angle)
-    settings = settings_for(spec)
+    settings = settings_for(spec, single_point=unit.start != SEARCH)
     payload = {
         "format": UNIT_FORMAT,
         "gait": case.gait,
@@ -377,60 +402,50 @@ def _error_outcome(exc: Exception, t0: float, worker: str) -> dict:
     }
 
 
-#: A parameter of a case start that the source case's optimum may lack, and its value there: the stiffness of a
-#: spring the source case does not have (K = 0 is that case's robot, so its optimum stays feasible).
-ABSENT_IN_SOURCE = {"K": 0.0}
-
-
-def case_start_point(names: tuple[str, ...], case: str, parameters: dict[str, float]) -> np.ndarray:
-    """The start of a ``start_from`` unit: the source case's optimum ``parameters`` (by name) in the order of
-    ``names``, a missing K at 0 (:data:`ABSENT_IN_SOURCE`); the source's parameters this case lacks (a β it
-    fixes) are left out. A ValueError names what neither gives."""
-    missing = [n for n in names if n not in parameters and n not in ABSENT_IN_SOURCE]
-    if missing:
-        raise ValueError(
-            f"start_from = {case!r}: its optimum has no {', '.join(missing)}; only a case with the same parameters, "
-            "less a spring's K or more a β, can start from it"
-        )
-    return np.array([parameters.get(n, ABSENT_IN_SOURCE.get(n)) for n in names], dtype=float)
-
-
 def run_unit(payload: dict) -> dict:
     """Run one unit in a worker; never raises: an exception becomes ``status = "error"`` with its reason.
 
-    Start 0 is the optimiser's documented default guess; start k ≥ 1 is the k-th point of
-    ``starting_points(problem, OptimizerSettings(starts=k + 1, seed))``, i.e. exactly the start
-    ``optimize_gait(starts=N, seed)`` would try; a warm start passes ``x0``.
+    Start 0 (:data:`SEARCH`) is the whole search of ``optimize_gait`` with the payload's settings; a warm start
+    passes ``x0``; a case start or a re-seed passes ``x0_named`` (another case's optimum, projected onto this
+    case by :func:`studies.gait.projection.project_parameters`), and a re-seed also records whether that projected
+    point is itself feasible here, and its criterion (``start_point``: the nesting closure's check).
     """
     t0 = time.perf_counter()
     worker = f"{socket.gethostname()}:{os.getpid()}"
     try:
         import studies.gait.optimize as gopt
         from studies.gait.cases import CaseOptions
+        from studies.gait.projection import project_parameters
 
         case = CaseOptions(**payload["case_options"])
         settings = gopt.OptimizerSettings(**payload["settings"])
-        start, x0 = payload["start"], payload["x0"]
-        if start == 0 and x0 is None:
+        x0 = payload["x0"]
+        start_point = None
+        if "x0_named" not in payload and x0 is None:
             result = gopt.optimize_gait(payload["gait"], payload["speed"], case, payload["objective"], settings)
         else:
             problem = gopt.make_problem(payload["gait"], payload["speed"], case, payload["objective"], gopt.Biped())
             if "x0_named" in payload:
-                point = case_start_point(problem.layout.names, **payload["x0_named"])
-            elif x0 is not None:
-                point = np.asarray(x0, dtype=float)
+                named = payload["x0_named"]
+                point = project_parameters(
+                    named["parameters"], problem, named.get("knee_angle"), f"the optimum of case {named['case']!r}"
+                )
             else:
-                seeded = gopt.OptimizerSettings(**{**payload["settings"], "starts": start + 1})
-                point = gopt.starting_points(problem, seeded)[start]
+                point = np.asarray(x0, dtype=float)
             result = gopt.optimize_gait(
                 payload["gait"], payload["speed"], case, payload["objective"], settings, initial_points=[point]
             )
+            if payload["start"] == RESEED_START:
+                start_point = gopt.assess_point(
+                    payload["gait"], payload["speed"], case, payload["objective"], point, settings
+                )
         return {
             "status": result.status,
             "reason": result.message,
             "result": result,
             # rendered here, in parallel, not by the process that writes the store (benchmarks/study_speedup.md)
             "trajectory_csv": result.trajectory_csv(),
+            "start_point": start_point,
             "wall_time_s": time.perf_counter() - t0,
             "worker": worker,
         }
@@ -703,7 +718,8 @@ def run_study(
     progress: bool = True,
     on_unit: Callable[[UnitRecord], None] | None = None,
 ) -> RunSummary:
-    """Run every unit of ``spec`` not yet in the store under ``out``; returns what was done.
+    """Run every unit of ``spec`` not yet in the store under ``out``, then (``spec.nesting_closure``) close the
+    nesting of its cases (:mod:`studies.study.nesting`); returns what was done.
 
     Args:
         spec: the validated study.
@@ -715,63 +731,122 @@ def run_study(
     """
     if workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {workers}")
-    t0 = time.perf_counter()
-    out = Path(out)
-    store = ResultStore(out)
-    store.clean_temporaries()
-    units = plan_units(spec)
-    by_id = {u.ident: u for u in units}
-    finished: dict[tuple[str, float, int], UnitRecord] = {}
-    waiting = list(units)
-    reused = computed = failed = 0
-    bar = Progress(len(units), enabled=progress)
-    executor: Any = None
-    pending: dict[Any, tuple[Unit, UnitKey, dict]] = {}
+    run = _StudyRun(spec, Path(out), workers, scheduler, progress, on_unit)
+    try:
+        planned = plan_units(spec)
+        run.execute(planned)
+        closure = run.close_nesting() if spec.nesting_closure else None
+    finally:
+        run.close()
+    return RunSummary(
+        planned=len(run.order),
+        reused=run.reused,
+        computed=run.computed,
+        failed=run.failed,
+        wall_time_s=time.perf_counter() - run.t0,
+        out=run.out,
+        records=[run.finished[i] for i in run.order],
+        closure=closure,
+    )
 
-    def case_done(label: str) -> bool:
-        return all(i in finished for i in by_id if i[0] == label and i[2] != COSIM_START)
 
-    def ready(unit: Unit) -> bool:
-        if unit.needs_case is not None and not case_done(unit.needs_case):
+class _StudyRun:
+    """The state of one ``run_study``: the store, the finished units, the executor (started at the first unit that
+    is not in the store) and the counts."""
+
+    def __init__(
+        self,
+        spec: StudySpec,
+        out: Path,
+        workers: int,
+        scheduler: Any,
+        progress: bool,
+        on_unit: Callable[[UnitRecord], None] | None,
+    ) -> None:
+        self.spec, self.out, self.workers, self.scheduler, self.on_unit = spec, out, workers, scheduler, on_unit
+        self.t0 = time.perf_counter()
+        self.store = ResultStore(out)
+        self.store.clean_temporaries()
+        self.finished: dict[tuple, UnitRecord] = {}
+        self.order: list[tuple] = []  # every unit's ident, in planning order
+        self.planned_ids: set[tuple] = set()
+        self.derived_beta: dict[str, float | None] = {}  # a knee_angle_from case's β, fixed at its first unit
+        self.reused = self.computed = self.failed = 0
+        self.bar = Progress(0, enabled=progress)
+        self.executor: Any = None
+
+    def close(self) -> None:
+        if self.executor is not None:
+            self.executor.close()
+
+    # ------------------------------------------------------------------ resolution
+    def case_done(self, label: str) -> bool:
+        return all(i in self.finished for i in self.planned_ids if i[0] == label and i[2] != COSIM_START)
+
+    def ready(self, unit: Unit) -> bool:
+        if unit.needs_case is not None and not self.case_done(unit.needs_case):
             return False
-        return all(d in finished for d in unit.depends_on)
+        return all(d in self.finished for d in unit.depends_on)
 
-    def resolve(unit: Unit) -> tuple[dict, UnitKey]:
+    def records_of(self, case: str, speed: float) -> list[UnitRecord]:
+        """Every finished optimisation unit of (case, speed), re-seeds included, in planning order."""
+        return [
+            self.finished[i]
+            for i in self.order
+            if i in self.finished and i[0] == case and i[1] == speed and i[2] != COSIM_START
+        ]
+
+    def knee_angle(self, unit: Unit) -> float | None:
+        if unit.needs_case is None:
+            return None
+        if unit.case not in self.derived_beta:  # fixed once: every unit of the case walks the same β
+            source = [r for i, r in self.finished.items() if i[0] == unit.needs_case and i[2] != COSIM_START]
+            self.derived_beta[unit.case] = derived_knee_angle(source)
+        knee = self.derived_beta[unit.case]
+        if knee is None:
+            raise ValueError(f"case {unit.case} takes β from case {unit.needs_case}, which has no optimal result")
+        return knee
+
+    def resolve(self, unit: Unit) -> tuple[dict, UnitKey]:
+        spec = self.spec
         if unit.is_cosim:
-            best = best_record([finished[d] for d in unit.depends_on])
+            best = best_record(self.records_of(unit.case, unit.speed))
             if best is None:
                 raise _NotWalkedError(f"no optimal start at {unit.speed:g} m/s: nothing to walk")
             payload, key = cosim_payload(spec, unit, best)
             return {**payload, "result": best}, key
-        knee = None
-        if unit.needs_case is not None:
-            source = [r for i, r in finished.items() if i[0] == unit.needs_case]
-            knee = derived_knee_angle(source)
-            if knee is None:
-                raise ValueError(f"case {unit.case} takes β from case {unit.needs_case}, which has no optimal result")
-        x0 = None
+        knee = self.knee_angle(unit)
         if unit.start in (WARM_START, WARM_START_DOWN):
-            prev = best_record([finished[d] for d in unit.depends_on])
+            prev = best_record([self.finished[d] for d in unit.depends_on])
             if prev is None:
                 raise _SkippedError(f"no optimum at {unit.depends_on[0][1]:g} m/s to warm-start from")
-            x0 = [float(v) for v in prev.inputs["x"]]
-        if unit.start == CASE_START:
-            source = best_record([finished[d] for d in unit.depends_on])
+            return unit_payload(spec, unit, knee, [float(v) for v in prev.inputs["x"]])
+        if unit.start in (CASE_START, RESEED_START):
+            source = (
+                unit.source if unit.source is not None else best_record([self.finished[d] for d in unit.depends_on])
+            )
+            source_case = spec.cases[unit.case].start_from if unit.source is None else unit.source.key.case
             if source is None:
-                raise _SkippedError(f"case {spec.cases[unit.case].start_from} has no optimum at {unit.speed:g} m/s")
+                raise _SkippedError(f"case {source_case} has no optimum at {unit.speed:g} m/s")
             optimum = source.result()
             if optimum is None:
                 raise _SkippedError(f"the optimum of case {source.key.case} at {unit.speed:g} m/s is not in the store")
-            named = {"case": source.key.case, "parameters": dict(optimum.parameters)}
+            named = {
+                "case": source.key.case,
+                "digest": source.key.digest,
+                "parameters": dict(optimum.parameters),
+                "knee_angle": optimum.knee_lock_angle,
+            }
             return unit_payload(spec, unit, knee, None, named)
-        return unit_payload(spec, unit, knee, x0)
+        return unit_payload(spec, unit, knee, None)
 
-    def record(unit: Unit, key: UnitKey, payload: dict, outcome: dict) -> UnitRecord:
+    # ------------------------------------------------------------------ recording
+    def record(self, unit: Unit, key: UnitKey, payload: dict, outcome: dict) -> UnitRecord:
         result = outcome["result"]
         if unit.is_cosim:
             inputs = {k: v for k, v in payload.items() if k != "result"}
             inputs["git_commit"] = outcome.get("git_commit", "unknown")  # the walking code; not in the key
-            return store.put_cosim(
+            return self.store.put_cosim(
                 key,
                 inputs,
                 result,
@@ -787,7 +862,12 @@ def run_study(
             inputs["knee_lock_angle"] = result.knee_lock_angle
             obj = result.criteria.get(payload["objective"], math.inf) if result.criteria else math.inf
             inputs["objective_value"] = obj if math.isfinite(obj) else None
-        rec = store.put(
+            inputs["search"] = result.search
+        if outcome.get("start_point") is not None:
+            inputs["start_point"] = outcome["start_point"]
+        if unit.source is not None:
+            inputs["reseeded_from"] = {"case": unit.source.key.case, "digest": unit.source.key.digest}
+        rec = self.store.put(
             key,
             inputs,
             result,
@@ -801,50 +881,62 @@ def run_study(
             rec.inputs["objective_value"] = math.inf
         return rec
 
-    try:
+    def finish(self, unit: Unit, rec: UnitRecord, note: str, reused: bool = False) -> None:
+        self.finished[unit.ident] = rec
+        self.bar.step(f"{unit.label()} {note}", reused=reused)
+
+    def _record_without_running(self, unit: Unit, status: str, reason: str, tag: str, payload: dict) -> None:
+        key = UnitKey(self.spec.name, unit.case, unit.speed, unit.start, tag)
+        outcome = {"status": status, "reason": reason, "result": None, "wall_time_s": 0.0, "worker": ""}
+        self.finish(unit, self.record(unit, key, payload, outcome), status)
+
+    # ------------------------------------------------------------------ execution
+    def execute(self, units: list[Unit]) -> None:
+        """Run ``units`` (added to the run's order) as their dependencies finish; every outcome is stored."""
+        self.order.extend(u.ident for u in units)
+        self.planned_ids.update(u.ident for u in units if u.source is None)
+        self.bar.total += len(units)
+        waiting = list(units)
+        pending: dict[Any, tuple[Unit, UnitKey, dict]] = {}
+        objective = {label: c.objective for label, c in self.spec.cases.items()}
         while waiting or pending:
             progressed = False
-            for unit in _interleaved([u for u in waiting if ready(u)]):
+            for unit in _interleaved([u for u in waiting if self.ready(u)]):
                 waiting.remove(unit)
                 progressed = True
                 try:
-                    payload, key = resolve(unit)
+                    payload, key = self.resolve(unit)
                 except _SkippedError as exc:
-                    key = UnitKey(spec.name, unit.case, unit.speed, unit.start, "skipped")
-                    outcome = {"status": SKIPPED, "reason": str(exc), "result": None, "wall_time_s": 0.0, "worker": ""}
-                    finished[unit.ident] = record(unit, key, {"objective": spec.cases[unit.case].objective}, outcome)
-                    bar.step(f"{unit.label()} {SKIPPED}")
+                    self._record_without_running(
+                        unit, SKIPPED, str(exc), "skipped", {"objective": objective[unit.case]}
+                    )
                     continue
                 except _NotWalkedError as exc:
-                    key = UnitKey(spec.name, unit.case, unit.speed, unit.start, "not-walked")
-                    outcome = {"status": NOT_WALKED, "reason": str(exc), "result": None, "wall_time_s": 0.0}
-                    finished[unit.ident] = record(unit, key, {"kind": "cosim"}, {**outcome, "worker": ""})
-                    bar.step(f"{unit.label()} {NOT_WALKED}")
+                    self._record_without_running(unit, NOT_WALKED, str(exc), "not-walked", {"kind": "cosim"})
                     continue
                 except ValueError as exc:
-                    key = UnitKey(spec.name, unit.case, unit.speed, unit.start, "unresolved")
-                    outcome = {"status": "error", "reason": str(exc), "result": None, "wall_time_s": 0.0, "worker": ""}
-                    rec = record(unit, key, {"objective": spec.cases[unit.case].objective}, outcome)
-                    finished[unit.ident] = rec
-                    failed += 1
-                    bar.step(f"{unit.label()} error")
+                    self._record_without_running(
+                        unit, "error", str(exc), "unresolved", {"objective": objective[unit.case]}
+                    )
+                    self.failed += 1
                     continue
-                stored = store.get(key)
+                stored = self.store.get(key)
                 if stored is not None and stored.status != "error":
                     if stored.inputs.get("objective_value") is None:
                         stored.inputs["objective_value"] = math.inf
-                    finished[unit.ident] = stored
-                    reused += 1
-                    failed += not _succeeded(stored)
-                    bar.step(f"{unit.label()} {stored.status} (stored)", reused=True)
+                    self.reused += 1
+                    self.failed += not _succeeded(stored)
+                    self.finish(unit, stored, f"{stored.status} (stored)", reused=True)
                     continue
-                if executor is None:
-                    executor = _DaskExecutor(scheduler) if scheduler is not None else _LocalExecutor(workers)
+                if self.executor is None:
+                    self.executor = (
+                        _DaskExecutor(self.scheduler) if self.scheduler is not None else _LocalExecutor(self.workers)
+                    )
                 if unit.is_cosim:  # the optimum itself travels to the worker (a cluster need not share files)
                     payload = {**payload, "result": payload["result"].result()}
-                pending[executor.submit(payload)] = (unit, key, payload)
+                pending[self.executor.submit(payload)] = (unit, key, payload)
             if pending:
-                for fut in executor.wait(set(pending)):
+                for fut in self.executor.wait(set(pending)):
                     unit, key, payload = pending.pop(fut)
                     try:
                         outcome = fut.result()
@@ -856,24 +948,48 @@ def run_study(
                             "wall_time_s": 0.0,
                             "worker": "",
                         }
-                    rec = record(unit, key, payload, outcome)
-                    finished[unit.ident] = rec
-                    computed += 1
-                    failed += not _succeeded(rec)
-                    bar.step(f"{unit.label()} {rec.status}")
-                    if on_unit is not None:
-                        on_unit(rec)
+                    rec = self.record(unit, key, payload, outcome)
+                    self.computed += 1
+                    self.failed += not _succeeded(rec)
+                    self.finish(unit, rec, rec.status)
+                    if self.on_unit is not None:
+                        self.on_unit(rec)
             elif waiting and not progressed:
                 raise RuntimeError("study units wait on each other; this is a bug in the planner")
-    finally:
-        if executor is not None:
-            executor.close()
-    return RunSummary(
-        planned=len(units),
-        reused=reused,
-        computed=computed,
-        failed=failed,
-        wall_time_s=time.perf_counter() - t0,
-        out=out,
-        records=[finished[u.ident] for u in units],
-    )
+
+    def _seeded(self, target: str, speed: float, source: UnitRecord) -> bool:
+        """Whether a unit of (target, speed) already started from ``source`` (a case start, ``start_from``)."""
+        for r in self.records_of(target, speed):
+            named = r.inputs.get("x0_named") or {}
+            if named.get("case") == source.key.case and named.get("digest") == source.key.digest:
+                return True
+        return False
+
+    def close_nesting(self) -> dict:
+        """The nesting closure (:mod:`studies.study.nesting`): re-seed every case from every other case's best
+        optimum that maps onto it, in rounds, until a round adds no unit (no best changed); at most
+        :data:`~studies.study.nesting.MAX_CLOSURE_ROUNDS` rounds. Returns what it did."""
+        from .nesting import MAX_CLOSURE_ROUNDS, reseed_sources
+
+        spec = self.spec
+        sources = reseed_sources(spec)
+        rounds = units = 0
+        for _ in range(MAX_CLOSURE_ROUNDS):
+            new = []
+            for target in spec.order():
+                for speed in spec.speeds:
+                    for label in sources[target]:
+                        best = best_record(self.records_of(label, speed))
+                        if best is None:
+                            continue
+                        unit = Unit(
+                            target, speed, RESEED_START, needs_case=spec.cases[target].knee_angle_from, source=best
+                        )
+                        if unit.ident not in self.finished and not self._seeded(target, speed, best):
+                            new.append(unit)
+            if not new:
+                return {"closed": True, "rounds": rounds, "units": units}
+            rounds += 1
+            units += len(new)
+            self.execute(new)
+        return {"closed": False, "rounds": rounds, "units": units}

@@ -9,15 +9,18 @@ objective, the starts and seed, an optional co-simulation and the reference case
     objective = "torque"     # torque | energy | hydraulic | storage (a case may override it)
     reference = "A"          # the case that savings are computed against, at the same speed
     saving_criterion = "torque"  # optional; defaults to the objective; "objective": each case's own
-    starts = 1               # work units per (case, speed); start 0 is the documented default guess
-    seed = 0                 # seed of the starts k ≥ 1
-    warm_start = false       # start 0 at the next speed from the optimum at the previous one
+    starts = 32              # optional: starts of each (case, speed)'s search (the default guess + a space-filling
+                             # design, then basin hopping; studies.gait.optimize.OptimizerSettings); default 32
+    seed = 0                 # seed of the design and the hops
+    warm_start = false       # one more start at each speed from the best optimum at the previous one
     warm_start_down = false  # and one more start at each speed from the best optimum at the next one
+    nesting_closure = true   # re-seed every case from the other cases' optima until no case is dearer than a
+                             # case it contains (studies.study.nesting); default true
 
     [speeds]                 # either values = [...] or start/stop/step (stop included)
     values = [0.4, 0.5]
 
-    [optimizer]              # optional: OptimizerSettings fields (n_grid, max_iterations, ftol, ...)
+    [optimizer]              # optional: OptimizerSettings fields (hops, n_grid, max_iterations, ftol, ...)
     n_grid = 21
 
     [cases.A]                # one table per case; the table name is the case's label
@@ -39,7 +42,7 @@ objective, the starts and seed, an optional co-simulation and the reference case
     h = 1e-3                 # communication step (s)
 
     [reduced]                # optional: the variant `hydroid study run FILE --reduced` runs (CI)
-    speeds = [0.4, 0.5]      # a subset of the grid (2 speeds); the variant has 1 start
+    speeds = [0.4, 0.5]      # a subset of the grid (2 speeds); the variant has 1 start and no hops
     steps = 2                # co-simulated steps of the variant
     n_grid = 21              # optional: a coarser optimisation grid for the variant
     grid_refinements = 0     # optional: the variant's grid refinement (OptimizerSettings), for CI time
@@ -82,6 +85,10 @@ ACTUATORS: tuple[str, ...] = ("ieha", "electric", "ideal")
 SPRING_MODES: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
 #: OptimizerSettings fields a study may set (``starts`` and ``seed`` are the study's own).
 OPTIMIZER_KEYS: dict[str, type] = {
+    "design": str,
+    "hops": int,
+    "hop_scale": float,
+    "time_limit": float,
     "n_grid": int,
     "check_refinement": int,
     "max_iterations": int,
@@ -102,6 +109,7 @@ STUDY_KEYS = {
     "seed",
     "warm_start",
     "warm_start_down",
+    "nesting_closure",
     "title",
 }
 SPEED_KEYS = {"values", "start", "stop", "step"}
@@ -254,11 +262,12 @@ class StudySpec:
     reduced_grid_refinements: int | None = None
     variant: str = "full"
     warm_start_down: bool = False
+    nesting_closure: bool = True
 
     def reduced(self) -> StudySpec:
-        """The study's reduced variant (``[reduced]``): its speeds, one start and no warm start, fewer
+        """The study's reduced variant (``[reduced]``): its speeds, one start, no hops and no warm start, fewer
         walking steps, optionally a coarser grid; named ``<name>-reduced`` so that its results never mix
-        with the full study's."""
+        with the full study's. The nesting closure stays (one local solve per re-seed)."""
         if self.reduced_speeds is None:
             raise ValueError(f"{self.path}: no [reduced] table: the study has no reduced variant")
         speeds = self.reduced_speeds
@@ -277,6 +286,7 @@ class StudySpec:
             warm_start_down=False,
             optimizer={
                 **self.optimizer,
+                "hops": 0,
                 **({"n_grid": self.reduced_n_grid} if self.reduced_n_grid else {}),
                 **(
                     {"grid_refinements": self.reduced_grid_refinements}
@@ -387,7 +397,9 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         raise loc.error(
             ("study",), "saving_criterion", f"must be one of {', '.join(CRITERIA)} or objective, got {saving!r}"
         )
-    starts = _get(loc, ("study",), study, "starts", int, default=1)
+    from studies.gait.search import DEFAULT_STARTS
+
+    starts = _get(loc, ("study",), study, "starts", int, default=DEFAULT_STARTS)
     if starts < 1:
         raise loc.error(("study",), "starts", f"must be ≥ 1, got {starts}")
     seed = _get(loc, ("study",), study, "seed", int, default=0)
@@ -395,6 +407,7 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         raise loc.error(("study",), "seed", f"must be ≥ 0, got {seed}")
     warm = _get(loc, ("study",), study, "warm_start", bool, default=False)
     warm_down = _get(loc, ("study",), study, "warm_start_down", bool, default=False)
+    closure = _get(loc, ("study",), study, "nesting_closure", bool, default=True)
     title = _get(loc, ("study",), study, "title", str, default="")
 
     speeds = _speeds(loc, _table(loc, data, "speeds", required=True))
@@ -528,6 +541,7 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         seed=seed,
         warm_start=warm,
         warm_start_down=warm_down,
+        nesting_closure=closure,
         speeds=speeds,
         cases=cases,
         optimizer=optimizer,

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import shutil
 import uuid
@@ -32,8 +33,15 @@ from studies.gait.result import GaitResult
 UNIT_FILE = "unit.json"
 #: The ``start`` of a co-simulation unit (studies.study.runner).
 COSIM_START = -1
-#: Unit statuses: the optimiser's (optimal, infeasible, not_converged) and "error" (an exception).
-FINISHED = ("optimal", "infeasible", "not_converged")
+#: The ``start`` of a unit that re-seeds a case from another case's optimum (the nesting closure, :mod:`nesting`).
+RESEED_START = -5
+#: Unit statuses: the optimiser's (optimal, cut_short, infeasible, not_converged) and "error" (an exception).
+FINISHED = ("optimal", "cut_short", "infeasible", "not_converged")
+#: The statuses of a unit whose result is a gait (studies.gait.result.GAIT_STATUSES).
+GAIT_STATUSES = ("optimal", "cut_short")
+#: Two optima within this relative objective difference are the same one: the unit planned first stays the best
+#: (SLSQP's stopping precision; the same optimum reached from two starts agrees to 1e-8 relative).
+SAME_OPTIMUM_RTOL = 1e-6
 
 
 def settings_hash(payload: dict[str, Any]) -> str:
@@ -240,3 +248,28 @@ class ResultStore:
             path=path,
             inputs=meta.get("inputs", {}),
         )
+
+
+def record_objective(record: UnitRecord) -> float:
+    """A unit's objective value (inf when it has none)."""
+    value = record.inputs.get("objective_value")
+    return math.inf if value is None else float(value)
+
+
+def best_record(records: list[UnitRecord]) -> UnitRecord | None:
+    """The unit with the least objective among those that found a gait, or None.
+
+    Ties within :data:`SAME_OPTIMUM_RTOL` go to the unit planned first: the cold search, then the warm and case
+    starts (start −2, −3, −4), then the re-seeds (−5) in their order; so a re-seed that finds the same optimum
+    again does not replace the one found before it, and the nesting closure stops."""
+    ok = [r for r in records if r.status in GAIT_STATUSES and math.isfinite(record_objective(r))]
+    if not ok:
+        return None
+    least = min(record_objective(r) for r in ok)
+    tied = [r for r in ok if record_objective(r) <= least + SAME_OPTIMUM_RTOL * abs(least)]
+    return min(tied, key=lambda r: (_plan_rank(r.key.start), ok.index(r)))
+
+
+def _plan_rank(start: int) -> tuple[int, int]:
+    """Planning order of the unit kinds: the search and numbered starts (k ≥ 0), then −2, −3, −4, then −5."""
+    return (0, start) if start >= 0 else (1, -start)
