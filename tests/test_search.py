@@ -14,7 +14,7 @@ import pytest
 
 from multibody import Biped
 from studies.gait.cases import CaseOptions
-from studies.gait.design import covered_fraction, nominal_values, sobol_unit_points, space_filling_starts
+from studies.gait.design import covered_fraction, nominal_values, space_filling_starts, unit_design
 from studies.gait.optimize import OptimizerSettings, default_guess, make_problem, optimize_gait
 from studies.gait.search import SAME_VALUE_RTOL, LocalOutcome, SearchLog, distinct_optima, run_search
 
@@ -57,14 +57,13 @@ def test_every_start_lies_inside_the_bounds_and_the_design_covers_its_box(
     # start 0 is the documented default guess, the design point at the nominal values
     np.testing.assert_array_equal(starts[0], default_guess(problem))
     np.testing.assert_array_equal(starts[0], problem.design_point(nominal_values(problem.design_axes())))
-    # the design covers its box: every axis is spread over its whole range, one point in each eighth
+    # the design covers its box: each axis has one point in each of its 31 strata (a Latin hypercube)
     axes = problem.design_axes()
-    cube = sobol_unit_points(len(axes), 31, seed=5)
+    cube = unit_design(len(axes), 31, seed=5)
     for k, axis in enumerate(axes):
         assert axis.lower <= axis.nominal <= axis.upper, axis.name
-        eighths = np.floor(cube[:, k] * 8).astype(int)
-        assert set(eighths) == set(range(8)), axis.name
-    # and in every pair of axes, every quarter of the square holds a point (scrambled Sobol, 2^5 points)
+        assert sorted(np.floor(cube[:, k] * 31).astype(int)) == list(range(31)), axis.name
+    # and in every pair of axes, every quarter of the square holds a point
     for i in range(len(axes)):
         for j in range(i + 1, len(axes)):
             assert covered_fraction(cube[:, [i, j]], bins=2) == 1.0, (axes[i].name, axes[j].name)

@@ -772,3 +772,37 @@ def test_an_optimiser_option_added_later_leaves_old_unit_keys_unchanged(monkeypa
     assert OptimizerSettings(**plain) == OptimizerSettings(), "the worker rebuilds the same settings"
     refined = runner.settings_payload(OptimizerSettings(grid_refinements=1))
     assert refined["grid_refinements"] == 1 and OptimizerSettings(**refined).grid_refinements == 1
+
+
+def test_the_nesting_closure_reseeds_a_planted_dearer_case_and_ends_clean(tmp_path: Path) -> None:
+    """A spring case contains case A (K = 0). Planted: from its default guess alone (one start, no hops) B1 with the
+    hip spring ends infeasible at 0.4 m/s, where A has an optimum: the table marks the nesting broken. With the
+    closure on, the same store is reused and B1 is re-seeded from A's optimum: it ends no dearer than A, the row says
+    where its best came from, and the study is nested-clean."""
+    text = (
+        '[study]\nname = "planted"\ngait = 2\nobjective = "torque"\nreference = "A"\nstarts = 1\n'
+        "nesting_closure = false\n\n[speeds]\nvalues = [0.4]\n\n[optimizer]\nn_grid = 21\nhops = 0\n\n"
+        '[cases.A]\ncase = "A"\n\n[cases.B1-hip]\ncase = "B1"\njoint = "hip"\n'
+    )
+    out = tmp_path / "out"
+    spec = load_study(_write(tmp_path, text))
+    open_run = run_study(spec, out, workers=1, progress=False)
+    assert open_run.closure is None
+    table, _ = study_table(spec, open_run.records)
+    planted = table.set_index("case").loc["B1-hip"]
+    assert planted["status"] == "infeasible" and planted["beaten_by_nested"] == "A", planted
+    closed_spec = load_study(_write(tmp_path, text.replace("nesting_closure = false", "nesting_closure = true")))
+    closed = run_study(closed_spec, out, workers=1, progress=False)
+    assert closed.reused == 2, "the planned units are the same: reused"
+    assert closed.closure["closed"] and closed.closure["rounds"] >= 1
+    table, _ = study_table(closed_spec, closed.records)
+    rows = table.set_index("case")
+    b1, a = rows.loc["B1-hip"], rows.loc["A"]
+    assert b1["status"] == "optimal" and b1["best_from"] == "re-seeded from A" and b1["reseeded_from"] == "A"
+    assert b1["objective_value"] <= a["objective_value"] * (1 + NESTING_TOLERANCE)
+    assert (table["beaten_by_nested"] == "").all() and (table["cheaper_elsewhere"] == "").all()
+    reseeds = [r for r in closed.records if r.key.start == RESEED_START]
+    from_a = [r for r in reseeds if r.inputs["reseeded_from"]["case"] == "A"]
+    assert from_a and from_a[0].inputs["start_point"]["feasible"], "A's optimum is a feasible point of B1 (K = 0)"
+    again = run_study(closed_spec, out, workers=1, progress=False)
+    assert again.computed == 0 and again.closure == closed.closure, "a resumed closure recomputes nothing"

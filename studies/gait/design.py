@@ -5,11 +5,11 @@ via-point posture, the end velocities, K, β, gait 3's double-support share. Eac
 value; the problem's ``design_point(values)`` maps one value per axis to a parameter vector. The default guess
 is the design point at the nominal values, and it stays start 0 of every search.
 
-:func:`space_filling_starts` draws the other starts from a scrambled Sobol sequence over the axes' box
-(``scipy.stats.qmc``): n points cover the box with a discrepancy that falls like (log n)^d / n, where
-independent draws leave clusters and holes. Measured on gait 2, case A (``benchmarks/global_search.md``): the
-Gaussian spread around the default guess that the optimiser used before never left the default's basin at
-0.5 m/s (C_Γ = 44.94 from 64 starts), while 32 design points reach the best known optimum (28.02).
+:func:`space_filling_starts` draws the other starts from a space-filling design over the axes' box
+(:func:`unit_design`, ``scipy.stats.qmc``), where independent draws leave clusters and holes. Measured on gait 2,
+case A (``benchmarks/global_search.md``): the Gaussian spread around the default guess that the optimiser used
+before never left the default's basin at 0.5 m/s (C_Γ = 44.94 from 64 starts), while a design of 32 starts reaches
+the best known optimum (28.02).
 
 :func:`hop` is the perturbation of monotonic basin hopping (:mod:`studies.gait.search`): a Gaussian step of
 ``scale`` × each block's spread from an optimum, the peak-power variables re-derived from the new motion.
@@ -67,38 +67,40 @@ def unit_to_values(axes: tuple[DesignAxis, ...], u: np.ndarray) -> dict[str, flo
     return {a.name: a.lower + float(ui) * (a.upper - a.lower) for a, ui in zip(axes, u, strict=True)}
 
 
-def sobol_unit_points(dimension: int, n: int, seed: int) -> np.ndarray:
-    """``n`` points of a scrambled Sobol sequence in [0, 1)^dimension (the first n of 2^m, m = ⌈log2 n⌉)."""
+def unit_design(dimension: int, n: int, seed: int) -> np.ndarray:
+    """``n`` points in [0, 1)^dimension: a Latin hypercube (every axis cut into n equal strata, one point in each)
+    improved towards the least centred discrepancy (``scipy.stats.qmc.LatinHypercube``, ``random-cd``).
+
+    Why not Sobol: with a few dozen points, the scrambled Sobol sequences of SciPy leave whole quadrants of some pairs
+    of axes empty (their leading bits are tied; measured for d = 20, 31 points: 140 of 3800 pairs, against 0 for
+    this design, whose centred discrepancy is also lower, 1.64 against 1.98)."""
     if n <= 0:
         return np.zeros((0, dimension))
-    m = max(0, math.ceil(math.log2(n)))
-    return qmc.Sobol(dimension, scramble=True, seed=seed).random_base2(m)[:n]
+    return qmc.LatinHypercube(dimension, optimization="random-cd", seed=seed).random(n)
 
 
 def space_filling_starts(problem: DesignedProblem, n: int, seed: int) -> list[np.ndarray]:
-    """``n`` starts: the default guess, then ``n − 1`` scrambled-Sobol design points mapped by the problem.
+    """``n`` starts: the default guess, then ``n − 1`` points of a space-filling design (:func:`unit_design`) over
+    the problem's design axes, mapped by the problem.
 
     Every start lies inside the layout's bounds (``design_point`` clips). A design point the problem cannot map
-    (a leg that cannot reach its foot) is replaced by the next unused Sobol point, so the count is always ``n``.
+    (a leg that cannot reach its foot) is replaced by a point of a further design, so the count is always ``n``.
     """
     axes = problem.design_axes()
     points = [problem.design_point(nominal_values(axes))]
-    if n <= 1:
-        return points[:n]
-    spare = 4 * (n - 1)  # more than enough: a design point rarely fails to map
-    cube = sobol_unit_points(len(axes), n - 1 + spare, seed)
-    for u in cube:
-        if len(points) == n:
+    for attempt in range(4):
+        if len(points) >= n:
             break
-        try:
-            x = problem.design_point(unit_to_values(axes, u))
-        except ValueError:
-            continue
-        if np.all(np.isfinite(x)):
-            points.append(x)
+        for u in unit_design(len(axes), n - len(points), seed + 7919 * attempt):
+            try:
+                x = problem.design_point(unit_to_values(axes, u))
+            except ValueError:
+                continue
+            if np.all(np.isfinite(x)):
+                points.append(x)
     if len(points) < n:
         raise ValueError(f"only {len(points)} of {n} design points map to a configuration the legs can reach")
-    return points
+    return points[:n]
 
 
 def hop(problem: DesignedProblem, x: np.ndarray, rng: np.random.Generator, scale: float) -> np.ndarray:

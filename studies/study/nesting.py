@@ -34,6 +34,8 @@ from .spec import CaseSpec, StudySpec
 #: starts agrees to 1e-8 relative, tests/test_study.py, case start).
 NESTING_TOLERANCE = 1e-6
 
+#: Row statuses without an optimum that a contained case's optimum shows wrong (a feasible point exists).
+UNSOLVED = ("infeasible", "not_converged")
 #: The closure stops after this many rounds even if a best optimum still changed (the report says so).
 MAX_CLOSURE_ROUNDS = 8
 
@@ -66,8 +68,9 @@ def contains(larger: CaseSpec, smaller: CaseSpec) -> bool:
 
 def beaten_by_nested(spec: StudySpec, table: pd.DataFrame) -> pd.Series:
     """For each row of the study table, the labels (", "-joined) of the cases it contains whose optimum at the
-    same speed is cheaper than its own by more than :data:`NESTING_TOLERANCE`; "" where none is (or the row is
-    not optimal)."""
+    same speed is cheaper than its own by more than :data:`NESTING_TOLERANCE`, or that have an optimum where this
+    row has none (infeasible, not converged: the contained case's optimum is a feasible point of this one); ""
+    where none is."""
     value = {
         (r.case, r.speed): float(r.objective_value)
         for r in table.itertuples(index=False)
@@ -75,7 +78,7 @@ def beaten_by_nested(spec: StudySpec, table: pd.DataFrame) -> pd.Series:
     }
     out = []
     for r in table.itertuples(index=False):
-        own = value.get((r.case, r.speed))
+        own = value.get((r.case, r.speed), math.inf if r.status in UNSOLVED else None)
         beaten = []
         if own is not None:
             for label, other in spec.cases.items():

@@ -870,7 +870,8 @@ def _nesting_section(table: pd.DataFrame) -> list[str]:
     ]
     for r in beaten.itertuples(index=False):
         others = ", ".join(f"{c} {_fmt(value[(c, r.speed)])}" for c in r.beaten_by_nested.split(", "))
-        lines.append(f"- {r.case} at {r.speed:g} m/s: {_fmt(r.objective_value)} ({r.objective}), above {others}")
+        own = _fmt(r.objective_value) if r.status == "optimal" else f"{r.status}, no optimum"
+        lines.append(f"- {r.case} at {r.speed:g} m/s: {own} ({r.objective}), above {others}")
     return lines
 
 
