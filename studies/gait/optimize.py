@@ -96,6 +96,9 @@ class OptimizerSettings:
             optimality residual ‖∇f − Σ λ_i ∇g_i‖ / ‖∇f‖, with λ ≥ 0 on the active inequalities and
             bounds (non-negative least squares), is below this. SLSQP's own successful exits reach
             1e-5 to 2e-4 here (gait 1 with the knee locked, 0.5 m/s), hence 1e-3.
+        stall_iterations: a local solve stops when this many iterations in a row bring no better iterate (less
+            violating, or cheaper once feasible; :class:`_StallWatch`); 0: never. Such solves cycle and would spend
+            the rest of ``max_iterations`` for nothing.
         grid_refinements: how many times a converged start that fails the fine re-check is solved again on a
             grid twice as dense (module docstring); 0, the default, never. Measured on chapter 5's gait-2
             B1-hip (case B1, hip spring) at 0.9 and 1.0 m/s: converged on the 41-point grid, the swing foot dips
@@ -119,9 +122,17 @@ class OptimizerSettings:
     restarts: int = 2
     kkt_tolerance: float = 1e-3
     grid_refinements: int = 0
+    stall_iterations: int = 50
 
     def __post_init__(self) -> None:
-        for name, least in (("starts", 1), ("hops", 0), ("n_grid", 5), ("check_refinement", 1), ("restarts", 0)):
+        for name, least in (
+            ("starts", 1),
+            ("hops", 0),
+            ("n_grid", 5),
+            ("check_refinement", 1),
+            ("restarts", 0),
+            ("stall_iterations", 0),
+        ):
             value = getattr(self, name)
             if not _is_int(value) or value < least:
                 raise ValueError(f"{name} must be an integer ≥ {least}, got {value!r}")
@@ -770,6 +781,56 @@ def assess_point(
     }
 
 
+#: SciPy status of a local solve stopped by :class:`_StallWatch` (SciPy's own for a callback's StopIteration).
+STALLED = 99
+
+
+#: :class:`_StallWatch` stops only solves whose best iterate is still this far from feasible (scaled units).
+STALL_VIOLATION = 1e-2
+
+
+class _StallWatch:
+    """An SLSQP callback that stops a solve far from feasible whose iterates stopped improving
+    (``OptimizerSettings.stall_iterations``).
+
+    An iterate improves when it is the least violating so far (by 1 %), or, once the violation is within the
+    feasibility tolerance, the cheapest so far. The solve stops after the window without improvement if its best
+    iterate still violates a constraint by more than :data:`STALL_VIOLATION`; a solve near the feasible set goes on
+    (the peak criteria's epigraph solves creep along it for hundreds of iterations and converge). Measured on
+    gait 2, case A at 0.5 m/s: the starts that end at the iteration limit cycle between the same two iterates,
+    violating by 58 and 180, from their 40th iteration on, and took 26 s of the search's 28 s.
+    """
+
+    def __init__(self, compiled: CompiledProblem, window: int) -> None:
+        self.compiled, self.window = compiled, window
+        self.tolerance = compiled.settings.feasibility_tolerance
+        self.best: tuple[float, float] = (math.inf, math.inf)  # (violation, objective)
+        self.best_x: np.ndarray | None = None
+        self.since = 0
+        self.stalled = False
+
+    def __call__(self, xk: np.ndarray) -> None:
+        values = self.compiled._eval(np.asarray(xk, dtype=float))[0]
+        c = self.compiled
+        h = values[1 : 1 + c.n_eq]
+        g = values[1 + c.n_eq :] - c.margins
+        violation = max(float(np.max(np.abs(h), initial=0.0)), float(np.max(-g, initial=0.0)), 0.0)
+        objective = float(values[0])
+        if not (math.isfinite(violation) and math.isfinite(objective)):
+            violation, objective = math.inf, math.inf
+        best_v, best_f = self.best
+        feasible = violation <= self.tolerance
+        if (feasible and (best_v > self.tolerance or objective < best_f)) or (
+            not feasible and violation < 0.99 * best_v
+        ):
+            self.best, self.best_x, self.since = (violation, objective), np.array(xk, dtype=float), 0
+            return
+        self.since += 1
+        if self.since >= self.window and self.best_x is not None and self.best[0] > STALL_VIOLATION:
+            self.stalled = True
+            raise StopIteration
+
+
 def _solve_start(compiled: CompiledProblem, x0: np.ndarray, settings: OptimizerSettings) -> object:
     """One start: (gait 3) the restoration, then SLSQP with its restarts; SciPy's result, ``nit`` summed."""
     problem = compiled.problem
@@ -781,6 +842,7 @@ def _solve_start(compiled: CompiledProblem, x0: np.ndarray, settings: OptimizerS
     start = compiled.restore_feasibility(x0, lower, upper) if gait3 else x0
     res, iterations = None, 0
     for _attempt in range(1 + settings.restarts):
+        watch = _StallWatch(compiled, settings.stall_iterations)
         with np.errstate(all="ignore"):
             res = minimize(
                 fun,
@@ -790,7 +852,11 @@ def _solve_start(compiled: CompiledProblem, x0: np.ndarray, settings: OptimizerS
                 bounds=bounds,
                 constraints=cons,
                 options={"maxiter": settings.max_iterations, "ftol": settings.ftol},
+                callback=watch if settings.stall_iterations else None,
             )
+        if watch.stalled:
+            res.x, res.status = watch.best_x, STALLED
+            res.message = f"stalled: no better iterate in {settings.stall_iterations} iterations"
         iterations += int(res.nit)
         # SLSQP's line search can stall near an optimum ("positive directional derivative",
         # exit mode 8); a restart from where it stopped rebuilds its quasi-Newton matrix.
