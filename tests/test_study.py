@@ -629,9 +629,10 @@ def test_case_start_maps_the_parameters_by_name() -> None:
         def with_motion_peaks(self, x: np.ndarray) -> np.ndarray:
             return x
 
-    source = {"end_q1": 0.1, "beta": 0.3, "via_q1": 0.2}
+    source = {"end_q1": 0.1, "end_beta": 0.3, "via_q1": 0.2}
     assert project_parameters(source, Target("end_q1", "via_q1", "K")).tolist() == [0.1, 0.2, 0.0]
-    assert project_parameters({"end_q1": 0.1}, Target("end_q1", "beta"), knee_angle=0.25).tolist() == [0.1, 0.25]
+    assert project_parameters({"end_q1": 0.1}, Target("end_q1", "end_beta"), knee_angle=0.25).tolist() == [0.1, 0.25]
+    assert project_parameters({"ss_q1": 0.1}, Target("ss_q1", "beta"), knee_angle=0.25).tolist() == [0.1, 0.25]
     with pytest.raises(ValueError, match=r"case 'C1' has no end_q2"):
         project_parameters(source, Target("end_q1", "end_q2"), source="case 'C1'")
 

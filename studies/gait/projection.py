@@ -16,6 +16,8 @@ import numpy as np
 from .layout import ParameterLayout
 from .result import GaitResult
 
+#: The knee lock angle β's name in the layouts (gaits 1/2: in the ``end`` block; gait 3: in ``ss_end``).
+BETA_NAMES = ("end_beta", "beta")
 #: Parameters a source optimum may lack, and their value in the target: a spring the source does not have
 #: (K = 0 is the source's robot) and gait 3's R2x cubic (a C_Γ search finds it again from 0).
 ABSENT_IN_SOURCE: dict[str, float] = {"K": 0.0, "R2x_0": 0.0, "R2x_1": 0.0, "R2x_2": 0.0, "R2x_3": 0.0}
@@ -24,6 +26,7 @@ ABSENT_IN_SOURCE: dict[str, float] = {"K": 0.0, "R2x_0": 0.0, "R2x_1": 0.0, "R2x
 class ProjectionTarget(Protocol):
     layout: ParameterLayout
     gait: int
+    case: object  # studies.gait.cases.CaseOptions
 
     def with_motion_peaks(self, x: np.ndarray) -> np.ndarray: ...
 
@@ -37,7 +40,7 @@ def missing_parameters(available: set[str], layout: ParameterLayout, knee_angle_
         if n not in available
         and n not in peaks
         and n not in ABSENT_IN_SOURCE
-        and not (n == "beta" and knee_angle_given)
+        and not (n in BETA_NAMES and knee_angle_given)
     ]
 
 
@@ -65,7 +68,7 @@ def project_parameters(
             values.append(0.0)
         elif name in parameters:
             values.append(float(parameters[name]))
-        elif name == "beta":
+        elif name in BETA_NAMES:
             values.append(float(knee_angle))  # type: ignore[arg-type]  # given: checked by missing_parameters
         else:
             values.append(ABSENT_IN_SOURCE[name])
@@ -77,9 +80,14 @@ def project_parameters(
 
 
 def project(source: GaitResult, target: ProjectionTarget) -> np.ndarray:
-    """The optimum ``source`` as a start of ``target`` (same gait), by :func:`project_parameters`."""
+    """The optimum ``source`` as a start of ``target`` (same gait, both with the knee free or both locked), by
+    :func:`project_parameters`."""
     if source.gait != target.gait:
         raise ValueError(f"a gait-{source.gait} optimum cannot start a gait-{target.gait} problem")
+    locked = source.knee_lock_angle is not None
+    if locked != target.case.knee_locked:
+        what = ("knee-locked", "free-knee") if locked else ("free-knee", "knee-locked")
+        raise ValueError(f"a {what[0]} optimum (case {source.case}) cannot start a {what[1]} case")
     return project_parameters(
         source.parameters, target, source.knee_lock_angle, f"the optimum of case {source.case} at {source.speed:g} m/s"
     )

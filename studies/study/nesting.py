@@ -101,8 +101,9 @@ def _layout(case: CaseSpec) -> object:
 
 
 def reseed_sources(spec: StudySpec) -> dict[str, list[str]]:
-    """For each case, the other cases of the same gait whose optima map onto its parameters (by name, a missing K
-    at 0, a missing β from the source's lock angle; :func:`studies.gait.projection.missing_parameters`)."""
+    """For each case, the other cases of the same gait whose optima map onto its parameters: both with the knee free
+    or both with it locked, by name, a missing K at 0, a missing β from the source's lock angle
+    (:func:`studies.gait.projection.missing_parameters`)."""
     from studies.gait.projection import missing_parameters
 
     layouts = {label: _layout(case) for label, case in spec.cases.items()}
@@ -113,6 +114,7 @@ def reseed_sources(spec: StudySpec) -> dict[str, list[str]]:
             for label, other in spec.cases.items()
             if label != target
             and other.gait == case.gait
+            and other.knee_locked == case.knee_locked
             and not missing_parameters(set(layouts[label].names), layouts[target], other.knee_locked)
         ]
     return out

@@ -838,7 +838,7 @@ def _certainty_section(table: pd.DataFrame) -> list[str]:
     if len(once):
         lines += ["", "Reached by one local solve only (the least sure):", ""]
         lines += [
-            f"- {r.case} at {r.speed:g} m/s: {_fmt(r.objective_value)}, from the {r.best_from}; "
+            f"- {r.case} at {r.speed:g} m/s: {_fmt(r.objective_value)}, found by: {r.best_from}; "
             f"{_fmt_count(r.local_optima)} distinct optima in {_fmt_count(r.local_solves)} solves"
             for r in once.itertuples(index=False)
         ]

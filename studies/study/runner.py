@@ -268,14 +268,20 @@ def settings_payload(settings: Any) -> dict:
     return out
 
 
-def settings_for(spec: StudySpec, single_point: bool = False) -> Any:
+def settings_for(spec: StudySpec, single_point: bool = False, reseed: bool = False) -> Any:
     """The :class:`OptimizerSettings` of one unit: the study's optimiser table, its starts and seed; a unit from one
-    given point (a warm start, a case start, a re-seed) is one local solve, without hops."""
+    given point (a warm start, a case start, a re-seed) is one local solve, without hops. A re-seed refines its grid
+    once at least (``grid_refinements``): it starts from another case's optimum, often feasible here, and a solve
+    that converges on the optimisation grid but dips between its points must not lose it (measured: chapter 5's
+    C1 at 0.6 m/s from C2's optimum, which is feasible at 53.7, converged at 50.8 with the swing heel 0.05 mm in
+    the ground between grid points)."""
     from studies.gait.optimize import OptimizerSettings
 
     settings = OptimizerSettings(**{"starts": spec.starts, "seed": spec.seed, **spec.optimizer})
     if single_point:
         settings = dataclasses.replace(settings, starts=1, hops=0)
+    if reseed:
+        settings = dataclasses.replace(settings, grid_refinements=max(1, settings.grid_refinements))
     return settings
 
 
@@ -299,7 +305,7 @@ def unit_payload(
     (``{"case", "parameters"}``, :func:`case_start_point`), in the payload only when given."""
     case = spec.cases[unit.case]
     options = case.options(knee_angle=knee_angle)
-    settings = settings_for(spec, single_point=unit.start != SEARCH)
+    settings = settings_for(spec, single_point=unit.start != SEARCH, reseed=unit.start == RESEED_START)
     payload = {
         "format": UNIT_FORMAT,
         "gait": case.gait,
