@@ -72,6 +72,9 @@ def test_unknown_command_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
             "bounds contradict",
         ),
         (["optimize", "--gait", "2", "--speed", "0.5", "--out", "x", "--starts", "0"], "starts must be"),
+        (["optimize", "--gait", "2", "--speed", "0.5", "--out", "x", "--hops", "-1"], "--hops must be ≥ 0"),
+        (["optimize", "--gait", "2", "--speed", "0.5", "--out", "x", "--time-limit", "0"], "--time-limit must be"),
+        (["optimize", "--gait", "2", "--speed", "0.5", "--out", "x", "--seed-from", "nowhere"], "no result.json"),
     ],
 )
 def test_bad_optimize_arguments_get_one_line_errors(
@@ -90,9 +93,10 @@ def test_optimize_writes_a_result_and_prints_json(tmp_path, capsys: pytest.Captu
     import json
 
     out = tmp_path / "run"
-    code = main(["optimize", "--gait", "2", "--speed", "0.5", "--out", str(out), "--starts", "1", "--json"])
+    code = main(["optimize", "--gait", "2", "--speed", "0.5", "--out", str(out), "--quick", "--json"])
     data = json.loads(capsys.readouterr().out)
     assert code == 0 and data["status"] == "optimal"
+    assert data["search"]["local_solves"] == 1 and data["search"]["best_found_by"] == "default guess"
     for key in (
         "gait",
         "case",
@@ -117,3 +121,23 @@ def test_infeasible_request_exits_non_zero_with_the_reason(tmp_path, capsys: pyt
     captured = capsys.readouterr()
     assert code == 1
     assert "infeasible" in captured.err or "not_converged" in captured.err
+
+
+def test_a_search_cut_short_by_its_time_limit_saves_its_best_gait(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "cut"
+    code = main(
+        ["optimize", "--gait", "2", "--speed", "0.5", "--grid", "21", "--out", str(out), "--time-limit", "0.001"]
+    )
+    captured = capsys.readouterr()
+    assert code == 0 and "cut short" in captured.err and ": cut_short" in captured.out
+    from studies.gait.result import GaitResult
+
+    saved = GaitResult.load(out)
+    assert saved.status == "cut_short" and saved.is_gait and saved.search["cut_short"]
+
+
+def test_optimize_refuses_an_output_path_it_cannot_write_before_any_work(tmp_path, capsys) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    code = main(["optimize", "--gait", "2", "--speed", "0.5", "--out", str(blocker / "sub"), "--quick"])
+    assert code == 2 and "is a file, not a directory" in capsys.readouterr().err
