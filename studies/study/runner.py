@@ -1,18 +1,19 @@
 """The study runner: work units (case, speed, start) in local processes or on a Dask cluster.
 
-* Units are planned from a :class:`~studies.study.spec.StudySpec`. A unit is *ready* when what it
-  depends on is finished: a derived case (``knee_angle_from``) waits for every unit of its source
-  case; with ``warm_start`` each speed after the first gets one more unit (start :data:`WARM_START`)
-  that waits for every start at the previous speed of the same case and starts from the best of
-  their optima: a continuation along the speed grid beside the cold starts, never instead of them.
-  Without an optimum at the previous speed it is recorded as ``skipped``. With ``warm_start_down`` each
-  speed but the last gets one more (start :data:`WARM_START_DOWN`) from the best optimum at the next speed,
-  the downward warm starts included: a family of optima found only at higher speeds (a spring the cold
-  starts leave unused at low speed) is followed down the grid. A case with ``start_from`` gets one more unit
-  at each speed (start :data:`CASE_START`) that waits for every start of that case at the same speed and
-  starts from the best of their optima, mapped by parameter name (:func:`case_start_point`): a spring case
-  from the case without the spring (K = 0, the same gait, feasible as it is), a fixed-β case from the case
-  that optimises β. The warm starts of the case take it into account like its other starts.
+* Units are planned from a :class:`~studies.study.spec.StudySpec`. Each (case, speed) has one search unit (start
+  :data:`SEARCH`): the global search of :func:`studies.gait.optimize.optimize_gait` with the study's ``starts``,
+  ``seed`` and ``[optimizer]``. The other units are one local solve from a given point. A unit is *ready* when
+  what it depends on is finished: a derived case (``knee_angle_from``) waits for every unit of its source case
+  (its β is then fixed for all its units); with ``warm_start`` each speed after the first gets one more unit
+  (start :data:`WARM_START`) that waits for every unit at the previous speed of the same case and starts from the
+  best of their optima, a continuation along the speed grid; without an optimum there it is ``skipped``. With
+  ``warm_start_down`` each speed but the last gets one more (start :data:`WARM_START_DOWN`) from the best optimum at
+  the next speed, the downward warm starts included. A case with ``start_from`` gets one more unit at each speed
+  (start :data:`CASE_START`) from the best optimum of that case at the same speed, projected onto this one
+  (:func:`studies.gait.projection.project_parameters`).
+* After the planned units, the nesting closure (``nesting_closure``, :meth:`_StudyRun.close_nesting`) re-seeds
+  every case from every other case's best optimum that maps onto it (start :data:`RESEED_START`), in rounds, until
+  a round changes no best optimum (:mod:`studies.study.nesting`).
 * Ready units already in the store (same key and settings hash) are not recomputed; the others
   are submitted to local worker processes (``spawn``, one JAX thread per process, processes reused
   across units) or, with ``scheduler``, to a ``distributed.Client``. Locally each worker is an
@@ -20,7 +21,7 @@
   as few processes as possible; a lane out of units of its own steals ready ones (:class:`AffinityLanes`).
 * Every finished unit is written to the store atomically, failed ones with their reason
   (infeasible, not converged, or the exception); the sweep goes on.
-* With ``[cosim]``, each (case, speed) gets one more unit once all its starts are done: its best
+* With ``[cosim]``, each (case, speed) gets one more unit once the closure is done: its best
   optimum walked in co-simulation (:func:`cosim.run_cosim`) with the study's actuator, stored with
   its energy tables (start :data:`COSIM_START` in the key). A (case, speed) without an optimum gets a
   ``not_walked`` record saying so.
@@ -740,8 +741,9 @@ def run_study(
     run = _StudyRun(spec, Path(out), workers, scheduler, progress, on_unit)
     try:
         planned = plan_units(spec)
-        run.execute(planned)
+        run.execute([u for u in planned if not u.is_cosim])
         closure = run.close_nesting() if spec.nesting_closure else None
+        run.execute([u for u in planned if u.is_cosim])  # each walks its (case, speed)'s best after the closure
     finally:
         run.close()
     return RunSummary(
