@@ -9,7 +9,8 @@ the trapezoidal rule on the samples.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -60,6 +61,144 @@ def storage_power(power: np.ndarray, t: np.ndarray, storing_time: float) -> floa
     return 0.5 * (lo + hi)
 
 
+#: A per-sample integrand ``(torque (n, 6), power (n, 6), xp) -> (n,)`` of an integral criterion (1/d) ∫ f dt.
+Integrand = Callable[[object, object, object], object]
+
+
+@dataclass(frozen=True)
+class Criterion:
+    """One criterion of the registry :data:`CRITERIA`: its name (the key in results, study files and the CLI), how
+    it is shown, and how it is computed.
+
+    Attributes:
+        name: the key (``result.criteria[name]``, ``--objective name``, a study's ``objective``).
+        symbol, unit, equation, meaning: for tables, figures and reports (``label`` is ``"symbol (unit)"``).
+        kind: ``"integral"``: (1/d) ∫ ``integrand`` dt, evaluated generically by the gait problems and
+            :func:`compute_criteria`; ``"peak"``: the peak-power criteria, optimised through epigraph variables
+            by the gait problems themselves; ``"derived"``: computed from the others, never an objective.
+        objective: whether it can be minimised.
+        integrand: the exact integrand (``kind == "integral"``).
+        surrogate: a smooth integrand for the optimiser, ``(torque, power, xp, tuning) -> (n,)``; None: the exact one.
+        scale: the objective is divided by this for SLSQP, so that it is O(1) (model.md §9); a peak criterion's
+            scale comes from the gait's :class:`~studies.gait.tuning.Scales` instead.
+        comparison: the criterion a co-simulated walk's measured energy per metre is set beside (a criterion in
+            J/m that one actuator per physical joint measures).
+    """
+
+    name: str
+    symbol: str
+    unit: str
+    equation: str
+    meaning: str
+    kind: str
+    objective: bool
+    integrand: Integrand | None = None
+    surrogate: Callable[[object, object, object, object], object] | None = None
+    scale: float = 1.0
+    comparison: str = "energy"
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("integral", "peak", "derived"):
+            raise ValueError(f"criterion {self.name}: kind must be integral, peak or derived, got {self.kind!r}")
+        if self.kind == "integral" and self.integrand is None:
+            raise ValueError(f"criterion {self.name}: an integral criterion needs its integrand")
+        if self.kind == "derived" and self.objective:
+            raise ValueError(f"criterion {self.name}: a derived criterion cannot be an objective")
+
+    @property
+    def label(self) -> str:
+        return f"{self.symbol} ({self.unit})"
+
+
+#: Every criterion, in the order of the report's columns. Adding an integral criterion is one :func:`register` call
+#: (here, or in a user's script): the optimisers, the study files, the CLI and the reports read this table.
+CRITERIA: dict[str, Criterion] = {}
+
+
+def register(criterion: Criterion) -> Criterion:
+    """Add ``criterion`` to :data:`CRITERIA` (a ValueError if its name is taken)."""
+    if criterion.name in CRITERIA:
+        raise ValueError(f"a criterion named {criterion.name!r} is already registered")
+    CRITERIA[criterion.name] = criterion
+    return criterion
+
+
+def unregister(name: str) -> None:
+    """Remove a criterion added by :func:`register` (the built-in ones stay)."""
+    if name in BUILT_IN:
+        raise ValueError(f"{name!r} is a built-in criterion")
+    CRITERIA.pop(name, None)
+
+
+def criterion(name: str) -> Criterion:
+    """The registered criterion ``name``; a ValueError naming the known ones otherwise."""
+    if name not in CRITERIA:
+        raise ValueError(f"unknown criterion {name!r}; the criteria are {', '.join(CRITERIA)}")
+    return CRITERIA[name]
+
+
+def criterion_names() -> tuple[str, ...]:
+    """Every registered criterion, in report order."""
+    return tuple(CRITERIA)
+
+
+def objective_names() -> tuple[str, ...]:
+    """The criteria that can be minimised."""
+    return tuple(name for name, c in CRITERIA.items() if c.objective)
+
+
+for _c in (
+    Criterion(
+        "torque", "C_Γ", "N²·m·s", "(4.14)", "Joule losses of electric actuators, (1/d) ∫ ΓᵀΓ dt", "integral", True,
+        integrand=lambda torque, power, xp: xp.sum(torque * torque, axis=1),
+        surrogate=lambda torque, power, xp, tuning: xp.sum(torque**2, axis=1),
+        scale=1.0e3,
+    ),
+    Criterion(
+        "energy", "C_E", "J/m", "(4.15), (6.17)", "actuator energy, (1/d) ∫ Σ |Γ_i θ̇_i| dt", "integral", True,
+        integrand=lambda torque, power, xp: xp.sum(xp.abs(power), axis=1),
+        # |p| smoothed by δ = tuning.power_smoothing: the optimiser needs a differentiable integrand
+        surrogate=lambda torque, power, xp, tuning: xp.sum(smooth_abs(power, tuning.power_smoothing, xp), axis=1),
+        scale=1.0e2,
+    ),
+    Criterion(
+        "hydraulic", "C_hex", "J/m", "(6.18)", "IEHA without storage, motors sized for each role's peak power",
+        "peak", True, comparison="hydraulic_physical",
+    ),
+    Criterion(
+        "storage", "C_s", "J/m", "(6.19)–(6.20)", "IEHA with storage in the locked knee", "peak", True,
+        comparison="storage_physical",
+    ),
+    Criterion(
+        "hydraulic_physical", "C_hex physical", "J/m", "(6.18), model.md §6",
+        "C_hex with one motor per physical joint for both of its roles", "derived", False,
+        comparison="hydraulic_physical",
+    ),
+    Criterion(
+        "storage_physical", "C_s physical", "J/m", "(6.19)–(6.20), model.md §6",
+        "C_s with one motor per physical joint for both of its roles", "derived", False,
+        comparison="storage_physical",
+    ),
+    Criterion(
+        "cost_of_transport", "cost of transport", "–", "Table 2.1", "C_E / (m g)", "derived", False,
+    ),
+):  # fmt: skip
+    register(_c)
+
+
+def integrand_for_search(c: Criterion, torque: object, power: object, xp: object, tuning: object) -> object:
+    """The integrand the optimiser integrates for the integral criterion ``c``: its smooth surrogate, or its exact
+    integrand when it has none."""
+    if c.surrogate is not None:
+        return c.surrogate(torque, power, xp, tuning)
+    assert c.integrand is not None
+    return c.integrand(torque, power, xp)
+
+
+#: The criteria this module defines (``unregister`` refuses them).
+BUILT_IN: frozenset[str] = frozenset(CRITERIA)
+
+
 @dataclass(frozen=True)
 class Criteria:
     """All criteria of one step (per metre walked).
@@ -73,6 +212,7 @@ class Criteria:
         hydraulic_physical, storage_physical: every physical joint sized once for both of its roles
             and counted twice (model.md §6); what the co-simulation measures.
         cost_of_transport: C_E / (m g), dimensionless (Table 2.1's specific cost of transport).
+        extra: every other registered integral criterion (:data:`CRITERIA`), by name.
     """
 
     torque: float
@@ -82,9 +222,11 @@ class Criteria:
     hydraulic_physical: float
     storage_physical: float
     cost_of_transport: float
+    extra: dict[str, float] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, float]:
-        return asdict(self)
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "extra"}
+        return {**out, **self.extra}
 
 
 def compute_criteria(
@@ -109,8 +251,12 @@ def compute_criteria(
     duration = float(t[-1] - t[0])
     power = torque * joint_rate
     d = step_length
-    c_torque = float(trapezoid(np.sum(torque * torque, axis=1), t)) / d
-    c_energy = float(trapezoid(np.sum(np.abs(power), axis=1), t)) / d
+    integrals = {
+        name: float(trapezoid(c.integrand(torque, power, np), t)) / d
+        for name, c in CRITERIA.items()
+        if c.kind == "integral"
+    }
+    c_torque, c_energy = integrals.pop("torque"), integrals.pop("energy")
     peaks = np.max(np.abs(power), axis=0)
     c_hex = duration * float(np.sum(peaks)) / d
 
@@ -150,4 +296,5 @@ def compute_criteria(
         hydraulic_physical=float(duration * hex_phys / d),
         storage_physical=float(duration * storage_phys / d),
         cost_of_transport=c_energy / weight,
+        extra=integrals,
     )

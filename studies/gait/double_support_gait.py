@@ -77,12 +77,11 @@ from multibody.kinematics import B_DS, B_SS
 from multibody.support_dynamics import double_support_terms, optimal_r2x, zmp_moment
 
 from .cases import CaseOptions
-from .criteria import Criteria, compute_criteria, peak_power_cost, smooth_abs
+from .criteria import Criteria, compute_criteria, criterion, integrand_for_search, objective_names, peak_power_cost
 from .design import DesignAxis, nominal_values
 from .layout import Block, ParameterLayout
 from .result import COORDINATES
 from .single_support_gait import (
-    OBJECTIVES,
     SAMPLED_WITH_MARGIN,
     flat_foot_conditions,
     flat_impulse_conditions,
@@ -165,7 +164,7 @@ class DoubleSupportGait:
         speed: walking speed v (m/s), > 0.
         case: A, B1/B2/B3 (a spring, activation ``mode``; thesis defaults B1 6, B2 3, B3 4) or C1/C2
             (stance knee locked from the toe impact to the heel contact).
-        objective: one of :data:`OBJECTIVES`.
+        objective: one of :func:`~studies.gait.criteria.objective_names`.
         biped: the robot.
         tuning: numerical choices.
     """
@@ -197,8 +196,8 @@ class DoubleSupportGait:
     ) -> None:
         if not (isinstance(speed, (int, float)) and np.isfinite(speed) and speed > 0):
             raise ValueError(f"speed must be a positive number of m/s, got {speed!r}")
-        if objective not in OBJECTIVES:
-            raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}; got {objective!r}")
+        if objective not in objective_names():
+            raise ValueError(f"objective must be one of {', '.join(objective_names())}; got {objective!r}")
         if case.case == "D":
             raise ValueError("case D (knee lock plus hip springs) is a gait-1/2 case; gait 3 has A, B1-B3, C1, C2")
         self.speed = float(speed)
@@ -269,7 +268,7 @@ class DoubleSupportGait:
             blocks.append(Block("stiffness", ("K",), (0.0,), (self.case.k_max / unit,), 20.0 / unit))
         if not self.r2x_closed_form:
             blocks.append(block("r2x", [f"R2x_{i}" for i in range(4)], -1.0, 1.0, 0.02))
-        if self.objective in ("hydraulic", "storage"):
+        if criterion(self.objective).kind == "peak":
             n_peak = 5 if (self.objective == "storage" and locked) else 6
             # In units of Scales.power (100 W), O(1) like the angles and rates (model.md §9): in W, SLSQP's
             # first steps (unit quasi-Newton matrix) moved the motion, not the peaks, and never recovered.
@@ -598,15 +597,13 @@ class DoubleSupportGait:
         """The optimised criterion (smooth surrogate where needed), divided by its scale."""
         d, duration = step["d"], step["T"]
         ds, ss = step["ds"], step["ss"]
-        if self.objective == "torque":
-            value = self._integral(step, xp.sum(ds["torque"] ** 2, axis=1), xp.sum(ss["torque"] ** 2, axis=1)) / d
-        elif self.objective == "energy":
-            delta = self.tuning.power_smoothing
+        c = criterion(self.objective)
+        if c.kind == "integral":
 
-            def smooth(pw: object) -> object:
-                return xp.sum(smooth_abs(pw, delta, xp), axis=1)
+            def integrand(phase: dict) -> object:
+                return integrand_for_search(c, phase["torque"], phase["power"], xp, self.tuning)
 
-            value = self._integral(step, smooth(ds["power"]), smooth(ss["power"])) / d
+            value = self._integral(step, integrand(ds), integrand(ss)) / d
         else:
             knee_stores = self.objective == "storage" and self.case.knee_locked
             value = peak_power_cost(self.peak_powers(x), duration, d, knee_stores, xp)

@@ -38,13 +38,12 @@ from multibody.kinematics import B_DS, B_SS
 from multibody.support_dynamics import zmp_moment
 
 from .cases import CaseOptions
-from .criteria import peak_power_cost, smooth_abs
+from .criteria import criterion, integrand_for_search, objective_names, peak_power_cost
 from .design import DesignAxis, nominal_values
 from .layout import Block, ParameterLayout
 from .spline import SplineBasis, uniform_grid
 from .tuning import SPRING_ROLES, GaitTuning, Scales
 
-OBJECTIVES: tuple[str, ...] = ("torque", "energy", "hydraulic", "storage")
 _B_SS_INV = np.linalg.inv(B_SS)
 _E_SS = leg_exchange_matrix("single")
 _E_GENERAL = leg_exchange_matrix("general")
@@ -132,7 +131,7 @@ class SingleSupportGait:
         gait: 1 (impactless) or 2 (flat-foot impact).
         speed: walking speed v (m/s), > 0.
         case: the study case (springs, knee lock).
-        objective: the criterion minimised, one of :data:`OBJECTIVES`.
+        objective: the criterion minimised, one of :func:`~studies.gait.criteria.objective_names`.
         biped: the robot model.
         tuning: numerical choices.
     """
@@ -150,8 +149,8 @@ class SingleSupportGait:
             raise ValueError(f"gait must be 1 or 2 for a single-support gait, got {gait!r}")
         if not (isinstance(speed, (int, float)) and np.isfinite(speed) and speed > 0):
             raise ValueError(f"speed must be a positive number of m/s, got {speed!r}")
-        if objective not in OBJECTIVES:
-            raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}; got {objective!r}")
+        if objective not in objective_names():
+            raise ValueError(f"objective must be one of {', '.join(objective_names())}; got {objective!r}")
         if case.case == "B3":
             raise ValueError("case B3 (hip springs, activation mode 4) is a gait-3 case")
         if case.mode is not None:
@@ -201,7 +200,7 @@ class SingleSupportGait:
         )
         if self.case.optimise_stiffness:
             blocks.append(Block("stiffness", ("K",), (0.0,), (self.case.k_max,), 20.0))
-        if self.objective in ("hydraulic", "storage"):
+        if criterion(self.objective).kind == "peak":
             n_peak = 5 if (self.objective == "storage" and locked) else 6
             blocks.append(
                 Block("peak_power", tuple(f"P{i}" for i in range(n_peak)), (0.0,) * n_peak, (5.0e3,) * n_peak, 10.0)
@@ -558,11 +557,9 @@ class SingleSupportGait:
         """The optimised criterion (smooth surrogate where needed), divided by its scale."""
         d, duration = step["d"], step["T"]
         w = step["weights"]
-        if self.objective == "torque":
-            value = duration * (w @ xp.sum(step["torque"] ** 2, axis=1)) / d
-        elif self.objective == "energy":
-            smoothed = smooth_abs(step["power"], self.tuning.power_smoothing, xp)
-            value = duration * (w @ xp.sum(smoothed, axis=1)) / d
+        c = criterion(self.objective)
+        if c.kind == "integral":
+            value = duration * (w @ integrand_for_search(c, step["torque"], step["power"], xp, self.tuning)) / d
         else:
             knee_stores = self.objective == "storage" and self.case.knee_locked
             value = peak_power_cost(self._peak_variables(x), duration, d, knee_stores, xp)

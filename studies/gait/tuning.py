@@ -16,17 +16,14 @@ class Scales:
     speed: float = 1.0  # m/s: post-impact point velocities
     power: float = 100.0  # W: peak-power epigraph variables
     stiffness: float = 100.0  # N·m/rad: gait 3's optimised spring stiffness K (gaits 1/2 keep K in N·m/rad)
-    torque_objective: float = 1.0e3  # N²·m·s: C_Γ
-    energy_objective: float = 1.0e2  # J/m: C_E
-    peak_objective: float = 1.0e2  # J/m: C_hex and C_s
+    peak_objective: float = 1.0e2  # J/m: C_hex and C_s (the integral criteria carry their scale in CRITERIA)
 
     def objective_scale(self, objective: str) -> float:
-        return {
-            "torque": self.torque_objective,
-            "energy": self.energy_objective,
-            "hydraulic": self.peak_objective,
-            "storage": self.peak_objective,
-        }[objective]
+        """The scale the objective ``objective`` is divided by (``Criterion.scale``; peak criteria: this gait's)."""
+        from .criteria import criterion
+
+        c = criterion(objective)
+        return self.peak_objective if c.kind == "peak" else c.scale
 
 
 #: Gait 3's scales. The peak criteria C_hex, C_s are linear in the epigraph variables (held in units of
