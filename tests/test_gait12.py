@@ -252,9 +252,9 @@ def test_initial_points_are_checked_and_used() -> None:
 
 
 def test_problems_of_one_structure_share_their_compiled_code(biped: Biped) -> None:
-    """The speed is traced (optimize._compiled_functions): a problem at another speed of the same case
+    """The speed is traced (compiled._compiled_functions): a problem at another speed of the same case
     reuses the compiled code, and its values and Jacobian equal a fresh compilation's exactly."""
-    import studies.gait.optimize as gopt
+    import studies.gait.compiled as gopt
 
     settings = OptimizerSettings(n_grid=21)
     first = CompiledProblem(SingleSupportGait(2, 0.5, CaseOptions("C1"), "hydraulic", biped), settings)

@@ -885,3 +885,36 @@ class DoubleSupportGait:
 
     def impact_summary(self, step: dict) -> dict[str, float]:
         return {lab: float(v) for lab, v in zip(step["impulse_labels"], step["impulse"], strict=True)}
+
+    # ------------------------------------------------------------ the optimiser's hooks (studies.gait.problem)
+    #: A start far from feasible is restored first (its linearised subproblem is often incompatible there), and
+    #: SLSQP is restarted after exit modes 4 (incompatible constraints, near feasible points) and 8.
+    RESTORE_BEFORE_SOLVE = True
+    RESTART_ON: tuple[int, ...] = (4, 8)
+
+    def report_problem(self) -> DoubleSupportGait:
+        """The problem a result is evaluated and re-checked with: for C_Γ the same problem with annex D's
+        closed-form R2x (it can only lower C_Γ on the same motion); else this one."""
+        if self.objective == "torque" and not self.r2x_closed_form:
+            return DoubleSupportGait(self.speed, self.case, self.objective, self.biped, r2x_closed_form=True)
+        return self
+
+    def prelude_problem(self) -> DoubleSupportGait | None:
+        """With a peak criterion, the C_Γ search problem of the same case: a start that fails directly is tried
+        again from where that problem takes it (:func:`studies.gait.optimize.optimize_gait`)."""
+        if not self.layout.has("peak_power"):
+            return None
+        return DoubleSupportGait(self.speed, self.case, "torque", self.biped, r2x_closed_form=False)
+
+    def result_fields(self, x: np.ndarray, step: dict, finite: bool) -> dict:
+        """The :class:`~studies.gait.result.GaitResult` fields of gait 3: toe impact, β, springs per phase,
+        double-support time and the heel-to-toe gap."""
+        return {
+            "impact": self.impact_summary(step) if finite else {},
+            "knee_lock_angle": float(self.beta(x)) if self.case.knee_locked else None,
+            "springs": [float(k) for k in np.asarray(self.stiffness(x, np, "single"))],
+            "double_support_time": float(step["T_ds"]),
+            "foot_gap": float(step["gap"]),
+            "spring_mode": self.mode,
+            "springs_double_support": [float(k) for k in np.asarray(self.stiffness(x, np, "double"))],
+        }

@@ -1,14 +1,10 @@
-"""Multi-start constrained optimisation of a gait with exact derivatives (JAX) and SciPy's SLSQP.
+"""The optimiser of one gait step: a global search (:mod:`studies.gait.search`) of local SLSQP solves with exact
+Jacobians (:mod:`studies.gait.compiled`, :mod:`studies.gait.local_solve`).
 
-The objective and every constraint are one JAX function of the parameter
-vector; its Jacobian comes from forward-mode automatic differentiation
-(``jax.jacfwd``), compiled once per problem structure. No finite differences.
-
-A start's outcome is accepted as a gait only if SLSQP reports success *and*
-every constraint holds, re-checked on a grid ``check_refinement`` times finer
-than the optimisation grid, within ``feasibility_tolerance`` (scaled units:
-fractions of a limit, of the weight, decimetres, m/s). Otherwise the result is
-``infeasible`` or ``not_converged``, naming the violated constraints.
+A local solve's outcome is accepted as a gait only if SLSQP reports success *and* every constraint holds,
+re-checked on a grid ``check_refinement`` times finer than the optimisation grid, within
+``feasibility_tolerance`` (scaled units: fractions of a limit, of the weight, decimetres, m/s). Otherwise the
+result is ``infeasible`` or ``not_converged``, naming the violated constraints.
 
 Grid refinement (``grid_refinements``, off by default): a start that SLSQP takes to convergence but that fails
 the fine re-check (a constraint sampled along the step dips between the grid points by more than ``margin``
@@ -25,31 +21,37 @@ import time
 from dataclasses import asdict, dataclass, replace
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pandas as pd
-from scipy.optimize import minimize, nnls
 
 from multibody import HYDROID, Biped
 
 from .cases import CaseOptions
-from .criteria import compute_criteria
-from .double_support_gait import DoubleSupportGait
-from .result import COORDINATES, GaitResult
-from .search import DEFAULT_HOPS, DEFAULT_STARTS
-from .single_support_gait import SingleSupportGait
-from .spline import SplineBasis, uniform_grid
+from .compiled import AUXILIARY_GROUPS, CompiledProblem
+from .criteria import criterion
+from .design import hop, space_filling_starts
+from .gaits import GaitProblem, make_problem
+from .k_sweep import stiffness_sweep
+from .local_solve import STALL_VIOLATION, STALLED, solve_start, torque_prelude
+from .projection import project
+from .result import GaitResult
+from .search import DEFAULT_HOPS, DEFAULT_STARTS, LocalOutcome, SearchLog, run_search
 
-#: A gait problem: :class:`SingleSupportGait` (gaits 1, 2) or :class:`DoubleSupportGait` (gait 3). Both
-#: expose ``layout``, ``step(x, grids, xp)``, ``constraint_groups``, ``objective_value``,
-#: ``margin_profile`` and ``stiffness``; gait 3 also ``grids``, ``default_guess``, ``criteria``,
-#: ``trajectory`` and ``impact_summary``, which this module supplies for gaits 1/2.
-GaitProblem = SingleSupportGait | DoubleSupportGait
-
-jax.config.update("jax_enable_x64", True)
-
-#: Constraint groups that are part of the objective's formulation, not of the gait (see violations()).
-AUXILIARY_GROUPS: frozenset[str] = frozenset({"peak power epigraph"})
+__all__ = [
+    "AUXILIARY_GROUPS",
+    "DESIGNS",
+    "STALLED",
+    "STALL_VIOLATION",
+    "CompiledProblem",
+    "GaitProblem",
+    "OptimizerSettings",
+    "assess_point",
+    "default_guess",
+    "make_problem",
+    "optimize_gait",
+    "starting_points",
+    "stiffness_sweep",
+]
 
 
 #: Start designs of :func:`optimize_gait`: the space-filling design over the gait's physical quantities
@@ -96,9 +98,8 @@ class OptimizerSettings:
             optimality residual ‖∇f − Σ λ_i ∇g_i‖ / ‖∇f‖, with λ ≥ 0 on the active inequalities and
             bounds (non-negative least squares), is below this. SLSQP's own successful exits reach
             1e-5 to 2e-4 here (gait 1 with the knee locked, 0.5 m/s), hence 1e-3.
-        stall_iterations: a local solve stops when this many iterations in a row bring no better iterate (less
-            violating, or cheaper once feasible; :class:`_StallWatch`); 0: never. Such solves cycle and would spend
-            the rest of ``max_iterations`` for nothing.
+        stall_iterations: a local solve far from feasible stops when this many iterations in a row bring no better
+            iterate (:class:`~studies.gait.local_solve.StallWatch`); 0: never. Such solves cycle to the iteration cap.
         grid_refinements: how many times a converged start that fails the fine re-check is solved again on a
             grid twice as dense (module docstring); 0, the default, never. Measured on chapter 5's gait-2
             B1-hip (case B1, hip spring) at 0.9 and 1.0 m/s: converged on the 41-point grid, the swing foot dips
@@ -160,284 +161,18 @@ class OptimizerSettings:
             raise ValueError(f"grid_refinements must be an integer in [0, 3], got {self.grid_refinements!r}")
 
 
-#: Compiled (values, values + Jacobian) functions per problem structure, most recent last.
-_COMPILED: dict[tuple, tuple] = {}
-#: How many problem structures keep their compiled functions (a few MB of XLA code each).
-COMPILED_CACHE_SIZE = 16
-
-
-def _fingerprint(value: object) -> object:
-    """A hashable description of one attribute of a problem (arrays by content, the robot by its parameters)."""
-    if isinstance(value, np.ndarray):
-        return ("array", value.shape, str(value.dtype), value.tobytes())
-    if isinstance(value, Biped):
-        return ("biped", repr(value.params))
-    if isinstance(value, (list, tuple)):
-        return tuple(_fingerprint(v) for v in value)
-    if isinstance(value, dict):
-        return tuple(sorted((k, _fingerprint(v)) for k, v in value.items()))
-    return repr(value)
-
-
-def _structure_key(problem: GaitProblem, settings: OptimizerSettings) -> tuple:
-    """Everything a problem's trace depends on except its speed: its class and every attribute.
-
-    An attribute without a value-based ``repr`` shows its address, so such a problem simply gets
-    its own entry: the key can miss a reuse, never confuse two structures.
-    """
-    attributes = tuple((name, _fingerprint(value)) for name, value in sorted(vars(problem).items()) if name != "speed")
-    return (type(problem).__qualname__, attributes, settings.n_grid, settings.check_refinement)
-
-
-def _compiled_functions(problem: GaitProblem, settings: OptimizerSettings, basis: object) -> tuple:
-    """The jitted ``values(x, speed)`` and ``both(x, speed)`` of ``problem``'s structure.
-
-    The speed is a traced argument: the first problem of a structure is traced with its ``speed``
-    attribute set to the tracer (it enters the step only through T = d / v), so every other speed
-    of the same case reuses the compiled code instead of compiling again (≈ 2.6 s per problem,
-    ``benchmarks/study_speedup.md``). ``tests/test_gait12.py`` checks that a reused function gives
-    the values of a fresh compilation.
-    """
-    key = _structure_key(problem, settings)
-    if key in _COMPILED:
-        _COMPILED[key] = _COMPILED.pop(key)  # most recently used last
-        return _COMPILED[key]
-    template = problem
-
-    def stacked(x: jax.Array, speed: jax.Array) -> jax.Array:
-        saved = template.speed
-        template.speed = speed
-        try:
-            step = template.step(x, basis, jnp)
-            e, i = template.constraint_groups(x, step, jnp)
-            obj = template.objective_value(x, step, jnp)
-        finally:
-            template.speed = saved
-        return jnp.concatenate([jnp.reshape(obj, (1,)), *[a for _, a in e], *[a for _, a in i]])
-
-    values = jax.jit(stacked)
-    both = jax.jit(lambda x, speed: (stacked(x, speed), jax.jacfwd(stacked)(x, speed)))
-    _COMPILED[key] = (values, both)
-    while len(_COMPILED) > COMPILED_CACHE_SIZE:
-        _COMPILED.pop(next(iter(_COMPILED)))
-    return values, both
-
-
-class CompiledProblem:
-    """Objective, constraints and their exact Jacobians of one problem, compiled with JAX (once per
-    problem structure: see :func:`_compiled_functions`)."""
-
-    def __init__(self, problem: GaitProblem, settings: OptimizerSettings) -> None:
-        self.problem = problem
-        self.settings = settings
-        if isinstance(problem, SingleSupportGait):
-            self.basis = SplineBasis.with_via_point(uniform_grid(settings.n_grid))
-            fine_n = settings.check_refinement * (settings.n_grid - 1) + 1
-            self.fine_basis = SplineBasis.with_via_point(uniform_grid(fine_n))
-            profile_grid = self.basis.tau
-        else:
-            # One grid per phase (double, single support); the re-check refines both.
-            self.basis = problem.grids(settings.n_grid)
-            self.fine_basis = problem.grids(settings.n_grid, settings.check_refinement)
-            profile_grid = self.basis
-        x0 = default_guess(problem)
-        eq, ineq = self.groups(x0, self.basis, np)
-        self.n_eq = sum(a.size for _, a in eq)
-        self.n_ineq = sum(a.size for _, a in ineq)
-        self.margins = settings.margin * np.concatenate(
-            [problem.margin_profile(name, a.size, profile_grid) for name, a in ineq]
-        )
-
-        values, both = _compiled_functions(problem, settings, self.basis)
-        speed = jnp.asarray(problem.speed)
-        self._values = lambda x: values(x, speed)
-        self._both = lambda x: both(x, speed)
-        self._cache_x: np.ndarray | None = None
-        self._cache: tuple[np.ndarray, np.ndarray] | None = None
-        self.evaluations = 0
-
-    def groups(self, x: np.ndarray, basis: SplineBasis, xp: object) -> tuple[list, list]:
-        step = self.problem.step(x, basis, xp)
-        return self.problem.constraint_groups(x, step, xp)
-
-    def _eval(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if self._cache_x is None or not np.array_equal(x, self._cache_x):
-            values, jac = self._both(jnp.asarray(x))
-            self._cache = (np.asarray(values), np.asarray(jac))
-            self._cache_x = np.array(x, copy=True)
-            self.evaluations += 1
-        return self._cache
-
-    def values(self, x: np.ndarray) -> np.ndarray:
-        """[objective, equalities…, inequalities…] without derivatives."""
-        return np.asarray(self._values(jnp.asarray(x)))
-
-    def jacobian(self, x: np.ndarray) -> np.ndarray:
-        return self._eval(x)[1]
-
-    def scipy_functions(self) -> tuple:
-        n_eq, margin = self.n_eq, self.margins
-
-        def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
-            v, j = self._eval(x)
-            return float(v[0]), j[0]
-
-        cons = [
-            {
-                "type": "eq",
-                "fun": lambda x: self._eval(x)[0][1 : 1 + n_eq],
-                "jac": lambda x: self._eval(x)[1][1 : 1 + n_eq],
-            },
-            {
-                "type": "ineq",
-                "fun": lambda x: self._eval(x)[0][1 + n_eq :] - margin,
-                "jac": lambda x: self._eval(x)[1][1 + n_eq :],
-            },
-        ]
-        return fun, cons
-
-    def restore_feasibility(
-        self, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray, iterations: int = 300, elastic: int = 200
-    ) -> np.ndarray:
-        """A point near ``x0`` that (nearly) satisfies the constraints.
-
-        First min Σ h² + Σ min(0, g − margin)² by bounded quasi-Newton (L-BFGS-B) with the exact
-        Jacobian; then, if that point still violates a row, the elastic ℓ∞ problem
-        min s subject to g − margin + s ≥ 0, |h| ≤ s, s ≥ 0 by SLSQP (at most ``elastic`` iterations;
-        0 skips it), kept only if it lowers the largest violation. Gait 3 uses it before SLSQP, whose
-        linearised subproblem is often incompatible at a start far from feasible. The squared penalty
-        stalls with many rows slightly violated (its gradient vanishes with the violations); the ℓ∞
-        phase moves them all at once and typically reaches s = 0 in a few iterations (measured at
-        1.2 m/s: gait-3 cases B1, B2 and the knee-locked C1, which the penalty alone left infeasible).
-        """
-        from scipy.optimize import minimize as _minimize
-
-        n_eq, margin = self.n_eq, self.margins
-
-        def penalty(x: np.ndarray) -> tuple[float, np.ndarray]:
-            v, j = self._eval(x)
-            h = v[1 : 1 + n_eq]
-            g = np.minimum(v[1 + n_eq :] - margin, 0.0)
-            grad = 2.0 * (h @ j[1 : 1 + n_eq] + g @ j[1 + n_eq :])
-            return float(h @ h + g @ g), grad
-
-        def worst(x: np.ndarray) -> float:
-            v = self._eval(x)[0]
-            if not np.all(np.isfinite(v)):
-                return math.inf
-            return max(
-                0.0,
-                float(np.max(margin - v[1 + n_eq :], initial=0.0)),
-                float(np.max(np.abs(v[1 : 1 + n_eq]), initial=0.0)),
-            )
-
-        with np.errstate(all="ignore"):
-            res = _minimize(
-                penalty,
-                x0,
-                jac=True,
-                method="L-BFGS-B",
-                bounds=list(zip(lower, upper, strict=True)),
-                options={"maxiter": iterations},
-            )
-        x = np.asarray(res.x, dtype=float)
-        x = x if np.all(np.isfinite(x)) else np.asarray(x0, dtype=float)
-        s0 = worst(x)
-        if elastic <= 0 or s0 == 0.0 or not math.isfinite(s0):
-            return x
-
-        def level(z: np.ndarray) -> tuple[float, np.ndarray]:
-            grad = np.zeros_like(z)
-            grad[-1] = 1.0
-            return float(z[-1]), grad
-
-        def rows(z: np.ndarray) -> np.ndarray:
-            v = self._eval(z[:-1])[0]
-            h = v[1 : 1 + n_eq]
-            return np.concatenate([v[1 + n_eq :] - margin + z[-1], z[-1] - h, z[-1] + h])
-
-        def rows_jac(z: np.ndarray) -> np.ndarray:
-            j = self._eval(z[:-1])[1]
-            jh = j[1 : 1 + n_eq]
-            jac = np.concatenate([j[1 + n_eq :], -jh, jh])
-            return np.concatenate([jac, np.ones((jac.shape[0], 1))], axis=1)
-
-        with np.errstate(all="ignore"):
-            res = _minimize(
-                level,
-                np.append(x, s0),
-                jac=True,
-                method="SLSQP",
-                bounds=[*zip(lower, upper, strict=True), (0.0, None)],
-                constraints=[{"type": "ineq", "fun": rows, "jac": rows_jac}],
-                options={"maxiter": elastic, "ftol": 1e-12},
-            )
-        candidate = np.clip(np.asarray(res.x[:-1], dtype=float), lower, upper)
-        return candidate if np.all(np.isfinite(candidate)) and worst(candidate) < s0 else x
-
-    def kkt_residual(self, x: np.ndarray, lower: np.ndarray, upper: np.ndarray, active: float = 1e-6) -> float:
-        """Relative first-order optimality residual at x (see ``OptimizerSettings.kkt_tolerance``).
-
-        Active: the equalities (either sign), inequalities within ``active`` of the margin, and
-        bounds within ``active`` of x. Multipliers by non-negative least squares.
-        """
-        values, jac = self._eval(np.asarray(x, dtype=float))
-        grad = jac[0]
-        eq = jac[1 : 1 + self.n_eq]
-        g = values[1 + self.n_eq :] - self.margins
-        ineq = jac[1 + self.n_eq :][g <= active]
-        eye = np.eye(x.size)
-        bounds = np.vstack([eye[x - lower <= active], -eye[upper - x <= active]])
-        normals = np.vstack([eq, -eq, ineq, bounds])
-        if normals.size == 0:
-            return float(np.linalg.norm(grad) / max(np.linalg.norm(grad), 1e-300))
-        _, residual = nnls(normals.T, grad, maxiter=50 * normals.shape[0])
-        return float(residual / max(np.linalg.norm(grad), 1e-300))
-
-    def violations(self, x: np.ndarray, basis: SplineBasis) -> tuple[float, str, list[str]]:
-        """Largest violation on ``basis``'s grid, the worst constraint's name and every violated group.
-
-        Only the physical constraints count. The epigraph rows (:data:`AUXILIARY_GROUPS`) tie the
-        peak-power variables to the *sampled* power; between samples the true peak can exceed them,
-        which changes no constraint of the gait, and the reported criteria use the exact peaks.
-        """
-        eq, ineq = self.groups(np.asarray(x, dtype=float), basis, np)
-        ineq = [(name, arr) for name, arr in ineq if name not in AUXILIARY_GROUPS]
-        worst, worst_name, violated = 0.0, "none", []
-        tol = self.settings.feasibility_tolerance
-        for name, arr in eq:
-            v = float(np.max(np.abs(arr))) if arr.size else 0.0
-            if v > worst:
-                worst, worst_name = v, name
-            if v > tol:
-                violated.append(f"{name} ({v:.2e})")
-        for name, arr in ineq:
-            v = float(np.max(-arr, initial=0.0))
-            if not math.isfinite(v):
-                v = math.inf
-            if v > worst:
-                worst, worst_name = v, name
-            if v > tol:
-                violated.append(f"{name} ({v:.2e})")
-        return worst, worst_name, violated
-
-
 def default_guess(problem: GaitProblem, step_length: float | None = None, crouch: float | None = None) -> np.ndarray:
-    """The documented initial guess of ``problem`` (:meth:`SingleSupportGait.default_guess`,
-    :meth:`DoubleSupportGait.default_guess`): its design point at the nominal values, start 0 of every search."""
+    """The documented initial guess of ``problem``: its design point at the nominal values, start 0 of every search."""
     return problem.default_guess(step_length, crouch)
 
 
 def starting_points(problem: GaitProblem, settings: OptimizerSettings) -> list[np.ndarray]:
-    """The default guess, then seeded variations: other step lengths and a Gaussian spread per block."""
+    """The plain multi-start (``design="perturbed"``): the default guess, then seeded variations of it (other step
+    lengths and a Gaussian spread per block)."""
     rng = np.random.default_rng(settings.seed)
     layout = problem.layout
-    x0 = default_guess(problem)
-    points = [x0]
-    if isinstance(problem, SingleSupportGait):
-        d0 = float(np.clip(0.25 + 0.25 * problem.speed, 0.2, 0.55))
-    else:
-        d0 = problem.nominal_step_length()
+    points = [default_guess(problem)]
+    d0 = problem.nominal_step_length()
     for _ in range(1, settings.starts):
         d = d0 * (1.0 + 0.25 * rng.uniform(-1.0, 1.0))
         base = default_guess(problem, step_length=d, crouch=rng.uniform(0.94, 0.99))
@@ -464,33 +199,6 @@ def _provenance(settings: OptimizerSettings) -> dict:
     }
 
 
-def _trajectory(problem: GaitProblem, step: dict) -> pd.DataFrame:
-    if not isinstance(problem, SingleSupportGait):
-        return problem.trajectory(step)
-    biped = problem.biped
-    cols: dict[str, np.ndarray] = {"t": step["t"]}
-    for prefix, key in (("", "q"), ("dq_", "dq"), ("ddq_", "ddq")):
-        for j, c in enumerate(COORDINATES):
-            cols[f"{prefix}{c}"] = step[key][:, j]
-    for i in range(6):
-        cols[f"theta_{i + 1}"] = step["theta"][:, i]
-    for i in range(6):
-        cols[f"dtheta_{i + 1}"] = step["theta_rate"][:, i]
-    for i in range(6):
-        cols[f"torque_{i + 1}"] = step["torque"][:, i]
-    for i in range(6):
-        cols[f"spring_torque_{i + 1}"] = step["spring_torque"][:, i]
-    cols["knee_lock_torque"] = step["knee_lock_torque"]
-    r = step["reaction"]
-    cols["R1x"], cols["R1y"] = r[:, 0], r[:, 1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cols["zmp"] = step["zmp_moment"] / r[:, 1]
-    cog = biped.single.centre_of_mass(step["q"])
-    cols["cog_x"], cols["cog_y"] = cog[:, 0], cog[:, 1]
-    cols["heel2_y"], cols["toe2_y"] = step["heel2_y"], step["toe2_y"]
-    return pd.DataFrame(cols)
-
-
 def optimize_gait(
     gait: int,
     speed: float,
@@ -502,7 +210,7 @@ def optimize_gait(
     initial_points: list[np.ndarray] | None = None,
     seed_results: list[GaitResult] | None = None,
 ) -> GaitResult:
-    """Find the optimal cyclic step of gait 1, 2 or 3 at ``speed`` for ``case`` and ``objective``.
+    """Find the optimal cyclic step of ``gait`` at ``speed`` for ``case`` and ``objective``.
 
     The search (:mod:`studies.gait.search`): a local solve (SLSQP, exact Jacobians) from every start, then
     basin hopping from the best. The starts: the default guess and the space-filling design
@@ -511,10 +219,10 @@ def optimize_gait(
     here from the speeds of ``settings.continuation``.
 
     Args:
-        gait: 1, 2 (:class:`SingleSupportGait`) or 3 (:class:`DoubleSupportGait`).
+        gait: a gait of :data:`studies.gait.gaits.GAITS` (1, 2 or 3).
         speed: walking speed (m/s), > 0.
         case: the study case, :class:`CaseOptions` (case A by default).
-        objective: ``"torque"``, ``"energy"``, ``"hydraulic"`` or ``"storage"``.
+        objective: a criterion of :data:`studies.gait.criteria.CRITERIA` that can be minimised.
         settings: :class:`OptimizerSettings`.
         biped: the robot (HYDROID by default).
         progress: optional callable ``progress(done, planned, message)`` after each local solve.
@@ -527,23 +235,36 @@ def optimize_gait(
         before the time limit or an interrupt) and ``.search`` (the distinct optima found, how many solves
         reached the best).
     """
-    from .design import hop, space_filling_starts
-    from .projection import project
-    from .search import LocalOutcome, run_search
-
     case = case or CaseOptions()
     settings = settings or OptimizerSettings()
     biped = biped or Biped(HYDROID)
-    problem = make_problem(gait, speed, case, objective, biped)
     t0 = time.perf_counter()
-    compiled = CompiledProblem(problem, settings)
-    # Gait 3 with the torque objective: SLSQP searches with the smooth cubic R2x(t) (its line search
-    # fails through the kinks of annex D's clamps, measured at 1.2 m/s), and the result is evaluated
-    # and re-checked with R2x from annex D's closed form, which can only lower C_Γ on the same motion.
-    report, checker = problem, compiled
-    if isinstance(problem, DoubleSupportGait) and objective == "torque":
-        report = DoubleSupportGait(speed, case, objective, biped, r2x_closed_form=True)
-        checker = CompiledProblem(report, settings)
+    problem = make_problem(gait, speed, case, objective, biped)
+    solver = _LocalSolver(problem, settings)
+    starts = _starts(problem, settings, initial_points, seed_results, biped)
+    log = run_search(
+        starts,
+        solver.solve,
+        lambda x, rng: hop(problem, x, rng, settings.hop_scale),
+        settings.hops,
+        settings.seed,
+        settings.time_limit,
+        _progress_reporter(progress, objective),
+    )
+    result = _result_of(solver, log, time.perf_counter() - t0)
+    result.search = {"design": settings.design if initial_points is None else "initial points", **log.summary()}
+    return result
+
+
+def _starts(
+    problem: GaitProblem,
+    settings: OptimizerSettings,
+    initial_points: list[np.ndarray] | None,
+    seed_results: list[GaitResult] | None,
+    biped: Biped,
+) -> list[tuple[str, np.ndarray]]:
+    """The labelled starts of a search: the design (or the given points), the seeds, the continuations."""
+    layout = problem.layout
     if initial_points is None:
         if settings.design == "space-filling":
             points = space_filling_starts(problem, settings.starts, settings.seed)
@@ -554,116 +275,123 @@ def optimize_gait(
         starts = []
         for i, point in enumerate(initial_points):
             arr = np.asarray(point, dtype=float)
-            if arr.shape != (problem.layout.size,) or not np.all(np.isfinite(arr)):
+            if arr.shape != (layout.size,) or not np.all(np.isfinite(arr)):
                 raise ValueError(
-                    f"initial_points[{i}]: expected {problem.layout.size} finite values "
-                    f"({', '.join(problem.layout.names)}), got shape {arr.shape}"
+                    f"initial_points[{i}]: expected {layout.size} finite values "
+                    f"({', '.join(layout.names)}), got shape {arr.shape}"
                 )
-            starts.append((f"initial point {i}", np.clip(arr, problem.layout.lower, problem.layout.upper)))
+            starts.append((f"initial point {i}", np.clip(arr, layout.lower, layout.upper)))
         if not starts:
             raise ValueError("initial_points: give at least one start, or None for the default starts")
     for other in seed_results or []:
-        if other.gait != gait:
-            raise ValueError(f"seed_results: a gait-{other.gait} optimum cannot start a gait-{gait} search")
         starts.append((f"seed: case {other.case} at {other.speed:g} m/s", project(other, problem)))
     for source_speed in settings.continuation:
-        starts.append(
-            (
-                f"continuation from {source_speed:g} m/s",
-                _continued(gait, speed, source_speed, case, objective, settings, biped),
-            )
-        )
-    # Gait 3 with a peak criterion (C_hex, C_s): a start that SLSQP does not take to an accepted gait
-    # is run a second time through the C_Γ search problem of the same case, with the peaks then set
-    # just above that motion's own (:func:`_torque_prelude`); the better of the two outcomes counts.
-    # Measured at 1.0 m/s with the knee locked: from the default guess SLSQP on the epigraph
-    # formulation leaves the feasible region for good, from the C_Γ point it converges; for cases A,
-    # B1-B3 at 1.2 m/s the direct route converges (and from the C_Γ point B1 did not).
-    prelude = None
-    if isinstance(problem, DoubleSupportGait) and problem.layout.has("peak_power"):
-        prelude = CompiledProblem(DoubleSupportGait(speed, case, "torque", biped, r2x_closed_form=False), settings)
+        x = _continued(problem.gait, problem.speed, source_speed, problem.case, problem.objective, settings, biped)
+        starts.append((f"continuation from {source_speed:g} m/s", x))
+    return starts
 
-    def outcome(res: object, solved: CompiledProblem = compiled) -> tuple:
-        x = np.clip(res.x, problem.layout.lower, problem.layout.upper)
+
+class _LocalSolver:
+    """One problem's local solve, from a start to a :class:`~studies.gait.search.LocalOutcome`: SLSQP, gait 3's
+    second route through the C_Γ search, grid refinement, and the fine-grid acceptance on the problem the result
+    is reported with (:meth:`GaitProblem.report_problem`)."""
+
+    def __init__(self, problem: GaitProblem, settings: OptimizerSettings) -> None:
+        self.problem, self.settings = problem, settings
+        self.compiled = CompiledProblem(problem, settings)
+        self.report = problem.report_problem()
+        self.checker = self.compiled if self.report is problem else CompiledProblem(self.report, settings)
+        prelude = problem.prelude_problem()
+        # Gait 3 with a peak criterion (C_hex, C_s): a start that SLSQP does not take to an accepted gait is run a
+        # second time through the C_Γ search problem of the same case, with the peaks then set just above that
+        # motion's own (torque_prelude); the better of the two outcomes counts. Measured at 1.0 m/s with the knee
+        # locked: from the default guess SLSQP on the epigraph formulation leaves the feasible region for good, from
+        # the C_Γ point it converges.
+        self.prelude = CompiledProblem(prelude, settings) if prelude is not None else None
+        self.refined: list[CompiledProblem] = []  # the denser grids, compiled when first needed
+        self.scale = self.report.scales.objective_scale(problem.objective)
+
+    def outcome(self, res: object, solved: CompiledProblem | None = None) -> tuple:
+        """(SciPy result, x, worst violation, its constraint, violated groups, objective as reported)."""
+        solved = solved or self.compiled
+        layout = self.problem.layout
+        x = np.clip(res.x, layout.lower, layout.upper)
         finite = bool(np.all(np.isfinite(solved.values(x))))
         if finite and not res.success and res.status == 8:
             # The line search stalled: accept the point only if it satisfies the first-order
             # optimality (KKT) conditions, checked independently of SLSQP.
-            residual = solved.kkt_residual(x, problem.layout.lower, problem.layout.upper)
-            if residual <= settings.kkt_tolerance:
+            residual = solved.kkt_residual(x, layout.lower, layout.upper)
+            if residual <= self.settings.kkt_tolerance:
                 res.success = True
                 res.message = f"{res.message}; KKT conditions hold (relative residual {residual:.1e})"
-        x_check = _project(problem, report, x)
+        x_check = _project(self.problem, self.report, x)
         worst, worst_name, violated = (
-            checker.violations(x_check, checker.fine_basis)
+            self.checker.violations(x_check, self.checker.fine_basis)
             if finite
             else (math.inf, "non-finite model", ["non-finite"])
         )
         # The value of the criterion as reported (gait 3's C_Γ with annex D's R2x), to rank the outcomes.
-        objective_value = float(checker.values(x_check)[0]) if finite else math.inf
+        objective_value = float(self.checker.values(x_check)[0]) if finite else math.inf
         return (res, x, worst, worst_name, violated, objective_value)
 
-    refined: list[CompiledProblem] = []  # the denser grids, compiled when first needed
-
-    def refine(found: tuple) -> tuple:
-        """Grid refinement (module docstring): the start solved again on denser grids while it converges but
-        fails the fine re-check; the first accepted outcome, or the last one."""
-        for level in range(settings.grid_refinements):
+    def refine(self, found: tuple) -> tuple:
+        """Grid refinement (module docstring): the start solved again on denser grids while it converges but fails
+        the fine re-check; the first accepted outcome, or the last one."""
+        for level in range(self.settings.grid_refinements):
             if not (found[0].success and found[4]):
                 break
-            if len(refined) <= level:
-                n_grid = 2 ** (level + 1) * (settings.n_grid - 1) + 1
-                refined.append(CompiledProblem(problem, replace(settings, n_grid=n_grid)))
-            res = _solve_start(refined[level], found[1], settings)
+            if len(self.refined) <= level:
+                n_grid = 2 ** (level + 1) * (self.settings.n_grid - 1) + 1
+                self.refined.append(CompiledProblem(self.problem, replace(self.settings, n_grid=n_grid)))
+            res = solve_start(self.refined[level], found[1], self.settings)
             nit = int(found[0].nit) + int(res.nit)
-            again = outcome(res, refined[level])
+            again = self.outcome(res, self.refined[level])
             again[0].nit = nit
-            again[0].refined_grid = refined[level].settings.n_grid
+            again[0].refined_grid = self.refined[level].settings.n_grid
             again[0].message = f"{again[0].message} (grid refined to {again[0].refined_grid} points)"
             found = again
         return found
 
-    scale = report.scales.objective_scale(objective)
-
-    def solve(x0: np.ndarray, origin: str) -> LocalOutcome:
-        found = outcome(_solve_start(compiled, x0, settings))
-        if prelude is not None and not (found[0].success and not found[4]):
-            start, spent = _torque_prelude(problem, prelude, x0, settings)
-            res = _solve_start(compiled, start, settings)
+    def solve(self, x0: np.ndarray, origin: str) -> LocalOutcome:
+        found = self.outcome(solve_start(self.compiled, x0, self.settings))
+        if self.prelude is not None and not (found[0].success and not found[4]):
+            start, spent = torque_prelude(self.problem, self.prelude, x0, self.settings)
+            res = solve_start(self.compiled, start, self.settings)
             total = spent + int(res.nit) + int(found[0].nit)
-            second = outcome(res)
+            second = self.outcome(res)
             if (second[0].success and not second[4]) or second[2] < found[2]:
                 res.message = f"{res.message} (second route, through the C_Γ search)"
                 found = second
             found[0].nit = total
-        found = refine(found)
+        found = self.refine(found)
         res, x, worst, _name, violated, value = found
         feasible = bool(res.success and not violated)
-        x_report = _project(problem, report, x)
-        d, duration, criteria = _evaluate(report, x_report, checker.fine_basis if feasible else checker.basis)
+        x_report = _project(self.problem, self.report, x)
+        basis = self.checker.fine_basis if feasible else self.checker.basis
+        d, duration, criteria = _evaluate(self.report, x_report, basis)
         if feasible:  # ranked and listed by the criterion as reported (exact, on the fine grid)
-            value = criteria.get(objective, math.inf)
-        return LocalOutcome(origin, x, feasible, value * (1.0 if feasible else scale), worst, d, duration, found)
+            value = criteria.get(self.problem.objective, math.inf)
+        return LocalOutcome(origin, x, feasible, value * (1.0 if feasible else self.scale), worst, d, duration, found)
 
-    def report_progress(o: LocalOutcome, done: int, planned: int) -> None:
-        if progress is None:
-            return
+
+def _progress_reporter(progress: object | None, objective: str) -> object | None:
+    """The search's per-solve callback, in ``progress(done, planned, message)`` form; None without ``progress``."""
+    if progress is None:
+        return None
+    symbol = criterion(objective).symbol
+
+    def report(o: LocalOutcome, done: int, planned: int) -> None:
         res = o.detail[0]
-        what = f"{_CRITERION_SYMBOL[objective]} = {o.value:.6g}" if o.feasible else f"violation {o.violation:.1e}"
+        what = f"{symbol} = {o.value:.6g}" if o.feasible else f"violation {o.violation:.1e}"
         progress(done, planned, f"{o.origin}: {res.message}, {int(res.nit)} iterations ({what})")
 
-    log = run_search(
-        starts,
-        solve,
-        lambda x, rng: hop(problem, x, rng, settings.hop_scale),
-        settings.hops,
-        settings.seed,
-        settings.time_limit,
-        report_progress,
-    )
-    wall = time.perf_counter() - t0
+    return report
+
+
+def _result_of(solver: _LocalSolver, log: SearchLog, wall: float) -> GaitResult:
+    """The :class:`GaitResult` of a search: its best outcome, with a status and a message that say what it is."""
     if not log.outcomes:
-        raise ValueError(f"the time limit ({settings.time_limit:g} s) ended the search before its first start")
+        raise ValueError(f"the time limit ({solver.settings.time_limit:g} s) ended the search before its first start")
     best = log.best
     assert best is not None
     res, x, worst, worst_name, violated, _ = best.detail
@@ -674,8 +402,7 @@ def optimize_gait(
         if log.cut_short:
             status = "cut_short"
             message = f"{log.stop_reason} after {len(log.outcomes)} local solves; best so far: {message}"
-    else:
-        # No feasible start: the least violating one, say why.
+    else:  # no feasible start: the least violating one, and why
         if violated:
             status = "infeasible"
             message = "no start reached a feasible point; violated: " + "; ".join(violated)
@@ -684,18 +411,15 @@ def optimize_gait(
             message = f"the optimiser stopped without converging: {res.message}"
         if log.cut_short:
             message += f" ({log.stop_reason} after {len(log.outcomes)} local solves)"
+    problem, report = solver.problem, solver.report
     result = _package(
-        report, checker, settings, _project(problem, report, x), res, status, message, worst, worst_name, wall
-    )
-    result.search = {"design": settings.design if initial_points is None else "initial points", **log.summary()}
+        report, solver.checker, solver.settings, _project(problem, report, x), res, status, message, worst,
+        worst_name, wall,
+    )  # fmt: skip
     if report is not problem:
         result.parameters = {**problem.layout.named(x), **result.parameters}
         result.message += "; R2x by annex D's closed form (searched as a cubic)"
     return result
-
-
-#: The criterion's symbol in progress lines.
-_CRITERION_SYMBOL = {"torque": "C_Γ", "energy": "C_E", "hydraulic": "C_hex", "storage": "C_s"}
 
 
 def _evaluate(problem: GaitProblem, x: np.ndarray, basis: object) -> tuple[float, float, dict]:
@@ -707,18 +431,7 @@ def _evaluate(problem: GaitProblem, x: np.ndarray, basis: object) -> tuple[float
 
 
 def _criteria(problem: GaitProblem, step: dict) -> dict:
-    """Every criterion of ``step`` (:func:`compute_criteria`, exact definitions); {} where the model is not finite."""
-    if isinstance(problem, SingleSupportGait):
-        if not (bool(np.all(np.isfinite(step["torque"]))) and float(step["d"]) > 0):
-            return {}
-        return compute_criteria(
-            step["t"],
-            step["torque"],
-            step["theta_rate"],
-            float(step["d"]),
-            problem.biped.params.weight,
-            problem.case.knee_locked,
-        ).as_dict()
+    """Every criterion of ``step`` (exact definitions); {} where the model is not finite."""
     _t, torque, _rate = problem.series(step)
     if not (bool(np.all(np.isfinite(torque))) and float(step["d"]) > 0):
         return {}
@@ -765,9 +478,7 @@ def assess_point(
     settings = settings or OptimizerSettings()
     biped = biped or Biped(HYDROID)
     problem = make_problem(gait, speed, case, objective, biped)
-    report = problem
-    if isinstance(problem, DoubleSupportGait) and objective == "torque":
-        report = DoubleSupportGait(speed, case, objective, biped, r2x_closed_form=True)
+    report = problem.report_problem()
     checker = CompiledProblem(report, settings)
     x_check = _project(problem, report, np.clip(np.asarray(x, dtype=float), problem.layout.lower, problem.layout.upper))
     worst, worst_name, violated = checker.violations(x_check, checker.fine_basis)
@@ -781,125 +492,12 @@ def assess_point(
     }
 
 
-#: SciPy status of a local solve stopped by :class:`_StallWatch` (SciPy's own for a callback's StopIteration).
-STALLED = 99
-
-
-#: :class:`_StallWatch` stops only solves whose best iterate is still this far from feasible (scaled units).
-STALL_VIOLATION = 1e-2
-
-
-class _StallWatch:
-    """An SLSQP callback that stops a solve far from feasible whose iterates stopped improving
-    (``OptimizerSettings.stall_iterations``).
-
-    An iterate improves when it is the least violating so far (by 1 %), or, once the violation is within the
-    feasibility tolerance, the cheapest so far. The solve stops after the window without improvement if its best
-    iterate still violates a constraint by more than :data:`STALL_VIOLATION`; a solve near the feasible set goes on
-    (the peak criteria's epigraph solves creep along it for hundreds of iterations and converge). Measured on
-    gait 2, case A at 0.5 m/s: the starts that end at the iteration limit cycle between the same two iterates,
-    violating by 58 and 180, from their 40th iteration on, and took 26 s of the search's 28 s.
-    """
-
-    def __init__(self, compiled: CompiledProblem, window: int) -> None:
-        self.compiled, self.window = compiled, window
-        self.tolerance = compiled.settings.feasibility_tolerance
-        self.best: tuple[float, float] = (math.inf, math.inf)  # (violation, objective)
-        self.best_x: np.ndarray | None = None
-        self.since = 0
-        self.stalled = False
-
-    def __call__(self, xk: np.ndarray) -> None:
-        values = self.compiled._eval(np.asarray(xk, dtype=float))[0]
-        c = self.compiled
-        h = values[1 : 1 + c.n_eq]
-        g = values[1 + c.n_eq :] - c.margins
-        violation = max(float(np.max(np.abs(h), initial=0.0)), float(np.max(-g, initial=0.0)), 0.0)
-        objective = float(values[0])
-        if not (math.isfinite(violation) and math.isfinite(objective)):
-            violation, objective = math.inf, math.inf
-        best_v, best_f = self.best
-        feasible = violation <= self.tolerance
-        if (feasible and (best_v > self.tolerance or objective < best_f)) or (
-            not feasible and violation < 0.99 * best_v
-        ):
-            self.best, self.best_x, self.since = (violation, objective), np.array(xk, dtype=float), 0
-            return
-        self.since += 1
-        if self.since >= self.window and self.best_x is not None and self.best[0] > STALL_VIOLATION:
-            self.stalled = True
-            raise StopIteration
-
-
-def _solve_start(compiled: CompiledProblem, x0: np.ndarray, settings: OptimizerSettings) -> object:
-    """One start: (gait 3) the restoration, then SLSQP with its restarts; SciPy's result, ``nit`` summed."""
-    problem = compiled.problem
-    lower, upper = problem.layout.lower, problem.layout.upper
-    gait3 = not isinstance(problem, SingleSupportGait)
-    restart_on = (4, 8) if gait3 else (8,)
-    fun, cons = compiled.scipy_functions()
-    bounds = list(zip(lower, upper, strict=True))
-    start = compiled.restore_feasibility(x0, lower, upper) if gait3 else x0
-    res, iterations = None, 0
-    for _attempt in range(1 + settings.restarts):
-        watch = _StallWatch(compiled, settings.stall_iterations)
-        with np.errstate(all="ignore"):
-            res = minimize(
-                fun,
-                start,
-                jac=True,
-                method="SLSQP",
-                bounds=bounds,
-                constraints=cons,
-                options={"maxiter": settings.max_iterations, "ftol": settings.ftol},
-                callback=watch if settings.stall_iterations else None,
-            )
-        if watch.stalled:
-            res.x, res.status = watch.best_x, STALLED
-            res.message = f"stalled: no better iterate in {settings.stall_iterations} iterations"
-        iterations += int(res.nit)
-        # SLSQP's line search can stall near an optimum ("positive directional derivative",
-        # exit mode 8); a restart from where it stopped rebuilds its quasi-Newton matrix.
-        # Gait 3 also restarts after "inequality constraints incompatible" (exit mode 4), which
-        # its linearised subproblem reports near feasible points.
-        if res.success or res.status not in restart_on or not np.all(np.isfinite(res.x)):
-            break
-        start = res.x
-    res.nit = iterations
-    return res
-
-
-def _torque_prelude(
-    problem: DoubleSupportGait, prelude: CompiledProblem, x0: np.ndarray, settings: OptimizerSettings
-) -> tuple[np.ndarray, int]:
-    """``x0`` moved to where the C_Γ search (same case, R2x as a cubic) takes it, peaks set from that motion.
-
-    The C_Γ point need not be optimal, only a better start than ``x0``: one start of
-    :func:`_solve_start` on it. Returns the start for ``problem`` and the iterations spent.
-    """
-    torque = prelude.problem
-    named = problem.layout.named(x0)
-    lower, upper = torque.layout.lower, torque.layout.upper
-    res = _solve_start(prelude, np.array([named[n] for n in torque.layout.names]), settings)
-    if np.all(np.isfinite(res.x)):
-        named.update(torque.layout.named(np.clip(res.x, lower, upper)))
-    return problem.with_motion_peaks(np.array([named[n] for n in problem.layout.names])), int(res.nit)
-
-
 def _project(search: GaitProblem, report: GaitProblem, x: np.ndarray) -> np.ndarray:
     """``x`` of ``search`` restricted to the parameters of ``report`` (the same problem less its R2x cubic)."""
     if search is report:
         return x
     named = search.layout.named(x)
     return np.array([named[n] for n in report.layout.names])
-
-
-def make_problem(gait: int, speed: float, case: CaseOptions, objective: str, biped: Biped) -> GaitProblem:
-    """The optimisation problem of ``gait`` (1, 2 or 3)."""
-    if gait == 3:
-        # The search problem: R2x as a cubic for every objective (see optimize_gait for C_Γ).
-        return DoubleSupportGait(speed, case, objective, biped, r2x_closed_form=False)
-    return SingleSupportGait(gait, speed, case, objective, biped)
 
 
 def _package(
@@ -914,30 +512,10 @@ def _package(
     worst_name: str,
     wall: float,
 ) -> GaitResult:
+    """The :class:`GaitResult` of the point ``x`` of ``problem``, evaluated on the fine grid."""
     step = problem.step(x, compiled.fine_basis, np)
-    gait3 = not isinstance(problem, SingleSupportGait)
-    extra: dict = {}
     criteria = _criteria(problem, step)
     finite = bool(criteria)
-    if gait3:
-        impact = problem.impact_summary(step) if finite else {}
-        beta = float(problem.beta(x)) if problem.case.knee_locked else None
-        springs = [float(k) for k in np.asarray(problem.stiffness(x, np, "single"))]
-        extra = {
-            "double_support_time": float(step["T_ds"]),
-            "foot_gap": float(step["gap"]),
-            "spring_mode": problem.mode,
-            "springs_double_support": [float(k) for k in np.asarray(problem.stiffness(x, np, "double"))],
-        }
-    else:
-        impact = {}
-        if problem.impact_kind is not None and finite:
-            impact = {lab: float(v) for lab, v in zip(step["impulse_labels"], step["impulse"], strict=True)}
-        beta = None
-        if problem.case.knee_locked:
-            beta = float(problem._beta(x))
-        springs = [float(k) for k in np.asarray(problem.stiffness(x, np))]
-    trajectory = _trajectory(problem, step) if finite else pd.DataFrame()
     return GaitResult(
         status=status,
         message=message,
@@ -950,8 +528,6 @@ def _package(
         criteria=criteria,
         step_length=float(step["d"]),
         step_time=float(step["T"]),
-        knee_lock_angle=beta,
-        springs=springs,
         converged=bool(res.success),
         iterations=int(res.nit),
         starts=settings.starts,
@@ -959,52 +535,7 @@ def _package(
         max_violation=float(worst),
         worst_constraint=worst_name,
         wall_time_s=wall,
-        impact=impact,
         provenance=_provenance(settings),
-        trajectory=trajectory,
-        **extra,
+        trajectory=problem.trajectory(step) if finite else pd.DataFrame(),
+        **problem.result_fields(x, step, finite),
     )
-
-
-def stiffness_sweep(
-    basic: GaitResult,
-    joint: str,
-    stiffnesses: list[float] | np.ndarray,
-    modes: tuple[int, ...] = (1, 2, 3, 4, 5, 6),
-    settings: OptimizerSettings | None = None,
-    biped: Biped | None = None,
-) -> pd.DataFrame:
-    """The preliminary study of §5.5: the basic gait-3 optimum re-evaluated with springs, not re-optimised.
-
-    For every activation mode and stiffness K, the trajectory of ``basic`` (a case-A gait-3 result) is
-    kept; only the spring torques change what the actuators provide (R2x is re-chosen by annex D for
-    the torque objective, kept as optimised otherwise). Returns one row per (mode, K) with every
-    criterion, the largest constraint violation on the fine grid and whether all constraints hold.
-    """
-    if basic.gait != 3 or basic.case != "A":
-        raise ValueError(
-            f"the K-sweep re-evaluates a basic (case A) gait-3 result; got gait {basic.gait}, case {basic.case}"
-        )
-    settings = settings or OptimizerSettings(**basic.provenance.get("settings", {}))
-    biped = biped or Biped(HYDROID)
-    rows = []
-    for mode in modes:
-        for k in stiffnesses:
-            case = CaseOptions("B1", joint=joint, stiffness=float(k), mode=int(mode))
-            problem = DoubleSupportGait(basic.speed, case, basic.objective, biped)
-            x = np.array([basic.parameters[n] for n in problem.layout.names])
-            compiled = CompiledProblem(problem, settings)
-            worst, worst_name, violated = compiled.violations(x, compiled.fine_basis)
-            crit = problem.criteria(problem.step(x, compiled.fine_basis, np)).as_dict()
-            rows.append(
-                {
-                    "mode": int(mode),
-                    "joint": joint,
-                    "K": float(k),
-                    **crit,
-                    "max_violation": worst,
-                    "worst_constraint": worst_name,
-                    "feasible": not violated,
-                }
-            )
-    return pd.DataFrame(rows)

@@ -31,6 +31,7 @@ import math
 from types import ModuleType
 
 import numpy as np
+import pandas as pd
 
 from multibody import Biped, leg_exchange_matrix
 from multibody.impacts import contact_jacobian, solve_impact
@@ -38,9 +39,10 @@ from multibody.kinematics import B_DS, B_SS
 from multibody.support_dynamics import zmp_moment
 
 from .cases import CaseOptions
-from .criteria import criterion, integrand_for_search, objective_names, peak_power_cost
+from .criteria import Criteria, compute_criteria, criterion, integrand_for_search, objective_names, peak_power_cost
 from .design import DesignAxis, nominal_values
 from .layout import Block, ParameterLayout
+from .result import COORDINATES
 from .spline import SplineBasis, uniform_grid
 from .tuning import SPRING_ROLES, GaitTuning, Scales
 
@@ -564,3 +566,67 @@ class SingleSupportGait:
             knee_stores = self.objective == "storage" and self.case.knee_locked
             value = peak_power_cost(self._peak_variables(x), duration, d, knee_stores, xp)
         return value / self.scales.objective_scale(self.objective)
+
+    # ------------------------------------------------------------ the optimiser's hooks (studies.gait.problem)
+    #: A start is solved as given (gait 3 restores feasibility first); SLSQP is restarted after exit mode 8.
+    RESTORE_BEFORE_SOLVE = False
+    RESTART_ON: tuple[int, ...] = (8,)
+
+    def grids(self, n_grid: int, refinement: int = 1) -> SplineBasis:
+        """The step's grid: ``refinement × (n_grid − 1) + 1`` samples with the mid-step via-point."""
+        return SplineBasis.with_via_point(uniform_grid(refinement * (n_grid - 1) + 1))
+
+    def report_problem(self) -> SingleSupportGait:
+        """The problem a result is evaluated and re-checked with: this one."""
+        return self
+
+    def prelude_problem(self) -> None:
+        """A second route to try a failed start through (gait 3 only): none."""
+        return None
+
+    def series(self, step: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, torque, joint rate) of the step's samples."""
+        return step["t"], step["torque"], step["theta_rate"]
+
+    def criteria(self, step: dict) -> Criteria:
+        """Every criterion of the step (:func:`~studies.gait.criteria.compute_criteria`, exact definitions)."""
+        return compute_criteria(
+            step["t"],
+            step["torque"],
+            step["theta_rate"],
+            float(step["d"]),
+            self.biped.params.weight,
+            self.case.knee_locked,
+        )
+
+    def result_fields(self, x: np.ndarray, step: dict, finite: bool) -> dict:
+        """The :class:`~studies.gait.result.GaitResult` fields of this gait: impulses, β, springs."""
+        impact = {}
+        if self.impact_kind is not None and finite:
+            impact = {lab: float(v) for lab, v in zip(step["impulse_labels"], step["impulse"], strict=True)}
+        return {
+            "impact": impact,
+            "knee_lock_angle": float(self._beta(x)) if self.case.knee_locked else None,
+            "springs": [float(k) for k in np.asarray(self.stiffness(x, np))],
+        }
+
+    def trajectory(self, step: dict) -> pd.DataFrame:
+        """One row per sample (:data:`~studies.gait.result.TRAJECTORY_COLUMNS`)."""
+        cols: dict[str, np.ndarray] = {"t": step["t"]}
+        for prefix, key in (("", "q"), ("dq_", "dq"), ("ddq_", "ddq")):
+            for j, c in enumerate(COORDINATES):
+                cols[f"{prefix}{c}"] = step[key][:, j]
+        for name, key in (("theta", "theta"), ("dtheta", "theta_rate"), ("torque", "torque")):
+            for i in range(6):
+                cols[f"{name}_{i + 1}"] = step[key][:, i]
+        for i in range(6):
+            cols[f"spring_torque_{i + 1}"] = step["spring_torque"][:, i]
+        cols["knee_lock_torque"] = step["knee_lock_torque"]
+        r = step["reaction"]
+        cols["R1x"], cols["R1y"] = r[:, 0], r[:, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cols["zmp"] = step["zmp_moment"] / r[:, 1]
+        cog = self.biped.single.centre_of_mass(step["q"])
+        cols["cog_x"], cols["cog_y"] = cog[:, 0], cog[:, 1]
+        cols["heel2_y"], cols["toe2_y"] = step["heel2_y"], step["toe2_y"]
+        return pd.DataFrame(cols)

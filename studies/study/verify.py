@@ -39,16 +39,12 @@ def recheck_result(result: GaitResult) -> Recheck:
     """Re-check one optimal result from its stored numbers (module docstring)."""
     from multibody import Biped
     from studies.gait.cases import CaseOptions
-    from studies.gait.criteria import compute_criteria
-    from studies.gait.double_support_gait import DoubleSupportGait
     from studies.gait.optimize import CompiledProblem, OptimizerSettings, make_problem
 
     biped = Biped()
     case = CaseOptions(**result.case_options)
-    if result.gait == 3 and result.objective == "torque":  # reported with annex D's closed-form R2x
-        problem = DoubleSupportGait(result.speed, case, result.objective, biped, r2x_closed_form=True)
-    else:
-        problem = make_problem(result.gait, result.speed, case, result.objective, biped)
+    # The problem the result was reported with (gait 3 under C_Γ: annex D's closed-form R2x).
+    problem = make_problem(result.gait, result.speed, case, result.objective, biped).report_problem()
     missing = [n for n in problem.layout.names if n not in result.parameters]
     if missing:
         return Recheck(False, math.inf, "parameters", f"stored parameters lack {', '.join(missing)}")
@@ -58,18 +54,7 @@ def recheck_result(result: GaitResult) -> Recheck:
     worst, worst_name, violated = compiled.violations(x, compiled.fine_basis)
     if violated:
         return Recheck(False, worst, worst_name, "re-check on the fine grid: " + "; ".join(violated))
-    step = problem.step(x, compiled.fine_basis, np)
-    if result.gait == 3:
-        criteria = problem.criteria(step).as_dict()
-    else:
-        criteria = compute_criteria(
-            step["t"],
-            step["torque"],
-            step["theta_rate"],
-            float(step["d"]),
-            biped.params.weight,
-            case.knee_locked,
-        ).as_dict()
+    criteria = problem.criteria(problem.step(x, compiled.fine_basis, np)).as_dict()
     for name, stored in result.criteria.items():
         again = criteria.get(name)
         if again is None or not math.isclose(stored, again, rel_tol=CRITERIA_RTOL, abs_tol=1e-12):
