@@ -2,7 +2,10 @@
 
 * :mod:`cosim.reference` — :class:`ReferenceGait`, the tracked gait as plain arrays;
 * :mod:`cosim.actuators` — one actuator per physical joint (FMU via fmpy, or ideal), role mapping;
-* :mod:`cosim.master` — :class:`CoSimSettings`, :class:`Gains`, the controller and :func:`run_cosim`;
+* :mod:`cosim.settings` — :class:`CoSimSettings`, :class:`Gains`;
+* :mod:`cosim.master` — :func:`run_cosim`, which assembles the controller (:mod:`cosim.controller`) and the FMU
+  coupling (:mod:`cosim.coupling` and its parts) into a walk;
+* :mod:`cosim.outcome` — :class:`CoSimResult`, :class:`WalkStatus`, :class:`ViolatedCondition`;
 * :mod:`cosim.zmp_guard` — the stance-ankle limit that keeps the controller's ZMP inside the foot (4.18);
 * :mod:`cosim.energy` — energy balances per physical joint × working mode and for the whole robot;
 * :mod:`cosim.diagnosis` — why a walk stopped: its largest actuator torque error, the same walk with ideal actuators;
@@ -11,6 +14,16 @@
 
 from .actuators import ActuatorSpec
 from .master import CoSimResult, CoSimSettings, Gains, run_cosim
+from .outcome import ViolatedCondition, WalkStatus
 from .reference import ReferenceGait
 
-__all__ = ["ActuatorSpec", "CoSimResult", "CoSimSettings", "Gains", "ReferenceGait", "run_cosim"]
+__all__ = [
+    "ActuatorSpec",
+    "CoSimResult",
+    "CoSimSettings",
+    "Gains",
+    "ReferenceGait",
+    "ViolatedCondition",
+    "WalkStatus",
+    "run_cosim",
+]
