@@ -78,7 +78,7 @@ from multibody.support_dynamics import double_support_terms, optimal_r2x, zmp_mo
 
 from .cases import CaseOptions
 from .criteria import Criteria, compute_criteria, criterion, integrand_for_search, objective_names, peak_power_cost
-from .design import DesignAxis, nominal_values
+from .double_support_design import DoubleSupportDesign
 from .layout import Block, ParameterLayout
 from .result import COORDINATES
 from .single_support_gait import (
@@ -157,7 +157,7 @@ def _two_link(dx: object, dy: object, l_a: float, l_b: float, elbow: float, xp: 
     return phi_a, phi_a - kappa, cos_k
 
 
-class DoubleSupportGait:
+class DoubleSupportGait(DoubleSupportDesign):
     """The optimisation problem of one gait-3 step at a given speed (see the module docstring).
 
     Args:
@@ -176,14 +176,6 @@ class DoubleSupportGait:
     CLEARANCE_RAMP = 0.1
     #: Double-support share of the step, f = T_ds / T: bounds (assumption: a walking, not running, gait).
     FRACTION_BOUNDS = (0.1, 0.5)
-    #: Default guess' swing-foot angle at the heel contact and rear-foot angle at the toe impact (rad),
-    #: assumptions of the order of human walking.
-    GUESS_CONTACT_ANGLE = 0.2
-    GUESS_TOE_OFF_ANGLE = -0.3
-    #: Default guess' share of the step in double support, f₀ (human walking: about 0.2).
-    GUESS_FRACTION = 0.2
-    #: Default guess' knee bend: the hip at 1 − (1 − crouch) × this of the height straight legs reach.
-    GUESS_CROUCH_SCALE = 1.0
 
     def __init__(
         self,
@@ -355,8 +347,36 @@ class DoubleSupportGait:
 
     # -------------------------------------------------------------- one step
     def step(self, x: object, grids: tuple[SplineBasis, SplineBasis], xp: ModuleType) -> dict:
-        """Everything about the step of parameters ``x`` on ``grids`` (numpy or JAX)."""
+        """Everything about the step of parameters ``x`` on ``grids`` (numpy or JAX): the motion through the double
+        support, the toe impact and the single support, then each phase's dynamics."""
         ds_basis, ss_basis = grids
+        motion = self._motion(x, ds_basis, ss_basis, xp)
+        ds = self._double_support_dynamics(x, ds_basis, motion, xp)
+        ss = self._single_support_dynamics(x, ss_basis, motion, xp)
+        out = {k: motion[k] for k in ("d", "gap", "T", "T_ds", "T_ss", "heel_height")}
+        out.update(ds=ds, ss=ss)
+        out.update(
+            {
+                k: motion[k]
+                for k in (
+                    "q_ds_start",
+                    "dq_ds_start",
+                    "q_ss_end",
+                    "dq_ss_end",
+                    "impulse",
+                    "impulse_labels",
+                    "rear_toe_velocity",
+                    "rear_heel_lift",
+                    "dq_minus_general",
+                    "dq_plus_general",
+                )
+            }
+        )
+        return out
+
+    def _motion(self, x: object, ds_basis: SplineBasis, ss_basis: SplineBasis, xp: ModuleType) -> dict:
+        """The step's motion: the heel contact that ends it, the double support (closed chain), the toe impact
+        (3.42) / (3.46) and the single support through the via-point."""
         biped, p = self.biped, self.biped.params
         ss, ds, gen = biped.single, biped.double, biped.general
         # Single-support end, the heel contact.
@@ -386,15 +406,40 @@ class DoubleSupportGait:
         dq_gen = xp.concatenate([dq_de, hip_v], axis=1)
         jac, labels = contact_jacobian(gen, q_gen, self.impact_kind)
         dq_plus, impulse = solve_impact(gen.mass_matrix(q_gen), jac, dq_gen)
-        rear_toe_v = gen.velocities(q_gen, dq_plus, self._gen_toe2)[0, 0]
-        q_s0 = q_de[0, 1:]
-        dq_s0 = dq_plus[0, 1:7]
         # Single support.
-        q_via = self.via_configuration(x, xp)
-        boundary = xp.stack([q_s0, t_ss * dq_s0, q_via, q_se, t_ss * dq_se])
+        boundary = xp.stack([q_de[0, 1:], t_ss * dq_plus[0, 1:7], self.via_configuration(x, xp), q_se, t_ss * dq_se])
         q_ss, dq_ss, ddq_ss = ss_basis.evaluate(boundary, t_ss)
+        return {
+            "d": distance,
+            "gap": d,
+            "T": duration,
+            "T_ds": t_ds,
+            "T_ss": t_ss,
+            "heel_height": heel2[1],
+            "q_ds": q_ds,
+            "dq_ds": dq_ds,
+            "ddq_ds": ddq_ds,
+            "closure_cos": cos_k,
+            "q_ss": q_ss,
+            "dq_ss": dq_ss,
+            "ddq_ss": ddq_ss,
+            "q_ds_start": q_d0,
+            "dq_ds_start": dq_d0,
+            "q_ss_end": q_se,
+            "dq_ss_end": dq_se,
+            "impulse": impulse[0],
+            "impulse_labels": labels,
+            "rear_toe_velocity": gen.velocities(q_gen, dq_plus, self._gen_toe2)[0, 0],
+            # The rear heel starts flat and still: its upward acceleration at τ = 0 must not be negative.
+            "rear_heel_lift": ds.accelerations(q_ds[:1], dq_ds[:1], ddq_ds[:1], self._ds_feet[1:])[0, 0, 1],
+            "dq_minus_general": dq_gen[0],
+            "dq_plus_general": dq_plus[0],
+        }
 
-        # Double-support dynamics (3.15)–(3.19), annex D.
+    def _double_support_dynamics(self, x: object, ds_basis: SplineBasis, motion: dict, xp: ModuleType) -> dict:
+        """Torques and reactions through the double support, (3.15)–(3.19), annex D (R2x closed form or cubic)."""
+        p, ds = self.biped.params, self.biped.double
+        q_ds, dq_ds, ddq_ds = motion["q_ds"], motion["dq_ds"], motion["ddq_ds"]
         e_g, f_g, m2y, n_y, sum_f, _toe_x = double_support_terms(ds, q_ds, dq_ds, ddq_ds)
         angles_ds, _ = ds.split(q_ds)
         rates_ds, _ = ds.split_rate(dq_ds)
@@ -407,12 +452,30 @@ class DoubleSupportGait:
         joint_ds = e_g + f_g * r2x[:, None]
         torque_ds = joint_ds + spring_ds
         r2y = m2y + n_y * r2x
-        r1_ds = xp.stack([sum_f[:, 0] - r2x, sum_f[:, 1] - r2y], axis=1)
         feet_ds = ds.positions(q_ds, self._ds_feet)[..., 1]
-        # The rear heel starts flat and still: its upward acceleration at τ = 0 must not be negative.
-        heel_lift = ds.accelerations(q_ds[:1], dq_ds[:1], ddq_ds[:1], self._ds_feet[1:])[0, 0, 1]
+        return {
+            "tau": ds_basis.tau,
+            "weights": trapezoid_weights(ds_basis.tau),
+            "q": q_ds,
+            "dq": dq_ds,
+            "ddq": ddq_ds,
+            "theta": theta_ds,
+            "theta_rate": rate_ds,
+            "joint_torque": joint_ds,
+            "spring_torque": spring_ds,
+            "torque": torque_ds,
+            "power": torque_ds * rate_ds,
+            "R1": xp.stack([sum_f[:, 0] - r2x, sum_f[:, 1] - r2y], axis=1),
+            "R2": xp.stack([r2x, r2y], axis=1),
+            "toe1_y": feet_ds[:, 0],
+            "heel2_y": feet_ds[:, 1],
+            "closure_cos": motion["closure_cos"],
+        }
 
-        # Single-support dynamics (3.9)–(3.14).
+    def _single_support_dynamics(self, x: object, ss_basis: SplineBasis, motion: dict, xp: ModuleType) -> dict:
+        """Torques, the stance-foot reaction and the ZMP through the single support, (3.9)–(3.14)."""
+        p, ss = self.biped.params, self.biped.single
+        q_ss, dq_ss, ddq_ss = motion["q_ss"], motion["dq_ss"], motion["ddq_ss"]
         joint_ss, reaction = ss.link_forces(q_ss, dq_ss, ddq_ss, transform=_B_SS_INV)
         angles_ss, _ = ss.split(q_ss)
         rates_ss, _ = ss.split_rate(dq_ss)
@@ -423,58 +486,22 @@ class DoubleSupportGait:
             torque_ss = torque_ss * xp.asarray([1.0, 0.0, 1.0, 1.0, 1.0, 1.0])  # the lock carries the knee
         swing = ss.positions(q_ss, self._ss_swing)[..., 1]
         return {
-            "d": distance,
-            "gap": d,
-            "T": duration,
-            "T_ds": t_ds,
-            "T_ss": t_ss,
-            "heel_height": heel2[1],
-            "ds": {
-                "tau": ds_basis.tau,
-                "weights": trapezoid_weights(ds_basis.tau),
-                "q": q_ds,
-                "dq": dq_ds,
-                "ddq": ddq_ds,
-                "theta": theta_ds,
-                "theta_rate": rate_ds,
-                "joint_torque": joint_ds,
-                "spring_torque": spring_ds,
-                "torque": torque_ds,
-                "power": torque_ds * rate_ds,
-                "R1": r1_ds,
-                "R2": xp.stack([r2x, r2y], axis=1),
-                "toe1_y": feet_ds[:, 0],
-                "heel2_y": feet_ds[:, 1],
-                "closure_cos": cos_k,
-            },
-            "ss": {
-                "tau": ss_basis.tau,
-                "weights": trapezoid_weights(ss_basis.tau),
-                "q": q_ss,
-                "dq": dq_ss,
-                "ddq": ddq_ss,
-                "theta": theta_ss,
-                "theta_rate": rate_ss,
-                "joint_torque": joint_ss,
-                "spring_torque": spring_ss,
-                "torque": torque_ss,
-                "power": torque_ss * rate_ss,
-                "R1": reaction,
-                "zmp_moment": zmp_moment(p, joint_ss[:, 0], reaction[:, 0]),
-                "knee_lock_torque": (joint_ss + spring_ss)[:, 1] if self.case.knee_locked else 0.0 * reaction[:, 0],
-                "heel2_y": swing[:, 0],
-                "toe2_y": swing[:, 1],
-            },
-            "q_ds_start": q_d0,
-            "dq_ds_start": dq_d0,
-            "q_ss_end": q_se,
-            "dq_ss_end": dq_se,
-            "impulse": impulse[0],
-            "impulse_labels": labels,
-            "rear_toe_velocity": rear_toe_v,
-            "rear_heel_lift": heel_lift,
-            "dq_minus_general": dq_gen[0],
-            "dq_plus_general": dq_plus[0],
+            "tau": ss_basis.tau,
+            "weights": trapezoid_weights(ss_basis.tau),
+            "q": q_ss,
+            "dq": dq_ss,
+            "ddq": ddq_ss,
+            "theta": theta_ss,
+            "theta_rate": rate_ss,
+            "joint_torque": joint_ss,
+            "spring_torque": spring_ss,
+            "torque": torque_ss,
+            "power": torque_ss * rate_ss,
+            "R1": reaction,
+            "zmp_moment": zmp_moment(p, joint_ss[:, 0], reaction[:, 0]),
+            "knee_lock_torque": (joint_ss + spring_ss)[:, 1] if self.case.knee_locked else 0.0 * reaction[:, 0],
+            "heel2_y": swing[:, 0],
+            "toe2_y": swing[:, 1],
         }
 
     def _r2x_matrix(self, tau: np.ndarray) -> np.ndarray:
@@ -608,209 +635,6 @@ class DoubleSupportGait:
             knee_stores = self.objective == "storage" and self.case.knee_locked
             value = peak_power_cost(self.peak_powers(x), duration, d, knee_stores, xp)
         return value / self.scales.objective_scale(self.objective)
-
-    # ------------------------------------------------------------ guesses
-    def nominal_step_length(self) -> float:
-        """D₀ (m) walked per step for the default guess: clip(0.3 + 0.25 v, 0.35, 0.75) (an assumption)."""
-        return float(np.clip(0.3 + 0.25 * self.speed, 0.35, 0.75))
-
-    def design_axes(self) -> tuple[DesignAxis, ...]:
-        """The physical quantities a start is drawn over (:mod:`studies.gait.design`), nominal = the default guess.
-
-        Ranges: step lengths and postures of a walk; the double-support share over its bounds; K over
-        [0, k_max]; β over its bounds (nominal: the free-knee guess' mean stance knee, see :meth:`design_point`).
-        """
-        case = self.case
-        axes = [
-            DesignAxis("step_length", 0.3, 0.95, self.nominal_step_length(), "m", "D, walked per step"),
-            DesignAxis("crouch", 0.88, 1.0, 0.97, "1", "hip height / the legs' reach (knees bent)"),
-            DesignAxis("ds_fraction", *self.FRACTION_BOUNDS, self.GUESS_FRACTION, "1", "f = T_ds / T"),
-            DesignAxis("contact_angle", 0.0, 0.5, self.GUESS_CONTACT_ANGLE, "rad", "swing foot toe-up at heel contact"),
-            DesignAxis("toe_off_angle", -0.6, 0.0, self.GUESS_TOE_OFF_ANGLE, "rad", "rear foot heel-up at toe impact"),
-            DesignAxis("torso_lean", -0.2, 0.2, 0.0, "rad", "q5 at the toe impact and the heel contact"),
-            DesignAxis("via_torso", -0.3, 0.3, 0.0, "rad", "q5 at mid-single-support"),
-        ]
-        if case.optimise_stiffness:
-            axes.append(DesignAxis("K", 0.0, case.k_max, 0.0, "N·m/rad", "spring stiffness"))
-        if case.optimise_knee_angle:
-            axes.append(DesignAxis("beta", 0.0, 1.2, self._free_knee_beta(None), "rad", "knee lock angle β"))
-        return tuple(axes)
-
-    def _free_knee_beta(self, values: dict[str, float] | None) -> float:
-        """β₀: the mean stance-knee angle of the free-knee design point of ``values`` (nominal: None) at the two
-        instants the knee locks at."""
-        free = DoubleSupportGait(self.speed, CaseOptions(), "torque", self.biped, r2x_closed_form=True)
-        axes = free.design_axes()
-        point = nominal_values(axes) if values is None else {a.name: values[a.name] for a in axes}
-        named = free.layout.named(free.design_point(point))
-        return 0.5 * (named["ds_q2"] - named["ds_q1"] + named["ss_q2"] - named["ss_q1"])
-
-    def default_guess(self, step_length: float | None = None, crouch: float | None = None) -> np.ndarray:
-        """The documented start: the design point at the nominal values (:meth:`design_axes`, :meth:`design_point`),
-        optionally with another step length D₀ or crouch."""
-        values = nominal_values(self.design_axes())
-        if step_length is not None:
-            values["step_length"] = step_length
-        if crouch is not None:
-            values["crouch"] = crouch
-        if self.case.optimise_knee_angle and (step_length is not None or crouch is not None):
-            values["beta"] = self._free_knee_beta(values)
-        return self.design_point(values)
-
-    def design_point(self, values: dict[str, float]) -> np.ndarray:
-        """A kinematically consistent step from the inverse geometric model (annex B) for one design point.
-
-        The hip at ``crouch`` × the height the legs reach
-        (gait 3 bends the knees :attr:`GUESS_CROUCH_SCALE` as much as gaits 1/2; with the knee locked
-        the stance leg sets the height with its knee at β); D walked per step, f = ``ds_fraction``:
-
-        * heel contact: stance foot flat, swing heel D − l_p ahead of ankle 1, swing foot toe-up
-          ``contact_angle``, hip v·T_ss / 2 ahead of ankle 1 (so that the stance leg is
-          upright at mid-single-support, where the via-point q_int has it);
-        * toe impact: the hip v·T_ds further, front foot flat, rear foot heel-up
-          ``toe_off_angle`` on its toe at (−d, 0), d = D − L_p;
-        * rates at both instants: the configuration differentiated (central differences of the
-          inverse geometric model) along that motion, the hip moving like an inverted pendulum on the
-          flat foot (horizontal speed v) and the feet turning at constant rate through the double
-          support (front foot from the contact angle to flat, rear foot from flat to toe-off);
-        * torso at ``torso_lean`` at both instants, still; via torso angle ``via_torso``; R2x 0; K; peak powers
-          just above the motion's own.
-
-        The default guess (:meth:`default_guess`) is this at the nominal values: D₀ = :meth:`nominal_step_length`,
-        f₀ = :attr:`GUESS_FRACTION`, the angles :attr:`GUESS_CONTACT_ANGLE` and :attr:`GUESS_TOE_OFF_ANGLE`,
-        torso upright, K₀ = 0 (the first start of a spring case is the basic one).
-        """
-        from multibody.inverse_geometry import two_link
-
-        p, case, layout = self.biped.params, self.case, self.layout
-        crouch = 1.0 - (1.0 - values["crouch"]) * self.GUESS_CROUCH_SCALE
-        big_d = values["step_length"]
-        gap = big_d - p.L_p
-        v = self.speed
-        duration = big_d / v
-        fraction = values["ds_fraction"]
-        t_ds = fraction * duration
-        a_c, a_t = values["contact_angle"], values["toe_off_angle"]
-        torso = values["torso_lean"]
-        beta = 0.0
-        if case.knee_angle is not None:
-            beta = case.knee_angle
-        elif case.knee_locked:
-            beta = values["beta"]
-        reach = 0.999 * (p.l1 + p.l2)
-        # Capped at ``reach``: with β = 0 (C2 at a straight knee) the exact length puts the hip at the
-        # straight leg's reach, where the guess' differentiated inverse geometry has no solution.
-        locked_length = min(math.sqrt(p.l1**2 + p.l2**2 + 2 * p.l1 * p.l2 * math.cos(beta)), reach)
-
-        def ankle_from_heel(heel: np.ndarray, angle: float) -> np.ndarray:
-            c, s = math.cos(angle), math.sin(angle)
-            return heel + np.array([p.l_p * c - p.h_p * s, p.l_p * s + p.h_p * c])
-
-        def ankle_from_toe(toe: np.ndarray, angle: float) -> np.ndarray:
-            c, s = math.cos(angle), math.sin(angle)
-            return toe - np.array([p.toe_length * c + p.h_p * s, p.toe_length * s - p.h_p * c])
-
-        def angles(hip: np.ndarray, ankle1: np.ndarray, ankle2: np.ndarray) -> np.ndarray:
-            q2, q1 = two_link(ankle1[0] - hip[0], ankle1[1] - hip[1], p.l2, p.l1, 1, "leg 1 (guess)")
-            q3, q4 = two_link(ankle2[0] - hip[0], ankle2[1] - hip[1], p.l3, p.l4, 1, "leg 2 (guess)")
-            return np.array([float(q1), float(q2), float(q3), float(q4)])
-
-        def height(hx: float, ankle1: np.ndarray, ankle2: np.ndarray) -> float:
-            return crouch * min(a[1] + math.sqrt(max(reach**2 - (hx - a[0]) ** 2, 0.01)) for a in (ankle1, ankle2))
-
-        # Heel contact, single-support frame (ankle 1 at (0, h_p)); the swing foot turns down at a_c / T_ds.
-        heel2 = np.array([big_d - p.l_p, 0.0])
-        stance = np.array([0.0, p.h_p])
-
-        def pendulum(hip: np.ndarray, ankle: np.ndarray) -> np.ndarray:
-            """Hip velocity tangent to the circle about ``ankle`` (an inverted pendulum), horizontal part v."""
-            rel = hip - ankle
-            return v * np.array([1.0, -rel[0] / rel[1]])
-
-        def lock(hip: np.ndarray, ankle1: np.ndarray, ankle2: np.ndarray) -> np.ndarray:
-            """Knee locked: the hip where leg 1 (knee at β) reaches, moved towards ankle 2 until leg 2 reaches."""
-            if not case.knee_locked:
-                return hip
-            hx = float(hip[0])
-            toward = math.copysign(0.005, ankle2[0] - ankle1[0])
-            for _ in range(200):
-                hy = ankle1[1] + math.sqrt(max(locked_length**2 - (hx - ankle1[0]) ** 2, 0.01))
-                if math.hypot(ankle2[0] - hx, ankle2[1] - hy) <= 0.995 * reach:
-                    break
-                hx += toward
-            return np.array([hx, hy])
-
-        hx_c = 0.5 * v * (duration - t_ds)  # the stance leg upright at mid-single-support, as q_int has it
-        hx_c, hy_c = lock(
-            np.array([hx_c, height(hx_c, stance, ankle_from_heel(heel2, a_c))]), stance, ankle_from_heel(heel2, a_c)
-        )
-        hip_v_c = pendulum(np.array([hx_c, hy_c]), stance)
-
-        def contact(eps: float, hy: float) -> np.ndarray:
-            ankle2 = ankle_from_heel(heel2, a_c - a_c / t_ds * eps)
-            hip = np.array([hx_c, hy]) + hip_v_c * eps
-            return np.concatenate([[a_c - a_c / t_ds * eps], angles(hip, stance, ankle2)])
-
-        eps = 1e-6
-        q_c = contact(0.0, hy_c)
-        dq_c = (contact(eps, hy_c) - contact(-eps, hy_c)) / (2 * eps)  # [q_p2, q1, q2, q3, q4]
-        # Toe impact, double-support frame (heel 1 at 0): the hip v·T_ds further than at the contact.
-        hx_t = hx_c - heel2[0] + v * t_ds
-        front = np.array([p.l_p, p.h_p])
-        toe2 = np.array([-gap, 0.0])
-        hx_t, hy_t = lock(
-            np.array([hx_t, height(hx_t, front, ankle_from_toe(toe2, a_t))]), front, ankle_from_toe(toe2, a_t)
-        )
-        hip_v_t = pendulum(np.array([hx_t, hy_t]), front)
-
-        def toe_off(eps: float) -> np.ndarray:
-            c, s = math.cos(-a_c / t_ds * eps), math.sin(-a_c / t_ds * eps)
-            ankle1 = np.array([p.l_p * c - p.h_p * s, p.l_p * s + p.h_p * c])  # foot 1 about its heel
-            ankle2 = ankle_from_toe(toe2, a_t + a_t / t_ds * eps)
-            return angles(np.array([hx_t, hy_t]) + hip_v_t * eps, ankle1, ankle2)
-
-        q_t = toe_off(0.0)
-        dq_t = (toe_off(eps) - toe_off(-eps)) / (2 * eps)  # [q1, q2, q3, q4]
-        dqp1_t = -a_c / t_ds
-        if case.knee_locked:
-            ss_end = [a_c, q_c[1], q_c[3], q_c[4], torso] + ([beta] if case.optimise_knee_angle else [])
-            ss_vel = [dq_c[1], dq_c[3], 0.0]
-            ds_end = [q_t[0], q_t[2], torso]
-            ds_vel = [dqp1_t, dq_t[0], dq_t[2], 0.0]
-        else:
-            ss_end = [a_c, q_c[1], q_c[2], q_c[3], q_c[4], torso]
-            ss_vel = [dq_c[1], dq_c[2], dq_c[3], 0.0]
-            ds_end = [q_t[0], q_t[1], q_t[2], torso]
-            ds_vel = [dqp1_t, dq_t[0], dq_t[1], dq_t[2], 0.0]
-        blocks: dict[str, np.ndarray] = {
-            "ds_end": np.array(ds_end),
-            "ds_velocity": np.array(ds_vel),
-            "ss_end": np.array(ss_end),
-            "ss_velocity": np.array(ss_vel),
-            "via": np.array([values["via_torso"]]),
-            "timing": np.array([fraction]),
-        }
-        if layout.has("stiffness"):
-            blocks["stiffness"] = np.array([values["K"] / self.scales.stiffness])
-        if layout.has("r2x"):
-            blocks["r2x"] = np.zeros(4)
-        if layout.has("peak_power"):
-            n_peak = len(layout.get(np.zeros(layout.size), "peak_power"))
-            blocks["peak_power"] = np.zeros(n_peak)
-            return self.with_motion_peaks(np.clip(layout.pack(blocks), layout.lower, layout.upper))
-        return np.clip(layout.pack(blocks), layout.lower, layout.upper)
-
-    def with_motion_peaks(self, x: np.ndarray, n_grid: int = 21) -> np.ndarray:
-        """``x`` with its peak-power variables just above its motion's own: 1.1 × the sampled peak + 1 W
-        per role (the knee of C_s with the knee locked: the larger of its two roles' peaks)."""
-        x = np.array(x, dtype=float)
-        st = self.step(x, self.grids(n_grid), np)
-        peaks = np.abs(np.concatenate([st["ds"]["power"], st["ss"]["power"]])).max(axis=0)
-        index = self.layout.index("peak_power")
-        if index.stop - index.start == 5:
-            peaks = np.array([peaks[0], peaks[2], peaks[3], peaks[5], max(peaks[1], peaks[4])])
-        x[index] = (1.1 * peaks + 1.0) / self.scales.power
-        return np.clip(x, self.layout.lower, self.layout.upper)
 
     # ------------------------------------------------------------ results
     def criteria(self, step: dict) -> Criteria:
