@@ -45,9 +45,35 @@ ROOT = Path(__file__).resolve().parents[1]
 #: Where ``make -C fmus`` puts the FMUs and the per-joint presets.
 FMU_BUILD = ROOT / "fmus" / "build"
 PRESETS = ROOT / "fmus" / "presets.toml"
-#: Actuator names accepted besides a path to an ``.fmu`` file.
-NAMED_FMUS: dict[str, str] = {"ieha": "IEHA.fmu", "electric": "ElectricDrive.fmu"}
-ACTUATOR_NAMES: tuple[str, ...] = ("ideal", *NAMED_FMUS)
+
+
+@dataclass(frozen=True)
+class NamedActuator:
+    """An actuator that a study file or the command line names (besides a path to an ``.fmu`` file).
+
+    Attributes:
+        name: its name; fmu: its FMU's file in :data:`FMU_BUILD`, None for the ideal built-in;
+        description: what it is.
+    """
+
+    name: str
+    fmu: str | None
+    description: str
+
+
+#: The one registry of named actuators (:class:`NamedActuator`), by name.
+ACTUATORS: dict[str, NamedActuator] = {
+    a.name: a
+    for a in (
+        NamedActuator("ideal", None, "torque = demand, lossless (IdealActuator)"),
+        NamedActuator("ieha", "IEHA.fmu", "the integrated electro-hydrostatic actuator (fmus/ieha)"),
+        NamedActuator("electric", "ElectricDrive.fmu", "the geared electric drive (fmus/electric)"),
+    )
+}
+#: The named actuators that are FMUs: name → FMU file in FMU_BUILD (from :data:`ACTUATORS`).
+NAMED_FMUS: dict[str, str] = {n: a.fmu for n, a in ACTUATORS.items() if a.fmu is not None}
+#: Every actuator name accepted besides a path to an ``.fmu`` file (from :data:`ACTUATORS`).
+ACTUATOR_NAMES: tuple[str, ...] = tuple(ACTUATORS)
 
 PHYSICAL_JOINTS: tuple[str, ...] = ("left_ankle", "left_knee", "left_hip", "right_ankle", "right_knee", "right_hip")
 #: Joint kind of each physical joint (the preset table to use).
@@ -64,7 +90,7 @@ _SWING_ROLE = {"hip": 3, "knee": 4, "ankle": 5}
 COMMON_OUTPUTS: tuple[str, ...] = ("torque", "P_el", "E_el", "E_mech", "E_loss", "E_stored", "E_unmet")
 #: An optional output of the common interface: the torque's mean over the last communication step, its angular
 #: impulse over the step divided by the step (fmus/README.md "Interface"). The look-ahead coupling applies it over
-#: the step where the FMU has it (cosim.master, CoSimSettings.step_mean_torque).
+#: the step where the FMU has it (cosim.fmu_stepping, CoSimSettings.step_mean_torque).
 STEP_MEAN_TORQUE = "torque_mean"
 COMMON_INPUTS: tuple[str, ...] = ("torque_ref", "omega", "theta")
 
@@ -105,7 +131,12 @@ def working_modes(stance_leg: str, knee_locked: bool, storage: bool) -> tuple[st
 
 
 class ActuatorError(RuntimeError):
-    """An actuator could not be loaded or stepped (the message names the FMU and the call)."""
+    """An actuator could not be loaded or stepped (the message names the FMU and the call).
+
+    A RuntimeError, not :class:`multibody.errors.FMUError` (a ValueError): the study runner records a ValueError
+    raised while it resolves a walk (``build_digest`` of a missing FMU) as that unit's error and goes on, and the
+    command line prints a ValueError as a usage error (exit 2), where a missing FMU stops the study today.
+    """
 
 
 @dataclass(frozen=True)
@@ -113,7 +144,8 @@ class ActuatorSpec:
     """Which actuator drives the joints.
 
     Attributes:
-        name: ``"ideal"``, ``"ieha"``, ``"electric"`` or a path to an FMU with the common interface.
+        name: a name of :data:`ACTUATORS` (``"ideal"``, ``"ieha"``, ``"electric"``) or a path to an FMU with the common
+            interface.
         parameters: per joint kind (``"ankle"``, ``"knee"``, ``"hip"``), FMI parameter values applied after
             the presets, e.g. ``{"knee": {"P_limit": 120.0}}``.
         use_presets: apply ``fmus/presets.toml`` for the FMU's model identifier.
@@ -139,10 +171,11 @@ class ActuatorSpec:
         """The FMU path of ``name`` (default: :attr:`name`), None for the ideal actuator; a clear error
         when the file is missing."""
         name = self.name if name is None else name
-        if name == "ideal":
-            return None
-        if name in NAMED_FMUS:
-            path = FMU_BUILD / NAMED_FMUS[name]
+        named = ACTUATORS.get(name)
+        if named is not None:
+            if named.fmu is None:
+                return None
+            path = FMU_BUILD / named.fmu
             if not path.is_file():
                 raise ActuatorError(f"actuator {name!r}: {path} is missing; build it with `make -C fmus`")
             return path
@@ -313,6 +346,16 @@ class FMUActuator:
         self.int_output_names = tuple(
             v.name for v in md.modelVariables if v.causality == "output" and v.type in ("Integer", "Enumeration")
         )
+        self._initialise(variables, parameters, start_time)
+        self.J_reflected = (
+            float(self.fmu.getReal([variables["J_reflected"].valueReference])[0]) if "J_reflected" in variables else 0.0
+        )
+        self._bind(variables, md)
+        self._get_outputs()
+
+    def _initialise(self, variables: dict, parameters: dict[str, float], start_time: float) -> None:
+        """Instantiate the FMU and set its parameters in initialisation mode."""
+        path, joint = self.path, self.joint
         try:
             self.fmu.instantiate(callbacks=self._callbacks)
             self.fmu.setupExperiment(startTime=start_time)
@@ -330,9 +373,9 @@ class FMUActuator:
             raise
         except Exception as exc:
             raise ActuatorError(f"actuator {path.name}, joint {joint}: initialisation failed: {exc}") from None
-        self.J_reflected = (
-            float(self.fmu.getReal([variables["J_reflected"].valueReference])[0]) if "J_reflected" in variables else 0.0
-        )
+
+    def _bind(self, variables: dict, md: object) -> None:
+        """The preallocated ctypes buffers of the inputs and outputs, the FMU-state slots and the raw FMI calls."""
         vr_in = [variables[n].valueReference for n in COMMON_INPUTS]
         vr_out = [variables[n].valueReference for n in self.output_names]
         vr_int = [variables[n].valueReference for n in self.int_output_names]
@@ -345,10 +388,10 @@ class FMUActuator:
         self._vr_mode = (ctypes.c_uint * 1)(variables["mode"].valueReference)
         self._mode_value = (ctypes.c_int * 1)(0)
         self._mode = 0
-        #: the FMU can roll back a step (needed by the look-ahead coupling of cosim.master)
-        self.can_rollback = bool(md.coSimulation.canGetAndSetFMUstate)
+        #: the FMU can roll back a step (needed by the look-ahead coupling of cosim.coupling)
+        self.can_rollback = bool(md.coSimulation.canGetAndSetFMUstate)  # type: ignore[attr-defined]
         self._state = ctypes.c_void_p()
-        self._probe_state = ctypes.c_void_p()  # a second slot, for the interface damper's probe (cosim.master)
+        self._probe_state = ctypes.c_void_p()  # a second slot, for the interface damper's probe
         # Raw FMI calls (the shared library's functions, typed by fmpy): fmpy's wrappers raise on a bad
         # status, these return it, so a failed step becomes a status of the walk.
         dll = self.fmu.dll
@@ -361,7 +404,6 @@ class FMUActuator:
         self._set_state = dll.fmi2SetFMUstate
         self._free_state = dll.fmi2FreeFMUstate
         self._c = self.fmu.component
-        self._get_outputs()
 
     def _log(self, env: object, instance: bytes, status: int, category: bytes, message: bytes) -> None:
         if len(self.messages) < 100:
@@ -482,13 +524,16 @@ def make_actuators(spec: ActuatorSpec, start_time: float = 0.0) -> tuple[list, l
 
 
 __all__ = [
+    "ACTUATORS",
     "ACTUATOR_NAMES",
+    "NAMED_FMUS",
     "PHYSICAL_JOINTS",
     "WORKING_MODES",
     "ActuatorError",
     "ActuatorSpec",
     "FMUActuator",
     "IdealActuator",
+    "NamedActuator",
     "make_actuators",
     "role_maps",
     "role_of",
