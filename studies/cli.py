@@ -70,26 +70,35 @@ def _int_at_least(name: str, least: int):
 
 
 def _build_parser() -> argparse.ArgumentParser:
+    from .gait.cases import CASES, JOINTS, MODES
+    from .gait.criteria import objective_names
+    from .gait.gaits import GAITS
+    from .gait.optimize import DESIGNS
+
     parser = _Parser(prog="hydroid", description="Energy-optimal walking gaits for the HYDROID biped.")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
     sub.add_parser("summary", help="print the model summary: total mass, one inverse-dynamics evaluation")
 
     opt = sub.add_parser("optimize", help="optimise one step of gait 1, 2 or 3")
     opt.add_argument(
-        "--gait", type=int, choices=(1, 2, 3), required=True, help="1 impactless, 2 flat-foot impact, 3 double support"
+        "--gait",
+        type=int,
+        choices=tuple(GAITS),
+        required=True,
+        help=", ".join(f"{g.number} {g.name}" for g in GAITS.values()),
     )
     opt.add_argument("--speed", type=_positive_float("--speed"), required=True, help="walking speed (m/s)")
     opt.add_argument("--out", type=Path, required=True, help="directory for result.json and trajectory.csv")
-    opt.add_argument("--case", default="A", choices=("A", "B1", "B2", "B3", "C1", "C2", "D"))
+    opt.add_argument("--case", default="A", choices=CASES)
     opt.add_argument(
         "--joint",
-        choices=("ankle", "knee", "hip"),
+        choices=JOINTS,
         help="spring joint (B1, B2; gait 3 defaults: B1 ankle, B2 knee, B3 hip)",
     )
     opt.add_argument("--k", type=float, help="fixed spring stiffness (N·m/rad); optimised when omitted")
     opt.add_argument("--k-max", type=_positive_float("--k-max"), help="upper bound of an optimised stiffness")
     opt.add_argument("--knee-angle", type=float, help="fixed knee lock angle β in degrees (C2; optional for D)")
-    opt.add_argument("--objective", default="torque", choices=("torque", "energy", "hydraulic", "storage"))
+    opt.add_argument("--objective", default="torque", choices=objective_names())
     search = opt.add_argument_group("search budget (the defaults reach the best known optima: README, Optimising)")
     search.add_argument(
         "--starts",
@@ -114,7 +123,7 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     search.add_argument(
         "--design",
-        choices=("space-filling", "perturbed"),
+        choices=DESIGNS,
         default="space-filling",
         help="the starts after the default guess: a Sobol design over the gait's physical quantities (default), or "
         "the plain multi-start of Gaussian variations of the default guess",
@@ -139,7 +148,7 @@ def _build_parser() -> argparse.ArgumentParser:
     opt.add_argument("--grid", type=_int_at_least("--grid", 5), default=41, help="samples of the optimisation grid")
     opt.add_argument("--json", action="store_true", help="print the result JSON instead of a summary")
     opt.add_argument(
-        "--mode", type=int, choices=(1, 2, 3, 4, 5, 6), help="gait 3: spring activation mode (default B1 6, B2 3, B3 4)"
+        "--mode", type=int, choices=MODES, help="gait 3: spring activation mode (default B1 6, B2 3, B3 4)"
     )
     opt.add_argument(
         "--k-sweep",
@@ -179,14 +188,16 @@ def _build_parser() -> argparse.ArgumentParser:
 
 def _optimize(args: argparse.Namespace) -> int:
     from .gait.cases import DEFAULT_K_MAX, CaseOptions
+    from .gait.gaits import GAITS
     from .gait.optimize import OptimizerSettings, optimize_gait
     from .gait.result import GaitResult
 
     knee = math.radians(args.knee_angle) if args.knee_angle is not None else None
     joint = args.joint
-    if args.gait == 3 and joint is None and args.case in ("B1", "B2"):
+    modes = GAITS[args.gait].spring_modes
+    if modes and joint is None and args.case in ("B1", "B2"):
         joint = {"B1": "ankle", "B2": "knee"}[args.case]  # the thesis' gait-3 cases (§5.5)
-    if args.gait != 3 and (args.mode is not None or args.k_sweep is not None):
+    if not modes and (args.mode is not None or args.k_sweep is not None):
         raise ValueError("--mode and --k-sweep are gait-3 options")
     sweep = _k_sweep(args.k_sweep) if args.k_sweep is not None else None
     if sweep is not None and (args.case != "A" or args.joint is None):

@@ -25,14 +25,18 @@ EXIT_STOPPED = 1
 
 def add_parser(sub: argparse._SubParsersAction, positive_float) -> None:
     """Add the ``cosim`` subcommand to the ``hydroid`` parser."""
+    from .gait.cases import CASES, JOINTS
+    from .gait.criteria import objective_names
+    from .gait.gaits import GAITS
+
     cos = sub.add_parser("cosim", help="walk an optimised gait in co-simulation with actuator FMUs")
     src = cos.add_mutually_exclusive_group(required=True)
     src.add_argument("--result", type=Path, help="a saved optimisation (result.json + trajectory.csv)")
-    src.add_argument("--gait", type=int, choices=(1, 2, 3), help="optimise this gait first (with --case, --speed)")
-    cos.add_argument("--case", default="A", choices=("A", "B1", "B2", "B3", "C1", "C2", "D"))
-    cos.add_argument("--joint", choices=("ankle", "knee", "hip"), help="spring joint (cases B1, B2)")
+    src.add_argument("--gait", type=int, choices=tuple(GAITS), help="optimise this gait first (with --case, --speed)")
+    cos.add_argument("--case", default="A", choices=CASES)
+    cos.add_argument("--joint", choices=JOINTS, help="spring joint (cases B1, B2)")
     cos.add_argument("--speed", type=positive_float("--speed"), help="walking speed (m/s), with --gait")
-    cos.add_argument("--objective", default="torque", choices=("torque", "energy", "hydraulic", "storage"))
+    cos.add_argument("--objective", default="torque", choices=objective_names())
     cos.add_argument(
         "--starts",
         type=int,
