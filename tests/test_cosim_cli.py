@@ -1,0 +1,90 @@
+"""``hydroid cosim``: the files and JSON it writes, a stop explained, one-line errors.
+
+The gaits come from the optimiser at test time (a few seconds each), never from pinned numbers.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from cosim.actuators import PHYSICAL_JOINTS
+from cosim.diagnosis import IDEAL_WALK
+from cosim.energy import ROBOT_BALANCE_TOLERANCE
+from tests.cosim_helpers import gait2_optimum, needs_fmus
+
+
+@pytest.fixture(scope="module")
+def gait2_result():
+    """The gait-2 optimum at 0.5 m/s, case A, criterion C_Γ (a GaitResult)."""
+    return gait2_optimum()
+
+
+def test_cli_cosim_writes_the_balance_and_prints_json(gait2_result, tmp_path: Path, capsys) -> None:
+    import json
+
+    from studies.cli import main
+
+    gait_dir = gait2_result.save(tmp_path / "gait")
+    out = tmp_path / "cosim"
+    code = main(
+        ["cosim", "--result", str(gait_dir), "--actuator", "ideal", "--steps", "2", "--out", str(out), "--json"]
+    )
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    keys = [
+        "status",
+        "steps_completed",
+        "distance_m",
+        "tracking_error_max_rad",
+        "E_el_J",
+        "E_mech_J",
+        "E_stored_delta_J",
+        "E_loss_J",
+        "energy_per_metre_J_per_m",
+        "cost_of_transport",
+        "balance_residual",
+        "joints",
+        "steps",
+        "last_step_energy_per_metre_J_per_m",
+    ]
+    assert set(keys) <= set(summary)
+    assert summary["status"] == "completed" and summary["steps_completed"] == 2
+    assert summary["balance_residual"] < ROBOT_BALANCE_TOLERANCE
+    assert len(summary["joints"]) == 6
+    assert len(summary["steps"]) == 2 and all(step["complete"] for step in summary["steps"])
+    for name in ("timeseries", "energy_joints", "energy_robot", "energy_steps"):
+        assert (out / f"{name}.csv").is_file() and (out / f"{name}.parquet").is_file()
+    assert (out / "energy_balance.png").stat().st_size > 0 and (out / "torque_tracking.png").stat().st_size > 0
+    table = pd.read_parquet(out / "energy_joints.parquet")
+    assert set(table.joint) == set(PHYSICAL_JOINTS)
+
+
+@needs_fmus
+def test_cli_cosim_explains_a_stop(gait2_result, tmp_path: Path, capsys) -> None:
+    """A stopped walk exits 1 and prints its reason, its largest actuator torque error and, with --compare-ideal, the
+    same walk's status with the ideal actuator at every joint (cosim.diagnosis); summary.json has both."""
+    import json
+
+    from studies.cli import main
+
+    gait_dir = gait2_result.save(tmp_path / "gait")
+    out = tmp_path / "cosim"
+    args = ["cosim", "--result", str(gait_dir), "--actuator", "ieha", "--steps", "1", "--out", str(out)]
+    assert main([*args, "--quiet", "--compare-ideal"]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err[1].startswith("  largest actuator torque error in the 20 ms before the stop: ") and "(ieha)" in err[1]
+    assert err[2] == "  with the ideal actuator at every joint: completed", err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["torque_shortfall"]["actuator"] == "ieha" and summary[IDEAL_WALK]["steps_completed"] == 1
+
+
+def test_cli_cosim_bad_arguments_are_one_line_errors(tmp_path: Path, capsys) -> None:
+    from studies.cli import main
+
+    code = main(["cosim", "--result", str(tmp_path / "missing"), "--out", str(tmp_path / "o")])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "no result.json" in err and len(err.strip().splitlines()) == 1
