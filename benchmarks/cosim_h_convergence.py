@@ -24,7 +24,7 @@ def main() -> None:
     parser.add_argument("--h", default="1e-3,5e-4,2.5e-4", help="communication steps (s), comma-separated")
     parser.add_argument("--steps", type=int, default=4)
     parser.add_argument("--actuator", default=None, help="one actuator at every joint (default: the study's)")
-    parser.add_argument("--old", action="store_true", help="also walk with the end-of-step torque (before 2026-12-15)")
+    parser.add_argument("--old", action="store_true", help="also walk with the end-of-step torque coupling")
     args = parser.parse_args()
 
     from cosim import ActuatorSpec, CoSimSettings, run_cosim

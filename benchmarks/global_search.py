@@ -58,6 +58,8 @@ POINTS: dict[str, Point] = {
         Point("g1-A-0.8", 1, CaseOptions("A"), "torque", 0.8),
         Point("g3-A-0.4", 3, CaseOptions("A"), "torque", 0.4),
         Point("g3-A-1.0", 3, CaseOptions("A"), "torque", 1.0),
+        Point("g3-B1ankle-0.4", 3, CaseOptions("B1", joint="ankle"), "torque", 0.4),
+        Point("g3-C1-1.0", 3, CaseOptions("C1"), "torque", 1.0),
     )
 }
 

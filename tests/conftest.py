@@ -62,10 +62,8 @@ def heel_toe_states(biped: Biped, rng: np.random.Generator, n: int) -> tuple[np.
     return q, dq, ddq
 
 
-#: The test files that take longest, longest first (measured 2026-12-14 with two processes of one thread: 480, 184,
-#: 177, 161 and 114 s of the 1193 s the tests took in all). With one process per core (``./dev test``: pytest-xdist,
-#: one file per process, ``--no-loadscope-reorder``) they are handed out first, so that none is left running alone
-#: at the end: the two processes then finished within 6 s of each other.
+#: The test files that take longest, longest first. With one process per core (``./dev test``: pytest-xdist, one file
+#: per process, ``--no-loadscope-reorder``) they are handed out first, so that none is left running alone at the end.
 LONGEST_FIRST = ("test_thesis_studies.py", "test_gait3.py", "test_study.py", "test_cosim.py", "test_gait12.py")
 
 

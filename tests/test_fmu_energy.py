@@ -320,9 +320,7 @@ def test_step_mean_torque_is_the_impulse_of_the_step(model):
       rounding (1e-9 of the step's work scale);
     - additivity: the same inputs over two half steps give two means whose average is the whole step's, to 1e-9 of the
       torque. The electric drive integrates a held input exactly; the IEHA's sub-steps (0.1 ms) are the same either
-      way, and a step starts from the line pressures its previous sub-step ended with (fmus/ieha/config.h; until
-      2026-12-15 it started from their re-solve at the step's end state, and its torques depended on the split by up
-      to 0.16 N·m on this sequence's 113 N·m range);
+      way, and a step starts from the line pressures its previous sub-step ended with (fmus/ieha/config.h);
     - it is not the end-of-step torque: after a jump of the demand, the electric drive's current loop rises
       monotonically over the step, so the mean lies strictly between the torques at the step's start and end."""
     rng = np.random.default_rng(SEED)

@@ -4,9 +4,8 @@ Light on purpose (no numpy, no JAX): it must be read before those are imported, 
 workers (``studies.study.runner``), the ``hydroid`` command line (``studies.cli``) and the test suite
 (``tests/conftest.py``).
 
-Why: on this 2-core machine the default thread pools oversubscribe the cores. Measured 2026-12-14: the
-knee-locked gait-3 optimisation of ``tests/test_gait3.py`` took 49.5 s (86.6 s of CPU) with the defaults and
-28.2 s (37.5 s of CPU) with one thread, on an idle machine.
+Why: on this 2-core machine the default thread pools oversubscribe the cores: the knee-locked gait-3 optimisation of
+``tests/test_gait3.py`` takes 49.5 s (86.6 s of CPU) with the defaults and 28.2 s (37.5 s of CPU) with one thread.
 """
 
 from __future__ import annotations
