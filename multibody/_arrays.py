@@ -15,6 +15,8 @@ import numpy as np
 
 #: An ``np.ndarray`` or a ``jax.Array``.
 Array = Any
+#: ``numpy`` or ``jax.numpy``: the array namespace a function computes with.
+ArrayModule = Any
 
 
 def array_namespace(*arrays: object) -> ModuleType:

@@ -74,7 +74,7 @@ def _compiled_functions(problem: GaitProblem, settings: OptimizerSettings, basis
 
     def stacked(x: jax.Array, speed: jax.Array) -> jax.Array:
         saved = template.speed
-        template.speed = speed
+        template.speed = speed  # type: ignore[assignment]  # the traced speed, a JAX tracer, while tracing
         try:
             step = template.step(x, basis, jnp)
             e, i = template.constraint_groups(x, step, jnp)
@@ -127,6 +127,7 @@ class CompiledProblem:
             self._cache = (np.asarray(values), np.asarray(jac))
             self._cache_x = np.array(x, copy=True)
             self.evaluations += 1
+        assert self._cache is not None
         return self._cache
 
     def values(self, x: np.ndarray) -> np.ndarray:
@@ -248,10 +249,11 @@ class CompiledProblem:
         eye = np.eye(x.size)
         bounds = np.vstack([eye[x - lower <= active], -eye[upper - x <= active]])
         normals = np.vstack([eq, -eq, ineq, bounds])
+        scale = max(float(np.linalg.norm(grad)), 1e-300)
         if normals.size == 0:
-            return float(np.linalg.norm(grad) / max(np.linalg.norm(grad), 1e-300))
-        _, residual = nnls(normals.T, grad, maxiter=50 * normals.shape[0])
-        return float(residual / max(np.linalg.norm(grad), 1e-300))
+            return float(np.linalg.norm(grad)) / scale
+        residual = float(nnls(normals.T, grad, maxiter=50 * normals.shape[0])[1])
+        return residual / scale
 
     def violations(self, x: np.ndarray, basis: object) -> tuple[float, str, list[str]]:
         """Largest violation on ``basis``'s grid, the worst constraint's name and every violated group.

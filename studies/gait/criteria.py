@@ -11,8 +11,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
+
+from multibody._arrays import Array, ArrayModule
 
 #: Joint-role pairs that are one physical joint on alternate steps: ankles, knees, hips (model.md §6).
 PHYSICAL_PAIRS: tuple[tuple[int, int], ...] = ((0, 5), (1, 4), (2, 3))
@@ -25,12 +28,12 @@ def trapezoid(values: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.tensordot(dt, 0.5 * (values[1:] + values[:-1]), axes=(0, 0))
 
 
-def smooth_abs(power: object, delta: float, xp: object = np) -> object:
+def smooth_abs(power: Array, delta: float, xp: ArrayModule = np) -> Array:
     """|p| smoothed to √(p² + δ²) − δ (W): the differentiable surrogate of C_E's integrand (4.15)."""
     return xp.sqrt(power**2 + delta**2) - delta
 
 
-def peak_power_cost(peak: object, duration: object, step_length: object, knee_stores: bool, xp: object = np) -> object:
+def peak_power_cost(peak: Array, duration: Array, step_length: Array, knee_stores: bool, xp: ArrayModule = np) -> Array:
     """The surrogate of C_hex (6.18) or C_s (6.19)–(6.20) that the optimisers minimise, T Σ_i P_i / d, from
     the peak-power variables P (one per joint role); with the stance knee locked and storing (C_s), the
     fifth variable is the one motor of both knee roles and counts for both knees."""
@@ -62,7 +65,7 @@ def storage_power(power: np.ndarray, t: np.ndarray, storing_time: float) -> floa
 
 
 #: A per-sample integrand ``(torque (n, 6), power (n, 6), xp) -> (n,)`` of an integral criterion (1/d) ∫ f dt.
-Integrand = Callable[[object, object, object], object]
+Integrand = Callable[[Array, Array, ArrayModule], Array]
 
 
 @dataclass(frozen=True)
@@ -93,7 +96,7 @@ class Criterion:
     kind: str
     objective: bool
     integrand: Integrand | None = None
-    surrogate: Callable[[object, object, object, object], object] | None = None
+    surrogate: Callable[[Array, Array, ArrayModule, Any], Array] | None = None
     scale: float = 1.0
     comparison: str = "energy"
 
@@ -186,7 +189,7 @@ for _c in (
     register(_c)
 
 
-def integrand_for_search(c: Criterion, torque: object, power: object, xp: object, tuning: object) -> object:
+def integrand_for_search(c: Criterion, torque: Array, power: Array, xp: ArrayModule, tuning: Array) -> Array:
     """The integrand the optimiser integrates for the integral criterion ``c``: its smooth surrogate, or its exact
     integrand when it has none."""
     if c.surrogate is not None:
@@ -254,7 +257,7 @@ def compute_criteria(
     integrals = {
         name: float(trapezoid(c.integrand(torque, power, np), t)) / d
         for name, c in CRITERIA.items()
-        if c.kind == "integral"
+        if c.kind == "integral" and c.integrand is not None  # every integral criterion has one (__post_init__)
     }
     c_torque, c_energy = integrals.pop("torque"), integrals.pop("energy")
     peaks = np.max(np.abs(power), axis=0)

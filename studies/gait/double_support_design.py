@@ -7,15 +7,31 @@ layout and ``step``; the default guess is its design point at the nominal values
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
+from multibody import Biped
+
 from .cases import CaseOptions
 from .design import DesignAxis, nominal_values
+from .layout import ParameterLayout
+from .tuning import Scales
 
 
 class DoubleSupportDesign:
     """:meth:`design_axes`, :meth:`design_point` and the default guess of a gait-3 problem."""
+
+    # Provided by the gait-3 problem this class is mixed into (DoubleSupportGait).
+    speed: float
+    case: CaseOptions
+    biped: Biped
+    layout: ParameterLayout
+    scales: Scales
+    FRACTION_BOUNDS: tuple[float, float]
+    step: Callable[..., dict]
+    grids: Callable[..., Any]
 
     #: Default guess' swing-foot angle at the heel contact and rear-foot angle at the toe impact (rad),
     #: assumptions of the order of human walking.
@@ -55,7 +71,8 @@ class DoubleSupportDesign:
     def _free_knee_beta(self, values: dict[str, float] | None) -> float:
         """β₀: the mean stance-knee angle of the free-knee design point of ``values`` (nominal: None) at the two
         instants the knee locks at."""
-        free = type(self)(self.speed, CaseOptions(), "torque", self.biped, r2x_closed_form=True)
+        problem_class: Any = type(self)  # the gait-3 problem class this design is mixed into
+        free = problem_class(self.speed, CaseOptions(), "torque", self.biped, r2x_closed_form=True)
         axes = free.design_axes()
         point = nominal_values(axes) if values is None else {a.name: values[a.name] for a in axes}
         named = free.layout.named(free.design_point(point))

@@ -65,13 +65,13 @@ x = 0 when foot 1 is flat, so the double-support frame (heel 1 at 0) is shifted 
 from __future__ import annotations
 
 import math
-from types import ModuleType
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 import pandas as pd
 
 from multibody import Biped, leg_exchange_matrix
+from multibody._arrays import Array, ArrayModule
 from multibody.impacts import contact_jacobian, solve_impact
 from multibody.kinematics import B_DS, B_SS
 from multibody.support_dynamics import double_support_terms, optimal_r2x, zmp_moment
@@ -143,7 +143,7 @@ def spring_mask(mode: int, joint: str) -> dict[str, np.ndarray]:
     return out
 
 
-def _two_link(dx: object, dy: object, l_a: float, l_b: float, elbow: float, xp: ModuleType) -> tuple:
+def _two_link(dx: Array, dy: Array, l_a: float, l_b: float, elbow: float, xp: ArrayModule) -> tuple:
     """Angles (φ_a, φ_b) with l_a (sin φ_a, −cos φ_a) + l_b (sin φ_b, −cos φ_b) = (dx, dy); and cos κ.
 
     The law of cosines of annex B, array-namespace version; cos κ is clipped just inside [−1, 1] so
@@ -201,7 +201,7 @@ class DoubleSupportGait(DoubleSupportDesign):
         self.mode = None
         if case.has_springs:
             self.mode = case.mode if case.mode is not None else self.DEFAULT_MODES[case.case]
-            self.masks = spring_mask(self.mode, case.spring_joint)
+            self.masks = spring_mask(self.mode, case.spring_joint or "")
         else:
             self.masks = {"double": np.zeros(6), "single": np.zeros(6)}
         self.impact_kind = "toe_knee_locked" if case.knee_locked else "toe"
@@ -269,13 +269,13 @@ class DoubleSupportGait(DoubleSupportDesign):
         return ParameterLayout(tuple(blocks))
 
     # ------------------------------------------------------------ unpacking
-    def beta(self, x: object) -> object:
+    def beta(self, x: Array) -> Array:
         """The knee lock angle β (rad): optimised (last entry of ``ss_end``) or fixed."""
         if self.case.optimise_knee_angle:
             return self.layout.get(x, "ss_end")[-1]
         return self.case.knee_angle
 
-    def stiffness(self, x: object, xp: ModuleType, phase: str = "single") -> object:
+    def stiffness(self, x: Array, xp: ArrayModule, phase: str = "single") -> Array:
         """Per-role stiffness ``(6,)`` (N·m/rad) engaged in ``phase`` (``"double"`` or ``"single"``)."""
         if not self.case.has_springs:
             return xp.asarray(np.zeros(6))
@@ -285,14 +285,14 @@ class DoubleSupportGait(DoubleSupportDesign):
             value = self.case.stiffness
         return xp.asarray(self.masks[phase]) * value
 
-    def ss_end_configuration(self, x: object, xp: ModuleType) -> object:
+    def ss_end_configuration(self, x: Array, xp: ArrayModule) -> Array:
         e = self.layout.get(x, "ss_end")
         if self.case.knee_locked:
             b = self.beta(x)
             return xp.stack([e[0], e[1], e[1] + b, e[2], e[3], e[4]])
         return e
 
-    def ds_end_independent(self, x: object, xp: ModuleType) -> tuple[object, object]:
+    def ds_end_independent(self, x: Array, xp: ArrayModule) -> tuple[Array, Array]:
         """(q_p1, q1, q2, q3, q5) and their rates at the end of the double support."""
         e, v = self.layout.get(x, "ds_end"), self.layout.get(x, "ds_velocity")
         zero = 0.0 * e[0]
@@ -303,14 +303,14 @@ class DoubleSupportGait(DoubleSupportDesign):
             return q, dq
         return xp.concatenate([xp.stack([zero]), e]), v
 
-    def via_configuration(self, x: object, xp: ModuleType) -> object:
+    def via_configuration(self, x: Array, xp: ArrayModule) -> Array:
         q5 = self.layout.get(x, "via")[0]
         qp2, q1, q2, q3, q4 = Q_INT
         if self.case.knee_locked:
             q2 = q1 + self.beta(x)  # the stance knee stays locked at β through the via-point
         return xp.stack([qp2 + 0.0 * q5, q1 + 0.0 * q5, q2 + 0.0 * q5, q3 + 0.0 * q5, q4 + 0.0 * q5, q5])
 
-    def ss_end_velocity(self, x: object, q_end: object, xp: ModuleType) -> object:
+    def ss_end_velocity(self, x: Array, q_end: Array, xp: ArrayModule) -> Array:
         """q̇_ss before the heel contact: (q̇_p2, q̇4) from a still swing heel (the NOTE of §4.6.2)."""
         v = self.layout.get(x, "ss_velocity")
         dq1, dq2, dq3, dq5 = (v[0], v[0], v[1], v[2]) if self.case.knee_locked else (v[0], v[1], v[2], v[3])
@@ -320,7 +320,7 @@ class DoubleSupportGait(DoubleSupportDesign):
         return xp.stack([dep[0], dq1, dq2, dq3, dep[1], dq5])
 
     # -------------------------------------------------------- closed chain
-    def close_rear_leg(self, qi: object, dqi: object, ddqi: object, d: object, xp: ModuleType) -> tuple:
+    def close_rear_leg(self, qi: Array, dqi: Array, ddqi: Array, d: Array, xp: ArrayModule) -> tuple:
         """Full q_ds, q̇_ds, q̈_ds ``(n, 7)`` from the independent ``(n, 5)``, toe 2 held at (−d, 0)."""
         ch = self.biped.double
         p = self.biped.params
@@ -346,7 +346,7 @@ class DoubleSupportGait(DoubleSupportDesign):
         return SplineBasis.without_via_point(uniform_grid(n_ds)), SplineBasis.with_via_point(uniform_grid(n_ss))
 
     # -------------------------------------------------------------- one step
-    def step(self, x: object, grids: tuple[SplineBasis, SplineBasis], xp: ModuleType) -> dict:
+    def step(self, x: Array, grids: tuple[SplineBasis, SplineBasis], xp: ArrayModule) -> dict:
         """Everything about the step of parameters ``x`` on ``grids`` (numpy or JAX): the motion through the double
         support, the toe impact and the single support, then each phase's dynamics."""
         ds_basis, ss_basis = grids
@@ -374,7 +374,7 @@ class DoubleSupportGait(DoubleSupportDesign):
         )
         return out
 
-    def _motion(self, x: object, ds_basis: SplineBasis, ss_basis: SplineBasis, xp: ModuleType) -> dict:
+    def _motion(self, x: Array, ds_basis: SplineBasis, ss_basis: SplineBasis, xp: ArrayModule) -> dict:
         """The step's motion: the heel contact that ends it, the double support (closed chain), the toe impact
         (3.42) / (3.46) and the single support through the via-point."""
         biped, p = self.biped, self.biped.params
@@ -436,7 +436,7 @@ class DoubleSupportGait(DoubleSupportDesign):
             "dq_plus_general": dq_plus[0],
         }
 
-    def _double_support_dynamics(self, x: object, ds_basis: SplineBasis, motion: dict, xp: ModuleType) -> dict:
+    def _double_support_dynamics(self, x: Array, ds_basis: SplineBasis, motion: dict, xp: ArrayModule) -> dict:
         """Torques and reactions through the double support, (3.15)–(3.19), annex D (R2x closed form or cubic)."""
         p, ds = self.biped.params, self.biped.double
         q_ds, dq_ds, ddq_ds = motion["q_ds"], motion["dq_ds"], motion["ddq_ds"]
@@ -472,7 +472,7 @@ class DoubleSupportGait(DoubleSupportDesign):
             "closure_cos": motion["closure_cos"],
         }
 
-    def _single_support_dynamics(self, x: object, ss_basis: SplineBasis, motion: dict, xp: ModuleType) -> dict:
+    def _single_support_dynamics(self, x: Array, ss_basis: SplineBasis, motion: dict, xp: ArrayModule) -> dict:
         """Torques, the stance-foot reaction and the ZMP through the single support, (3.9)–(3.14)."""
         p, ss = self.biped.params, self.biped.single
         q_ss, dq_ss, ddq_ss = motion["q_ss"], motion["dq_ss"], motion["ddq_ss"]
@@ -523,7 +523,7 @@ class DoubleSupportGait(DoubleSupportDesign):
             r = np.minimum(r, (1.0 - tau) / self.CLEARANCE_RAMP)
         return np.clip(r, 0.0, 1.0)
 
-    def margin_profile(self, name: str, size: int, grids: tuple[SplineBasis, SplineBasis]) -> np.ndarray:
+    def margin_profile(self, name: str, size: int, grids: Any) -> np.ndarray:
         """Weight (0..1) of the optimiser's margin on each row of group ``name`` (as gaits 1/2)."""
         tau_ds, tau_ss = grids[0].tau, grids[1].tau
         if name in SAMPLED_WITH_MARGIN_3:
@@ -535,7 +535,7 @@ class DoubleSupportGait(DoubleSupportDesign):
             return np.concatenate([self._ramp(tau_ds[:-1], False, True), self._ramp(tau_ds[1:], True, False)])
         return np.zeros(size)
 
-    def constraint_groups(self, x: object, step: dict, xp: ModuleType) -> tuple[list, list]:
+    def constraint_groups(self, x: Array, step: dict, xp: ArrayModule) -> tuple[list, list]:
         """Named equality (= 0) and inequality (≥ 0) constraints, scaled, of both phases (§4.9)."""
         p, sc = self.biped.params, self.scales
         w = p.weight
@@ -588,15 +588,15 @@ class DoubleSupportGait(DoubleSupportDesign):
             ineq.append(("peak power epigraph", self._peak_constraints(x, step, xp)))
         return eq, ineq
 
-    def _integral(self, step: dict, ds_values: object, ss_values: object) -> object:
+    def _integral(self, step: dict, ds_values: Array, ss_values: Array) -> Array:
         """∫ over the step of per-sample values given on both grids (trapezoid per phase)."""
         return step["T_ds"] * (step["ds"]["weights"] @ ds_values) + step["T_ss"] * (step["ss"]["weights"] @ ss_values)
 
-    def peak_powers(self, x: object) -> object:
+    def peak_powers(self, x: Array) -> Array:
         """The peak-power epigraph variables in W (the vector holds them in units of ``Scales.power``)."""
         return self.layout.get(x, "peak_power") * self.scales.power
 
-    def _peak_constraints(self, x: object, step: dict, xp: ModuleType) -> object:
+    def _peak_constraints(self, x: Array, step: dict, xp: ArrayModule) -> Array:
         sc = self.scales
         peak = self.peak_powers(x)
         power = xp.concatenate([step["ds"]["power"], step["ss"]["power"]])
@@ -607,7 +607,7 @@ class DoubleSupportGait(DoubleSupportDesign):
             knee = peak[4]
             width = self.tuning.storage_smoothing
 
-            def excess(pw: object) -> object:
+            def excess(pw: Array) -> Array:
                 demand = xp.sqrt(pw**2 + width**2)
                 return width * xp.logaddexp(0.0, (demand - knee) / width)  # softplus ≈ max(0, |p| − P)
 
@@ -620,14 +620,14 @@ class DoubleSupportGait(DoubleSupportDesign):
             return xp.concatenate(rows)
         return xp.concatenate([((peak - power) / sc.power).ravel(), ((peak + power) / sc.power).ravel()])
 
-    def objective_value(self, x: object, step: dict, xp: ModuleType) -> object:
+    def objective_value(self, x: Array, step: dict, xp: ArrayModule) -> Array:
         """The optimised criterion (smooth surrogate where needed), divided by its scale."""
         d, duration = step["d"], step["T"]
         ds, ss = step["ds"], step["ss"]
         c = criterion(self.objective)
         if c.kind == "integral":
 
-            def integrand(phase: dict) -> object:
+            def integrand(phase: dict) -> Array:
                 return integrand_for_search(c, phase["torque"], phase["power"], xp, self.tuning)
 
             value = self._integral(step, integrand(ds), integrand(ss)) / d

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pandas as pd
 
@@ -12,13 +14,16 @@ from .compiled import CompiledProblem
 from .double_support_gait import DoubleSupportGait
 from .result import GaitResult
 
+if TYPE_CHECKING:
+    from .optimize import OptimizerSettings
+
 
 def stiffness_sweep(
     basic: GaitResult,
     joint: str,
     stiffnesses: list[float] | np.ndarray,
     modes: tuple[int, ...] = (1, 2, 3, 4, 5, 6),
-    settings: object | None = None,
+    settings: OptimizerSettings | None = None,
     biped: Biped | None = None,
 ) -> pd.DataFrame:
     """The preliminary study of §5.5: the basic gait-3 optimum re-evaluated with springs, not re-optimised.

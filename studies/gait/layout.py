@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from multibody._arrays import Array
+
 
 @dataclass(frozen=True)
 class Block:
@@ -68,7 +70,7 @@ class ParameterLayout:
         """The slice of ``block`` in the vector."""
         return self._slices[block]
 
-    def get(self, x: object, block: str) -> object:
+    def get(self, x: Array, block: str) -> Array:
         """The entries of ``x`` that belong to ``block`` (numpy or JAX)."""
         return x[self._slices[block]]
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.optimize import minimize
@@ -65,14 +65,15 @@ class StallWatch:
             raise StopIteration
 
 
-def solve_start(compiled: CompiledProblem, x0: np.ndarray, settings: OptimizerSettings) -> object:
+def solve_start(compiled: CompiledProblem, x0: np.ndarray, settings: OptimizerSettings) -> Any:
     """One start: (gait 3) the restoration, then SLSQP with its restarts; SciPy's result, ``nit`` summed."""
     problem = compiled.problem
     lower, upper = problem.layout.lower, problem.layout.upper
     fun, cons = compiled.scipy_functions()
     bounds = list(zip(lower, upper, strict=True))
     start = compiled.restore_feasibility(x0, lower, upper) if problem.RESTORE_BEFORE_SOLVE else x0
-    res, iterations = None, 0
+    res: Any = None
+    iterations = 0
     for _attempt in range(1 + settings.restarts):
         watch = StallWatch(compiled, settings.stall_iterations)
         with np.errstate(all="ignore"):

@@ -18,7 +18,9 @@ from __future__ import annotations
 import math
 import platform
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
+from typing import Any
 
 import jax
 import numpy as np
@@ -206,7 +208,7 @@ def optimize_gait(
     objective: str = "torque",
     settings: OptimizerSettings | None = None,
     biped: Biped | None = None,
-    progress: object | None = None,
+    progress: Callable[[int, int, str], None] | None = None,
     initial_points: list[np.ndarray] | None = None,
     seed_results: list[GaitResult] | None = None,
 ) -> GaitResult:
@@ -311,7 +313,7 @@ class _LocalSolver:
         self.refined: list[CompiledProblem] = []  # the denser grids, compiled when first needed
         self.scale = self.report.scales.objective_scale(problem.objective)
 
-    def outcome(self, res: object, solved: CompiledProblem | None = None) -> tuple:
+    def outcome(self, res: Any, solved: CompiledProblem | None = None) -> tuple:
         """(SciPy result, x, worst violation, its constraint, violated groups, objective as reported)."""
         solved = solved or self.compiled
         layout = self.problem.layout
@@ -374,7 +376,9 @@ class _LocalSolver:
         return LocalOutcome(origin, x, feasible, value * (1.0 if feasible else self.scale), worst, d, duration, found)
 
 
-def _progress_reporter(progress: object | None, objective: str) -> object | None:
+def _progress_reporter(
+    progress: Callable[[int, int, str], None] | None, objective: str
+) -> Callable[[LocalOutcome, int, int], None] | None:
     """The search's per-solve callback, in ``progress(done, planned, message)`` form; None without ``progress``."""
     if progress is None:
         return None
@@ -505,7 +509,7 @@ def _package(
     compiled: CompiledProblem,
     settings: OptimizerSettings,
     x: np.ndarray,
-    res: object,
+    res: Any,
     status: str,
     message: str,
     worst: float,

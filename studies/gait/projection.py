@@ -13,6 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
+from .cases import CaseOptions
 from .layout import ParameterLayout
 from .result import GaitResult
 
@@ -26,7 +27,7 @@ ABSENT_IN_SOURCE: dict[str, float] = {"K": 0.0, "R2x_0": 0.0, "R2x_1": 0.0, "R2x
 class ProjectionTarget(Protocol):
     layout: ParameterLayout
     gait: int
-    case: object  # studies.gait.cases.CaseOptions
+    case: CaseOptions
 
     def with_motion_peaks(self, x: np.ndarray) -> np.ndarray: ...
 

@@ -6,6 +6,7 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -187,7 +188,7 @@ class GaitResult:
         return cls(**data)
 
 
-def _finite_json(value: object) -> object:
+def _finite_json(value: Any) -> Any:
     """Replace non-finite floats by None so that the JSON is standard."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None

@@ -20,6 +20,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -48,7 +49,7 @@ class LocalOutcome:
     violation: float
     step_length: float
     step_time: float
-    detail: object = field(default=None, repr=False)  # the caller's own record of the solve
+    detail: Any = field(default=None, repr=False)  # the caller's own record of the solve
 
     def better_than(self, other: LocalOutcome | None) -> bool:
         """Feasible beats infeasible; then the lower objective (by :data:`IMPROVEMENT_RTOL`); infeasible ones by

@@ -28,12 +28,13 @@ construction. Every array expression runs with numpy (results) and JAX
 from __future__ import annotations
 
 import math
-from types import ModuleType
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from multibody import Biped, leg_exchange_matrix
+from multibody._arrays import Array, ArrayModule
 from multibody.impacts import contact_jacobian, solve_impact
 from multibody.kinematics import B_DS, B_SS
 from multibody.support_dynamics import zmp_moment
@@ -65,9 +66,7 @@ SAMPLED_WITH_MARGIN: frozenset[str] = frozenset(
 )
 
 
-def joint_limit_conditions(
-    limits: object, torque: object, theta_rate: object, theta: object
-) -> list[tuple[str, object]]:
+def joint_limit_conditions(limits: Array, torque: Array, theta_rate: Array, theta: Array) -> list[tuple[str, object]]:
     """(4.26)–(4.27) on sampled ``(n, 6)`` torques, rates and angles, one smooth row per two-sided bound.
 
     |u| ≤ 1 ⇔ 1 − u² ≥ 0 and lo ≤ θ ≤ hi ⇔ (θ − lo)(hi − θ) ≥ 0: half the rows SLSQP has to carry.
@@ -82,7 +81,7 @@ def joint_limit_conditions(
     ]
 
 
-def flat_foot_conditions(params: object, reaction: object, zmp_numerator: object) -> list[tuple[str, object]]:
+def flat_foot_conditions(params: Array, reaction: Array, zmp_numerator: Array) -> list[tuple[str, object]]:
     """(4.17)–(4.19) for a flat stance foot: no take-off, no slip, ZMP in the foot; scaled rows ≥ 0.
 
     |R_x| ≤ μ R_y ⇔ μ²R_y² − R_x² ≥ 0 given R_y ≥ 0; likewise for the ZMP, whose two factors cannot
@@ -100,7 +99,7 @@ def flat_foot_conditions(params: object, reaction: object, zmp_numerator: object
 
 
 def flat_impulse_conditions(
-    params: object, scales: Scales, impulse: object, label: str, xp: ModuleType
+    params: Array, scales: Scales, impulse: Array, label: str, xp: ArrayModule
 ) -> list[tuple[str, object]]:
     """(4.21)–(4.22) for the impulse (I_x, I_y, M) of a foot landing flat: it pushes up, stays in the
     friction cone and its ZMP lies under the foot; scaled rows ≥ 0 (one smooth row per two-sided bound)."""
@@ -360,12 +359,12 @@ class SingleSupportGait:
         return np.clip(x, self.layout.lower, self.layout.upper)
 
     # ------------------------------------------------------------ unpacking
-    def _beta(self, x: object) -> object:
+    def _beta(self, x: Array) -> Array:
         if self.case.optimise_knee_angle:
             return self.layout.get(x, "end")[-1]
         return self.case.knee_angle
 
-    def end_configuration(self, x: object, xp: ModuleType) -> object:
+    def end_configuration(self, x: Array, xp: ArrayModule) -> Array:
         """q_ss at the end of the step ``(6,)``: swing foot flat, q_p2 = 0."""
         e = self.layout.get(x, "end")
         zero = 0.0 * e[0]
@@ -375,13 +374,13 @@ class SingleSupportGait:
             return xp.stack([zero, q1, q1 + beta, q4 + beta, q4, q5])
         return xp.concatenate([xp.stack([zero]), e])
 
-    def via_configuration(self, x: object, xp: ModuleType) -> object:
+    def via_configuration(self, x: Array, xp: ArrayModule) -> Array:
         m = self.layout.get(x, "via")
         if self.case.knee_locked:
             return xp.stack([m[0], m[1], m[1] + self._beta(x), m[2], m[3], m[4]])
         return m
 
-    def end_velocity(self, x: object, q_end: object, xp: ModuleType) -> object:
+    def end_velocity(self, x: Array, q_end: Array, xp: ArrayModule) -> Array:
         """q̇_ss at the end of the step ``(6,)``; gait 1 closes the swing leg on a still foot (4.6)–(4.9)."""
         v = self.layout.get(x, "velocity")
         locked = self.case.knee_locked
@@ -396,12 +395,14 @@ class SingleSupportGait:
         zero = 0.0 * dq1
         return xp.stack([zero, dq1, dq2, dq34[0], dq34[1], dq5])
 
-    def stiffness(self, x: object, xp: ModuleType) -> object:
+    def stiffness(self, x: Array, xp: ArrayModule) -> Array:
         """Per-role spring stiffness ``(6,)`` (N·m/rad)."""
         k = np.zeros(6)
         if not self.case.has_springs:
             return xp.asarray(k)
-        roles = SPRING_ROLES[self.case.spring_joint]
+        joint = self.case.spring_joint
+        assert joint is not None  # a case with springs names its joint (CaseOptions)
+        roles = SPRING_ROLES[joint]
         chosen = roles[:1] if self.case.spring_legs == "stance" else roles
         mask = np.zeros(6)
         mask[list(chosen)] = 1.0
@@ -409,7 +410,7 @@ class SingleSupportGait:
         return xp.asarray(mask) * value
 
     # -------------------------------------------------------------- one step
-    def step(self, x: object, basis: SplineBasis, xp: ModuleType) -> dict:
+    def step(self, x: Array, basis: SplineBasis, xp: ArrayModule) -> dict:
         """Everything about the step of parameters ``x`` on the grid of ``basis``."""
         biped, p = self.biped, self.biped.params
         ch = biped.single
@@ -487,7 +488,7 @@ class SingleSupportGait:
     #: The swing foot's clearance margin ramps up from 0 at lift-off and landing over this share of the step.
     CLEARANCE_RAMP = 0.1
 
-    def margin_profile(self, name: str, size: int, tau: np.ndarray) -> np.ndarray:
+    def margin_profile(self, name: str, size: int, tau: Any) -> np.ndarray:
         """Weight (0..1) of the optimiser's margin on each row of constraint group ``name``.
 
         1 for :data:`SAMPLED_WITH_MARGIN`; for the swing heel and toe a ramp from 0 at the contact
@@ -504,7 +505,7 @@ class SingleSupportGait:
             return np.concatenate([ramp, ramp])
         return np.zeros(size)
 
-    def constraint_groups(self, x: object, step: dict, xp: ModuleType) -> tuple[list, list]:
+    def constraint_groups(self, x: Array, step: dict, xp: ArrayModule) -> tuple[list, list]:
         """Named equality (= 0) and inequality (≥ 0) constraints, each a scaled 1-D array (§4.9)."""
         p, sc = self.biped.params, self.scales
         eq = [("swing foot on the ground at landing", xp.reshape(step["landing_height"] / sc.length, (1,)))]
@@ -534,10 +535,10 @@ class SingleSupportGait:
             ineq.append(("peak power epigraph", self._peak_constraints(x, step, xp)))
         return eq, ineq
 
-    def _peak_variables(self, x: object) -> object:
+    def _peak_variables(self, x: Array) -> Array:
         return self.layout.get(x, "peak_power")
 
-    def _peak_constraints(self, x: object, step: dict, xp: ModuleType) -> object:
+    def _peak_constraints(self, x: Array, step: dict, xp: ArrayModule) -> Array:
         """P_i ≥ |p_i(t)| on the grid; for storage with the knee locked, (6.20) on the physical knee."""
         sc = self.scales
         peak = self._peak_variables(x)
@@ -555,7 +556,7 @@ class SingleSupportGait:
             return xp.concatenate(rows)
         return xp.concatenate([((peak - power) / sc.power).ravel(), ((peak + power) / sc.power).ravel()])
 
-    def objective_value(self, x: object, step: dict, xp: ModuleType) -> object:
+    def objective_value(self, x: Array, step: dict, xp: ArrayModule) -> Array:
         """The optimised criterion (smooth surrogate where needed), divided by its scale."""
         d, duration = step["d"], step["T"]
         w = step["weights"]

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from multibody._arrays import Array
+
 
 def _hermite(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cubic Hermite basis (h00, h10, h01, h11) on s ∈ [0, 1] and its first and second derivatives, each ``(n, 4)``."""
@@ -71,7 +73,7 @@ class SplineBasis:
         basis, dbasis, ddbasis = _hermite(tau)
         return cls(tau=tau, W0=basis, W1=dbasis, W2=ddbasis)
 
-    def evaluate(self, boundary: object, duration: object) -> tuple[object, object, object]:
+    def evaluate(self, boundary: Array, duration: Array) -> tuple[Array, Array, Array]:
         """q, q̇, q̈ on the grid, ``(n, joints)``, from boundary rows ``(m, joints)`` (slopes are T·q̇).
 
         Works with numpy or JAX arrays (the optimiser differentiates through it).
