@@ -22,13 +22,15 @@ import pandas as pd
 from cosim.actuators import JOINT_KIND
 from cosim.diagnosis import IDEAL_WALK, STOP_WINDOW, TorqueShortfall
 from cosim.energy import balance_failure
+from studies.gait.criteria import criterion_names
 from studies.gait.result import GaitResult
 
 from .nesting import beaten_by_nested, cheaper_elsewhere
-from .spec import CRITERIA, StudySpec, load_study
+from .spec import StudySpec, load_study
 from .store import COSIM_START, GAIT_STATUSES, RESEED_START, ResultStore, UnitRecord, best_record
 from .verify import recheck_result
 
+CRITERIA = criterion_names()
 MANIFEST = "manifest.json"
 #: Status of a row whose optimum failed the physics re-check (studies.study.verify): its numbers are left out.
 RECHECK_FAILED = "recheck_failed"

@@ -1,0 +1,324 @@
+"""The validation of each table of a study file, one function per table (:func:`studies.study.spec.parse_study`
+calls them in file order).
+
+The gaits, criteria and actuators a study may name are read from their registries
+(:data:`studies.gait.gaits.GAITS`, :data:`studies.gait.criteria.CRITERIA`, :data:`cosim.actuators.ACTUATORS`) when
+the file is parsed, so a gait or criterion registered at run time is accepted.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from studies.gait.cases import JOINTS as JOINT_KINDS
+
+from .spec_reader import NAME_PATTERN, Locator, get, is_number, listing, no_unknown_keys, on_grid
+from .spec_types import CosimSpec, FmuParameters, KSweepSpec
+
+#: Spring activation modes (thesis §5.5), accepted in a case only with a gait that has spring modes.
+SPRING_MODES: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
+#: OptimizerSettings fields a study may set (``starts`` and ``seed`` are the study's own).
+OPTIMIZER_KEYS: dict[str, type] = {
+    "design": str,
+    "hops": int,
+    "hop_scale": float,
+    "time_limit": float,
+    "n_grid": int,
+    "check_refinement": int,
+    "max_iterations": int,
+    "ftol": float,
+    "feasibility_tolerance": float,
+    "margin": float,
+    "restarts": int,
+    "kkt_tolerance": float,
+    "grid_refinements": int,
+}
+STUDY_KEYS = {
+    "name",
+    "gait",
+    "objective",
+    "reference",
+    "saving_criterion",
+    "starts",
+    "seed",
+    "warm_start",
+    "warm_start_down",
+    "nesting_closure",
+    "title",
+}
+SPEED_KEYS = {"values", "start", "stop", "step"}
+COSIM_KEYS = {"actuator", "steps", "h", "joints", "parameters"}
+K_SWEEP_KEYS = {"case", "speeds", "joints", "modes", "stiffnesses"}
+REDUCED_KEYS = {"speeds", "steps", "n_grid", "grid_refinements"}
+TOP_KEYS = {"study", "speeds", "optimizer", "cases", "cosim", "k_sweep", "report", "reduced"}
+REPORT_KEYS = {"stick_speed"}
+
+STUDY = ("study",)
+
+
+def check_gait(loc: Locator, where: tuple[str, ...], gait: int) -> None:
+    """An error at ``where.gait`` unless ``gait`` is registered (:data:`studies.gait.gaits.GAITS`)."""
+    from studies.gait.gaits import GAITS
+
+    if gait not in GAITS:
+        raise loc.error(where, "gait", f"must be {listing(tuple(GAITS))}, got {gait}")
+
+
+def gaits_with_spring_modes() -> str:
+    """The gaits whose spring cases take an activation mode, for an error message (``"3"``)."""
+    from studies.gait.gaits import GAITS
+
+    return listing([n for n, g in GAITS.items() if g.spring_modes])
+
+
+def check_objective(loc: Locator, where: tuple[str, ...], objective: str) -> None:
+    """An error at ``where.objective`` unless ``objective`` is a registered criterion that can be minimised."""
+    from studies.gait.criteria import objective_names
+
+    if objective not in objective_names():
+        raise loc.error(where, "objective", f"must be one of {', '.join(objective_names())}, got {objective!r}")
+
+
+def study_values(loc: Locator, study: dict) -> dict[str, Any]:
+    """The ``[study]`` table's values but ``reference`` (checked once the cases are known), as StudySpec fields."""
+    no_unknown_keys(loc, STUDY, study, STUDY_KEYS)
+    name = get(loc, STUDY, study, "name", str, required=True)
+    if not NAME_PATTERN.match(name):
+        raise loc.error(STUDY, "name", f"must be letters, digits, '_', '-' or '.', got {name!r}")
+    gait = get(loc, STUDY, study, "gait", int, required=True)
+    check_gait(loc, STUDY, gait)
+    objective = get(loc, STUDY, study, "objective", str, default="torque")
+    check_objective(loc, STUDY, objective)
+    saving = get(loc, STUDY, study, "saving_criterion", str, default=objective)
+    from studies.gait.criteria import criterion_names
+
+    if saving not in (*criterion_names(), "objective"):
+        raise loc.error(
+            STUDY, "saving_criterion", f"must be one of {', '.join(criterion_names())} or objective, got {saving!r}"
+        )
+    from studies.gait.search import DEFAULT_STARTS
+
+    starts = get(loc, STUDY, study, "starts", int, default=DEFAULT_STARTS)
+    if starts < 1:
+        raise loc.error(STUDY, "starts", f"must be ≥ 1, got {starts}")
+    seed = get(loc, STUDY, study, "seed", int, default=0)
+    if seed < 0:
+        raise loc.error(STUDY, "seed", f"must be ≥ 0, got {seed}")
+    return {
+        "name": name,
+        "gait": gait,
+        "objective": objective,
+        "saving_criterion": saving,
+        "starts": starts,
+        "seed": seed,
+        "warm_start": get(loc, STUDY, study, "warm_start", bool, default=False),
+        "warm_start_down": get(loc, STUDY, study, "warm_start_down", bool, default=False),
+        "nesting_closure": get(loc, STUDY, study, "nesting_closure", bool, default=True),
+        "title": get(loc, STUDY, study, "title", str, default=""),
+    }
+
+
+def reference_case(loc: Locator, study: dict, cases: dict) -> str:
+    """``[study] reference``: the label of one of the cases."""
+    reference = get(loc, STUDY, study, "reference", str, required=True)
+    if reference not in cases:
+        raise loc.error(STUDY, "reference", f"unknown case {reference!r}; the cases are {', '.join(cases)}")
+    return reference
+
+
+def speeds(loc: Locator, table: dict) -> tuple[float, ...]:
+    """``[speeds]``: ``values = [...]`` or ``start``/``stop``/``step`` (stop included); ascending, positive, unique."""
+    t = ("speeds",)
+    no_unknown_keys(loc, t, table, SPEED_KEYS)
+    if "values" in table:
+        values = _listed_speeds(loc, t, table)
+    elif {"start", "stop", "step"} <= set(table):
+        start, stop, step = (get(loc, t, table, k, float) for k in ("start", "stop", "step"))
+        if step <= 0:
+            raise loc.error(t, "step", f"must be positive, got {step}")
+        if stop < start:
+            raise loc.error(t, "stop", f"stop {stop} is below start {start}: the bounds contradict")
+        n = math.floor((stop - start) / step + 1e-9) + 1
+        values = [round(start + i * step, 12) for i in range(n)]
+    else:
+        missing = sorted({"start", "stop", "step"} - set(table))
+        raise loc.error(t, missing[0] if table else "values", "give values = [...] or start, stop and step")
+    if not values:
+        raise loc.error(t, "values", "the speed grid is empty")
+    for v in values:
+        if v <= 0:
+            raise loc.error(t, "values", f"every speed must be positive (m/s), got {v}")
+    if len(set(values)) != len(values):
+        raise loc.error(t, "values", f"speeds repeat: {values}")
+    return tuple(sorted(values))
+
+
+def _listed_speeds(loc: Locator, t: tuple[str, ...], table: dict) -> list[float]:
+    extra = sorted(set(table) & {"start", "stop", "step"})
+    if extra:
+        raise loc.error(t, extra[0], "give either values or start/stop/step, not both")
+    raw = table["values"]
+    if not isinstance(raw, list):
+        raise loc.error(t, "values", f"must be a list of speeds (m/s), got {raw!r}")
+    values = []
+    for v in raw:
+        if not is_number(v) or not math.isfinite(v):
+            raise loc.error(t, "values", f"every speed must be a finite number, got {v!r}")
+        values.append(float(v))
+    return values
+
+
+def optimizer(loc: Locator, table: dict | None) -> dict[str, Any]:
+    """``[optimizer]``: OptimizerSettings fields (:data:`OPTIMIZER_KEYS`), checked by OptimizerSettings itself."""
+    if table is None:
+        return {}
+    t = ("optimizer",)
+    no_unknown_keys(loc, t, table, set(OPTIMIZER_KEYS))
+    out = {k: get(loc, t, table, k, OPTIMIZER_KEYS[k]) for k in table}
+    from studies.gait.optimize import OptimizerSettings
+
+    try:
+        OptimizerSettings(**out)
+    except ValueError as exc:
+        key = next((k for k in out if k in str(exc)), next(iter(out)))
+        raise loc.error(t, key, str(exc)) from None
+    return out
+
+
+def cosim(loc: Locator, table: dict | None) -> CosimSpec | None:
+    """``[cosim]``: the actuator (and per joint kind another one, or FMU parameters), steps and h."""
+    if table is None:
+        return None
+    t = ("cosim",)
+    no_unknown_keys(loc, t, table, COSIM_KEYS)
+    from cosim.actuators import ACTUATOR_NAMES
+
+    actuator = get(loc, t, table, "actuator", str, required=True)
+    if actuator not in ACTUATOR_NAMES:
+        raise loc.error(t, "actuator", f"must be one of {', '.join(ACTUATOR_NAMES)}, got {actuator!r}")
+    steps = get(loc, t, table, "steps", int, default=4)
+    if steps < 1:
+        raise loc.error(t, "steps", f"must be ≥ 1, got {steps}")
+    h = get(loc, t, table, "h", float, default=1e-3)
+    if not 1e-5 <= h <= 1e-2:
+        raise loc.error(t, "h", f"must lie in [1e-5, 1e-2] s, got {h}")
+    joints = table.get("joints", {})
+    if not isinstance(joints, dict):
+        raise loc.error(t, "joints", f'must be a table {{ knee = "ieha" }}, got {joints!r}')
+    for kind, joint_actuator in joints.items():
+        if kind not in JOINT_KINDS:
+            raise loc.error(t, "joints", f"joint kinds are {', '.join(JOINT_KINDS)}; got {kind!r}")
+        if joint_actuator not in ACTUATOR_NAMES:
+            raise loc.error(t, "joints", f"{kind}: must be one of {', '.join(ACTUATOR_NAMES)}, got {joint_actuator!r}")
+    params = _fmu_parameters(loc, t, table.get("parameters", {}))
+    return CosimSpec(actuator, steps, h, tuple(sorted(joints.items())), params)
+
+
+def _fmu_parameters(loc: Locator, t: tuple[str, ...], raw: object) -> FmuParameters:
+    """``[cosim] parameters``: per joint kind, a table of FMU parameter values."""
+    if not isinstance(raw, dict):
+        raise loc.error(t, "parameters", f"must be a table {{ knee = {{ name = value }} }}, got {raw!r}")
+    params: list[tuple[str, tuple[tuple[str, float], ...]]] = []
+    for kind, values in sorted(raw.items()):
+        if kind not in JOINT_KINDS:
+            raise loc.error(t, "parameters", f"joint kinds are {', '.join(JOINT_KINDS)}; got {kind!r}")
+        if not isinstance(values, dict) or not all(is_number(v) for v in values.values()):
+            raise loc.error(t, "parameters", f"{kind}: must be a table of numbers, got {values!r}")
+        params.append((kind, tuple(sorted((k, float(v)) for k, v in values.items()))))
+    return tuple(params)
+
+
+def k_sweep(
+    loc: Locator, table: dict | None, gait: int, cases: dict, reference: str, grid: tuple[float, ...]
+) -> KSweepSpec | None:
+    """``[k_sweep]`` (gaits with spring modes): a case-A case, speeds on the grid, joints, modes and stiffnesses."""
+    if table is None:
+        return None
+    t = ("k_sweep",)
+    no_unknown_keys(loc, t, table, K_SWEEP_KEYS)
+    from studies.gait.gaits import GAITS
+
+    if not GAITS[gait].spring_modes:
+        problem = f"the K sweep of the activation modes exists only for gait {gaits_with_spring_modes()}"
+        raise loc.error(t, None, f"{problem} (this is gait {gait})")
+    label = get(loc, t, table, "case", str, default=reference)
+    if label not in cases:
+        raise loc.error(t, "case", f"unknown case {label!r}; the cases are {', '.join(cases)}")
+    if cases[label].case != "A":
+        raise loc.error(t, "case", f"case {label!r} is {cases[label].case}: the sweep re-evaluates a case-A optimum")
+    at = [float(v) for v in _listed(loc, t, table, "speeds", (int, float), [])]
+    for v in at:
+        on_grid(loc, t, "speeds", v, grid)
+    joints = _listed(loc, t, table, "joints", str, list(JOINT_KINDS))
+    for j in joints:
+        if j not in JOINT_KINDS:
+            raise loc.error(t, "joints", f"must be among {', '.join(JOINT_KINDS)}, got {j!r}")
+    modes = _listed(loc, t, table, "modes", int, list(SPRING_MODES))
+    for m in modes:
+        if m not in SPRING_MODES:
+            raise loc.error(t, "modes", f"must be among 1–6, got {m}")
+    ks = [float(k) for k in _listed(loc, t, table, "stiffnesses", (int, float), [])]
+    if any(not math.isfinite(k) or k < 0 for k in ks):
+        raise loc.error(t, "stiffnesses", f"every K must be finite and ≥ 0 (N·m/rad), got {ks}")
+    return KSweepSpec(label, tuple(at), tuple(joints), tuple(int(m) for m in modes), tuple(ks))
+
+
+def _listed(loc: Locator, t: tuple[str, ...], table: dict, key: str, kind: type | tuple, default: list) -> list:
+    """``table[key]``: a non-empty list of strings (``kind`` str) or of numbers of ``kind``."""
+    raw = table.get(key, default)
+    if not isinstance(raw, list) or not raw:
+        raise loc.error(t, key, f"must be a non-empty list, got {raw!r}")
+    for v in raw:
+        ok = isinstance(v, str) if kind is str else not isinstance(v, bool) and isinstance(v, kind)
+        if not ok:
+            raise loc.error(t, key, f"every entry must be {'a string' if kind is str else 'a number'}, got {v!r}")
+    return raw
+
+
+def reduced(loc: Locator, table: dict | None, grid: tuple[float, ...]) -> dict[str, Any]:
+    """``[reduced]``: the reduced variant's speeds (on the grid), walking steps and optimiser values, as the
+    StudySpec fields ``reduced_*`` (none when the table is absent)."""
+    if table is None:
+        return {}
+    t = ("reduced",)
+    no_unknown_keys(loc, t, table, REDUCED_KEYS)
+    raw = table.get("speeds")
+    if not isinstance(raw, list) or not raw or not all(is_number(v) for v in raw):
+        raise loc.error(t, "speeds", f"must be a non-empty list of speeds (m/s), got {raw!r}")
+    for v in raw:
+        on_grid(loc, t, "speeds", v, grid)
+    steps = get(loc, t, table, "steps", int, default=2)
+    if steps < 1:
+        raise loc.error(t, "steps", f"must be ≥ 1, got {steps}")
+    return {
+        "reduced_speeds": tuple(sorted(min(grid, key=lambda s, v=v: abs(s - v)) for v in raw)),
+        "reduced_steps": steps,
+        "reduced_n_grid": _reduced_optimizer_value(loc, t, table, "n_grid"),
+        "reduced_grid_refinements": _reduced_optimizer_value(loc, t, table, "grid_refinements"),
+    }
+
+
+def _reduced_optimizer_value(loc: Locator, where: tuple, table: dict, key: str) -> int | None:
+    """An OptimizerSettings field of the ``[reduced]`` table (``n_grid``, ``grid_refinements``), or None where it is
+    not given; a value the optimiser refuses is an error that names the key."""
+    value = get(loc, where, table, key, int, default=None)
+    if value is not None:
+        from studies.gait.optimize import OptimizerSettings
+
+        try:
+            OptimizerSettings(**{key: value})
+        except ValueError as exc:
+            raise loc.error(where, key, str(exc)) from None
+    return value
+
+
+def stick_speed(loc: Locator, table: dict | None, grid: tuple[float, ...]) -> float | None:
+    """``[report] stick_speed``: the speed of the stick, joint and reaction figures (on the grid), or None."""
+    if table is None:
+        return None
+    no_unknown_keys(loc, ("report",), table, REPORT_KEYS)
+    value = get(loc, ("report",), table, "stick_speed", float, default=None)
+    if value is not None:
+        on_grid(loc, ("report",), "stick_speed", value, grid)
+    return value
