@@ -5,8 +5,9 @@ absolute angles. :class:`ExudynBiped` builds the same robot a second time, in Ex
 as an ``ObjectKinematicTree`` in *relative* joint coordinates, and asks
 Exudyn's solver for its mass matrix and its force terms. Nothing here calls
 the analytic dynamics (only annex D's clamp of R2x, :func:`multibody.support_dynamics.optimal_r2x`,
-a pure function, is shared); the two meet in the tests (``tests/test_exudyn_model.py``,
-``tests/test_exudyn_*.py``) and in the hybrid simulation, which evaluates both impact maps
+a pure function, is shared); the two meet in the tests (``tests/test_exudyn_model.py``; one phase in
+``tests/test_exudyn_phase.py``, walks in ``tests/test_exudyn_walk.py``, rear contacts in
+``tests/test_exudyn_rear_contact.py``) and in the hybrid simulation, which evaluates both impact maps
 (:mod:`multibody.exudyn_simulation`).
 
 Every number comes from one :class:`~multibody.BipedParameters` (default
