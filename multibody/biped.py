@@ -17,6 +17,7 @@ import numpy as np
 
 from . import impacts as _impacts
 from . import inverse_geometry as _igm
+from ._arrays import Array
 from ._checks import as_samples, choice, same_length
 from .chain import PlanarChain
 from .forward_dynamics import ForwardDynamics, forward_dynamics
@@ -234,7 +235,7 @@ class Biped:
         return _squeeze(total, single)
 
     # ---------------------------------------------------------------- impacts
-    def impact(self, kind: str, q: object, dq: object, friction: object = None) -> _impacts.ImpactResult:
+    def impact(self, kind: str, q: Array, dq: Array, friction: Array = None) -> _impacts.ImpactResult:
         """Impact map in general coordinates (3.35), (3.39), (3.42), (3.45), (3.46).
 
         Args:
@@ -252,10 +253,10 @@ class Biped:
     # ------------------------------------------------------ inverse geometry
     def flat_feet_configuration(
         self,
-        x_h: object,
-        y_h: object,
-        q5: object,
-        d: object,
+        x_h: Array,
+        y_h: Array,
+        q5: Array,
+        d: Array,
         elbow_stance: int = 1,
         elbow_swing: int = 1,
         unreachable: str = "raise",
@@ -268,12 +269,12 @@ class Biped:
 
     def heel_toe_configuration(
         self,
-        q_p1: object,
-        q_p2: object,
-        q1: object,
-        q2: object,
-        q5: object,
-        d: object,
+        q_p1: Array,
+        q_p2: Array,
+        q1: Array,
+        q2: Array,
+        q5: Array,
+        d: Array,
         elbow: int = 1,
         unreachable: str = "raise",
     ) -> np.ndarray:

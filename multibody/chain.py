@@ -29,7 +29,7 @@ tests); the compiled inverse dynamics takes real arrays.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -68,6 +68,19 @@ class PlanarChain:
     masses: np.ndarray
     inertias: np.ndarray
     g: float
+    # Derived in __post_init__ (constants of the closed-form model and of the hot path).
+    _body_x: np.ndarray = field(init=False, repr=False, compare=False)
+    _body_y: np.ndarray = field(init=False, repr=False, compare=False)
+    _P: np.ndarray = field(init=False, repr=False, compare=False)
+    _Q: np.ndarray = field(init=False, repr=False, compare=False)
+    _mX: np.ndarray = field(init=False, repr=False, compare=False)
+    _mY: np.ndarray = field(init=False, repr=False, compare=False)
+    _index: dict[str, int] = field(init=False, repr=False, compare=False)
+    _free: np.ndarray = field(init=False, repr=False, compare=False)
+    _select: np.ndarray = field(init=False, repr=False, compare=False)
+    _sparse_levers: tuple = field(init=False, repr=False, compare=False)
+    _identity: np.ndarray = field(init=False, repr=False, compare=False)
+    _inertias_free: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         bx = self.lever_x[list(self.body_points)]

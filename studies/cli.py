@@ -194,10 +194,10 @@ def _optimize(args: argparse.Namespace) -> int:
 
     knee = math.radians(args.knee_angle) if args.knee_angle is not None else None
     joint = args.joint
-    modes = GAITS[args.gait].spring_modes
-    if modes and joint is None and args.case in ("B1", "B2"):
+    has_modes = GAITS[args.gait].spring_modes
+    if has_modes and joint is None and args.case in ("B1", "B2"):
         joint = {"B1": "ankle", "B2": "knee"}[args.case]  # the thesis' gait-3 cases (§5.5)
-    if not modes and (args.mode is not None or args.k_sweep is not None):
+    if not has_modes and (args.mode is not None or args.k_sweep is not None):
         raise ValueError("--mode and --k-sweep are gait-3 options")
     sweep = _k_sweep(args.k_sweep) if args.k_sweep is not None else None
     if sweep is not None and (args.case != "A" or args.joint is None):

@@ -14,7 +14,8 @@ SUMMARY_POSE = {"x_h": 0.15, "y_h": 0.74, "q5": 0.0, "d": 0.30}
 def model_summary(params: BipedParameters = HYDROID) -> str:
     """Total mass and one single-support inverse-dynamics evaluation at :data:`SUMMARY_POSE`, at rest."""
     biped = Biped(params)
-    q = biped.flat_feet_configuration(**SUMMARY_POSE)
+    pose = SUMMARY_POSE
+    q = biped.flat_feet_configuration(pose["x_h"], pose["y_h"], pose["q5"], pose["d"])
     zero = np.zeros_like(q)
     result = biped.single_support(q, zero, zero)
     lines = [
