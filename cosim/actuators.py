@@ -37,7 +37,7 @@ import zipfile
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -237,7 +237,7 @@ class _Unpacked:
     cache: ClassVar[dict[Path, tuple[str, object]]] = {}
 
     @classmethod
-    def get(cls, path: Path) -> tuple[str, object]:
+    def get(cls, path: Path) -> tuple[str, Any]:
         from fmpy import extract, read_model_description
 
         key = path.resolve()
@@ -458,7 +458,7 @@ class FMUActuator:
         return self._out[self._torque_at]
 
     def outputs(self) -> np.ndarray:
-        return np.frombuffer(self._out, dtype=np.float64).copy()
+        return np.frombuffer(self._out, dtype=np.float64).copy()  # type: ignore[call-overload]  # a ctypes buffer
 
     def integer_outputs(self) -> np.ndarray:
         if not self.int_output_names:

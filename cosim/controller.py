@@ -90,7 +90,7 @@ class Controller:
             self.Kp = self.Kd = None
         #: each joint's own inertia on the grid (n, 6), diag M_θ (the interface damper's criterion); None in
         #: double support, where every FMU's damper is applied
-        self.inertia = None if self.double else np.einsum("nii->ni", M)
+        self.inertia = None if self.double or M is None else np.einsum("nii->ni", M)
         #: the reference's own ZMP on the grid (n,), single support (3.14): the ZMP guard never holds the walk
         #: tighter than the optimum itself goes (cosim.zmp_guard); None in double support
         self.zmp_ref = None

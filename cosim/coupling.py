@@ -179,6 +179,7 @@ class TorqueLaw:
             ref[1] += controller.ff_knee[k]
         guard_change = 0.0
         if self.guard is not None and not controller.double:
+            assert controller.zmp_ref is not None  # single support has the reference's ZMP
             limited = self.guard.limit(q, dq, ref, self.roles.knee_held, float(controller.zmp_ref[k]))
             ref, guard_change = limited.torque, limited.change
         return ref, guard_change
@@ -222,6 +223,7 @@ class TorqueLaw:
                 for j, demand in ideal_joint_demands(bank, roles, self.dynamics, self._T_inv, q, dq):
                     bank.restep(j, step, demand)
             if self.guard is not None and not controller.double and self.s.zmp_guard_delivered:
+                assert controller.zmp_ref is not None  # single support has the reference's ZMP
                 guard_change += guard_delivered(self.guard, bank, roles, step, (q, dq), float(controller.zmp_ref[k]))
                 ref[0] = roles.sign[roles.stance_ankle] * bank.torque_ref_phys[roles.stance_ankle]
         except ActuatorError as exc:

@@ -19,6 +19,8 @@ coupling residual (:func:`coupling_table`).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pandas as pd
 
@@ -195,7 +197,7 @@ def coupling_table(timeseries: pd.DataFrame, log: pd.DataFrame) -> pd.DataFrame:
             w_j[sel] = work[sel, role]
             h_j[sel] = held[sel, role]
         e_mech = log[f"{joint}.E_mech"].to_numpy(dtype=float) if f"{joint}.E_mech" in log else np.zeros(2)
-        row = {
+        row: dict[str, Any] = {
             "joint": joint,
             "W_plant": float(w_j.sum()),
             "W_damper": float(w_j.sum() - h_j.sum()),

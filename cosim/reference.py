@@ -279,7 +279,7 @@ class ReferenceGait:
         if missing:
             raise ValueError(f"trajectory: missing columns {missing}")
         double = None
-        rows = np.ones(len(trajectory), dtype=bool)  # type: ignore[arg-type]
+        rows = np.ones(len(trajectory), dtype=np.bool_)  # type: ignore[arg-type]
         if "phase" in columns:
             phase = np.asarray(trajectory["phase"]).astype(str)  # type: ignore[index]
             ds = phase == "double"
@@ -291,9 +291,9 @@ class ReferenceGait:
             part = trajectory[ds]  # type: ignore[index]
 
             def ds_block(names: list[str]) -> np.ndarray:
-                return np.column_stack([np.asarray(part[n], dtype=float) for n in names])
+                return np.column_stack([np.asarray(part[n], dtype=np.float64) for n in names])
 
-            t_ds = np.asarray(part["t"], dtype=float)
+            t_ds = np.asarray(part["t"], dtype=np.float64)
             double = DoubleSupportPart(
                 t=t_ds - t_ds[0],
                 q=ds_block(list(DOUBLE_COORDINATES)),
@@ -304,11 +304,13 @@ class ReferenceGait:
             rows = ~ds
 
         def block(names: list[str]) -> np.ndarray:
-            return np.column_stack([np.asarray(trajectory[n], dtype=float)[rows] for n in names])  # type: ignore[index]
+            return np.column_stack([np.asarray(trajectory[n], dtype=np.float64)[rows] for n in names])  # type: ignore[index]
 
-        t_all = np.asarray(trajectory["t"], dtype=float)  # type: ignore[index]
+        t_all = np.asarray(trajectory["t"], dtype=np.float64)  # type: ignore[index]
         t = t_all[rows]
-        lock = np.asarray(trajectory["knee_lock_torque"], dtype=float)[rows] if "knee_lock_torque" in columns else None  # type: ignore[index]
+        lock = None
+        if "knee_lock_torque" in columns:
+            lock = np.asarray(trajectory["knee_lock_torque"], dtype=np.float64)[rows]  # type: ignore[index]
         if lock is not None:
             lock = np.nan_to_num(lock)
         return cls(
