@@ -1,21 +1,27 @@
 """What ends a contact phase of the Exudyn model, and where inside a step.
 
 After every sample of a phase (:class:`multibody.exudyn_phase._PhaseRun`), :class:`PhaseEnds` decides whether the
-phase ends there and why (a :class:`Stop`):
+phase ends there and why (a :class:`Stop`), from its :class:`~multibody.exudyn_phase.PhaseOptions`:
 
 * ``"event"``: a point of ``events`` that had left the ground (risen above :data:`EVENT_ARM_HEIGHT`) reached it;
-* ``"tangential"``: such a point came down to within ``tangential_touchdown`` of the ground and turned up again
-  (a zero-velocity landing), the sample before being its lowest;
+* ``"tangential"`` (``tangential_touchdown`` = h): such a point came down to within h of the ground and turned up
+  again (a zero-velocity landing): the phase ends at the sample before, its lowest, not refined; the caller puts
+  the point on the ground;
 * ``"contact"``: a point of ``contacts`` went below the ground before it had left it (a rear-toe or rear-heel
-  contact), and ``"violation"``: any other point of ``events`` did so, or a ``watch`` point reached the ground;
-* ``"release"``, ``"slide"``, ``"stick"``: a held rear point's normal reaction let go, its reaction left the
-  friction cone, or (sliding) its slip stopped;
-* ``"latch"``: the free stance knee reached its latch angle; ``"latch_late"``: it was there at the phase start,
-  or the latch's deadline passed.
+  contact): it starts where the point reached the ground, or at the last sample but one if that one is already
+  within :data:`CONTACT_TOLERANCE` below it; ``"violation"``: any other point of ``events`` did so (with
+  ``ground_check``), or a ``watch`` point reached the ground;
+* ``"release"``, ``"slide"``: the held rear point's normal reaction let go (R2y ≤ 0), or its reaction left the
+  friction cone (``toe_cone``), both taken at the sample; ``"stick"``: the sliding point stopped, c·ẋ ≥ 0
+  (``toe_friction``);
+* ``"latch"``: the free stance knee reached its latch angle (``latch``); ``"latch_late"``: it was there at the
+  phase start, or the latch's deadline came, taken at the sample. The caller then engages the knee lock with its
+  impact.
 
-The run then locates a crossing between the last two samples with :func:`locate_zero`, a regula falsi on the
-length τ of one restarted step: ``"event"`` and ``"contact"`` on the point's height, ``"stick"`` on the slip,
-``"latch"`` on the knee angle. The others end the phase at a sample.
+The run locates a crossing between the last two samples with :func:`locate_zero`, a regula falsi on the length τ
+of one restarted step: ``"event"`` and ``"contact"`` on the point's height (to :data:`EVENT_HEIGHT_TOLERANCE`),
+``"stick"`` on the slip (to :data:`STICK_VELOCITY_TOLERANCE`, unless the point did not slide at the sample before),
+``"latch"`` on the knee angle (to :data:`LATCH_LOCATION_TOLERANCE`).
 """
 
 from __future__ import annotations

@@ -57,53 +57,46 @@ TorqueLaw = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 @dataclass(frozen=True)
 class PhaseOptions:
     """When a phase of :meth:`~multibody.exudyn_model.ExudynBiped.simulate` starts and what, besides its duration,
-    ends it. Every default leaves its feature off: a phase from t = 0 that only its duration ends."""
+    ends it (:mod:`multibody.exudyn_events`). Every default leaves its feature off: a phase on its own from t = 0,
+    which only its duration ends, with the ground checked."""
 
     t0: float = 0.0
     """Absolute time of the phase start (s), the torque law's time at the first sample; 0 for a phase on its own."""
 
     events: tuple[str, ...] = ()
-    """Points (:data:`~multibody.exudyn_tree.POINTS`) whose downward arrival at the ground (y from > 0 to ≤ 0) ends
-    the phase, the instant located inside the step to ``EVENT_HEIGHT_TOLERANCE``; none by default."""
+    """Points whose arrival at the ground from above (y > 0 to ≤ 0) ends the phase, located inside the step to
+    ``EVENT_HEIGHT_TOLERANCE``; none by default."""
 
     watch: tuple[str, ...] = ()
     """Points that must not reach the ground (4.20): arriving there ends the phase with a violation; none by default."""
 
     knee_lock: bool = False
-    """Hold the stance knee θ2 at its initial angle by a coordinate constraint (θ̇2 must be 0 at the start); Γ2 is
-    then 0, the lock carries the knee torque (model.md §3). Off: the knee is actuated like every joint."""
+    """Hold the stance knee θ2 at its initial angle (θ̇2 = 0 there) by a constraint, which then carries Γ2 (model.md
+    §3); off by default, the knee actuated like every joint."""
 
     ground_check: bool = True
-    """Report points of ``events`` that sink without having left the ground, and ``watch`` points that reach it;
-    on by default, as a point through the ground is no motion of the rigid model. False disables both."""
+    """Report event points that sink before they have left the ground, and watched points that reach it, as
+    violations; on by default, as the rigid model cannot pass through the ground."""
 
     tangential_touchdown: float = 0.0
-    """h > 0 (m, below ``MAX_TANGENTIAL_TOUCHDOWN``): a point of ``events`` that comes down to within h of the ground
-    and turns up again there ends the phase at its lowest sample, the zero-velocity landing of gait 1 and of gait 3's
-    heel (model.md §4–§5), which with any tracking error can pass just above the ground; the caller puts it on the
-    ground. 0 (default): only a crossing of y = 0 counts."""
+    """h > 0 (m): an event point that comes within h of the ground and turns up again lands at its lowest sample (the
+    zero-velocity landings of gait 1 and gait 3's heel, model.md §4–§5); 0 by default: only a crossing counts."""
 
     contacts: tuple[str, ...] = ()
-    """Points of ``events`` (``"toe2"``, ``"heel2"``) for which going below the ground before having left it is a
-    contact (``contact_event="rear_toe"`` or ``"rear_heel"``), located as an event, not a violation; none by
-    default."""
+    """Event points (``"toe2"``, ``"heel2"``) whose sinking before they have left the ground starts a rear contact
+    (``contact_event="rear_toe"``, ``"rear_heel"``) instead of a violation; none by default."""
 
     toe_cone: float | None = None
-    """The held rear-toe or rear-heel model only: μ; the phase also ends at the first sample whose held point's
-    reaction leaves the friction cone, |R2x| > μ R2y with R2y > 0 (``contact_event="slide"``). None (default):
-    no such end, the caller checks the cone."""
+    """The held rear-point models only: μ, ending the phase where the held point's reaction leaves the friction cone
+    (``contact_event="slide"``); None by default: the caller checks the cone."""
 
     toe_friction: tuple[float, float] | None = None
-    """The sliding rear-toe model (``toe_slide``) only, and required there: ``(c, N0)``, the horizontal force c·R2y
-    on the point over each step (R2y from the step's start, N0 at the phase start; c = ±μ against the slip). The phase
-    ends where the point stops (``"stick"``, located to ``STICK_VELOCITY_TOLERANCE``) or where R2y ≤ 0
-    (``"release"``)."""
+    """Required by the sliding rear-point models, and only there: (c, N0), the friction force c·R2y on the point over
+    each step (c = ±μ against the slip, N0 the first step's R2y); None by default, the other models have none."""
 
     latch: tuple[float, float, float] | None = None
-    """Single support with the knee free only: ``(β, side, deadline)``; the phase also ends where the stance knee θ2,
-    coming from ``side`` (+1: θ2 < β) of its latch angle β, gets within ``LATCH_TOLERANCE`` of it (``contact_event=
-    "latch"``, event ``"knee"``, located), at the first sample at or after the absolute time ``deadline``, or at the
-    first sample if it is already there. None (default): no latch."""
+    """Single support with the knee free only: (β, side, deadline), the phase ending where the stance knee, coming
+    from ``side`` of β (+1: θ2 < β), gets within ``LATCH_TOLERANCE`` of it, or at the deadline (s); None: no latch."""
 
 
 @dataclass

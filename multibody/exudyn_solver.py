@@ -16,16 +16,14 @@ class SolverSettings:
 
     Attributes:
         step: time step h (s); 1 ms keeps the trapezoidal rule's replay error of a walking step near 1e-5 rad.
-        method: ``"trapezoidal"`` (default): Exudyn's implicit generalized-α (index 3) on the tree with its contact
-            constraints, so reactions are the constraint multipliers; second order, and every support, the knee lock
-            and the closed loop of double support need it. ``"rk44"``: Exudyn's explicit RK44 on the 6-coordinate
-            chain rooted at the fixed stance ankle (single support without knee lock only); fourth order and
-            faster, the stance reaction then comes from Exudyn's M and f of the held tree at each sample
-            (:meth:`~multibody.exudyn_model.ExudynBiped.contact_forces`), not from a multiplier.
-        spectral_radius: generalized-α ρ∞; 1 (default) is the trapezoidal Newmark rule (no numerical
-            damping, energy-conserving to O(h²)).
-        index2: use Exudyn's ``TrapezoidalIndex2`` (velocity-level constraints) instead of index-3 generalized-α;
-            off, as the index-3 form holds the contacts' positions to the Newton tolerance.
+        method: ``"trapezoidal"`` (default): implicit generalized-α (index 3) on the tree with its contact constraints,
+            reactions from the multipliers, second order; every support needs it. ``"rk44"``: explicit RK44 on the
+            chain rooted at the stance ankle, single support without knee lock only: fourth order and faster, the
+            stance reaction from Exudyn's M and f of the held tree at each sample, not from a multiplier.
+        spectral_radius: generalized-α ρ∞; 1 (default) is the trapezoidal Newmark rule, without numerical damping
+            and energy-conserving to O(h²).
+        index2: Exudyn's ``TrapezoidalIndex2`` (velocity-level constraints) instead of index-3 generalized-α; off, as
+            the index-3 form holds the contacts' positions to the Newton tolerance.
         newton_relative_tolerance, newton_absolute_tolerance: Newton tolerances of the implicit solver, near
             rounding so that the multipliers are reactions to 1e-8 of the robot's weight.
     """

@@ -1,16 +1,8 @@
-"""The state of one walk of :func:`multibody.exudyn_simulation.simulate_walk`, shared by the parts of ``_Walk``.
+"""The state of one walk of :func:`multibody.exudyn_simulation.simulate_walk`: the base of ``_Walk``.
 
-``multibody.exudyn_walk._Walk`` is assembled from mixins over :class:`_WalkState`, one per concept:
-
-* :class:`multibody.exudyn_walk_checks._ContactChecks`: the ground-contact conditions (4.17)–(4.23);
-* :class:`multibody.exudyn_walk_levelling._Levelling`: putting a touchdown or start state onto the ground;
-* :class:`multibody.exudyn_walk_impacts._Touchdowns`: the impacts and leg exchanges after a touchdown, and the
-  knee latch;
-* :class:`multibody.exudyn_rear_contact._RearContacts`: the rear-toe and rear-heel contacts;
-* ``multibody.exudyn_walk._Walk`` itself: running and recording a phase.
-
-:class:`_WalkState` holds what they share: the settings, the Exudyn models, the walk's counters and contact flags,
-the tables being filled, and the impact map with its cross-check.
+``multibody.exudyn_walk._Walk`` is built up in layers over :class:`_WalkState` (listed in :mod:`multibody.exudyn_walk`),
+each adding one concept. :class:`_WalkState` holds what they all share: the settings, the Exudyn models, the walk's
+counters and contact flags, the tables being filled, and the impact map with its cross-check.
 """
 
 from __future__ import annotations

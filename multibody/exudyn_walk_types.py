@@ -21,47 +21,36 @@ GAITS: tuple[str, ...] = ("flat", "heel_toe")
 class WalkSettings:
     """Options of :func:`~multibody.exudyn_simulation.simulate_walk`.
 
-    The defaults are the plain rigid walk of the thesis: contacts checked, every violation ending the walk, the
-    impacts of the Exudyn model, and none of the extensions (tangential touchdown, rear-foot contacts, knee latch).
+    The defaults are the plain rigid walk of the thesis: contacts checked, the first violation ending the walk,
+    Exudyn's impact map, and none of the extensions (tangential touchdown, rear-foot contacts, knee latch).
 
     Attributes:
-        gait: ``"flat"`` (gaits 1, 2) or ``"heel_toe"`` (gait 3).
-        n_steps: stop after this many touchdowns of the swing foot (leg exchanges).
-        t_end: stop at this time (s), status ``"ok"``.
-        max_phase_duration: a phase without event after this long (s) ends the walk with ``"no_event"``.
-        knee_lock: lock the stance knee during every single-support phase, with the knee-locked impact maps.
-        impact_map: ``"exudyn"`` or ``"analytic"``: whose impact map moves the state on (the other is the cross-check).
-        sampling: ``"continuous"`` or ``"step"`` torque sampling (see :meth:`ExudynBiped.simulate`).
-        solver: Exudyn solver settings (step h, method): ``method="rk44"`` applies to single support; double
-            support always uses the implicit trapezoidal rule with the same step.
-        flat_landing_tolerance: gait "flat": largest |q_p2| (rad) at touchdown for a flat landing; the new
-            stance foot is then taken as flat (its angle set to 0).
-        check_contacts: check the ground-contact conditions listed in :mod:`multibody.exudyn_simulation`.
-        stop_on_violation: end the walk at the first violation (else collect them all).
-        tangential_touchdown: 0, or a height h (m): a swing foot that comes down to within h of the ground and
-            turns up again touches down there (:class:`~multibody.exudyn_phase.PhaseOptions`), for the
-            zero-velocity landings of gait 1 (model.md §5) and of gait 3's heel (model.md §4), which meet the ground
-            tangentially and, with any tracking error, can skim just above it; a flat landing is then levelled onto
-            the ground, a heel strike put on it (:meth:`_Walk.level_heel_strike`).
-        impulse_tolerance: an impact whose normal impulse lies within ± this (N·s) is a touchdown without
-            impact (the zero-velocity landing): the sign of its normal impulse and its friction cone and centre
-            of pressure are not checked, (4.21)–(4.22) being conditions on an impulse that is not there. The
-            old stance foot's lift-off velocity (4.23) is checked to within the velocity such an impulse gives
-            the robot (impulse_tolerance / total mass), after any impact; whether the foot then leaves is the
-            next phase's ground check.
-        rear_toe_contact: a leaving foot whose toe comes back onto the ground before it has left, or that a flat
-            impact leaves turning down about its toe, is held there (:mod:`multibody.exudyn_simulation`, "Rear-toe
-            contact"); False: that is a violation.
-        rear_toe_sliding: with ``rear_toe_contact``: where the held toe's reaction leaves the friction cone it
-            slides, with Coulomb friction μ R2y against the slip, until it stops (held again) or lets go
-            (:mod:`multibody.exudyn_simulation`, "Sliding rear toe"); False: leaving the cone is a violation (4.19).
-        rear_heel_contact: the mirror of ``rear_toe_contact`` for a leaving foot that comes back onto its heel (it
-            tips toe up), or that a flat impact leaves turning down about its heel: heel 2 is held
-            (:mod:`multibody.exudyn_simulation`, "Rear-heel contact"); with ``rear_toe_sliding`` it slides as the
-            toe does. False: that heel is a violation.
-        knee_latch: with ``knee_lock`` (gait ``"flat"``): the knee's latch angle β (rad), the angle the stance knee
-            is locked at (:mod:`multibody.exudyn_simulation`, "Knee latch"); None: the lock engages at the
-            touchdown, where the knee is.
+        gait: ``"flat"`` (gaits 1, 2, the default) or ``"heel_toe"`` (gait 3).
+        n_steps: stop after this many touchdowns of the swing foot (leg exchanges); 2: a step and the one after it.
+        t_end: stop at this time (s), status ``"ok"``; no limit by default.
+        max_phase_duration: a phase without event after this long (s) ends the walk with ``"no_event"``; 2 s, a few
+            times a step's duration.
+        knee_lock: lock the stance knee in every single-support phase, with the knee-locked impact maps; off.
+        impact_map: ``"exudyn"`` (default, the simulated model's own) or ``"analytic"``: whose impact map moves the
+            state on; the other one cross-checks it.
+        sampling: ``"continuous"`` (default) or ``"step"`` torque sampling (:meth:`ExudynBiped.simulate`).
+        solver: Exudyn's solver (step h, method); ``method="rk44"`` applies to single support, double support
+            always takes the implicit trapezoidal rule with the same step.
+        flat_landing_tolerance: gait "flat": the largest |q_p2| (rad) at touchdown of a flat landing, after which
+            the new stance foot is taken as flat; 1 mrad.
+        check_contacts: check the ground-contact conditions (:mod:`multibody.exudyn_simulation`); on.
+        stop_on_violation: end the walk at the first violation (default), else collect them all.
+        tangential_touchdown: a height h (m): a swing foot that comes within h of the ground and turns up again
+            touches down there, then levelled onto it (the zero-velocity landings of gaits 1 and 3); 0: off.
+        impulse_tolerance: a normal impulse within ± this (N·s) is a touchdown without impact: its (4.21)–(4.22)
+            are not checked, and (4.23) is checked to the speed it gives the robot; 0: every impulse checked.
+        rear_toe_contact: hold a leaving foot's toe that comes back onto the ground, or that a flat impact turns
+            down (:mod:`multibody.exudyn_simulation`, "Rear-toe contact"); off: that is a violation.
+        rear_toe_sliding: with ``rear_toe_contact``: a held toe or heel whose reaction leaves the friction cone slides
+            with Coulomb friction ("Sliding rear toe"); off: that is a violation (4.19).
+        rear_heel_contact: the same for a leaving foot's heel ("Rear-heel contact"); off: that is a violation.
+        knee_latch: with ``knee_lock`` (gait ``"flat"``): the latch angle β (rad) at which the landing knee locks
+            ("Knee latch"); None: it locks at the touchdown, where the knee is.
     """
 
     gait: str = "flat"
