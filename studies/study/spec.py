@@ -73,8 +73,8 @@ import tomllib
 from pathlib import Path
 
 from . import spec_tables as tables
-from .spec_cases import CASE_KEYS, case, cases
-from .spec_reader import NAME_PATTERN, Locator, get, no_unknown_keys, sub_table
+from .spec_cases import CASE_KEYS, cases
+from .spec_reader import NAME_PATTERN, Locator, no_unknown_keys, sub_table
 from .spec_tables import (
     COSIM_KEYS,
     K_SWEEP_KEYS,
@@ -105,8 +105,6 @@ __all__ = [
     "KSweepSpec",
     "Locator",
     "StudySpec",
-    "case",
-    "get",
     "load_study",
     "parse_study",
     "resolution_order",

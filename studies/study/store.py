@@ -13,7 +13,8 @@ optimisation depends on (gait, case options with derived values resolved, object
 settings, the start's seed and its initial point when warm-started), so a changed setting
 invalidates exactly the units it changes. A unit is written into a temporary directory and then
 renamed into place (``os.replace``): a killed run leaves finished units whole and nothing else
-(stray ``.tmp-*`` directories are ignored and removed on the next run).
+(stray ``.tmp-*`` directories are ignored and removed on the next run). A unit's status is a
+:class:`UnitStatus`; a store file that cannot be read raises :class:`multibody.errors.StoreError`.
 """
 
 from __future__ import annotations
@@ -25,20 +26,44 @@ import os
 import shutil
 import uuid
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
-from studies.gait.result import GaitResult
+from multibody.errors import StoreError
+from studies.gait.result import GAIT_STATUSES, STATUSES, GaitResult
 
 UNIT_FILE = "unit.json"
 #: The ``start`` of a co-simulation unit (studies.study.runner).
 COSIM_START = -1
 #: The ``start`` of a unit that re-seeds a case from another case's optimum (the nesting closure, :mod:`nesting`).
 RESEED_START = -5
-#: Unit statuses: the optimiser's (optimal, cut_short, infeasible, not_converged) and "error" (an exception).
-FINISHED = ("optimal", "cut_short", "infeasible", "not_converged")
-#: The statuses of a unit whose result is a gait (studies.gait.result.GAIT_STATUSES).
-GAIT_STATUSES = ("optimal", "cut_short")
+
+
+class UnitStatus(StrEnum):
+    """The ``status`` of a stored unit. A ``str``, so ``unit.json`` keeps the plain names and a status read back from
+    it compares equal to its member.
+
+    An optimisation ends with the optimiser's status (:data:`studies.gait.result.STATUSES`); a walk with the
+    co-simulation's (``completed``, or how it stopped); the runner adds ``error``, ``skipped`` and ``not_walked``.
+    """
+
+    OPTIMAL = "optimal"
+    CUT_SHORT = "cut_short"
+    INFEASIBLE = "infeasible"
+    NOT_CONVERGED = "not_converged"
+    #: A walk that made every step.
+    COMPLETED = "completed"
+    #: The unit raised (in the worker, or while its inputs were resolved); retried on the next run.
+    ERROR = "error"
+    #: A unit from a given point without that point (no optimum at the neighbouring speed or in the source case).
+    SKIPPED = "skipped"
+    #: A walk whose (case, speed) has no optimum to walk.
+    NOT_WALKED = "not_walked"
+
+
+#: The optimiser's statuses, the ones a finished optimisation unit has (studies.gait.result.STATUSES).
+FINISHED = STATUSES
 #: Two optima within this relative objective difference are the same one: the unit planned first stays the best
 #: (SLSQP's stopping precision; the same optimum reached from two starts agrees to 1e-8 relative).
 SAME_OPTIMUM_RTOL = 1e-6
@@ -83,15 +108,20 @@ class UnitRecord:
     inputs: dict
 
     def result(self) -> GaitResult | None:
-        """The stored :class:`GaitResult`, or None for a unit that raised."""
+        """The stored :class:`GaitResult`, or None for a unit that raised; a :class:`StoreError` when it cannot be
+        read."""
         if not (self.path / "result.json").is_file():
             return None
-        return GaitResult.load(self.path)
+        try:
+            return GaitResult.load(self.path)
+        except ValueError as exc:
+            raise StoreError(f"{self.path}: the stored result cannot be read: {exc}") from exc
 
     def cosim_summary(self) -> dict | None:
-        """A co-simulation unit's ``summary.json`` (issue #7's keys), or None when it did not run."""
+        """A co-simulation unit's ``summary.json``, or None when it did not run; a :class:`StoreError` when it
+        cannot be read."""
         path = self.path / "summary.json"
-        return json.loads(path.read_text()) if path.is_file() else None
+        return read_json(path) if path.is_file() else None
 
 
 class ResultStore:
@@ -109,7 +139,7 @@ class ResultStore:
         record = self.get(key)
         if record is None:
             return False
-        return not (retry_errors and record.status == "error")
+        return not (retry_errors and record.status == UnitStatus.ERROR)
 
     def get(self, key: UnitKey) -> UnitRecord | None:
         return self._read(self.path(key))
@@ -233,21 +263,34 @@ class ResultStore:
 
     @staticmethod
     def _read(path: Path) -> UnitRecord | None:
+        """The unit stored in the directory ``path``, None when it has no ``unit.json``; a :class:`StoreError` when
+        that file cannot be read."""
         meta_path = path / UNIT_FILE
         if not meta_path.is_file():
             return None
-        meta = json.loads(meta_path.read_text())
-        k = meta["key"]
-        key = UnitKey(k["study"], k["case"], float(k["speed"]), int(k["start"]), k["digest"])
-        return UnitRecord(
-            key=key,
-            status=meta["status"],
-            reason=meta["reason"],
-            wall_time_s=float(meta["wall_time_s"]),
-            worker=meta.get("worker", ""),
-            path=path,
-            inputs=meta.get("inputs", {}),
-        )
+        meta = read_json(meta_path)
+        try:
+            k = meta["key"]
+            key = UnitKey(k["study"], k["case"], float(k["speed"]), int(k["start"]), k["digest"])
+            return UnitRecord(
+                key=key,
+                status=meta["status"],
+                reason=meta["reason"],
+                wall_time_s=float(meta["wall_time_s"]),
+                worker=meta.get("worker", ""),
+                path=path,
+                inputs=meta.get("inputs", {}),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StoreError(f"{meta_path}: not a unit record ({type(exc).__name__}: {exc})") from exc
+
+
+def read_json(path: Path) -> Any:
+    """The JSON file ``path`` of a results store; a :class:`StoreError` when it cannot be read or parsed."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise StoreError(f"{path}: cannot be read: {exc}") from exc
 
 
 def record_objective(record: UnitRecord) -> float:
