@@ -118,75 +118,11 @@ def load_table(model_dir: Path) -> tuple[dict, list[Var]]:
     variables: list[Var] = []
     names: set[str] = set()
     for i, entry in enumerate(raw):
-        where = f"{path}: var #{i + 1} ({entry.get('name', '?')})"
-        unknown = set(entry) - {
-            "name",
-            "type",
-            "causality",
-            "variability",
-            "start",
-            "unit",
-            "description",
-            "source",
-            "state",
-            "der_unit",
-            "min",
-            "max",
-            "nominal",
-        }
-        if unknown:
-            raise TableError(f"{where}: unknown keys {sorted(unknown)}")
-        name = entry["name"]
-        if not name.isidentifier():
-            raise TableError(f"{where}: name must be a C identifier")
-        if name in names:
-            raise TableError(f"{where}: duplicate name")
-        names.add(name)
-        vtype = entry.get("type", "Real")
-        if vtype not in TYPES:
-            raise TableError(f"{where}: type must be one of {sorted(TYPES)}")
-        causality = entry["causality"]
-        if causality not in CAUSALITIES:
-            raise TableError(f"{where}: causality must be one of {sorted(CAUSALITIES)}")
-        variability = entry.get("variability", DEFAULT_VARIABILITY[causality])
-        if vtype == "Integer" and variability == "continuous":
-            variability = "discrete"
-        unit = entry.get("unit")
-        if vtype == "Real" and unit is None:
-            raise TableError(f'{where}: every Real needs a unit (use "1" for dimensionless)')
-        if unit is not None and unit not in UNITS:
-            raise TableError(f"{where}: unit {unit!r} is not in generate.UNITS")
-        start = entry.get("start")
-        if causality in ("parameter", "input") and start is None:
-            raise TableError(f"{where}: parameters and inputs need a start value")
-        if causality not in ("parameter", "input") and start is not None:
-            raise TableError(f"{where}: only parameters and inputs take a start value (others are calculated)")
-        if causality == "parameter" and not entry.get("source"):
-            raise TableError(f"{where}: every parameter needs a 'source' (where its default comes from)")
-        state = bool(entry.get("state", False))
-        der_unit = entry.get("der_unit")
-        if state and (vtype != "Real" or der_unit not in UNITS):
-            raise TableError(f"{where}: a state must be Real and give a der_unit from generate.UNITS")
-        nominal = entry.get("nominal")
-        if state and not (isinstance(nominal, float | int) and nominal > 0):
-            raise TableError(f"{where}: a state needs a positive 'nominal' (its typical magnitude)")
-        variables.append(
-            Var(
-                name=name,
-                type=vtype,
-                causality=causality,
-                variability=variability,
-                start=start,
-                unit=unit,
-                description=entry.get("description", ""),
-                source=entry.get("source"),
-                state=state,
-                der_unit=der_unit,
-                min=entry.get("min"),
-                max=entry.get("max"),
-                nominal=nominal,
-            )
-        )
+        var = _variable(entry, f"{path}: var #{i + 1} ({entry.get('name', '?')})")
+        if var.name in names:
+            raise TableError(f"{path}: var #{i + 1} ({var.name}): duplicate name")
+        names.add(var.name)
+        variables.append(var)
     derivatives = [
         Var(
             name=f"der({v.name})",
@@ -207,6 +143,84 @@ def load_table(model_dir: Path) -> tuple[dict, list[Var]]:
         if v.state
     ]
     return model, variables + derivatives
+
+
+#: The keys a ``[[var]]`` entry may have.
+VAR_KEYS = frozenset(
+    {
+        "name",
+        "type",
+        "causality",
+        "variability",
+        "start",
+        "unit",
+        "description",
+        "source",
+        "state",
+        "der_unit",
+        "min",
+        "max",
+        "nominal",
+    }
+)
+
+
+def _variable(entry: dict, where: str) -> Var:
+    """One ``[[var]]`` entry of the table, checked (the message starts with ``where``)."""
+    unknown = set(entry) - VAR_KEYS
+    if unknown:
+        raise TableError(f"{where}: unknown keys {sorted(unknown)}")
+    name = entry["name"]
+    if not name.isidentifier():
+        raise TableError(f"{where}: name must be a C identifier")
+    vtype = entry.get("type", "Real")
+    if vtype not in TYPES:
+        raise TableError(f"{where}: type must be one of {sorted(TYPES)}")
+    causality = entry["causality"]
+    if causality not in CAUSALITIES:
+        raise TableError(f"{where}: causality must be one of {sorted(CAUSALITIES)}")
+    variability = entry.get("variability", DEFAULT_VARIABILITY[causality])
+    if vtype == "Integer" and variability == "continuous":
+        variability = "discrete"
+    unit = entry.get("unit")
+    if vtype == "Real" and unit is None:
+        raise TableError(f'{where}: every Real needs a unit (use "1" for dimensionless)')
+    if unit is not None and unit not in UNITS:
+        raise TableError(f"{where}: unit {unit!r} is not in generate.UNITS")
+    _check_start_and_source(entry, causality, where)
+    state = bool(entry.get("state", False))
+    der_unit = entry.get("der_unit")
+    if state and (vtype != "Real" or der_unit not in UNITS):
+        raise TableError(f"{where}: a state must be Real and give a der_unit from generate.UNITS")
+    nominal = entry.get("nominal")
+    if state and not (isinstance(nominal, float | int) and nominal > 0):
+        raise TableError(f"{where}: a state needs a positive 'nominal' (its typical magnitude)")
+    return Var(
+        name=name,
+        type=vtype,
+        causality=causality,
+        variability=variability,
+        start=entry.get("start"),
+        unit=unit,
+        description=entry.get("description", ""),
+        source=entry.get("source"),
+        state=state,
+        der_unit=der_unit,
+        min=entry.get("min"),
+        max=entry.get("max"),
+        nominal=nominal,
+    )
+
+
+def _check_start_and_source(entry: dict, causality: str, where: str) -> None:
+    """Parameters and inputs have a start value, nothing else does; every parameter names its source."""
+    start = entry.get("start")
+    if causality in ("parameter", "input") and start is None:
+        raise TableError(f"{where}: parameters and inputs need a start value")
+    if causality not in ("parameter", "input") and start is not None:
+        raise TableError(f"{where}: only parameters and inputs take a start value (others are calculated)")
+    if causality == "parameter" and not entry.get("source"):
+        raise TableError(f"{where}: every parameter needs a 'source' (where its default comes from)")
 
 
 def guid(model: dict, variables: list[Var]) -> str:

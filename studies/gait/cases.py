@@ -53,6 +53,12 @@ class CaseOptions:
     def __post_init__(self) -> None:
         if self.case not in CASES:
             raise ValueError(f"case must be one of {', '.join(CASES)}; got {self.case!r}")
+        self._check_spring()
+        self._check_stiffness()
+        self._check_knee()
+
+    def _check_spring(self) -> None:
+        """The spring's joint and gait-3 mode fit the case (B3's joint defaults to the hip)."""
         if self.case == "B3":
             if self.joint is None:
                 object.__setattr__(self, "joint", "hip")
@@ -71,6 +77,9 @@ class CaseOptions:
                 raise ValueError(f"case D uses hip springs; joint {self.joint!r} does not apply")
         elif self.joint is not None:
             raise ValueError(f"case {self.case} has no spring; joint {self.joint!r} does not apply")
+
+    def _check_stiffness(self) -> None:
+        """A fixed K only with a spring, finite, ≥ 0 and within a positive k_max."""
         if self.stiffness is not None:
             if not self.has_springs:
                 raise ValueError(f"case {self.case} has no spring; a stiffness does not apply")
@@ -80,6 +89,9 @@ class CaseOptions:
             raise ValueError(f"k_max must be positive, got {self.k_max}")
         if self.stiffness is not None and self.stiffness > self.k_max:
             raise ValueError(f"stiffness {self.stiffness} exceeds k_max {self.k_max}: the bounds contradict")
+
+    def _check_knee(self) -> None:
+        """A fixed β only where the knee locks (and C2 needs one), in [0, π/2)."""
         if self.case == "C2" and self.knee_angle is None:
             raise ValueError("case C2 needs a fixed knee lock angle (knee_angle, e.g. the mean β of C1)")
         if self.knee_angle is not None:

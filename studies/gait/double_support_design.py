@@ -117,16 +117,14 @@ class DoubleSupportDesign:
         """
         from multibody.inverse_geometry import two_link
 
-        p, case, layout = self.biped.params, self.case, self.layout
+        p, case = self.biped.params, self.case
         crouch = 1.0 - (1.0 - values["crouch"]) * self.GUESS_CROUCH_SCALE
         big_d = values["step_length"]
         gap = big_d - p.L_p
         v = self.speed
         duration = big_d / v
-        fraction = values["ds_fraction"]
-        t_ds = fraction * duration
+        t_ds = values["ds_fraction"] * duration
         a_c, a_t = values["contact_angle"], values["toe_off_angle"]
-        torso = values["torso_lean"]
         beta = 0.0
         if case.knee_angle is not None:
             beta = case.knee_angle
@@ -206,24 +204,33 @@ class DoubleSupportDesign:
 
         q_t = toe_off(0.0)
         dq_t = (toe_off(eps) - toe_off(-eps)) / (2 * eps)  # [q1, q2, q3, q4]
-        dqp1_t = -a_c / t_ds
+        contact_state = {"q": q_c, "dq": dq_c}
+        toe_off_state = {"q": q_t, "dq": dq_t, "dq_p1": -a_c / t_ds}
+        return self._design_vector(values, contact_state, toe_off_state, beta)
+
+    def _design_vector(self, values: dict[str, float], contact: dict, toe_off: dict, beta: float) -> np.ndarray:
+        """The parameter vector of a design point from its two instants: the heel contact (``q``: [q_p2, q1, q2, q3,
+        q4] and their rates) and the toe impact (``q``: [q1, q2, q3, q4], their rates, and the front foot's)."""
+        case, layout = self.case, self.layout
+        a_c, torso = values["contact_angle"], values["torso_lean"]
+        q_c, dq_c, q_t, dq_t = contact["q"], contact["dq"], toe_off["q"], toe_off["dq"]
         if case.knee_locked:
             ss_end = [a_c, q_c[1], q_c[3], q_c[4], torso] + ([beta] if case.optimise_knee_angle else [])
             ss_vel = [dq_c[1], dq_c[3], 0.0]
             ds_end = [q_t[0], q_t[2], torso]
-            ds_vel = [dqp1_t, dq_t[0], dq_t[2], 0.0]
+            ds_vel = [toe_off["dq_p1"], dq_t[0], dq_t[2], 0.0]
         else:
             ss_end = [a_c, q_c[1], q_c[2], q_c[3], q_c[4], torso]
             ss_vel = [dq_c[1], dq_c[2], dq_c[3], 0.0]
             ds_end = [q_t[0], q_t[1], q_t[2], torso]
-            ds_vel = [dqp1_t, dq_t[0], dq_t[1], dq_t[2], 0.0]
+            ds_vel = [toe_off["dq_p1"], dq_t[0], dq_t[1], dq_t[2], 0.0]
         blocks: dict[str, np.ndarray] = {
             "ds_end": np.array(ds_end),
             "ds_velocity": np.array(ds_vel),
             "ss_end": np.array(ss_end),
             "ss_velocity": np.array(ss_vel),
             "via": np.array([values["via_torso"]]),
-            "timing": np.array([fraction]),
+            "timing": np.array([values["ds_fraction"]]),
         }
         if layout.has("stiffness"):
             blocks["stiffness"] = np.array([values["K"] / self.scales.stiffness])

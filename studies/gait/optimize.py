@@ -398,7 +398,7 @@ def _result_of(solver: _LocalSolver, log: SearchLog, wall: float) -> GaitResult:
         raise ValueError(f"the time limit ({solver.settings.time_limit:g} s) ended the search before its first start")
     best = log.best
     assert best is not None
-    res, x, worst, worst_name, violated, _ = best.detail
+    res, x, _worst, _worst_name, violated, _ = best.detail
     if best.feasible:
         status, message = "optimal", "converged; every constraint holds on the fine grid"
         if getattr(res, "refined_grid", None) is not None:
@@ -417,9 +417,9 @@ def _result_of(solver: _LocalSolver, log: SearchLog, wall: float) -> GaitResult:
             message += f" ({log.stop_reason} after {len(log.outcomes)} local solves)"
     problem, report = solver.problem, solver.report
     result = _package(
-        report, solver.checker, solver.settings, _project(problem, report, x), res, status, message, worst,
-        worst_name, wall,
-    )  # fmt: skip
+        report, solver.checker, solver.settings, _project(problem, report, x), best.detail, status, message
+    )
+    result.wall_time_s = wall
     if report is not problem:
         result.parameters = {**problem.layout.named(x), **result.parameters}
         result.message += "; R2x by annex D's closed form (searched as a cubic)"
@@ -509,14 +509,13 @@ def _package(
     compiled: CompiledProblem,
     settings: OptimizerSettings,
     x: np.ndarray,
-    res: Any,
+    detail: tuple,
     status: str,
     message: str,
-    worst: float,
-    worst_name: str,
-    wall: float,
 ) -> GaitResult:
-    """The :class:`GaitResult` of the point ``x`` of ``problem``, evaluated on the fine grid."""
+    """The :class:`GaitResult` of the point ``x`` of ``problem``, evaluated on the fine grid; ``detail`` is its local
+    solve's record (:meth:`_LocalSolver.outcome`: SciPy's result, the worst violation and its constraint)."""
+    res, _x, worst, worst_name = detail[:4]
     step = problem.step(x, compiled.fine_basis, np)
     criteria = _criteria(problem, step)
     finite = bool(criteria)
@@ -538,7 +537,7 @@ def _package(
         seed=settings.seed,
         max_violation=float(worst),
         worst_constraint=worst_name,
-        wall_time_s=wall,
+        wall_time_s=0.0,
         provenance=_provenance(settings),
         trajectory=problem.trajectory(step) if finite else pd.DataFrame(),
         **problem.result_fields(x, step, finite),
