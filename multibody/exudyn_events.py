@@ -118,6 +118,7 @@ class PhaseEnds:
 
     def latch_gap(self, x: np.ndarray) -> float:
         """How far the stance knee still is from engaging its latch: side (β − θ2) − LATCH_TOLERANCE, > 0 before."""
+        assert self.latch is not None  # asked only while a latch is armed
         beta, side, _ = self.latch
         return side * (beta - float(self.knee_row @ x)) - LATCH_TOLERANCE
 
@@ -206,6 +207,7 @@ class PhaseEnds:
         latch's deadline has come; else remember the gap for the next sample."""
         if gap is None:
             return None
+        assert self.latch is not None  # a gap exists only while a latch is armed
         if gap <= 0.0 or t >= self.latch[2] - 1e-12:
             return Stop("latch_late", "knee")
         self.latch_prev = gap

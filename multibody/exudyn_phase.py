@@ -245,7 +245,9 @@ class _PhaseRun:
         self.model, self.torque, self.sampling, self.options = model, torque, sampling, options
         self.t0, self.knee_lock = options.t0, options.knee_lock
         self.explicit = model.settings.method == "rk44"
-        self.sys = model._rooted if self.explicit else model._main
+        system = model._rooted if self.explicit else model._main
+        assert system is not None  # rk44 runs single support only (check_phase), which has the rooted system
+        self.sys = system
         self.h = model.settings.step
         self.L = model._q_from_z @ self.sys.embed  # multibody coordinates from system coordinates
         self.PT = self.sys.embed.T @ model.P.T  # joint torques Γ → generalised forces on the system coordinates

@@ -105,6 +105,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ._arrays import Array
 from ._checks import as_samples
 from .exudyn_events import CONTACT_TOLERANCE, MAX_TANGENTIAL_TOUCHDOWN
 from .exudyn_model import ExudynBiped
@@ -195,7 +196,7 @@ def simulate_walk(
 
 
 def _start_state(
-    q0: object, dq0: object, torque: TorqueLaw | None, settings: WalkSettings
+    q0: Array, dq0: Array, torque: TorqueLaw | None, settings: WalkSettings
 ) -> tuple[str, np.ndarray, np.ndarray]:
     """The checked arguments of :func:`simulate_walk`: the start's support and its state ``(k,)``."""
     if not isinstance(settings, WalkSettings):

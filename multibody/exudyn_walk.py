@@ -48,19 +48,20 @@ class _Walk(_Touchdowns):
     def _tell_torque_law(self, support: str, t: float, continuing: bool) -> None:
         """The torque law's optional hooks before a phase: whether the knee lock is engaged (a landing knee on its way
         to its latch is free), and the phase's start or continuation."""
-        if hasattr(self.torque, "set_knee_lock"):
-            self.torque.set_knee_lock(not self.latching)
-        if continuing:
-            if hasattr(self.torque, "continue_phase"):
-                self.torque.continue_phase(self.phase, t)
-        elif hasattr(self.torque, "start_phase"):
-            self.torque.start_phase(self.phase, support, t)
+        set_knee_lock = getattr(self.torque, "set_knee_lock", None)
+        if set_knee_lock is not None:
+            set_knee_lock(not self.latching)
+        hook = getattr(self.torque, "continue_phase" if continuing else "start_phase", None)
+        if hook is not None:
+            hook(self.phase, t) if continuing else hook(self.phase, support, t)
 
     def _phase_options(self, support: str, t: float) -> PhaseOptions:
         """What ends the next phase: in single support the swing foot's landing (or, with a rear point held, none but
         its release, slide or stop) and the knee's latch; in double support toe 1's landing, heel 2 watched."""
         single = support == "single"
         contacts: tuple[str, ...] = ()
+        events: tuple[str, ...]
+        watch: tuple[str, ...]
         if single and self.toe_held:
             events, watch = (), ("heel2",)
         elif single and self.heel_held:
@@ -141,6 +142,7 @@ class _Walk(_Touchdowns):
                 zmp = (m1 - self.p.h_p * r1[:, 0]) / r1[:, 1]  # the stance foot's own (4.18)
             r2 = forces["R2"] if (self.toe_held or self.heel_held) else np.full((n, 2), np.nan)
             if self.toe_slide and n:
+                assert rec.toe_force is not None  # a sliding toe's phase records its friction force
                 r2 = np.column_stack([rec.toe_force[:n], r2[:, 1]])  # the friction force is the ground's x force
             return r1, r2, m1, zmp
         r1, r2, m1 = forces["R1"], forces["R2"], np.full(n, np.nan)
@@ -158,6 +160,7 @@ class _Walk(_Touchdowns):
         if self.toe_slide and n > 1:
             point = str(model.held_point)
             x = model.point_positions(rec.q[:n], (point,))[point][:, 0]
+            assert rec.toe_force is not None  # a sliding toe's phase records its friction force
             force = rec.toe_force[:n]
             mean = 0.5 * (np.concatenate([force[:1], force[:-2]]) + force[:-1])
             work[1:] += np.cumsum(mean * np.diff(x))
