@@ -12,6 +12,7 @@ import math
 import re
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -86,8 +87,27 @@ def test_reduced_variant_runs_end_to_end(name: str, tmp_path: Path) -> None:
     # A pipeline check on a coarse grid (n_grid 21): some gait-3 points fail there that the full study
     # solves; what must hold is that optimal points exist and everything else is reported (above).
     assert (table["status"] == "optimal").any(), table[["case", "speed", "status", "reason"]]
+    _same_as_reference(name, table)
     for figure in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report):
         assert (out / figure).is_file(), figure
+
+
+#: The reduced variants' tables as the code computed them before the restructuring of issue #30 (``tests/data``): the
+#: restructuring changed no behaviour, so each run must give the same statuses and numbers.
+REFERENCE_TABLES = Path(__file__).resolve().parent / "data" / "reduced_tables"
+#: Numbers of a run against its reference: the same code path on the same kind of machine, so to rounding.
+REFERENCE_RTOL = 1e-9
+
+
+def _same_as_reference(name: str, table: pd.DataFrame) -> None:
+    reference = pd.read_csv(REFERENCE_TABLES / f"{name}.csv")
+    mine = table[list(reference.columns)].reset_index(drop=True)
+    assert list(mine["case"]) == list(reference["case"]) and list(mine["speed"]) == list(reference["speed"])
+    for column in reference.columns:
+        if pd.api.types.is_numeric_dtype(reference[column]):
+            np.testing.assert_allclose(mine[column], reference[column], rtol=REFERENCE_RTOL, err_msg=column)
+        else:
+            assert list(mine[column].fillna("")) == list(reference[column].fillna("")), column
 
 
 def _published() -> list[Path]:
