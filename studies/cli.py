@@ -31,6 +31,10 @@ MAIN_STUDY = Path(__file__).resolve().parent / "examples" / "main.toml"
 MAIN_OUT = Path("results") / "main"
 EXIT_INFEASIBLE = 1
 EXIT_USAGE = 2
+#: An actuator FMU that cannot be loaded or fails while it runs (multibody.errors.FMUError).
+EXIT_FMU = 3
+#: A results store or report that cannot be read or written (multibody.errors.StoreError).
+EXIT_STORE = 4
 #: A search stopped by Ctrl-C (its best gait so far is saved): the shell's code for SIGINT.
 EXIT_INTERRUPTED = 130
 
@@ -353,10 +357,21 @@ def main(argv: list[str] | None = None) -> int:
             from .cosim_command import run as run_cosim_command
 
             return run_cosim_command(args)
-    except ValueError as exc:
+    except ValueError as exc:  # every HydroidError is one; each kind has its exit status
         print(f"hydroid: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return _exit_status(exc)
     return 0
+
+
+def _exit_status(exc: ValueError) -> int:
+    """The exit status of an error: bad input (2), an actuator FMU (3), a store (4)."""
+    from multibody.errors import FMUError, StoreError
+
+    if isinstance(exc, FMUError):
+        return EXIT_FMU
+    if isinstance(exc, StoreError):
+        return EXIT_STORE
+    return EXIT_USAGE
 
 
 if __name__ == "__main__":

@@ -36,7 +36,7 @@ from .gaits import GaitProblem, make_problem
 from .k_sweep import stiffness_sweep
 from .local_solve import STALL_VIOLATION, STALLED, solve_start, torque_prelude
 from .projection import project
-from .result import GaitResult
+from .result import GaitResult, GaitStatus
 from .search import DEFAULT_HOPS, DEFAULT_STARTS, LocalOutcome, SearchLog, run_search
 
 __all__ = [
@@ -399,19 +399,20 @@ def _result_of(solver: _LocalSolver, log: SearchLog, wall: float) -> GaitResult:
     best = log.best
     assert best is not None
     res, x, _worst, _worst_name, violated, _ = best.detail
+    status: GaitStatus
     if best.feasible:
-        status, message = "optimal", "converged; every constraint holds on the fine grid"
+        status, message = GaitStatus.OPTIMAL, "converged; every constraint holds on the fine grid"
         if getattr(res, "refined_grid", None) is not None:
             message += f"; grid refined to {res.refined_grid} points"
         if log.cut_short:
-            status = "cut_short"
+            status = GaitStatus.CUT_SHORT
             message = f"{log.stop_reason} after {len(log.outcomes)} local solves; best so far: {message}"
     else:  # no feasible start: the least violating one, and why
         if violated:
-            status = "infeasible"
+            status = GaitStatus.INFEASIBLE
             message = "no start reached a feasible point; violated: " + "; ".join(violated)
         else:
-            status = "not_converged"
+            status = GaitStatus.NOT_CONVERGED
             message = f"the optimiser stopped without converging: {res.message}"
         if log.cut_short:
             message += f" ({log.stop_reason} after {len(log.outcomes)} local solves)"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -14,12 +15,22 @@ RESULT_FILE = "result.json"
 TRAJECTORY_FILE = "trajectory.csv"
 COORDINATES = ("q_p2", "q1", "q2", "q3", "q4", "q5")
 
-#: Status values: ``"optimal"`` is a gait, and so is ``"cut_short"``: the best gait found before the search's time
-#: limit or an interrupt stopped it (a converged, feasible point, but the search behind it did not finish). The
-#: others say why there is no gait.
-STATUSES = ("optimal", "cut_short", "infeasible", "not_converged")
-#: The statuses whose point is a gait (converged, every constraint holds on the fine grid).
-GAIT_STATUSES = ("optimal", "cut_short")
+class GaitStatus(StrEnum):
+    """How an optimisation ended (a ``str``: results and stores keep the plain strings)."""
+
+    #: a gait: converged, every constraint holds on the fine grid, and the search ran to its end
+    OPTIMAL = "optimal"
+    #: a gait, the best found before the search's time limit or an interrupt stopped it
+    CUT_SHORT = "cut_short"
+    #: no start reached a feasible point (the message names the violated constraints)
+    INFEASIBLE = "infeasible"
+    #: the best start did not converge
+    NOT_CONVERGED = "not_converged"
+
+
+STATUSES: tuple[str, ...] = tuple(s.value for s in GaitStatus)
+#: The statuses whose point is a gait.
+GAIT_STATUSES: tuple[str, ...] = (GaitStatus.OPTIMAL.value, GaitStatus.CUT_SHORT.value)
 
 
 @dataclass
