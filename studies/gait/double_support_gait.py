@@ -36,14 +36,6 @@ criteria are in SI; :meth:`DoubleSupportGait.peak_powers` gives the peaks in W.
 The free dimension is the thesis' 22 − 2 = 20 (the two heel-velocity conditions of the NOTE are solved,
 not counted); with the knee locked 17 (β optimised) or 16, the thesis' 19 / 18 − 2.
 
-Knee locked at 1.2 m/s (measured, C1, from the default start, warm from the case-A optimum and from
-five of six seeded starts; the sixth stalls higher): the elastic feasibility problem min s,
-g − margin + s ≥ 0 (see :meth:`~studies.gait.optimize.CompiledProblem.restore_feasibility`) ends
-at s ≈ 8.4e-4 with β = 0 (its bound, a straight locked knee), the rows at −s being joint-rate limits of
-the hips, the ankles and the rear knee, slip, ZMP and clearance: the gait exists with every rate within
-about 0.998 of its limit, but not within the optimiser's margin (|θ̇| ≤ 0.9975 of the limit for the
-default 5e-3), so the optimiser reports it infeasible. At 1.0 m/s it is feasible (s = 0).
-
 Double support in between is a closed chain: the spline runs on the independent coordinates
 (q_p1, q1, q2, q3, q5) and the rear leg's (q4, q_p2) follow from toe 2 held at (−d, 0) at every sample,
 a two-link solve of shin and heel-to-toe lever. Unlike annex B.2's (q3, q4) (singular at a straight rear
