@@ -25,6 +25,7 @@ cost (:func:`cheaper_elsewhere`).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import pandas as pd
 
@@ -91,7 +92,7 @@ def beaten_by_nested(spec: StudySpec, table: pd.DataFrame) -> pd.Series:
     return pd.Series(out, index=table.index, dtype=object)
 
 
-def _layout(case: CaseSpec) -> object:
+def _layout(case: CaseSpec) -> Any:
     """The parameter layout of ``case``'s problem (independent of the speed; a derived β stands in as 0.1 rad)."""
     from multibody import Biped
     from studies.gait.optimize import make_problem

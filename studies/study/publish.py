@@ -4,7 +4,7 @@ What is committed: ``report.md``, its PNG figures, the tidy table as ``results.c
 ``k_sweep.csv`` for gait 3's preliminary study), and ``provenance.json``: the study file's text, the
 git commits of the code that computed the optimisations (each result records its own) and of the
 code that wrote the report, the run (workers, wall time) and the date. The results
-store itself stays out of the repository. ``tests/test_published_reports.py`` re-reads every
+store itself stays out of the repository. ``tests/test_thesis_studies.py`` re-reads every
 published report and validates it against the current study files and table format.
 """
 
@@ -15,9 +15,11 @@ import shutil
 from datetime import UTC, datetime
 from pathlib import Path
 
+from multibody.errors import StoreError
 from studies._git import git_commit
 
-from .report import FIGURES, K_SWEEP_CSV, MANIFEST, REPORT_MD, TABLE_CSV
+from .outputs import FIGURES, K_SWEEP_CSV, MANIFEST, REPORT_MD, TABLE_CSV
+from .store import read_json
 
 RESULTS_CSV = "results.csv"
 PROVENANCE = "provenance.json"
@@ -26,9 +28,9 @@ PROVENANCE = "provenance.json"
 def publish(out: str | Path, dest: str | Path) -> Path:
     """Copy the report of the study run in ``out`` into ``dest`` (replaced whole); returns ``dest``."""
     out, dest = Path(out), Path(dest)
-    manifest = json.loads((out / MANIFEST).read_text())
+    manifest = read_json(out / MANIFEST)
     if not (out / REPORT_MD).is_file():
-        raise ValueError(f"{out}: no {REPORT_MD}; run `hydroid study report {out}` first")
+        raise StoreError(f"{out}: no {REPORT_MD}; run `hydroid study report {out}` first")
     tmp = dest.with_name(dest.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     (tmp / FIGURES).mkdir(parents=True)
@@ -42,9 +44,9 @@ def publish(out: str | Path, dest: str | Path) -> Path:
     for rel in manifest["units"]:
         result = out / rel / "result.json"
         if result.is_file():
-            made_by.add(json.loads(result.read_text()).get("provenance", {}).get("git_commit", "unknown"))
+            made_by.add(read_json(result).get("provenance", {}).get("git_commit", "unknown"))
         elif (out / rel / "summary.json").is_file():  # a walk
-            walked_by.add(json.loads((out / rel / "unit.json").read_text())["inputs"].get("git_commit", "unknown"))
+            walked_by.add(read_json(out / rel / "unit.json")["inputs"].get("git_commit", "unknown"))
     provenance = {
         "study": manifest["study"],
         "variant": manifest.get("variant", "full"),

@@ -291,6 +291,8 @@ class _StudyRun:
     def _source_optimum(self, unit: Unit) -> dict:
         """A case start's or a re-seed's start point: the source case's best optimum at the unit's speed
         (``x0_named``)."""
+        source: UnitRecord | None
+        source_case: str | None
         if unit.source is not None:
             source, source_case = unit.source, unit.source.key.case
         else:

@@ -74,7 +74,7 @@ from pathlib import Path
 
 from . import spec_tables as tables
 from .spec_cases import CASE_KEYS, cases
-from .spec_reader import NAME_PATTERN, Locator, no_unknown_keys, sub_table
+from .spec_reader import NAME_PATTERN, Locator, no_unknown_keys, required_table, sub_table
 from .spec_tables import (
     COSIM_KEYS,
     K_SWEEP_KEYS,
@@ -128,18 +128,16 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
     """Validate the parsed TOML ``data`` of ``path`` (``text`` locates the keys), table by table in file order."""
     loc = Locator(path, text)
     no_unknown_keys(loc, (), data, TOP_KEYS)
-    study = sub_table(loc, data, "study", required=True)
+    study = required_table(loc, data, "study")
     values = tables.study_values(loc, study)
-    speeds = tables.speeds(loc, sub_table(loc, data, "speeds", required=True))
-    optimizer = tables.optimizer(loc, sub_table(loc, data, "optimizer", required=False))
-    all_cases = cases(loc, sub_table(loc, data, "cases", required=True), values["gait"], values["objective"])
+    speeds = tables.speeds(loc, required_table(loc, data, "speeds"))
+    optimizer = tables.optimizer(loc, sub_table(loc, data, "optimizer"))
+    all_cases = cases(loc, required_table(loc, data, "cases"), values["gait"], values["objective"])
     reference = tables.reference_case(loc, study, all_cases)
-    cosim = tables.cosim(loc, sub_table(loc, data, "cosim", required=False))
-    k_sweep = tables.k_sweep(
-        loc, sub_table(loc, data, "k_sweep", required=False), values["gait"], all_cases, reference, speeds
-    )
-    reduced = tables.reduced(loc, sub_table(loc, data, "reduced", required=False), speeds)
-    stick_speed = tables.stick_speed(loc, sub_table(loc, data, "report", required=False), speeds)
+    cosim = tables.cosim(loc, sub_table(loc, data, "cosim"))
+    k_sweep = tables.k_sweep(loc, sub_table(loc, data, "k_sweep"), values["gait"], all_cases, reference, speeds)
+    reduced = tables.reduced(loc, sub_table(loc, data, "reduced"), speeds)
+    stick_speed = tables.stick_speed(loc, sub_table(loc, data, "report"), speeds)
     return StudySpec(
         path=path,
         **values,

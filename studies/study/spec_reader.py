@@ -67,16 +67,22 @@ def listing(values: tuple | list) -> str:
     return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} or {words[-1]}"
 
 
-def sub_table(loc: Locator, data: dict, key: str, required: bool) -> dict | None:
-    """The table ``[key]`` of the top level ``data``; None when it is absent and not ``required``."""
+def sub_table(loc: Locator, data: dict, key: str) -> dict | None:
+    """The table ``[key]`` of the top level ``data``; None when it is absent."""
     if key not in data:
-        if required:
-            raise loc.error((), key, f"missing table [{key}]")
         return None
     value = data[key]
     if not isinstance(value, dict):
         raise loc.error((), key, f"must be a table [{key}], got {type(value).__name__}")
     return value
+
+
+def required_table(loc: Locator, data: dict, key: str) -> dict:
+    """The table ``[key]`` of the top level ``data``; an error when it is absent."""
+    table = sub_table(loc, data, key)
+    if table is None:
+        raise loc.error((), key, f"missing table [{key}]")
+    return table
 
 
 def no_unknown_keys(loc: Locator, table: tuple[str, ...], data: dict, known: set[str]) -> None:

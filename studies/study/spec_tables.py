@@ -292,11 +292,16 @@ def reduced(loc: Locator, table: dict | None, grid: tuple[float, ...]) -> dict[s
     if steps < 1:
         raise loc.error(t, "steps", f"must be ≥ 1, got {steps}")
     return {
-        "reduced_speeds": tuple(sorted(min(grid, key=lambda s, v=v: abs(s - v)) for v in raw)),
+        "reduced_speeds": tuple(sorted(_nearest(grid, v) for v in raw)),
         "reduced_steps": steps,
         "reduced_n_grid": _reduced_optimizer_value(loc, t, table, "n_grid"),
         "reduced_grid_refinements": _reduced_optimizer_value(loc, t, table, "grid_refinements"),
     }
+
+
+def _nearest(grid: tuple[float, ...], value: float) -> float:
+    """The speed of ``grid`` nearest ``value``."""
+    return min(grid, key=lambda s: abs(s - value))
 
 
 def _reduced_optimizer_value(loc: Locator, where: tuple, table: dict, key: str) -> int | None:

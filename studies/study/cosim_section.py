@@ -1,0 +1,194 @@
+"""report.md's co-simulation section: each best optimum walked, beside the criterion that estimates its energy per
+metre; why a walk stopped (:mod:`cosim.diagnosis`), and why its energy differs from the criterion where it does."""
+
+from __future__ import annotations
+
+import math
+
+import pandas as pd
+
+from cosim.actuators import JOINT_KIND
+from cosim.diagnosis import STOP_WINDOW, TorqueShortfall
+
+from .markdown import fmt, fmt_count
+from .spec_types import StudySpec
+from .store import UnitRecord, UnitStatus
+
+#: A walk whose energy per metre differs from its criterion by more than this (%) is explained in the report.
+COSIM_DISAGREEMENT_PCT = 10.0
+
+
+def _stop_diagnosis(spec: StudySpec, row) -> str:
+    """``"; largest actuator torque error …; with the ideal actuator at every joint: …"`` for a stopped walk's report
+    line (:mod:`cosim.diagnosis`), empty where the walk has neither."""
+    assert spec.cosim is not None
+    text = ""
+    if isinstance(row.cosim_shortfall_joint, str) and row.cosim_shortfall_joint:
+        shortfall = TorqueShortfall(
+            row.cosim_shortfall_joint,
+            spec.cosim.actuator_spec().name_for(JOINT_KIND[row.cosim_shortfall_joint]),
+            row.cosim_shortfall_t_s,
+            row.cosim_shortfall_demand_Nm,
+            row.cosim_shortfall_delivered_Nm,
+            row.cosim_shortfall_unmet_J,
+            STOP_WINDOW,
+        )
+        text += f"; {shortfall.describe()}"
+    if isinstance(row.cosim_ideal_status, str) and row.cosim_ideal_status:
+        said = row.cosim_ideal_status
+        if said != UnitStatus.COMPLETED:
+            said += f" ({row.cosim_ideal_reason})"
+        text += f"; with the ideal actuator at every joint: {said}"
+    return text
+
+
+def cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord]) -> list[str]:
+    """report.md: each best optimum walked with the study's actuator, beside the criterion it estimates."""
+    assert spec.cosim is not None
+    lines = [
+        "",
+        f"## Co-simulation ({spec.cosim.label}, {spec.cosim.steps} steps, h = {spec.cosim.h:g} s)",
+        "",
+        "Each (case, speed)'s best optimum walked by the Exudyn biped with one actuator per physical joint. "
+        "E/m: measured electrical energy per metre; last step: the same over the walk's last step alone (its "
+        "steady state once the start has settled, e.g. once an IEHA accumulator has filled); the criterion is "
+        "the optimiser's estimate of the same quantity; Δ = 100 (E/m − criterion) / criterion. E/m is given for "
+        "completed walks only (the table's cosim columns keep what a stopped walk measured).",
+        "",
+        "| case | v (m/s) | walk | steps | E/m (J/m) | last step (J/m) | criterion | value (J/m) | Δ (%) "
+        "| tracking (rad) | balance |",
+        "|---|---:|---|---:|---:|---:|---|---:|---:|---:|---:|",
+    ]
+    for row in table.itertuples(index=False):
+        lines.append(
+            f"| {row.case} | {row.speed:g} | {row.cosim_status} | {fmt_count(row.cosim_steps)} | "
+            f"{fmt(row.cosim_energy_per_metre if row.cosim_status == UnitStatus.COMPLETED else math.nan)} | "
+            f"{fmt(row.cosim_last_step_energy_per_metre if row.cosim_status == UnitStatus.COMPLETED else math.nan)} | "
+            f"{row.cosim_criterion} | {fmt(row.cosim_criterion_value)} | "
+            f"{fmt(row.cosim_vs_criterion_pct, 1)} | {fmt(row.cosim_tracking_error_max_rad)} | "
+            f"{fmt(row.cosim_balance_residual)} |"
+        )
+    slid = table[table["cosim_E_friction_J"].fillna(0.0) != 0.0]
+    if len(slid):
+        lines += [
+            "",
+            f"A rear toe or heel slid on the ground in {len(slid)} walks (`CoSimSettings.rear_toe_sliding`): a held "
+            "toe or heel whose reaction left the friction cone (or that the ground could neither hold nor let go) "
+            "slides with Coulomb friction until it stops or lets go. Its friction "
+            f"loss (column `cosim_E_friction_J`) is at most {fmt(slid['cosim_E_friction_J'].max())} J, against "
+            f"{fmt(slid['cosim_E_el_J'].min())} J and more of electrical energy in those walks.",
+        ]
+    lines += _stopped_lines(spec, table)
+    by_key = {(w.key.case, w.key.speed): w for w in walks}
+    far = table[table["cosim_vs_criterion_pct"].abs() > COSIM_DISAGREEMENT_PCT]
+    if len(far):
+        lines += ["", f"Where the walk and the criterion differ by more than {COSIM_DISAGREEMENT_PCT:g} %:", ""]
+        for r in far.itertuples(index=False):
+            lines.append(f"- {r.case} at {r.speed:g} m/s: {_disagreement(r, by_key.get((r.case, r.speed)))}")
+    return lines
+
+
+def _stopped_lines(spec: StudySpec, table: pd.DataFrame) -> list[str]:
+    """The walks that did not complete, each with its stop's diagnosis, and how many of them the ideal actuators
+    complete."""
+    assert spec.cosim is not None
+    stopped = table[table["cosim_status"] != UnitStatus.COMPLETED]
+    if not len(stopped):
+        return []
+    lines = ["", "Walks that did not complete:", ""]
+    lines += [
+        f"- {r.case} at {r.speed:g} m/s: {r.cosim_status}: {r.cosim_reason}{_stop_diagnosis(spec, r)}"
+        for r in stopped.itertuples(index=False)
+    ]
+    compared = stopped[stopped["cosim_ideal_status"].fillna("") != ""]
+    if len(compared):
+        ideal_ok = int((compared["cosim_ideal_status"] == UnitStatus.COMPLETED).sum())
+        rest = len(compared) - ideal_ok
+        text = (
+            f"Of the {len(compared)} walks that stopped with an actuator FMU at some joint, {ideal_ok} "
+            f"complete {spec.cosim.steps} steps with the ideal actuator (torque = demand) at every joint: those "
+            "stops are the actuators', whose largest torque error before the stop is given above "
+            "(`cosim.diagnosis`)."
+        )
+        if rest:
+            text += (
+                f" The other {rest} stop{'s' if rest == 1 else ''} with ideal actuators too: there the gait or "
+                "the co-simulation is the cause."
+            )
+        lines += ["", text]
+    return lines
+
+
+#: A walk that spends more than its criterion: the measured parts the criterion does not count, largest first,
+#: are named as the reason when the largest, or the two largest together, make up this share of the excess ...
+EXCESS_EXPLAINED = 0.8
+#: ... or the largest alone makes up this share.
+EXCESS_DOMINANT = 0.5
+
+
+def _excess_parts(row, gap: float) -> list[str]:
+    """The parts of a walk's excess over its criterion (``gap`` > 0, J) that the criterion does not count: the
+    actuators' losses and the energy still in the IEHA accumulators at the end (charged from E_el, not yet
+    re-used). The largest if it makes up :data:`EXCESS_EXPLAINED` of the gap, else the two largest if together
+    they do, else the largest if it makes up :data:`EXCESS_DOMINANT`; else none."""
+    parts = {
+        "actuator losses the criterion does not count": row.cosim_E_loss_J,
+        "energy charged into the IEHA accumulators and still there at the end (bought with E_el, not yet re-used)": (
+            row.cosim_E_stored_delta_J
+        ),
+    }
+    ranked = sorted(((v, k) for k, v in parts.items() if math.isfinite(v) and v > 0.0), reverse=True)
+    if not ranked:
+        return []
+    (top, top_name), rest = ranked[0], ranked[1:]
+    if top >= EXCESS_EXPLAINED * gap:
+        return [top_name]
+    if rest and top + rest[0][0] >= EXCESS_EXPLAINED * gap:
+        return [top_name, rest[0][1]]
+    return [top_name] if top >= EXCESS_DOMINANT * gap else []
+
+
+def _disagreement(row, walk: UnitRecord | None) -> str:
+    """The reason found for a walk's energy differing from its criterion: the measured parts, per metre."""
+    dist = row.cosim_distance_m
+    gap = (row.cosim_energy_per_metre - row.cosim_criterion_value) * dist
+    parts = {"actuator losses": row.cosim_E_loss_J, "impacts": row.cosim_E_impact_J}
+    if row.cosim_E_spring_switch_J:  # energy no actuator supplied: the support-leg spring engaged deflected
+        parts["spring engagement at the leg exchanges"] = row.cosim_E_spring_switch_J
+    stored = row.cosim_E_stored_delta_J
+    if math.isfinite(stored) and abs(stored) > 1e-3 * max(abs(row.cosim_E_el_J), 1e-9):
+        # E_el counts what charged the IEHA accumulators; what is still in them at the end was bought, not spent
+        parts["left in the accumulators (ΔE_stored)"] = stored
+    losses: dict[str, float] = {}
+    if walk is not None and (walk.path / "energy_joints.csv").is_file():
+        joints = pd.read_csv(walk.path / "energy_joints.csv")
+        losses = {c.removeprefix("E_loss_"): float(joints[c].sum()) for c in joints.columns if c.startswith("E_loss_")}
+        parts["positive work W+"] = float(joints["W_pos"].sum())
+        parts["braking work |W−|"] = -float(joints["W_neg"].sum())
+    text = f"{row.cosim_vs_criterion_pct:+.1f} %, Δ = {gap / dist:+.3g} J/m. Measured per metre: "
+    text += ", ".join(f"{k} {v / dist:.3g}" for k, v in parts.items() if math.isfinite(v))
+    if losses:
+        top = sorted(losses.items(), key=lambda kv: -abs(kv[1]))[:3]
+        text += " (losses: " + ", ".join(f"{k} {v / dist:.3g}" for k, v in top) + ")"
+    if math.isfinite(row.cosim_tracking_error_max_rad) and row.cosim_tracking_error_max_rad > 1e-2:
+        text += f"; tracking effort: the joints left the plan by up to {row.cosim_tracking_error_max_rad:.3g} rad"
+    if math.isfinite(row.cosim_E_unmet_J) and row.cosim_E_unmet_J > 0:
+        text += f"; {row.cosim_E_unmet_J / dist:.3g} J/m demanded but not delivered (power limit)"
+    spring = row.cosim_E_spring_switch_J if math.isfinite(row.cosim_E_spring_switch_J) else 0.0
+    if gap < 0 and spring >= 0.5 * -gap:
+        text += (
+            ". Reason: the spring engaged deflected at every leg exchange gives energy no actuator supplies "
+            "(E_spring_switch), which the criterion does not see"
+        )
+    elif gap > 0 and (explained := _excess_parts(row, gap)):
+        text += ". Reason: " + " and ".join(explained)
+    elif gap > 0 and math.isfinite(row.cosim_tracking_error_max_rad) and row.cosim_tracking_error_max_rad > 1e-2:
+        text += ". Reason: tracking effort"
+    elif gap < 0 and parts.get("braking work |W−|", 0.0) >= 0.5 * -gap:
+        text += (
+            ". Reason: the criterion counts braking work as spent (C_E = ∫ Σ |Γ θ̇| dt / d, (4.15)); the drive draws"
+            " little or no electrical energy while it brakes (its chopper burns, or regeneration returns, that work)"
+        )
+    else:
+        text += ". Reason: impacts and the difference of the walked gait from the plan"
+    return text + "."

@@ -1,0 +1,69 @@
+"""The manifest of a study's output directory (``manifest.json``): the study file's text, the stored units that make
+up the study as last run, how that run went and its nesting closure. ``hydroid study report DIR`` rebuilds the
+report from it alone."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from multibody.errors import StoreError
+
+from .outputs import MANIFEST, write_text
+from .spec import load_study
+from .spec_types import StudySpec
+from .store import ResultStore, UnitRecord, read_json
+
+
+def write_manifest(
+    spec: StudySpec, out: Path, records: list[UnitRecord], run: dict | None = None, closure: dict | None = None
+) -> Path:
+    """Record which stored units make up the study as last run (``report DIR`` reads it), how the
+    last run went (``run``: workers, wall time, units computed and reused) and its nesting closure
+    (``closure``: :attr:`studies.study.runner.RunSummary.closure`). A run that reused every unit keeps the record of
+    the run that computed them."""
+    previous = read_json(out / MANIFEST).get("run", {}) if (out / MANIFEST).is_file() else {}
+    if run is not None and not run.get("computed") and previous.get("computed"):
+        run = {**previous, "later_runs_reused_everything": True}
+    data = {
+        "study": spec.name,
+        "study_file": str(spec.path.resolve()),
+        "study_text": spec.path.read_text(encoding="utf-8"),
+        "variant": spec.variant,
+        "units": [str(r.path.relative_to(out)) for r in records],
+        "run": run or {},
+        "nesting_closure": closure,
+    }
+    return write_text(out / MANIFEST, json.dumps(data, indent=2))
+
+
+def read_manifest(out: Path) -> tuple[StudySpec, list[UnitRecord]]:
+    """The study and its unit records from ``out/manifest.json`` (its study text is written to ``out/study.toml`` and
+    read from there); a :class:`~multibody.errors.StoreError` when the manifest or a unit it lists is missing."""
+    path = out / MANIFEST
+    if not path.is_file():
+        raise StoreError(f"{out}: no {MANIFEST}; run `hydroid study run FILE --out {out}` first")
+    data = read_json(path)
+    try:
+        study_text, units, variant = data["study_text"], data["units"], data.get("variant", "full")
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise StoreError(f"{path}: not a study manifest ({type(exc).__name__}: {exc})") from exc
+    spec = load_study(write_text(out / "study.toml", study_text))
+    if variant == "reduced":
+        spec = spec.reduced()
+    store = ResultStore(out)
+    records = []
+    for rel in units:
+        rec = store._read(out / rel)
+        if rec is None:
+            raise StoreError(f"{out / rel}: unit listed in {MANIFEST} is missing from the store")
+        records.append(rec)
+    return spec, records
+
+
+def read_closure(out: Path) -> dict | None:
+    """The nesting closure of the study's last run, from its manifest (None: not recorded, or turned off)."""
+    path = out / MANIFEST
+    if not path.is_file():
+        return None
+    return read_json(path).get("nesting_closure")
