@@ -32,7 +32,7 @@ import pandas as pd
 from .spec import CaseSpec, StudySpec
 
 #: Relative margin of a nested comparison: above SLSQP's stopping tolerance (the same optimum reached from two
-#: starts agrees to 1e-8 relative, tests/test_study.py, case start).
+#: starts agrees to 1e-8 relative, tests/test_study_nesting.py, the case start).
 NESTING_TOLERANCE = 1e-6
 
 #: Row statuses without an optimum that a contained case's optimum shows wrong (a feasible point exists).
