@@ -123,7 +123,28 @@ class KSweepSpec:
 
 @dataclass(frozen=True)
 class StudySpec:
-    """A validated study file (the keys are documented in :mod:`studies.study.spec`)."""
+    """A validated study file (its keys are documented in :mod:`studies.study.spec`).
+
+    Attributes:
+        path: the study file (the report names it; the manifest keeps its text).
+        name: names the results store (``units/<name>``) and the report.
+        gait, objective: the study's, for the cases that do not set their own.
+        reference: the label of the case savings are computed against, at the same speed.
+        saving_criterion: the criterion of the savings (``"objective"``: each case's own).
+        starts, seed: each (case, speed)'s search: its starts and the seed of its design and hops.
+        warm_start, warm_start_down: one more start at each speed from the previous / the next speed's best optimum.
+        speeds: the speed grid (m/s), ascending.
+        cases: the cases by label, in file order.
+        optimizer: OptimizerSettings fields set by ``[optimizer]`` (the others keep the optimiser's defaults).
+        cosim, k_sweep: ``[cosim]`` and ``[k_sweep]``, None when absent.
+        stick_speed: the speed of the gait figures (None: the middle speed with an optimum).
+        title: the report's heading after the study's name.
+        reduced_speeds, reduced_steps, reduced_n_grid, reduced_grid_refinements: ``[reduced]`` (:meth:`reduced`);
+            ``reduced_speeds`` None: no reduced variant.
+        variant: ``"full"``, or ``"reduced"`` for the variant :meth:`reduced` returns.
+        nesting_closure: re-seed every case from the other cases' optima until the nesting holds (on by default: a
+            case dearer than a case it contains has a local optimum).
+    """
 
     path: Path
     name: str
