@@ -7,12 +7,13 @@ import math
 
 import pandas as pd
 
+from cosim import WalkStatus
 from cosim.actuators import JOINT_KIND
 from cosim.diagnosis import STOP_WINDOW, TorqueShortfall
 
 from .markdown import fmt, fmt_count
 from .spec_types import StudySpec
-from .store import UnitRecord, UnitStatus
+from .store import UnitRecord
 
 #: A walk whose energy per metre differs from its criterion by more than this (%) is explained in the report.
 COSIM_DISAGREEMENT_PCT = 10.0
@@ -36,7 +37,7 @@ def _stop_diagnosis(spec: StudySpec, row) -> str:
         text += f"; {shortfall.describe()}"
     if isinstance(row.cosim_ideal_status, str) and row.cosim_ideal_status:
         said = row.cosim_ideal_status
-        if said != UnitStatus.COMPLETED:
+        if said != WalkStatus.COMPLETED:
             said += f" ({row.cosim_ideal_reason})"
         text += f"; with the ideal actuator at every joint: {said}"
     return text
@@ -62,8 +63,8 @@ def cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord])
     for row in table.itertuples(index=False):
         lines.append(
             f"| {row.case} | {row.speed:g} | {row.cosim_status} | {fmt_count(row.cosim_steps)} | "
-            f"{fmt(row.cosim_energy_per_metre if row.cosim_status == UnitStatus.COMPLETED else math.nan)} | "
-            f"{fmt(row.cosim_last_step_energy_per_metre if row.cosim_status == UnitStatus.COMPLETED else math.nan)} | "
+            f"{fmt(row.cosim_energy_per_metre if row.cosim_status == WalkStatus.COMPLETED else math.nan)} | "
+            f"{fmt(row.cosim_last_step_energy_per_metre if row.cosim_status == WalkStatus.COMPLETED else math.nan)} | "
             f"{row.cosim_criterion} | {fmt(row.cosim_criterion_value)} | "
             f"{fmt(row.cosim_vs_criterion_pct, 1)} | {fmt(row.cosim_tracking_error_max_rad)} | "
             f"{fmt(row.cosim_balance_residual)} |"
@@ -92,7 +93,7 @@ def _stopped_lines(spec: StudySpec, table: pd.DataFrame) -> list[str]:
     """The walks that did not complete, each with its stop's diagnosis, and how many of them the ideal actuators
     complete."""
     assert spec.cosim is not None
-    stopped = table[table["cosim_status"] != UnitStatus.COMPLETED]
+    stopped = table[table["cosim_status"] != WalkStatus.COMPLETED]
     if not len(stopped):
         return []
     lines = ["", "Walks that did not complete:", ""]
@@ -102,7 +103,7 @@ def _stopped_lines(spec: StudySpec, table: pd.DataFrame) -> list[str]:
     ]
     compared = stopped[stopped["cosim_ideal_status"].fillna("") != ""]
     if len(compared):
-        ideal_ok = int((compared["cosim_ideal_status"] == UnitStatus.COMPLETED).sum())
+        ideal_ok = int((compared["cosim_ideal_status"] == WalkStatus.COMPLETED).sum())
         rest = len(compared) - ideal_ok
         text = (
             f"Of the {len(compared)} walks that stopped with an actuator FMU at some joint, {ideal_ok} "

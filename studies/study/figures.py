@@ -11,13 +11,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cosim import WalkStatus
 from studies.gait.criteria import criterion, objective_names
 from studies.gait.result import GaitResult
 
 from .columns import saving_label
 from .outputs import FIGURES
 from .spec_types import StudySpec
-from .store import COSIM_START, UnitRecord, UnitStatus
+from .store import COSIM_START, UnitRecord
 
 #: Figure files (PNG) every report has; per-case stick, joint and reaction figures are added.
 FIGURE_FILES: tuple[str, ...] = ("criterion_vs_speed.png", "saving_vs_speed.png", "step_vs_speed.png")
@@ -166,7 +167,7 @@ def _walk_tables(spec: StudySpec, records, speed: float | None) -> dict[str, pd.
     """The per-joint × working-mode tables of the completed walks at ``speed``, by case."""
     out = {}
     for r in records:
-        if r.key.start != COSIM_START or r.status != UnitStatus.COMPLETED or speed is None:
+        if r.key.start != COSIM_START or r.status != WalkStatus.COMPLETED or speed is None:
             continue
         if not math.isclose(r.key.speed, speed):
             continue

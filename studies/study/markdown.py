@@ -7,10 +7,13 @@ import math
 
 import pandas as pd
 
+from cosim import WalkStatus
+from studies.gait.result import GaitStatus
+
 from .columns import saving_column, saving_label
 from .outputs import TABLE_CSV, TABLE_PARQUET, UNITS_CSV
 from .spec_types import StudySpec
-from .store import COSIM_START, GAIT_STATUSES, UnitRecord, UnitStatus
+from .store import COSIM_START, GAIT_STATUSES, UnitRecord
 
 
 def fmt(value: object, digits: int = 3) -> str:
@@ -47,7 +50,7 @@ def overview(spec: StudySpec, table: pd.DataFrame, records: list[UnitRecord], cl
         search_line(spec, closure),
         "",
         f"{len(opt)} optimisation units, {sum(r.status in GAIT_STATUSES for r in opt)} found a gait"
-        + (f"; {len(walks)} walks, {sum(r.status == UnitStatus.COMPLETED for r in walks)} completed" if walks else "")
+        + (f"; {len(walks)} walks, {sum(r.status == WalkStatus.COMPLETED for r in walks)} completed" if walks else "")
         + ". "
         f"Full table: `{TABLE_CSV}` / `{TABLE_PARQUET}`; every unit: `{UNITS_CSV}`.",
         "",
@@ -60,7 +63,7 @@ def overview(spec: StudySpec, table: pd.DataFrame, records: list[UnitRecord], cl
             f"| {row.case} | {row.speed:g} | {row.status} | {row.objective} | {fmt(getattr(row, crit_column))} | "
             f"{fmt(row.saving_pct, 1)} | {fmt(row.d)} | {fmt(row.T)} | {fmt(row.beta_deg, 2)} | {fmt(row.K, 1)} |"
         )
-    failed = table[table["status"] != UnitStatus.OPTIMAL]
+    failed = table[table["status"] != GaitStatus.OPTIMAL]
     if len(failed):
         lines += ["", "Not optimal:", ""]
         lines += [f"- {r.case} at {r.speed:g} m/s: {r.status}: {r.reason}" for r in failed.itertuples(index=False)]
@@ -99,7 +102,7 @@ def search_line(spec: StudySpec, closure: dict | None) -> str:
 
 def certainty_section(table: pd.DataFrame) -> list[str]:
     """How sure each optimum is: how many local solves reached it, and the rows found by one solve only."""
-    ok = table[(table["status"] == UnitStatus.OPTIMAL) & table["best_reached"].notna()]
+    ok = table[(table["status"] == GaitStatus.OPTIMAL) & table["best_reached"].notna()]
     if not len(ok):
         return []
     once = ok[ok["best_reached"] <= 1]
@@ -145,6 +148,6 @@ def nesting_section(table: pd.DataFrame) -> list[str]:
     ]
     for r in beaten.itertuples(index=False):
         others = ", ".join(f"{c} {fmt(value[(c, r.speed)])}" for c in r.beaten_by_nested.split(", "))
-        own = fmt(r.objective_value) if r.status == UnitStatus.OPTIMAL else f"{r.status}, no optimum"
+        own = fmt(r.objective_value) if r.status == GaitStatus.OPTIMAL else f"{r.status}, no optimum"
         lines.append(f"- {r.case} at {r.speed:g} m/s: {own} ({r.objective}), above {others}")
     return lines

@@ -42,6 +42,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cosim import WalkStatus
+
 from .executors import AffinityLanes, DaskExecutor, LocalExecutor, Progress
 from .payloads import (
     COSIM_FORMAT,
@@ -166,7 +168,7 @@ class _SkippedError(ValueError):
 def _succeeded(record: UnitRecord) -> bool:
     """An optimisation that found a gait, or a walk that completed."""
     if record.key.start == COSIM_START:
-        return record.status == UnitStatus.COMPLETED
+        return record.status == WalkStatus.COMPLETED
     return record.status in GAIT_STATUSES
 
 

@@ -41,19 +41,13 @@ RESEED_START = -5
 
 
 class UnitStatus(StrEnum):
-    """The ``status`` of a stored unit. A ``str``, so ``unit.json`` keeps the plain names and a status read back from
-    it compares equal to its member.
+    """The statuses the runner gives a unit itself. A ``str``, so ``unit.json`` keeps the plain names and a status
+    read back from it compares equal to its member.
 
-    An optimisation ends with the optimiser's status (:data:`studies.gait.result.STATUSES`); a walk with the
-    co-simulation's (``completed``, or how it stopped); the runner adds ``error``, ``skipped`` and ``not_walked``.
+    A unit's status is otherwise its outcome's: an optimisation's is the optimiser's
+    (:class:`studies.gait.result.GaitStatus`), a walk's the co-simulation's (:class:`cosim.WalkStatus`).
     """
 
-    OPTIMAL = "optimal"
-    CUT_SHORT = "cut_short"
-    INFEASIBLE = "infeasible"
-    NOT_CONVERGED = "not_converged"
-    #: A walk that made every step.
-    COMPLETED = "completed"
     #: The unit raised (in the worker, or while its inputs were resolved); retried on the next run.
     ERROR = "error"
     #: A unit from a given point without that point (no optimum at the neighbouring speed or in the source case).

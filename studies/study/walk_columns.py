@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import math
 
+from cosim import WalkStatus
 from cosim.diagnosis import IDEAL_WALK
 from cosim.energy import balance_failure
 from studies.gait.criteria import criterion
 
 from .columns import COSIM_COLUMNS, MISSING, RECHECK_FAILED
-from .store import UnitRecord, UnitStatus
+from .store import UnitRecord
 
 
 def walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
@@ -34,7 +35,7 @@ def walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
         out["cosim_status"] = MISSING
         return out
     out["cosim_status"] = walk.status
-    if walk.status != UnitStatus.COMPLETED:
+    if walk.status != WalkStatus.COMPLETED:
         out["cosim_reason"] = (walk.reason or "").splitlines()[0] if walk.reason else ""
     summary = walk.cosim_summary()
     if summary is None:
@@ -71,13 +72,13 @@ def walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
             cosim_shortfall_unmet_J=float(shortfall["unmet_J"]),
         )
     if ideal := summary.get(IDEAL_WALK):
-        said = "" if ideal["status"] == UnitStatus.COMPLETED else (ideal.get("reason") or "")
+        said = "" if ideal["status"] == WalkStatus.COMPLETED else (ideal.get("reason") or "")
         out.update(cosim_ideal_status=ideal["status"], cosim_ideal_reason=said)
-    if walk.status == UnitStatus.COMPLETED and (problem := balance_failure(summary)):
+    if walk.status == WalkStatus.COMPLETED and (problem := balance_failure(summary)):
         # the co-simulation's physics check: a walk whose balances do not close is not reported
         out.update(cosim_status=RECHECK_FAILED, cosim_reason=problem)
         return out
     ref = out["cosim_criterion_value"]
-    if walk.status == UnitStatus.COMPLETED and isinstance(ref, float) and math.isfinite(ref) and ref != 0:
+    if walk.status == WalkStatus.COMPLETED and isinstance(ref, float) and math.isfinite(ref) and ref != 0:
         out["cosim_vs_criterion_pct"] = 100.0 * (out["cosim_energy_per_metre"] - ref) / ref
     return out
