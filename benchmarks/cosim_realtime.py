@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import platform
 import time
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +32,6 @@ def main() -> None:
     args = parser.parse_args()
 
     from cosim import ActuatorSpec, CoSimSettings, ReferenceGait, run_cosim
-    from multibody.exudyn_simulation import WalkSettings, simulate_walk
     from studies.gait.cases import CaseOptions
     from studies.gait.optimize import OptimizerSettings, optimize_gait
 
@@ -73,7 +73,19 @@ def main() -> None:
             f"{rows[name][3]:7.2f} {rows[name][4]:8.1f} {loop:13.1f}"
         )
 
-    # The plant alone: simulate_walk with a torque law that only looks up the tabulated feed-forward.
+    _plant_alone(ref, args.repeat, args.steps)
+    ideal = rows["ideal"][4]
+    for name in ("electric", "ieha"):
+        print(
+            f"FMU coupling cost per step, {name}: {rows[name][4] / ideal:.2f}× the ideal actuator "
+            f"(walk loop alone: {rows[name][5] / rows['ideal'][5]:.2f}×)"
+        )
+
+
+def _plant_alone(ref: Any, repeat: int, steps: int) -> None:
+    """The plant alone: simulate_walk with a torque law that only looks up the tabulated feed-forward."""
+    from multibody.exudyn_simulation import WalkSettings, simulate_walk
+
     h = 1e-3
     tau = np.arange(int(ref.step_time / h) + 50) * h
     table = ref.feed_forward(tau + h)
@@ -89,13 +101,13 @@ def main() -> None:
             return table[min(round((t - self.t0) / h), len(table) - 1)]
 
     best_wall, sim = np.inf, 0.0
-    for _ in range(args.repeat):
+    for _ in range(repeat):
         start = time.perf_counter()
         walk = simulate_walk(
             ref.q[0],
             ref.dq[0],
             Law(),
-            WalkSettings(n_steps=args.steps, sampling="step", check_contacts=False, flat_landing_tolerance=0.5),
+            WalkSettings(n_steps=steps, sampling="step", check_contacts=False, flat_landing_tolerance=0.5),
         )
         wall = time.perf_counter() - start
         if wall < best_wall:
@@ -104,12 +116,6 @@ def main() -> None:
         f"{'Exudyn walk alone':<22} {walk.status:<10} {sim:7.3f} {best_wall:7.3f} {sim / best_wall:7.2f} "
         f"{1e6 * best_wall / n:8.1f}"
     )
-    ideal = rows["ideal"][4]
-    for name in ("electric", "ieha"):
-        print(
-            f"FMU coupling cost per step, {name}: {rows[name][4] / ideal:.2f}× the ideal actuator "
-            f"(walk loop alone: {rows[name][5] / rows['ideal'][5]:.2f}×)"
-        )
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ Whole robot (:func:`robot_balance`): the change of mechanical energy E = T + V_g
 impacts (3.35). The work uses the torque Exudyn's trapezoidal rule actually applied: a torque held
 over step k acts as (Γ_k−1 + Γ_k)/2, except on the first step of a phase and on the located last step,
 which start from freshly computed accelerations (:class:`cosim.master.Controller`). With the look-ahead
-coupling's interface damper (:mod:`cosim.master`, "Interface damping") the torque that acted is Γ + c (ω_k − θ̇)
+coupling's interface damper (:mod:`cosim.interface_damping`) the torque that acted is Γ + c (ω_k − θ̇)
 (:func:`applied_torque`); the FMUs' own E_mech integrate the rate they were given over each step (held; with the
 step-mean torque the rate predicted for the time it acts, :mod:`cosim.master`), and the difference per joint is the
 coupling residual (:func:`coupling_table`).
@@ -210,6 +210,21 @@ def coupling_table(timeseries: pd.DataFrame, log: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _impact_terms(events: pd.DataFrame, t_last: float, phase: np.ndarray) -> tuple[float, float]:
+    """The kinetic energy the impacts took and the energy their levelling changed, up to the walk's last sample."""
+    if not len(events):
+        return 0.0, 0.0
+    done = events[events["t"] <= t_last + 1e-12]
+    # The impacts at the very end count only if the walk recorded their post-impact row: a walk that ends at its
+    # last touchdown has not, and there may be two (a flat touchdown whose old stance toe the ground catches).
+    at_end = (done["t"] >= t_last - 1e-12).to_numpy()
+    if at_end.any() and phase[-1] == phase[-2]:
+        done = done[~at_end]
+    loss = float((done["ke_minus"] - done["ke_plus"]).sum())
+    levelling = float(done["E_level"].sum()) if "E_level" in done else 0.0
+    return loss, levelling
+
+
 def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, float]:
     """Whole-robot balance: ΔE = W_act − E_impact + residual (module docstring).
 
@@ -218,17 +233,11 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
             ``Gamma_i``, ``E_robot``).
         events: the impacts (``t``, ``ke_minus``, ``ke_plus``); only those up to the last sample count.
 
-    Springs whose stiffness differs between the stance and swing roles (case B1: a spring on the support leg only,
-    engaged through single support) change the stored energy (3.23) at every leg exchange: the spring that leaves
-    the stance role is released with its deflection, the one that takes it is engaged at the new stance joint's
-    angle. No actuator supplies that energy; it is ``E_spring_switch`` = Σ over the exchanges of
-    V_springs(after) − V_springs(before), from the ``E_springs`` column, and the balance reads
-    ΔE = W_act − E_impact + E_spring_switch + residual. A rear toe that slides on the ground
-    (``CoSimSettings.rear_toe_sliding``) loses its friction work, ``W_friction`` (≤ 0, the samples' cumulative
-    ``W_friction`` column): ΔE = W_act − E_impact + E_spring_switch + W_friction + residual. A touchdown found
-    within the tangential height (gait 1's zero-velocity landing, gait 3's heel strike) is put on the ground
-    before its impact; the energy that levelling changes is the events' ``E_level``, summed as ``E_levelling``:
-    ΔE = W_act − E_impact + E_spring_switch + W_friction + E_levelling + residual.
+    ΔE = W_act − E_impact + E_spring_switch + W_friction + E_levelling + residual, where E_spring_switch is what
+    a support-leg spring (case B1) gains at the leg exchanges, engaged deflected on the new stance joint (3.23;
+    no actuator supplies it; the jumps of ``E_springs``), W_friction ≤ 0 a sliding rear toe's work
+    (``CoSimSettings.rear_toe_sliding``), and E_levelling the energy that putting a tangential touchdown on the
+    ground changes (the events' ``E_level``).
 
     Returns:
         ``dE_robot``, ``W_actuators``, ``W_pos``, ``W_neg``, ``E_impact_loss``, ``E_spring_switch``, ``W_friction``,
@@ -253,17 +262,7 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
     phase = timeseries["phase"].to_numpy()
     same = phase[1:] == phase[:-1]
     work = applied_torque(timeseries) * np.diff(theta, axis=0) * same[:, None]
-    t_last = float(timeseries["t"].iloc[-1])
-    loss = levelling = 0.0
-    if len(events):
-        done = events[events["t"] <= t_last + 1e-12]
-        # The impacts at the very end count only if the walk recorded their post-impact row: a walk that ends at its
-        # last touchdown has not, and there may be two (a flat touchdown whose old stance toe the ground catches).
-        at_end = (done["t"] >= t_last - 1e-12).to_numpy()
-        if at_end.any() and phase[-1] == phase[-2]:
-            done = done[~at_end]
-        loss = float((done["ke_minus"] - done["ke_plus"]).sum())
-        levelling = float(done["E_level"].sum()) if "E_level" in done else 0.0
+    loss, levelling = _impact_terms(events, float(timeseries["t"].iloc[-1]), phase)
     energy = timeseries["E_robot"].to_numpy(dtype=float)
     d_e = float(energy[-1] - energy[0])
     w = float(work.sum())

@@ -7,7 +7,7 @@ over the coming step, c_j = −∂τ/∂ω, is measured on copies of its state (
 
     τ_applied(ω) = τ_fmu + c_j (ω_k − ω),
 
-the tree's joint D-control with velocity offset ω_k (``multibody.exudyn_model._PhaseRun.set_damping``): zero at the
+the tree's joint D-control with velocity offset ω_k (``multibody.exudyn_phase._PhaseRun.set_damping``): zero at the
 step's start and in the implicit solver's Jacobian, so the loop is stable for any c h / J. A joint whose held coupling
 is stable, h c_j ≤ MAX_DAMPING_STEP · J_j (J_j = diag M_θ, the margin of the PD gains), keeps c_j = 0
 (:func:`applied_damping`); c_j < 0 is never applied. The FMU is not told of the correction. The robot balance uses the

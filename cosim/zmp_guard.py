@@ -31,7 +31,7 @@ parallel springs spare it (3.21), (3.24). With the stance knee locked (chapter 7
 and Γ2 is the lock's reaction: the map is taken on the 5 free accelerations and without the knee row.
 The guard acts on the demand; with the look-ahead coupling the master also applies it to the torques the actuators
 deliver over the step and corrects the stance ankle's demand for what its drive misses
-(``cosim.master._Law.guard_delivered``); the margin covers what is left.
+(``cosim.guard_hook.guard_delivered``); the margin covers what is left.
 """
 
 from __future__ import annotations

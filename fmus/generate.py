@@ -233,7 +233,40 @@ def _fmt(value: float | int) -> str:
     return repr(int(value)) if isinstance(value, bool | int) else repr(float(value))
 
 
+def _scalar_variable(i: int, v: Var, index: dict[str, int]) -> list[str]:
+    """The ``<ScalarVariable>`` element of variable ``v`` (value reference ``i``; ``index``: 1-based, by name)."""
+    attrs = [
+        f'name="{v.name}"',
+        f'valueReference="{i}"',
+        f"description={quoteattr(v.description)}",
+        f'causality="{v.causality}"',
+        f'variability="{v.variability}"',
+    ]
+    if v.initial:
+        attrs.append(f'initial="{v.initial}"')
+    inner = []
+    if v.unit:
+        inner.append(f'unit="{v.unit}"')
+    if v.min is not None:
+        inner.append(f'min="{_fmt(v.min)}"')
+    if v.max is not None:
+        inner.append(f'max="{_fmt(v.max)}"')
+    if v.nominal is not None:
+        inner.append(f'nominal="{_fmt(float(v.nominal))}"')
+    if v.start is not None:
+        inner.append(f'start="{_fmt(v.start)}"')
+    if v.is_derivative_of:
+        inner.append(f'derivative="{index[v.is_derivative_of]}"')
+    return [
+        f"    <!-- index {i + 1} -->",
+        f"    <ScalarVariable {' '.join(attrs)}>",
+        f"      <{v.type} {' '.join(inner)}/>",
+        "    </ScalarVariable>",
+    ]
+
+
 def model_description(model: dict, variables: list[Var], sources: list[str]) -> str:
+    """The FMI 2.0 ``modelDescription.xml`` of the table: interfaces, units, variables, model structure."""
     ident = model["identifier"]
     index = {v.name: i + 1 for i, v in enumerate(variables)}
     used_units = sorted({v.unit for v in variables if v.unit})
@@ -274,32 +307,7 @@ def model_description(model: dict, variables: list[Var], sources: list[str]) -> 
         "  <ModelVariables>",
     ]
     for i, v in enumerate(variables):
-        attrs = [
-            f'name="{v.name}"',
-            f'valueReference="{i}"',
-            f"description={quoteattr(v.description)}",
-            f'causality="{v.causality}"',
-            f'variability="{v.variability}"',
-        ]
-        if v.initial:
-            attrs.append(f'initial="{v.initial}"')
-        inner = []
-        if v.unit:
-            inner.append(f'unit="{v.unit}"')
-        if v.min is not None:
-            inner.append(f'min="{_fmt(v.min)}"')
-        if v.max is not None:
-            inner.append(f'max="{_fmt(v.max)}"')
-        if v.nominal is not None:
-            inner.append(f'nominal="{_fmt(float(v.nominal))}"')
-        if v.start is not None:
-            inner.append(f'start="{_fmt(v.start)}"')
-        if v.is_derivative_of:
-            inner.append(f'derivative="{index[v.is_derivative_of]}"')
-        lines.append(f"    <!-- index {i + 1} -->")
-        lines.append(f"    <ScalarVariable {' '.join(attrs)}>")
-        lines.append(f"      <{v.type} {' '.join(inner)}/>")
-        lines.append("    </ScalarVariable>")
+        lines += _scalar_variable(i, v, index)
     lines += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
     lines += [f'      <Unknown index="{index[v.name]}"/>' for v in variables if v.causality == "output"]
     lines += ["    </Outputs>", "    <Derivatives>"]

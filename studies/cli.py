@@ -74,14 +74,26 @@ def _int_at_least(name: str, least: int):
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from .gait.cases import CASES, JOINTS, MODES
-    from .gait.criteria import objective_names
-    from .gait.gaits import GAITS
-    from .gait.optimize import DESIGNS
-
     parser = _Parser(prog="hydroid", description="Energy-optimal walking gaits for the HYDROID biped.")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
     sub.add_parser("summary", help="print the model summary: total mass, one inverse-dynamics evaluation")
+    _add_optimize_parser(sub)
+    _add_study_parser(sub)
+    fmus = sub.add_parser("fmus", help="actuator FMUs")
+    fmus_sub = fmus.add_subparsers(dest="fmus_command", parser_class=_Parser, required=True)
+    fmus_sub.add_parser("build", help="build fmus/build/*.fmu from the C sources with gcc (make -C fmus)")
+
+    from .cosim_command import add_parser as add_cosim_parser
+
+    add_cosim_parser(sub, _positive_float)
+    return parser
+
+
+def _add_optimize_parser(sub: argparse._SubParsersAction) -> None:
+    """``hydroid optimize``: the problem (gait, speed, case, criterion) and the search budget."""
+    from .gait.cases import CASES, JOINTS, MODES
+    from .gait.criteria import objective_names
+    from .gait.gaits import GAITS
 
     opt = sub.add_parser("optimize", help="optimise one step of gait 1, 2 or 3")
     opt.add_argument(
@@ -103,6 +115,24 @@ def _build_parser() -> argparse.ArgumentParser:
     opt.add_argument("--k-max", type=_positive_float("--k-max"), help="upper bound of an optimised stiffness")
     opt.add_argument("--knee-angle", type=float, help="fixed knee lock angle β in degrees (C2; optional for D)")
     opt.add_argument("--objective", default="torque", choices=objective_names())
+    _add_search_arguments(opt)
+    opt.add_argument("--grid", type=_int_at_least("--grid", 5), default=41, help="samples of the optimisation grid")
+    opt.add_argument("--json", action="store_true", help="print the result JSON instead of a summary")
+    opt.add_argument(
+        "--mode", type=int, choices=MODES, help="gait 3: spring activation mode (default B1 6, B2 3, B3 4)"
+    )
+    opt.add_argument(
+        "--k-sweep",
+        metavar="KMAX:N",
+        help="gait 3, case A: re-evaluate the optimum with N stiffnesses in [0, KMAX] on --joint for modes 1-6 "
+        "(or --mode), written to k_sweep.csv",
+    )
+
+
+def _add_search_arguments(opt: argparse.ArgumentParser) -> None:
+    """The search budget of ``hydroid optimize`` (:class:`studies.gait.optimize.OptimizerSettings`)."""
+    from .gait.optimize import DESIGNS
+
     search = opt.add_argument_group("search budget (the defaults reach the best known optima: README, Optimising)")
     search.add_argument(
         "--starts",
@@ -129,8 +159,8 @@ def _build_parser() -> argparse.ArgumentParser:
         "--design",
         choices=DESIGNS,
         default="space-filling",
-        help="the starts after the default guess: a Sobol design over the gait's physical quantities (default), or "
-        "the plain multi-start of Gaussian variations of the default guess",
+        help="the starts after the default guess: a Latin hypercube over the gait's physical quantities (default), "
+        "or the plain multi-start of Gaussian variations of the default guess",
     )
     search.add_argument("--seed", type=_int_at_least("--seed", 0), default=0, help="seed of the design and the hops")
     search.add_argument(
@@ -149,19 +179,11 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar="SPEED",
         help="one more start: the search's optimum at SPEED (m/s), carried to --speed in 0.1 m/s steps (repeatable)",
     )
-    opt.add_argument("--grid", type=_int_at_least("--grid", 5), default=41, help="samples of the optimisation grid")
-    opt.add_argument("--json", action="store_true", help="print the result JSON instead of a summary")
-    opt.add_argument(
-        "--mode", type=int, choices=MODES, help="gait 3: spring activation mode (default B1 6, B2 3, B3 4)"
-    )
-    opt.add_argument(
-        "--k-sweep",
-        metavar="KMAX:N",
-        help="gait 3, case A: re-evaluate the optimum with N stiffnesses in [0, KMAX] on --joint for modes 1-6 "
-        "(or --mode), written to k_sweep.csv",
-    )
 
-    study = sub.add_parser("study", help="run and report studies (cases × speeds × starts)")
+
+def _add_study_parser(sub: argparse._SubParsersAction) -> None:
+    """``hydroid study run`` and ``hydroid study report``."""
+    study = sub.add_parser("study", help="run and report studies (cases × speeds)")
     study_sub = study.add_subparsers(dest="study_command", parser_class=_Parser, required=True)
     run = study_sub.add_parser("run", help="run a study file; resumes from the results already in --out")
     run.add_argument("file", type=Path, help="the study file (TOML)")
@@ -179,15 +201,6 @@ def _build_parser() -> argparse.ArgumentParser:
         help="also copy report.md, the figures and results.csv with their provenance into DEST "
         "(e.g. studies/reports/ch5-gait2)",
     )
-
-    fmus = sub.add_parser("fmus", help="actuator FMUs")
-    fmus_sub = fmus.add_subparsers(dest="fmus_command", parser_class=_Parser, required=True)
-    fmus_sub.add_parser("build", help="build fmus/build/*.fmu from the C sources with gcc (make -C fmus)")
-
-    from .cosim_command import add_parser as add_cosim_parser
-
-    add_cosim_parser(sub, _positive_float)
-    return parser
 
 
 def _optimize(args: argparse.Namespace) -> int:

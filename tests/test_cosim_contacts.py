@@ -161,7 +161,7 @@ def test_a_toe_that_comes_back_while_sliding_slides_through_its_impact() -> None
     arises with it at h = 1 ms. With the default coupling no chapter-5 gait-1 walk takes a sliding impact (52 walks of
     the B cases and A at 0.2–1.1 m/s scanned), and this one stops in its second step at the ZMP limit,
     as it does with the old coupling at h = 0.5 and 0.25 ms; the impact itself is tested in ``tests/test_impacts.py``
-    and ``tests/test_exudyn_simulation.py``."""
+    and ``tests/test_exudyn_rear_contact.py``."""
     reference = _reference(_optimum(1, "B2", "torque", speed=0.6, joint="knee"))
     res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=ActuatorSpec("electric"), step_mean_torque=False))
     assert res.status == "completed", res.reason

@@ -198,7 +198,7 @@ class _DampedStep:
 
 
 def test_a_step_laws_joint_damper_is_implicit() -> None:
-    """The co-simulation's interface damper (cosim.master, "Interface damping"): ``joint_damping`` of a step law is
+    """The co-simulation's interface damper (cosim.interface_damping): ``joint_damping`` of a step law is
     the tree's joint D-control, in the implicit solver. c = 157 N·m·s/rad on the swing ankle (the IEHA's seal
     friction near rest) is c h / J ≈ 60 on the 2.6e-3 kg·m² foot: held explicitly (c (ω − θ̇_k) over the step) it
     diverges at h = 1 ms; as the damper it equals the continuous law c (ω − θ̇6)."""
