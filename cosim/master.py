@@ -15,6 +15,7 @@ keeps its accumulator when it swings. The parts:
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import NamedTuple
 
 import numpy as np
@@ -44,6 +45,7 @@ from .plant import AT_REST_SPEED, lands_at_rest, walk_settings
 from .recording import actuator_log, records_only
 from .reference import ReferenceGait
 from .settings import MAX_DAMPING_STEP, UNLOCK_LEAD, CoSimSettings, Gains
+from .sizing_from_gait import sized_spec
 from .timeseries import build_timeseries, theta_general
 
 # The names these had when they lived here (tests and older code import them from cosim.master).
@@ -94,6 +96,8 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
     settings = CoSimSettings() if settings is None else settings
     if not isinstance(settings, CoSimSettings):
         raise ValueError(f"settings must be a CoSimSettings, got {type(settings).__name__}")
+    if settings.sizing == "gait":
+        settings = replace(settings, actuator=sized_spec(settings.actuator, reference))
     start = time.perf_counter()
     try:
         actuators, mode_inputs, description = make_actuators(settings.actuator, start_time=-settings.warmup)

@@ -51,6 +51,8 @@ def summarise(result: CoSimResult, extra: dict | None = None) -> tuple[dict, pd.
         "steps_completed": result.steps_completed,
         "distance_m": result.distance_m,
         "actuator": result.actuator,
+        "sizing": result.settings.sizing,
+        "actuator_parameters": result.settings.actuator.parameters,
         "h_s": result.settings.h,
         "start_level_m": result.start_level_m,
         "tracking_error_max_rad": err,

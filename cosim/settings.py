@@ -104,6 +104,9 @@ class CoSimSettings:
         step_mean_torque: with the look-ahead coupling the plant gets each FMU's mean torque over the step and the
             FMU the joint rate predicted for when it acts (:mod:`cosim.fmu_stepping`): second order in h, where the
             end-of-step torque with the measured rate is first order.
+        sizing: ``"table"``: the IEHAs keep Table 3.2's presets (``fmus/presets.toml``); ``"gait"``: every IEHA joint
+            is sized from the walked gait for C_hex physical, or C_s physical when its locked knee stores
+            (:mod:`cosim.sizing_from_gait`); the actuator's own parameters win over both.
         progress: optional callback ``progress(t, steps_done)`` called about every 0.05 s of simulated time.
     """
 
@@ -132,6 +135,7 @@ class CoSimSettings:
     decouple_ideal_joints: bool = True
     knee_latch: bool = True
     step_mean_torque: bool = True
+    sizing: str = "table"
     progress: Callable[[float, int], None] | None = None
 
     def __post_init__(self) -> None:
@@ -154,6 +158,8 @@ class CoSimSettings:
             )
         if self.coupling not in COUPLINGS:
             raise ValueError(f"CoSimSettings.coupling must be 'lookahead' or 'delayed', got {self.coupling!r}")
+        if self.sizing not in SIZINGS:
+            raise ValueError(f"CoSimSettings.sizing must be 'gait' or 'table', got {self.sizing!r}")
 
     def _check_times_and_margins(self) -> None:
         if not (math.isfinite(self.warmup) and self.warmup >= 0):
@@ -177,4 +183,7 @@ class CoSimSettings:
             )
 
 
-__all__ = ["COUPLINGS", "MAX_DAMPING_STEP", "UNLOCK_LEAD", "CoSimSettings", "Gains"]
+#: How the IEHAs are sized (:attr:`CoSimSettings.sizing`).
+SIZINGS: tuple[str, ...] = ("gait", "table")
+
+__all__ = ["COUPLINGS", "MAX_DAMPING_STEP", "SIZINGS", "UNLOCK_LEAD", "CoSimSettings", "Gains"]

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import math
 import sys
+import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 
 #: Table 3.2 (thesis-model.txt; multibody.parameters.JointLimits): Γ_max [N·m], θ̇_max [deg/s], θ range [deg].
@@ -40,7 +42,9 @@ DP_ANTICAV = 5e4  # Pa, suction below tank pressure at full-speed flow through a
 DRAG_FRACTION = 0.02  # pump idle drag torque, fraction of its torque at full displacement and design pressure
 FRICTION_COULOMB_FRACTION = 0.01  # vane seal Coulomb friction, fraction of Γ_max
 FRICTION_VISCOUS_FRACTION = 0.005  # vane seal viscous friction at θ̇_max, fraction of Γ_max
-P0_ACC = 4e6  # Pa absolute, accumulator gas precharge
+P0_ACC = 4e6  # Pa absolute, accumulator gas precharge (Table 3.2 presets)
+P_ACC_MAX = 14e6  # Pa gauge, the energy manager charges up to it (below the 15 MPa accumulator relief)
+P_ATM = 101325.0  # Pa, tank (ambient) absolute pressure
 STORAGE_VOL_EFF = 0.95  # storage pump-motor volumetric efficiency at p_acc_max
 
 # ---- electric drive design constants
@@ -56,27 +60,37 @@ BRAKE_MARGIN = 1.5
 PRESETS = Path(__file__).with_name("presets.toml")
 
 
-def ieha(joint: str) -> dict[str, float]:
-    """IEHA parameters that depend on the joint (all others keep the table defaults)."""
-    t = TABLE_3_2[joint]
-    gamma = t["torque_max"]
-    dtheta = math.radians(t["dtheta_max_deg"])
-    lo, hi = (math.radians(a) for a in t["theta_deg"])
+def _table_default(name: str) -> float:
+    """The default of an IEHA parameter in its variable table (fmus/ieha/variables.toml)."""
+    table = tomllib.loads((Path(__file__).parent / "ieha" / "variables.toml").read_text())
+    return float(next(v["start"] for v in table["var"] if v["name"] == name))
+
+
+#: Efficiencies and gas law of the variable table, which the gait sizing converts powers and energies with.
+ETA_MOTOR = _table_default("eta_motor")
+ETA_HM_PUMP = _table_default("eta_hm_pump")
+ETA_HM_STORAGE = _table_default("eta_hm_storage")
+N_POLY = _table_default("n_poly")
+
+
+def _ieha_rated(gamma: float, dtheta: float, theta: tuple[float, float]) -> dict[str, float]:
+    """The IEHA parameters that follow from a rated torque Γ_r (N·m), a rated speed θ̇_r (rad/s) and the joint's
+    range: actuator displacement at the design pressure, pump at Ω, valves, leakages, drag and seal friction.
+
+    Every size-dependent parameter is proportional to a displacement (D_a or D_p_max) or to Γ_r, the scaling laws of
+    fmus/README.md ("Sizing from a gait"), so the table presets and the gait sizing share this one rule set.
+    """
+    lo, hi = theta
     p_design = P_DESIGN_FRACTION * P_RELIEF
     D_a = gamma / p_design
     q_max = D_a * dtheta
-    G_leak_act = ACT_LEAK_FRACTION * q_max / p_design
     D_p_max = PUMP_MARGIN * (1.0 + ACT_LEAK_FRACTION) * q_max / (VOLUMETRIC_EFF_PUMP * OMEGA_MOTOR)
-    G_leak_pump = (1.0 - VOLUMETRIC_EFF_PUMP) * D_p_max * OMEGA_MOTOR / p_design
-    p_limit = gamma * dtheta
-    p_acc_max = 14e6
-    D_s_max = p_limit / ((P0_ACC - 101325.0) * OMEGA_MOTOR)
     return {
         "D_a": D_a,
         "V_c": D_a * (hi - lo) / 2.0 + V_DEAD,
-        "G_leak_act": G_leak_act,
+        "G_leak_act": ACT_LEAK_FRACTION * q_max / p_design,
         "D_p_max": D_p_max,
-        "G_leak_pump": G_leak_pump,
+        "G_leak_pump": (1.0 - VOLUMETRIC_EFF_PUMP) * D_p_max * OMEGA_MOTOR / p_design,
         "T_drag": DRAG_FRACTION * D_p_max * p_design,
         "G_dist": q_max / DP_DIST,
         "G_centre": CENTRE_FLOW_FRACTION * D_p_max * OMEGA_MOTOR / (1.5 * DP_SWITCH),
@@ -85,15 +99,146 @@ def ieha(joint: str) -> dict[str, float]:
         "G_spool_leak": 1e-4 * q_max / DP_DIST,
         "T_coulomb": FRICTION_COULOMB_FRACTION * gamma,
         "b_visc": FRICTION_VISCOUS_FRACTION * gamma / dtheta,
+    }
+
+
+def _storage_unit(power: float, p0_abs: float, p_acc_max: float) -> dict[str, float]:
+    """Storage pump-motor that passes ``power`` (W, ideal) at the accumulator's precharge, its leakage at
+    STORAGE_VOL_EFF at ``p_acc_max`` and the accumulator relief's conductance."""
+    D_s_max = power / ((p0_abs - P_ATM) * OMEGA_MOTOR)
+    return {
         "D_s_max": D_s_max,
         "G_leak_storage": (1.0 - STORAGE_VOL_EFF) * D_s_max * OMEGA_MOTOR / p_acc_max,
         "G_relief_acc": D_s_max * OMEGA_MOTOR / DP_RELIEF_OVERRIDE,
+    }
+
+
+def ieha(joint: str) -> dict[str, float]:
+    """IEHA parameters that depend on the joint, sized from Table 3.2 (all others keep the table defaults)."""
+    t = TABLE_3_2[joint]
+    gamma = t["torque_max"]
+    dtheta = math.radians(t["dtheta_max_deg"])
+    lo, hi = (math.radians(a) for a in t["theta_deg"])
+    p_limit = gamma * dtheta
+    return {
+        **_ieha_rated(gamma, dtheta, (lo, hi)),
+        **_storage_unit(p_limit, P0_ACC, P_ACC_MAX),
         "P_limit": p_limit,
-        "tau_max": gamma,
-        "omega_max": 2.0 * dtheta,
+        **_ranges(joint),
+    }
+
+
+def _ranges(joint: str) -> dict[str, float]:
+    """The FMU's range of validity: torque clamp Γ_max, speed clamp 2 θ̇_max, angle range (Table 3.2)."""
+    t = TABLE_3_2[joint]
+    lo, hi = (math.radians(a) for a in t["theta_deg"])
+    return {
+        "tau_max": t["torque_max"],
+        "omega_max": 2.0 * math.radians(t["dtheta_max_deg"]),
         "theta_min": lo,
         "theta_max": hi,
     }
+
+
+# ---- sizing from a gait (fmus/README.md "Sizing from a gait"); each margin is a stated assumption
+TORQUE_MARGIN = 1.5  # rated torque / the gait's peak |Γ|: authority for the tracking controller's corrections
+SPEED_MARGIN = 1.5  # rated speed / the gait's peak |θ̇|: the same for the flow
+POWER_MARGIN = 1.2  # rated motor power / the power the gait asks of the motor (peak of (6.18) or P_i of (6.20))
+ACC_MARGIN = 1.5  # accumulator capacity / the energy it must give back, after the storage path's losses
+J_ACT_KNEE = 5e-4  # kg·m², vane rotor inertia of the Table 3.2 knee (the FMU default), scaled by similarity
+
+
+@dataclass(frozen=True)
+class GaitDemand:
+    """What one physical joint's gait asks of its IEHA over the two-step cycle (both of its roles).
+
+    Attributes:
+        torque: peak |Γ| (N·m); speed: peak |θ̇| (rad/s); power: peak |Γθ̇| (W), the motor power of C_hex (6.18);
+        torque_at_peak: |Γ| where |Γθ̇| peaks (N·m), the operating point the motor is rated at;
+        motor_power: the constant power the motor must give at the joint (W): ``power`` without storage; with
+            storage the P of (6.20) with the storing time scaled by the storage path's round trip
+            (:func:`round_trip_efficiency`), so that what the accumulator gives back after its losses covers the
+            demand above it;
+        stored_energy: what the accumulator must give at the joint, ∫ max(0, |Γθ̇| − motor_power) dt (J); 0 for a
+            joint that does not store;
+        criterion_power: P_i of (6.20) as the criterion C_s computes it, lossless (W; = ``power`` without storage).
+    """
+
+    torque: float
+    speed: float
+    power: float
+    torque_at_peak: float
+    motor_power: float
+    stored_energy: float = 0.0
+    criterion_power: float = 0.0
+
+
+def round_trip_efficiency() -> float:
+    """The storage unit's round trip, accumulator in (pumping) and out (motoring): (η_hm,s η_v,s)². It scales the
+    storing time of (6.20): x η_rt T_is = ∫ max(0, |p| − x) dt is the balance with the motor giving x at the joint,
+    its shaft's surplus charging at η_hm,s η_v,s and the accumulator's return reaching the shaft at the same."""
+    return (ETA_HM_STORAGE * STORAGE_VOL_EFF) ** 2
+
+
+def forward_efficiency() -> float:
+    """Shaft to joint through the pump: η_hm η_v."""
+    return ETA_HM_PUMP * VOLUMETRIC_EFF_PUMP
+
+
+def electrical_power(rated: dict[str, float], power: float, torque: float) -> float:
+    """Motor rating (W, electrical) that gives ``power`` W at the joint at ``torque`` N·m through the sized IEHA
+    ``rated``: the chamber pressure carries the torque and the seal friction, the pump's flow the vane's and the
+    leakages, the distributor paths drop Q²/G_dist, the pump loses (1/η_hm − 1) and its idle drag T_drag Ω."""
+    if power <= 0.0:
+        return rated["T_drag"] * OMEGA_MOTOR / ETA_MOTOR
+    omega = power / torque
+    dp = (torque + rated["T_coulomb"] + rated["b_visc"] * omega) / rated["D_a"]
+    flow = rated["D_a"] * omega + (rated["G_leak_act"] + rated["G_leak_pump"] + rated["G_spool_leak"]) * dp
+    hydraulic = dp * flow + 2.0 * flow**2 / rated["G_dist"]
+    return (hydraulic / ETA_HM_PUMP + rated["T_drag"] * OMEGA_MOTOR) / ETA_MOTOR
+
+
+def accumulator(energy: float) -> dict[str, float]:
+    """Precharge and gas volume of an accumulator that gives ``energy`` J (gauge work ∫ p dV) between its precharge
+    and P_ACC_MAX, polytropic with N_POLY. The precharge is the energy-optimal fraction (1/n)^(n/(n−1)) of the
+    absolute maximum pressure (the maximum of p0·[(p_max/p0)^((n−1)/n) − 1] over p0); the volume is then linear in
+    the energy."""
+    n = N_POLY
+    p_max = P_ACC_MAX + P_ATM
+    p0 = p_max * (1.0 / n) ** (n / (n - 1.0))
+    r = (p_max / p0) ** (1.0 / n)  # V0 / (V0 − V_max)
+    per_volume = p0 / (n - 1.0) * (r ** (n - 1.0) - 1.0) - P_ATM * (1.0 - 1.0 / r)
+    return {"p0_acc": p0, "V0_acc": energy / per_volume}
+
+
+def ieha_from_gait(joint: str, demand: GaitDemand) -> dict[str, float]:
+    """IEHA parameters of one joint kind sized from its gait (fmus/README.md "Sizing from a gait").
+
+    Rated torque and speed are the gait's peaks times TORQUE_MARGIN and SPEED_MARGIN; D_a, the pump and every
+    size-dependent parameter follow from them by the rules of :func:`_ieha_rated`; the motor's ``P_limit`` is the
+    electrical power that gives POWER_MARGIN × ``demand.motor_power`` at the joint (:func:`electrical_power`); a
+    joint that stores gets an accumulator that gives ACC_MARGIN × ``demand.stored_energy`` at the joint after the
+    return path's losses, and a storage unit that passes both the motor's surplus and the deficit at the precharge.
+    """
+    if min(demand.torque, demand.speed, demand.torque_at_peak) <= 0.0 or min(
+        demand.motor_power, demand.stored_energy
+    ) < 0.0:
+        raise ValueError(f"{joint}: a gait demand needs positive peak torque and speed, got {demand}")
+    gamma = TORQUE_MARGIN * demand.torque
+    dtheta = SPEED_MARGIN * demand.speed
+    lo, hi = (math.radians(a) for a in TABLE_3_2[joint]["theta_deg"])
+    rated = _ieha_rated(gamma, dtheta, (lo, hi))
+    p_limit = electrical_power(rated, POWER_MARGIN * demand.motor_power, demand.torque_at_peak)
+    params = {**rated, "P_limit": p_limit, "J_act": J_ACT_KNEE * (rated["D_a"] / ieha("knee")["D_a"]) ** (5.0 / 3.0)}
+    if demand.stored_energy > 0.0:
+        back = ETA_HM_STORAGE * STORAGE_VOL_EFF * forward_efficiency()  # accumulator → joint
+        acc = accumulator(ACC_MARGIN * demand.stored_energy / back)
+        surplus = p_limit * ETA_MOTOR - rated["T_drag"] * OMEGA_MOTOR  # shaft power that charges while held
+        deficit = max(0.0, demand.power - demand.motor_power) / back
+        params |= acc | _storage_unit(max(surplus, deficit), acc["p0_acc"], P_ACC_MAX)
+    else:
+        params |= _storage_unit(p_limit, P0_ACC, P_ACC_MAX)
+    return {**params, **_ranges(joint)}
 
 
 def electric(joint: str) -> dict[str, float]:
