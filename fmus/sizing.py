@@ -146,6 +146,9 @@ SPEED_MARGIN = 1.5  # rated speed / the gait's peak |θ̇|: the same for the flo
 POWER_MARGIN = 1.2  # rated motor power / the power the gait asks of the motor (peak of (6.18) or P_i of (6.20))
 ACC_MARGIN = 1.5  # accumulator capacity / the energy it must give back, after the storage path's losses
 J_ACT_KNEE = 5e-4  # kg·m², vane rotor inertia of the Table 3.2 knee (the FMU default), scaled by similarity
+BREAKAWAY_FRACTION = 0.1  # tau_direction / T_coulomb: the break-away compensation's torque scale (the knee's 0.1 N·m)
+CTRL_BANDWIDTH = 300.0  # rad/s, torque-loop crossover of a sized joint: 57 deg phase margin with the 1 ms valve and
+#                         1 ms carriage lags (90 − 2 atan(0.3) deg)
 
 
 @dataclass(frozen=True)
@@ -229,7 +232,13 @@ def ieha_from_gait(joint: str, demand: GaitDemand) -> dict[str, float]:
     lo, hi = (math.radians(a) for a in TABLE_3_2[joint]["theta_deg"])
     rated = _ieha_rated(gamma, dtheta, (lo, hi))
     p_limit = electrical_power(rated, POWER_MARGIN * demand.motor_power, demand.torque_at_peak)
-    params = {**rated, "P_limit": p_limit, "J_act": J_ACT_KNEE * (rated["D_a"] / ieha("knee")["D_a"]) ** (5.0 / 3.0)}
+    params = {
+        **rated,
+        "P_limit": p_limit,
+        "J_act": J_ACT_KNEE * (rated["D_a"] / ieha("knee")["D_a"]) ** (5.0 / 3.0),
+        "tau_direction": BREAKAWAY_FRACTION * rated["T_coulomb"],
+        "ctrl_bandwidth": CTRL_BANDWIDTH,
+    }
     if demand.stored_energy > 0.0:
         back = ETA_HM_STORAGE * STORAGE_VOL_EFF * forward_efficiency()  # accumulator → joint
         acc = accumulator(ACC_MARGIN * demand.stored_energy / back)

@@ -64,6 +64,7 @@ def add_parser(sub: argparse._SubParsersAction, positive_float) -> None:
         metavar="KIND.NAME=VALUE",
         help="an FMU parameter for one joint kind, e.g. knee.P_limit=60 (repeatable)",
     )
+    cos.add_argument("--sizing", choices=("gait", "table"), default="table", help="IEHAs sized from the gait or table")
     cos.add_argument("--steps", type=int, default=4, help="walking steps")
     cos.add_argument("--h", type=positive_float("--h"), default=1e-3, help="communication step (s)")
     cos.add_argument("--out", type=Path, required=True, help="output directory")
@@ -180,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
     spec = _actuator_spec(args)
     reference = _reference(args)
     bar = None if args.quiet or not sys.stderr.isatty() else _Bar(args.steps * reference.step_time, args.steps)
-    settings = CoSimSettings(h=args.h, n_steps=args.steps, actuator=spec, progress=bar)
+    settings = CoSimSettings(h=args.h, n_steps=args.steps, actuator=spec, progress=bar, sizing=args.sizing)
     result = run_cosim(reference, settings)
     if bar is not None:
         print(file=sys.stderr)

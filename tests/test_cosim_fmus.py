@@ -68,24 +68,45 @@ def test_ieha_balances_close_per_joint_and_for_the_robot(gait2: ReferenceGait) -
 @needs_fmus
 @pytest.mark.xfail(
     strict=True,
-    reason="at h ≤ 0.5 ms the coupling is stable and converged in h (interface damper, test_ieha_at_every_joint_is_"
-    "stable_with_the_interface_damper), but the IEHA does not track the swing leg's small torques: swing knee 2.0 N·m "
-    "rms "
-    "(stuck in its seal friction, 1.08 N·m, while asked 2–3.8 N·m), swing ankle 0.19 N·m rms on 0.1–0.8 N·m "
-    "demands (below its seal friction, 1.57 N·m, and inside the controller's 0.79 N·m 'no torque' band where the "
-    "distributor S2 locks the vane); the foot drifts and its heel scuffs the ground mid-swing at t = 0.278 s "
-    "(53 % of the swing, where the optimum clears it by 4 mm; q_p2 = 0.059 rad) at h = 0.5 ms and 0.25 ms alike; at "
-    "1 ms the interface damper does not hold the swing ankle and the walk falls at 0.125 s "
-    "(fmus/README.md, co-simulation limits)",
+    reason="sized from the gait (CoSimSettings.sizing = 'gait', fmus/README.md 'Sizing from a gait') the all-IEHA "
+    "walk lands its first step and stops in the second: 0.077 s into it the ZMP is 2.3 mm past the toe at h = 1 ms "
+    "(1.2 mm at 0.5 ms; t = 0.5997 and 0.6010 s). After the first landing (5.6 ms early) the controller asks the new "
+    "stance ankle for about 155 N.m (44 N.m after the ZMP guard), and the ankle sized for the gait's 6.6 N.m (1.5 x "
+    "margin) saturates near its relief, 12 N.m. With Table 3.2's presets the walk falls at 0.125 s (the swing ankle "
+    "asked 0.1-0.8 N.m against its 1.57 N.m seal friction)",
 )
 def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGait) -> None:
     per_metre = []
     for h in (1e-3, 5e-4):
-        res = run_cosim(gait2, CoSimSettings(n_steps=2, h=h, actuator=ActuatorSpec("ieha")))
+        res = run_cosim(gait2, CoSimSettings(n_steps=2, h=h, actuator=ActuatorSpec("ieha"), sizing="gait"))
         assert res.status == "completed", res.reason
         table = joint_mode_table(res.actuator_log, res.output_names)
         per_metre.append(table.E_el.sum() / res.distance_m)
     assert per_metre[1] == pytest.approx(per_metre[0], rel=1e-2)
+
+
+#: Issue #27: the all-IEHA walk sized from the gait stops 0.077 s into its second step at h = 1 ms and 0.5 ms alike
+#: (t = 0.5997 s and 0.6010 s measured): its stop is the actuator's, converged in h to within this (s).
+SIZED_STOP_AGREEMENT = 5e-3
+
+
+@needs_fmus
+@pytest.mark.slow
+def test_ieha_sized_from_the_gait_walks_a_step_at_every_joint(gait2: ReferenceGait) -> None:
+    """Issue #27: sized from the gait (the swing ankle's seal friction 0.099 N.m instead of Table 3.2's 1.57) the IEHA
+    at all six joints lands the first step at h = 1 ms, where the table presets fall at 0.125 s, with every balance
+    closed; the stop in the second step is the same at h = 0.5 ms (the strict xfail above says why it stops)."""
+    stops = []
+    for h in (1e-3, 5e-4):
+        res = run_cosim(gait2, CoSimSettings(n_steps=4, h=h, actuator=ActuatorSpec("ieha"), sizing="gait"))
+        assert res.steps_completed >= 1, (res.status, res.reason, res.t_status)
+        table = joint_mode_table(res.actuator_log, res.output_names)
+        assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+        assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+        knee = res.settings.actuator.parameters["knee"]
+        assert knee["T_coulomb"] < 0.05 * 1.08, "the knee's seal friction scaled down with its size"
+        stops.append(res.t_status)
+    assert stops[1] == pytest.approx(stops[0], abs=SIZED_STOP_AGREEMENT)
 
 
 #: The interface damper (cosim.interface_damping) on the all-IEHA walk: the fall is the actuator's, not the
