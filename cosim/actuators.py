@@ -34,8 +34,9 @@ import shutil
 import tempfile
 import tomllib
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -86,8 +87,15 @@ WORKING_MODES: tuple[str, ...] = ("normal", "storage", "held")
 _STANCE_ROLE = {"ankle": 0, "knee": 1, "hip": 2}
 _SWING_ROLE = {"hip": 3, "knee": 4, "ankle": 5}
 
-#: The outputs every FMU of the common interface has (fmus/README.md "Interface").
-COMMON_OUTPUTS: tuple[str, ...] = ("torque", "P_el", "E_el", "E_mech", "E_loss", "E_stored", "E_unmet")
+#: The outputs every FMU of the common interface must have (fmus/README.md "Interface"), in this order first.
+REQUIRED_OUTPUTS: tuple[str, ...] = ("torque", "P_el", "E_el", "E_mech", "E_loss", "E_stored")
+#: The ideal built-in's outputs: the required ones and E_unmet (always 0 J).
+COMMON_OUTPUTS: tuple[str, ...] = (*REQUIRED_OUTPUTS, "E_unmet")
+#: Outputs the co-simulation uses where an FMU has them (fmus/README.md "Interface"): E_unmet (J, demanded motoring
+#: work not delivered; 0 where absent), torque_mean (N·m, the look-ahead's step mean), limited (Integer, a limit is
+#: active; recorded in the time series), J_reflected (kg·m², reported), and any E_loss_<kind> (J, joins the loss
+#: breakdown of the energy tables).
+OPTIONAL_OUTPUTS: tuple[str, ...] = ("E_unmet", "torque_mean", "limited", "J_reflected")
 #: An optional output of the common interface: the torque's mean over the last communication step, its angular
 #: impulse over the step divided by the step (fmus/README.md "Interface"). The look-ahead coupling applies it over
 #: the step where the FMU has it (cosim.fmu_stepping, CoSimSettings.step_mean_torque).
@@ -139,6 +147,38 @@ class ActuatorError(RuntimeError):
     """
 
 
+class FMUStatusError(ActuatorError):
+    """An FMI call returned fmi2Discard, fmi2Error or fmi2Fatal: the message names the FMU, the joint, the call, the
+    status and the FMU's own last log message (a walk ends with status ``actuator_failure`` and this reason)."""
+
+
+def resolve_actuator(name: str, base: Path | None = None) -> Path | None:
+    """The one registry lookup: a name of :data:`ACTUATORS` resolves to its file in :data:`FMU_BUILD` (None for the
+    ideal built-in), any other value is a path to an FMU (relative to ``base`` when given, e.g. a study file's folder).
+
+    Raises:
+        ActuatorError: a named FMU not built, a value that is neither a name nor an ``.fmu`` path, a missing file.
+    """
+    named = ACTUATORS.get(name)
+    if named is not None:
+        if named.fmu is None:
+            return None
+        path = FMU_BUILD / named.fmu
+        if not path.is_file():
+            raise ActuatorError(f"actuator {name!r}: {path} is missing; build it with `make -C fmus`")
+        return path
+    path = Path(name).expanduser()
+    if base is not None and not path.is_absolute():
+        path = base / path
+    if path.suffix != ".fmu":
+        raise ActuatorError(
+            f"actuator must be one of {', '.join(ACTUATOR_NAMES)} or a path to an .fmu file, got {name!r}"
+        )
+    if not path.is_file():
+        raise ActuatorError(f"actuator: no FMU at {path}")
+    return path
+
+
 @dataclass(frozen=True)
 class ActuatorSpec:
     """Which actuator drives the joints.
@@ -155,6 +195,8 @@ class ActuatorSpec:
             storage 1 (IEHA: distributor D blocks the joint and the pump charges the accumulator), held 1
             (electric: the brake holds). For the IEHA "held" is 0: its mode 1 would charge the
             accumulator, and the multibody knee lock carries the joint anyway.
+        joint_modes: per joint kind, working mode → ``mode`` input over :attr:`mode_inputs`, e.g.
+            ``{"knee": {"storage": 1, "held": 2}}`` (a study's ``[cosim.joints.knee] storage_mode``, ``held_mode``).
     """
 
     name: str = "ideal"
@@ -162,31 +204,20 @@ class ActuatorSpec:
     use_presets: bool = True
     joints: dict[str, str] | None = None
     mode_inputs: dict[str, int] | None = None
+    joint_modes: dict[str, dict[str, int]] | None = None
 
     def name_for(self, kind: str) -> str:
         """The actuator (a name or an FMU path) at the joints of ``kind`` (``"ankle"``, ``"knee"``, ``"hip"``)."""
         return (self.joints or {}).get(kind, self.name)
 
     def resolve(self, name: str | None = None) -> Path | None:
-        """The FMU path of ``name`` (default: :attr:`name`), None for the ideal actuator; a clear error
-        when the file is missing."""
-        name = self.name if name is None else name
-        named = ACTUATORS.get(name)
-        if named is not None:
-            if named.fmu is None:
-                return None
-            path = FMU_BUILD / named.fmu
-            if not path.is_file():
-                raise ActuatorError(f"actuator {name!r}: {path} is missing; build it with `make -C fmus`")
-            return path
-        path = Path(name)
-        if path.suffix != ".fmu":
-            raise ActuatorError(
-                f"actuator must be one of {', '.join(ACTUATOR_NAMES)} or a path to an .fmu file, got {name!r}"
-            )
-        if not path.is_file():
-            raise ActuatorError(f"actuator: no FMU at {path}")
-        return path
+        """The FMU path of ``name`` (default: :attr:`name`), None for the ideal actuator (:func:`resolve_actuator`)."""
+        return resolve_actuator(self.name if name is None else name)
+
+    def modes_for(self, kind: str, model_identifier: str | None) -> dict[str, int]:
+        """The ``mode`` input of each working mode at the joints of ``kind``: the defaults of the model
+        (:func:`default_mode_inputs`), then :attr:`mode_inputs`, then :attr:`joint_modes` of ``kind``."""
+        return default_mode_inputs(model_identifier) | (self.mode_inputs or {}) | (self.joint_modes or {}).get(kind, {})
 
 
 class IdealActuator:
@@ -229,6 +260,8 @@ class IdealActuator:
 
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+#: Log messages kept per FMU instance (a walk's log file lists them; the warnings are all counted).
+MAX_MESSAGES = 10000
 
 
 class _Unpacked:
@@ -297,6 +330,10 @@ def build_digest(names: list[str] | tuple[str, ...], presets: Path = PRESETS) ->
 class FMUActuator:
     """One Co-Simulation instance of an FMU with the common interface, for one physical joint.
 
+    Every FMI call's status is checked: fmi2Warning is counted (:attr:`warnings`), fmi2Discard, fmi2Error and
+    fmi2Fatal raise :class:`FMUStatusError` naming the call with the FMU's own last log message. The FMU's log
+    messages are kept with the time of the step they came from (:attr:`messages`).
+
     Args:
         path: the ``.fmu`` file.
         joint: the physical joint (instance name, preset kind).
@@ -319,10 +356,14 @@ class FMUActuator:
         self.path, self.joint = path, joint
         self.model_identifier = md.coSimulation.modelIdentifier
         variables = {v.name: v for v in md.modelVariables}
-        missing = [n for n in (*COMMON_INPUTS, "mode", *COMMON_OUTPUTS) if n not in variables]
+        missing = [n for n in (*COMMON_INPUTS, "mode", *REQUIRED_OUTPUTS) if n not in variables]
         if missing:
             raise ActuatorError(f"actuator: {path.name} lacks the common interface variables {missing}")
-        self.messages: list[tuple[str, str]] = []
+        #: the FMU's log messages: (t, status, message), t the start of the step (or the start time) they came from
+        self.messages: list[tuple[float, str, str]] = []
+        #: log messages and call statuses at fmi2Warning
+        self.warnings = 0
+        self.t_now = start_time
         self._logger = fmi2CallbackLoggerTYPE(self._log)
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = self._logger
@@ -330,59 +371,91 @@ class FMUActuator:
         libc.calloc.restype = ctypes.c_void_p
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(libc.calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(libc.free)
-        self.fmu = FMU2Slave(
-            guid=md.guid, unzipDirectory=directory, modelIdentifier=self.model_identifier, instanceName=joint
-        )
-        real_outputs = [
-            v.name
-            for v in md.modelVariables
-            if v.causality == "output" and v.type == "Real" and v.name not in COMMON_OUTPUTS
-        ]
-        #: every Real output: the common ones first, then the model's own.
-        self.output_names: tuple[str, ...] = (*COMMON_OUTPUTS, *real_outputs)
+        self._c = None
+        try:
+            self.fmu = FMU2Slave(
+                guid=md.guid, unzipDirectory=directory, modelIdentifier=self.model_identifier, instanceName=joint
+            )
+        except Exception as exc:  # no binary for this platform, or one that cannot be loaded
+            raise ActuatorError(f"actuator {path.name}: cannot load its binary: {exc}") from None
+        outputs = [v for v in md.modelVariables if v.causality == "output"]
+        real_outputs = [v.name for v in outputs if v.type == "Real" and v.name not in REQUIRED_OUTPUTS]
+        self.real_output_names: tuple[str, ...] = (*REQUIRED_OUTPUTS, *real_outputs)
+        self.int_output_names = tuple(v.name for v in outputs if v.type in ("Integer", "Enumeration", "Boolean"))
+        #: every output: the required Real ones first, then the model's own Real ones, then its Integer ones
+        #: (e.g. ``limited``, as floats)
+        self.output_names: tuple[str, ...] = (*self.real_output_names, *self.int_output_names)
         #: the FMU has the optional STEP_MEAN_TORQUE output
         self.has_step_mean = STEP_MEAN_TORQUE in self.output_names
         self._torque_at = 0  # the output torque() returns: 0 (torque) or the step mean's (use_step_mean)
-        self.int_output_names = tuple(
-            v.name for v in md.modelVariables if v.causality == "output" and v.type in ("Integer", "Enumeration")
-        )
-        self._initialise(variables, parameters, start_time)
-        self.J_reflected = (
-            float(self.fmu.getReal([variables["J_reflected"].valueReference])[0]) if "J_reflected" in variables else 0.0
-        )
-        self._bind(variables, md)
-        self._get_outputs()
+        try:
+            self._initialise(variables, parameters, start_time)
+            self.J_reflected = 0.0
+            if "J_reflected" in variables:
+                vr = variables["J_reflected"].valueReference
+                self.J_reflected = float(self._call(lambda: self.fmu.getReal([vr]), "fmi2GetReal(J_reflected)")[0])
+            self._bind(variables, md)
+            self._get_outputs()
+        except BaseException:
+            self.close()
+            raise
+
+    def _call(self, call: Callable[[], Any], what: str = "") -> Any:
+        """An fmpy wrapper call (they raise on a status above fmi2Warning) as :class:`FMUStatusError`."""
+        try:
+            return call()
+        except ActuatorError:
+            raise
+        except Exception as exc:
+            raise FMUStatusError(self._named(what or "FMI call", str(exc))) from None
+
+    def _named(self, call: str, problem: str) -> str:
+        """The message of a failed call: FMU, joint, call, problem, and the FMU's last log message."""
+        last = f"; the FMU logged: {self.messages[-1][2]}" if self.messages else ""
+        return f"actuator {self.path.name}, joint {self.joint}: {call} {problem}{last}"
+
+    def _check(self, status: int, call: str, logged: int) -> None:
+        """Raise on fmi2Discard/Error/Fatal; count an fmi2Warning that logged nothing since ``logged`` messages."""
+        if status == 1:
+            if len(self.messages) == logged:
+                self.warnings += 1
+        elif status:
+            name = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+            raise FMUStatusError(self._named(call, f"returned fmi2{name}"))
 
     def _initialise(self, variables: dict, parameters: dict[str, float], start_time: float) -> None:
         """Instantiate the FMU and set its parameters in initialisation mode."""
         path, joint = self.path, self.joint
-        try:
-            self.fmu.instantiate(callbacks=self._callbacks)
-            self.fmu.setupExperiment(startTime=start_time)
-            self.fmu.enterInitializationMode()
-            for name, value in parameters.items():
-                var = variables.get(name)
-                if var is None or var.causality not in ("parameter", "input"):
-                    raise ActuatorError(f"actuator {path.name}, joint {joint}: no parameter named {name!r}")
-                if var.type == "Real":
-                    self.fmu.setReal([var.valueReference], [float(value)])
-                else:
-                    self.fmu.setInteger([var.valueReference], [int(value)])
-            self.fmu.exitInitializationMode()
-        except ActuatorError:
-            raise
-        except Exception as exc:
-            raise ActuatorError(f"actuator {path.name}, joint {joint}: initialisation failed: {exc}") from None
+        self._call(lambda: self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True), "fmi2Instantiate")
+        self._c = self.fmu.component
+        self._call(lambda: self.fmu.setupExperiment(startTime=start_time), "fmi2SetupExperiment")
+        self._call(self.fmu.enterInitializationMode, "fmi2EnterInitializationMode")
+        for name, value in parameters.items():
+            var = variables.get(name)
+            if var is None or var.causality not in ("parameter", "input"):
+                raise ActuatorError(f"actuator {path.name}, joint {joint}: no parameter named {name!r}")
+            self._call(partial(self._set_parameter, var, value), f"setting {name} = {value!r}:")
+        self._call(self.fmu.exitInitializationMode, "fmi2ExitInitializationMode")
+
+    def _set_parameter(self, var: Any, value: float) -> None:
+        if var.type == "Real":
+            self.fmu.setReal([var.valueReference], [float(value)])
+        elif var.type == "Boolean":
+            self.fmu.setBoolean([var.valueReference], [bool(value)])
+        else:
+            self.fmu.setInteger([var.valueReference], [int(value)])
 
     def _bind(self, variables: dict, md: object) -> None:
         """The preallocated ctypes buffers of the inputs and outputs, the FMU-state slots and the raw FMI calls."""
         vr_in = [variables[n].valueReference for n in COMMON_INPUTS]
-        vr_out = [variables[n].valueReference for n in self.output_names]
+        vr_out = [variables[n].valueReference for n in self.real_output_names]
         vr_int = [variables[n].valueReference for n in self.int_output_names]
         self._vr_in = (ctypes.c_uint * 3)(*vr_in)
         self._in = (ctypes.c_double * 3)()
+        self._n_real = len(vr_out)
         self._vr_out = (ctypes.c_uint * len(vr_out))(*vr_out)
         self._out = (ctypes.c_double * len(vr_out))()
+        self._n_int = len(vr_int)
         self._vr_int = (ctypes.c_uint * max(len(vr_int), 1))(*vr_int)
         self._int = (ctypes.c_int * max(len(vr_int), 1))()
         self._vr_mode = (ctypes.c_uint * 1)(variables["mode"].valueReference)
@@ -393,7 +466,7 @@ class FMUActuator:
         self._state = ctypes.c_void_p()
         self._probe_state = ctypes.c_void_p()  # a second slot, for the interface damper's probe
         # Raw FMI calls (the shared library's functions, typed by fmpy): fmpy's wrappers raise on a bad
-        # status, these return it, so a failed step becomes a status of the walk.
+        # status, these return it, checked by _check.
         dll = self.fmu.dll
         self._set_real = dll.fmi2SetReal
         self._get_real = dll.fmi2GetReal
@@ -403,48 +476,59 @@ class FMUActuator:
         self._get_state = dll.fmi2GetFMUstate
         self._set_state = dll.fmi2SetFMUstate
         self._free_state = dll.fmi2FreeFMUstate
-        self._c = self.fmu.component
 
     def _log(self, env: object, instance: bytes, status: int, category: bytes, message: bytes) -> None:
-        if len(self.messages) < 100:
-            self.messages.append(
-                (_STATUS[status] if 0 <= status < 6 else str(status), message.decode(errors="replace"))
-            )
+        name = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        if name == "Warning":
+            self.warnings += 1
+        if len(self.messages) < MAX_MESSAGES:
+            self.messages.append((self.t_now, name, (message or b"").decode(errors="replace")))
 
     def set_inputs(self, torque_ref: float, omega: float, theta: float, mode: int) -> None:
+        logged = len(self.messages)
         self._in[0], self._in[1], self._in[2] = torque_ref, omega, theta
-        self._set_real(self._c, self._vr_in, 3, self._in)
+        status = self._set_real(self._c, self._vr_in, 3, self._in)
+        if status:
+            self._check(status, "fmi2SetReal(torque_ref, omega, theta)", logged)
         if mode != self._mode:
             self._mode_value[0] = mode
-            self._set_integer(self._c, self._vr_mode, 1, self._mode_value)
+            status = self._set_integer(self._c, self._vr_mode, 1, self._mode_value)
+            if status:
+                self._check(status, f"fmi2SetInteger(mode = {mode})", logged)
             self._mode = mode
 
     def step(self, t: float, h: float, delta_theta: float) -> None:
+        self.t_now = t
+        logged = len(self.messages)
         status = self._do_step(self._c, t, h, 1)
-        if status > 1:  # Discard, Error, Fatal
-            last = self.messages[-1][1] if self.messages else ""
-            raise ActuatorError(
-                f"actuator {self.path.name}, joint {self.joint}: doStep({t:.6f}, {h:.3e}) returned "
-                f"{_STATUS[status]} {last}".rstrip()
-            )
+        if status:
+            self._check(status, f"fmi2DoStep({t:.6f}, {h:.3e})", logged)
         self._get_outputs()
 
     def save_state(self, slot: int = 0) -> None:
         """Keep the FMU state (fmi2GetFMUstate into one reused buffer per slot: 0 for the step's rollback, 1 for
         the interface damper's probe)."""
-        if self._get_state(self._c, ctypes.byref(self._probe_state if slot else self._state)) > 1:
-            raise ActuatorError(f"actuator {self.path.name}, joint {self.joint}: fmi2GetFMUstate failed")
+        status = self._get_state(self._c, ctypes.byref(self._probe_state if slot else self._state))
+        if status:
+            self._check(status, "fmi2GetFMUstate", len(self.messages))
 
     def restore_state(self, slot: int = 0, read_outputs: bool = True) -> None:
         """Go back to the state kept by :meth:`save_state` in ``slot``; ``read_outputs=False`` skips reading the
         outputs back (the caller steps the FMU next)."""
-        if self._set_state(self._c, self._probe_state if slot else self._state) > 1:
-            raise ActuatorError(f"actuator {self.path.name}, joint {self.joint}: fmi2SetFMUstate failed")
+        status = self._set_state(self._c, self._probe_state if slot else self._state)
+        if status:
+            self._check(status, "fmi2SetFMUstate", len(self.messages))
         if read_outputs:
             self._get_outputs()
 
     def _get_outputs(self) -> None:
-        self._get_real(self._c, self._vr_out, len(self.output_names), self._out)
+        status = self._get_real(self._c, self._vr_out, self._n_real, self._out)
+        if status:
+            self._check(status, "fmi2GetReal(outputs)", len(self.messages))
+        if self._n_int:
+            status = self._get_integer(self._c, self._vr_int, self._n_int, self._int)
+            if status:
+                self._check(status, "fmi2GetInteger(outputs)", len(self.messages))
 
     def use_step_mean(self, on: bool) -> None:
         """Whether :meth:`torque` is the torque's mean over the last step (STEP_MEAN_TORQUE, which the FMU must
@@ -458,29 +542,44 @@ class FMUActuator:
         return self._out[self._torque_at]
 
     def outputs(self) -> np.ndarray:
-        return np.frombuffer(self._out, dtype=np.float64).copy()  # type: ignore[call-overload]  # a ctypes buffer
+        """Every output (:attr:`output_names`) after the last step."""
+        real = np.frombuffer(self._out, dtype=np.float64)  # type: ignore[call-overload]  # a ctypes buffer
+        if not self._n_int:
+            return real.copy()
+        return np.concatenate([real, np.array(self._int[: self._n_int], dtype=np.float64)])
 
     def integer_outputs(self) -> np.ndarray:
-        if not self.int_output_names:
-            return np.zeros(0, dtype=int)
-        self._get_integer(self._c, self._vr_int, len(self.int_output_names), self._int)
-        return np.array(self._int[: len(self.int_output_names)], dtype=int)
+        return np.array(self._int[: self._n_int], dtype=int)
 
     def close(self) -> None:
+        if self._c is None:
+            return
         try:
-            for state in (self._state, self._probe_state):
+            for state in (getattr(self, "_state", None), getattr(self, "_probe_state", None)):
                 if state:
-                    self._free_state(self._c, ctypes.byref(state))
+                    self.fmu.dll.fmi2FreeFMUstate(self._c, ctypes.byref(state))
             self.fmu.terminate()
             self.fmu.freeInstance()
         except Exception:  # already freed or failed: nothing left to release
             pass
+        self._c = None
 
 
 def default_mode_inputs(model_identifier: str | None) -> dict[str, int]:
     """The FMU ``mode`` input of each working mode (see :class:`ActuatorSpec`)."""
     held = 0 if model_identifier == "IEHA" else 1
     return {"normal": 0, "storage": 1, "held": held}
+
+
+def _require_conforming(path: Path) -> None:
+    """The static checks of :mod:`cosim.fmu_check` (cached by file), as an :class:`ActuatorError`: an FMU whose
+    ``mode`` is Real, say, is refused before any FMI call could crash on it."""
+    from .fmu_check import FMUCheckError, require_conforming
+
+    try:
+        require_conforming(path)
+    except FMUCheckError as exc:
+        raise ActuatorError(str(exc)) from None
 
 
 def make_actuators(spec: ActuatorSpec, start_time: float = 0.0) -> tuple[list, list[dict[str, int]], str]:
@@ -491,9 +590,13 @@ def make_actuators(spec: ActuatorSpec, start_time: float = 0.0) -> tuple[list, l
     """
     choice = spec.joints or {}
     extra = spec.parameters or {}
-    for kind in (*choice, *extra):
+    for kind in (*choice, *extra, *(spec.joint_modes or {})):
         if kind not in _STANCE_ROLE:
             raise ActuatorError(f"actuator: joint kind must be ankle, knee or hip, got {kind!r}")
+    for kind, mapping in (spec.joint_modes or {}).items():
+        unknown = sorted(set(mapping) - set(WORKING_MODES))
+        if unknown:
+            raise ActuatorError(f"actuator: {kind}: working modes are {', '.join(WORKING_MODES)}; got {unknown}")
     acts: list = []
     modes: list[dict[str, int]] = []
     names: dict[str, str] = {}
@@ -504,15 +607,16 @@ def make_actuators(spec: ActuatorSpec, start_time: float = 0.0) -> tuple[list, l
             path = spec.resolve(name)
             if path is None:
                 acts.append(IdealActuator(joint))
-                modes.append(default_mode_inputs(None) | (spec.mode_inputs or {}))
+                modes.append(spec.modes_for(kind, None))
                 names[kind] = "ideal"
                 continue
+            _require_conforming(path)
             _, md = _Unpacked.get(path)
             ident = md.coSimulation.modelIdentifier if md.coSimulation is not None else ""
             presets = load_presets(ident) if spec.use_presets else {}
             params = {**presets.get(kind, {}), **extra.get(kind, {})}
             acts.append(FMUActuator(path, joint, params, start_time))
-            modes.append(default_mode_inputs(ident) | (spec.mode_inputs or {}))
+            modes.append(spec.modes_for(kind, ident))
             names[kind] = f"{ident} ({path.name})"
     except BaseException:
         for a in acts:
@@ -532,9 +636,11 @@ __all__ = [
     "ActuatorError",
     "ActuatorSpec",
     "FMUActuator",
+    "FMUStatusError",
     "IdealActuator",
     "NamedActuator",
     "make_actuators",
+    "resolve_actuator",
     "role_maps",
     "role_of",
     "working_modes",

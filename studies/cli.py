@@ -82,6 +82,9 @@ def _build_parser() -> argparse.ArgumentParser:
     fmus = sub.add_parser("fmus", help="actuator FMUs")
     fmus_sub = fmus.add_subparsers(dest="fmus_command", parser_class=_Parser, required=True)
     fmus_sub.add_parser("build", help="build fmus/build/*.fmu from the C sources with gcc (make -C fmus)")
+    from .fmus_command import add_parser as add_fmus_parser
+
+    add_fmus_parser(fmus_sub)
 
     from .cosim_command import add_parser as add_cosim_parser
 
@@ -365,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "study":
             return _study(args)
         if args.command == "fmus":
-            return _fmus_build()
+            return args.handler(args) if hasattr(args, "handler") else _fmus_build()
         if args.command == "cosim":
             from .cosim_command import run as run_cosim_command
 

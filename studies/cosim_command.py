@@ -165,6 +165,9 @@ def _actuator_spec(args: argparse.Namespace):
             spec.resolve(name)
     except ActuatorError as exc:
         raise ValueError(str(exc)) from None
+    from cosim.fmu_check import check_actuator_spec
+
+    check_actuator_spec(spec)  # the static checks, before any output exists: a named error, exit 2
     return spec
 
 

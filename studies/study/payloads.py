@@ -106,6 +106,8 @@ def cosim_payload(spec: StudySpec, unit: Unit, best: UnitRecord) -> tuple[dict, 
         payload["joints"] = dict(spec.cosim.joints)
     if spec.cosim.parameters:  # likewise: FMU parameters over the presets, per joint kind
         payload["parameters"] = {kind: dict(values) for kind, values in spec.cosim.parameters}
+    if spec.cosim.modes:  # likewise: the FMU mode input of a working mode, per joint kind
+        payload["modes"] = {kind: dict(values) for kind, values in spec.cosim.modes}
     payload["build"] = build_digest([spec.cosim.actuator, *dict(spec.cosim.joints or ()).values()])
     key = UnitKey(spec.name, unit.case, unit.speed, COSIM_START, settings_hash(payload))
     return payload, key

@@ -187,16 +187,14 @@ def optimizer(loc: Locator, table: dict | None) -> dict[str, Any]:
 
 
 def cosim(loc: Locator, table: dict | None) -> CosimSpec | None:
-    """``[cosim]``: the actuator (and per joint kind another one, or FMU parameters), steps and h."""
+    """``[cosim]``: the actuator (a name of the registry or a path to an FMU, relative to the study file), per joint
+    kind another one with its parameters and mode mapping (``[cosim.joints.<kind>]``), steps and h. Every FMU is
+    checked against the common interface, and every parameter against its FMU, here, before anything runs."""
     if table is None:
         return None
     t = ("cosim",)
     no_unknown_keys(loc, t, table, COSIM_KEYS)
-    from cosim.actuators import ACTUATOR_NAMES
-
-    actuator = get(loc, t, table, "actuator", str, required=True)
-    if actuator not in ACTUATOR_NAMES:
-        raise loc.error(t, "actuator", f"must be one of {', '.join(ACTUATOR_NAMES)}, got {actuator!r}")
+    actuator = _actuator(loc, t, "actuator", get(loc, t, table, "actuator", str, required=True))
     steps = get(loc, t, table, "steps", int, default=4)
     if steps < 1:
         raise loc.error(t, "steps", f"must be ≥ 1, got {steps}")
@@ -205,14 +203,92 @@ def cosim(loc: Locator, table: dict | None) -> CosimSpec | None:
         raise loc.error(t, "h", f"must lie in [1e-5, 1e-2] s, got {h}")
     joints = table.get("joints", {})
     if not isinstance(joints, dict):
-        raise loc.error(t, "joints", f'must be a table {{ knee = "ieha" }}, got {joints!r}')
-    for kind, joint_actuator in joints.items():
+        raise loc.error(t, "joints", f'must be a table {{ knee = "ieha" }} or [cosim.joints.knee], got {joints!r}')
+    params = dict(_fmu_parameters(loc, t, table.get("parameters", {})))
+    choices: dict[str, str] = {}
+    modes: dict[str, tuple[tuple[str, int], ...]] = {}
+    for kind, entry in joints.items():
         if kind not in JOINT_KINDS:
             raise loc.error(t, "joints", f"joint kinds are {', '.join(JOINT_KINDS)}; got {kind!r}")
-        if joint_actuator not in ACTUATOR_NAMES:
-            raise loc.error(t, "joints", f"{kind}: must be one of {', '.join(ACTUATOR_NAMES)}, got {joint_actuator!r}")
-    params = _fmu_parameters(loc, t, table.get("parameters", {}))
-    return CosimSpec(actuator, steps, h, tuple(sorted(joints.items())), params)
+        choice, own, mapping = _joint_entry(loc, kind, entry)
+        if choice is not None:
+            choices[kind] = choice
+        if own:
+            if kind in params:
+                raise loc.error(("cosim", "joints", kind), "parameters", f"{kind}: also set in [cosim] parameters")
+            params[kind] = own
+        if mapping:
+            modes[kind] = mapping
+    spec = CosimSpec(
+        actuator, steps, h, tuple(sorted(choices.items())), tuple(sorted(params.items())), tuple(sorted(modes.items()))
+    )
+    _check_fmus(loc, spec, joints)
+    return spec
+
+
+#: The keys of a ``[cosim.joints.<kind>]`` table.
+JOINT_TABLE_KEYS = {"fmu", "parameters", "storage_mode", "held_mode"}
+
+
+def _actuator(loc: Locator, where: tuple[str, ...], key: str, value: str) -> str:
+    """A name of the actuator registry (:data:`cosim.actuators.ACTUATORS`) as it is, any other value as the absolute
+    path of an existing ``.fmu`` file, relative to the study file's folder."""
+    from cosim.actuators import ACTUATOR_NAMES, ActuatorError, resolve_actuator
+
+    if value in ACTUATOR_NAMES:
+        return value
+    try:
+        path = resolve_actuator(value, base=loc.path.parent)
+    except ActuatorError as exc:
+        raise loc.error(where, key, str(exc)) from None
+    assert path is not None  # only the ideal built-in resolves to None, and it is a name
+    return str(path.resolve())
+
+
+def _joint_entry(
+    loc: Locator, kind: str, entry: object
+) -> tuple[str | None, tuple[tuple[str, float], ...], tuple[tuple[str, int], ...]]:
+    """One joint kind of ``[cosim] joints``: a name or path (``knee = "ieha"``), or a table ``[cosim.joints.knee]``
+    with ``fmu``, ``parameters``, ``storage_mode`` and ``held_mode`` (each optional): (actuator, parameters, modes)."""
+    t = ("cosim", "joints", kind)
+    if isinstance(entry, str):
+        return _actuator(loc, ("cosim",), "joints", entry), (), ()
+    if not isinstance(entry, dict):
+        problem = f"{kind}: must be an actuator or a table [cosim.joints.{kind}], got {entry!r}"
+        raise loc.error(("cosim",), "joints", problem)
+    no_unknown_keys(loc, t, entry, JOINT_TABLE_KEYS)
+    fmu = get(loc, t, entry, "fmu", str)
+    choice = None if fmu is None else _actuator(loc, t, "fmu", fmu)
+    raw = entry.get("parameters", {})
+    if not isinstance(raw, dict) or not all(is_number(v) for v in raw.values()):
+        raise loc.error(t, "parameters", f"must be a table of numbers {{ name = value }}, got {raw!r}")
+    params = tuple(sorted((k, float(v)) for k, v in raw.items()))
+    modes = []
+    for mode in ("storage", "held"):
+        code = get(loc, t, entry, f"{mode}_mode", int)
+        if code is not None:
+            if code < 0:
+                raise loc.error(t, f"{mode}_mode", f"must be an FMU mode input ≥ 0, got {code}")
+            modes.append((mode, code))
+    return choice, params, tuple(modes)
+
+
+def _check_fmus(loc: Locator, spec: CosimSpec, joints: dict) -> None:
+    """Each joint kind's FMU against the common interface and its parameters against the FMU
+    (:func:`cosim.fmu_check.check_actuator_spec`); a named FMU not built yet is left to the walk's own error."""
+    from cosim.fmu_check import FMUCheckError, check_actuator_spec
+
+    actuator = spec.actuator_spec()
+    for kind in JOINT_KINDS:
+        try:
+            check_actuator_spec(actuator, kinds=(kind,), skip_unbuilt=True)
+        except FMUCheckError as exc:
+            entry = joints.get(kind)
+            if isinstance(entry, dict):
+                key = "fmu" if "fmu" in entry and "parameters" not in str(exc) else "parameters"
+                raise loc.error(("cosim", "joints", kind), key, str(exc)) from None
+            key = "joints" if kind in joints else "parameters" if "no parameter" in str(exc) else "actuator"
+            raise loc.error(("cosim",), key, str(exc)) from None
 
 
 def _fmu_parameters(loc: Locator, t: tuple[str, ...], raw: object) -> FmuParameters:

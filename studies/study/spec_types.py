@@ -14,6 +14,8 @@ from typing import Any
 
 #: ``[cosim] parameters``: per joint kind, FMU parameter names and values (sorted, hashable).
 FmuParameters = tuple[tuple[str, tuple[tuple[str, float], ...]], ...]
+#: ``[cosim.joints.<kind>] storage_mode, held_mode``: per joint kind, working mode → FMU ``mode`` input (sorted).
+JointModes = tuple[tuple[str, tuple[tuple[str, int], ...]], ...]
 #: The case codes that lock the stance knee (they have a lock angle β).
 KNEE_LOCKED_CASES: tuple[str, ...] = ("C1", "C2", "D")
 
@@ -78,12 +80,15 @@ class CosimSpec:
     """The optional co-simulation of each (case, speed)'s best optimum.
 
     Attributes:
-        actuator: a named actuator (:data:`cosim.actuators.ACTUATORS`), one instance per physical joint.
+        actuator: a named actuator (:data:`cosim.actuators.ACTUATORS`) or the absolute path of an FMU with the common
+            interface, one instance per physical joint.
         steps: walking steps from the optimised periodic state.
         h: the communication step (s).
-        joints: per joint kind (``ankle``, ``knee``, ``hip``), another actuator than ``actuator``.
+        joints: per joint kind (``ankle``, ``knee``, ``hip``), another actuator (a name or an FMU path).
         parameters: per joint kind, FMU parameter values set after the presets (``cosim.ActuatorSpec``), e.g.
             ``{ knee = { tau_direction = 0.1 } }``.
+        modes: per joint kind, the FMU ``mode`` input of the storage and held working modes over the model's
+            defaults (``cosim.ActuatorSpec.joint_modes``).
     """
 
     actuator: str
@@ -91,22 +96,31 @@ class CosimSpec:
     h: float = 1e-3
     joints: tuple[tuple[str, str], ...] = ()
     parameters: FmuParameters = ()
+    modes: JointModes = ()
 
     @property
     def label(self) -> str:
-        """``ieha`` or e.g. ``ieha, ankle: electric, knee tau_direction = 0.1``."""
+        """``ieha`` or e.g. ``ieha, ankle: electric, knee tau_direction = 0.1``; an FMU path by its file name."""
         params = [f"{kind} {name} = {value:g}" for kind, values in self.parameters for name, value in values]
-        return ", ".join([self.actuator, *(f"{kind}: {name}" for kind, name in self.joints), *params])
+        modes = [f"{kind} {mode} mode {code}" for kind, values in self.modes for mode, code in values]
+        joints = [f"{kind}: {_shown(name)}" for kind, name in self.joints]
+        return ", ".join([_shown(self.actuator), *joints, *params, *modes])
 
     def actuator_spec(self):  # -> cosim.ActuatorSpec (imported here: the spec module stays light)
-        """The walk's :class:`cosim.ActuatorSpec`: the actuator, its per-joint choices and FMU parameters."""
+        """The walk's :class:`cosim.ActuatorSpec`: the actuator, its per-joint choices, FMU parameters and modes."""
         from cosim import ActuatorSpec
 
         return ActuatorSpec(
             self.actuator,
             joints=dict(self.joints) or None,
             parameters={kind: dict(values) for kind, values in self.parameters} or None,
+            joint_modes={kind: dict(values) for kind, values in self.modes} or None,
         )
+
+
+def _shown(actuator: str) -> str:
+    """An actuator as a report shows it: a name as it is, an FMU path by its file name."""
+    return Path(actuator).name if actuator.endswith(".fmu") else actuator
 
 
 @dataclass(frozen=True)

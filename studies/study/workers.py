@@ -168,7 +168,10 @@ def run_cosim_unit(payload: dict) -> Outcome:
             h=payload["h"],
             n_steps=payload["steps"],
             actuator=ActuatorSpec(
-                payload["actuator"], joints=payload.get("joints"), parameters=payload.get("parameters")
+                payload["actuator"],
+                joints=payload.get("joints"),
+                parameters=payload.get("parameters"),
+                joint_modes=payload.get("modes"),
             ),
         )
         walk = run_cosim(reference, settings)

@@ -1,0 +1,126 @@
+"""Swapping an actuator FMU (issue #28): one registry resolves names and paths in the CLI, a study's ``[cosim]
+actuator`` and its per-joint tables; per-joint parameters and mode mapping from a study file, checked against the FMU
+before anything runs; an FMU exported by a third-party tool (pythonfmu) checked and walked through a study file."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from cosim.actuators import ACTUATORS, FMU_BUILD, ActuatorError, make_actuators, resolve_actuator
+from studies.cli import main
+from studies.study.spec import load_study
+from tests.cosim_helpers import needs_fmus
+from tests.fmu_builders import edited_copy, pythonfmu_build, real_mode
+
+pytestmark = needs_fmus
+
+STUDY = """\
+[study]
+name = "swap"
+gait = 2
+objective = "torque"
+reference = "A"
+starts = 1
+
+[speeds]
+values = [0.5]
+
+[optimizer]
+n_grid = 21
+hops = 0
+
+[cases.A]
+case = "A"
+
+"""
+
+
+def test_names_resolve_to_files_and_anything_else_is_a_path(tmp_path: Path) -> None:
+    assert resolve_actuator("ideal") is None
+    for name, named in ACTUATORS.items():
+        if named.fmu is not None:
+            assert resolve_actuator(name) == FMU_BUILD / named.fmu
+    drive = tmp_path / "drives" / "Drive.fmu"
+    drive.parent.mkdir()
+    shutil.copy(FMU_BUILD / "ElectricDrive.fmu", drive)
+    assert resolve_actuator("drives/Drive.fmu", base=tmp_path) == drive
+    with pytest.raises(ActuatorError, match=r"must be one of ideal, ieha, electric or a path to an \.fmu file"):
+        resolve_actuator("iehaa")
+    with pytest.raises(ActuatorError, match="no FMU at"):
+        resolve_actuator("drives/Missing.fmu", base=tmp_path)
+
+
+def test_a_study_takes_fmu_paths_per_joint_parameters_and_modes(tmp_path: Path) -> None:
+    drive = tmp_path / "drives" / "Drive.fmu"
+    drive.parent.mkdir()
+    shutil.copy(FMU_BUILD / "ElectricDrive.fmu", drive)
+    text = STUDY + (
+        '[cosim]\nactuator = "drives/Drive.fmu"\nsteps = 1\n\n'
+        '[cosim.joints.knee]\nfmu = "ieha"\nparameters = { tau_direction = 0.1 }\nstorage_mode = 1\nheld_mode = 0\n\n'
+        "[cosim.joints.hip]\nparameters = { i_max = 20.0 }\nheld_mode = 2\n"
+    )
+    (tmp_path / "study.toml").write_text(text)
+    cosim = load_study(tmp_path / "study.toml").cosim
+    assert cosim is not None
+    assert cosim.actuator == str(drive.resolve())  # relative to the study file
+    assert dict(cosim.joints) == {"knee": "ieha"}
+    assert cosim.parameters == (("hip", (("i_max", 20.0),)), ("knee", (("tau_direction", 0.1),)))
+    assert cosim.label.startswith("Drive.fmu, knee: ieha, hip i_max = 20")
+    spec = cosim.actuator_spec()
+    assert spec.joint_modes == {"hip": {"held": 2}, "knee": {"storage": 1, "held": 0}}
+    acts, modes, _ = make_actuators(spec)
+    try:
+        by_joint = dict(zip((a.joint for a in acts), modes, strict=True))
+        assert by_joint["left_hip"] == {"normal": 0, "storage": 1, "held": 2}
+        assert by_joint["right_knee"] == {"normal": 0, "storage": 1, "held": 0}
+        assert by_joint["left_ankle"] == {"normal": 0, "storage": 1, "held": 1}  # ElectricDrive's defaults
+    finally:
+        for act in acts:
+            act.close()
+
+
+@pytest.mark.parametrize(
+    ("cosim", "problem"),
+    [
+        ('[cosim]\nactuator = "electric"\n[cosim.joints.knee]\nparameters = { P_nope = 1.0 }\n', "no parameter P_nope"),
+        ('[cosim]\nactuator = "ideal"\nparameters = { knee = { i_max = 1.0 } }\n', "the ideal actuator has no param"),
+        ('[cosim]\nactuator = "Missing.fmu"\n', "no FMU at"),
+        ('[cosim]\nactuator = "RealMode.fmu"\n', "mode: type Real, must be Integer"),
+        ('[cosim]\nactuator = "ideal"\n[cosim.joints.knee]\nwhat = 1\n', "unknown key"),
+    ],
+)
+def test_a_bad_actuator_in_a_study_is_a_named_error_at_its_line(tmp_path: Path, cosim: str, problem: str) -> None:
+    edited_copy(tmp_path / "RealMode.fmu", real_mode)
+    path = tmp_path / "study.toml"
+    path.write_text(STUDY + cosim)
+    with pytest.raises(ValueError, match=r"study\.toml:[0-9]+: cosim") as exc:
+        load_study(path)
+    assert problem in str(exc.value)
+
+
+@pytest.fixture(scope="module")
+def geared_dc(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """GearedDC (tests/fmu_models/geared_dc.py) exported by pythonfmu, with FMU-state support."""
+    return pythonfmu_build(tmp_path_factory.mktemp("pythonfmu"))
+
+
+@pytest.mark.slow
+def test_a_pythonfmu_fmu_is_checked_and_walks_through_a_study_file(
+    geared_dc: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    assert main(["fmus", "check", str(geared_dc)]) == 0
+    assert "FAIL" not in capsys.readouterr().out
+    shutil.copy(geared_dc, tmp_path / "GearedDC.fmu")
+    study = tmp_path / "swap.toml"
+    study.write_text(STUDY + '[cosim]\nactuator = "GearedDC.fmu"\nsteps = 2\n')
+    out = tmp_path / "out"
+    assert main(["study", "run", str(study), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    table = pd.read_csv(out / "table.csv")
+    assert (table["cosim_status"] == "completed").all(), table["cosim_reason"].tolist()
+    assert (table["cosim_steps"] == 2).all()
+    assert (table["cosim_balance_residual"] < 1e-2).all()  # the whole robot's balance (issue #7)
+    assert "GearedDC.fmu" in (out / "report.md").read_text()
