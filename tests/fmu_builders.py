@@ -20,7 +20,8 @@ def pythonfmu_build(out: Path, state: bool = True, behaviour: str = "conforming"
     """GearedDC.fmu exported by pythonfmu into ``out`` (with FMU-state support when ``state``); ``behaviour`` selects
     the model's variant (``"error_at"``: doStep returns fmi2Error from t = ERROR_AT on)."""
     out.mkdir(parents=True, exist_ok=True)
-    source = out / "src" / "geared_dc.py"
+    # pythonfmu imports the model's module into the process's interpreter: one module name per variant.
+    source = out / "src" / f"geared_dc_{behaviour}.py"
     source.parent.mkdir(exist_ok=True)
     source.write_text(MODEL.read_text().replace('BEHAVIOUR = "conforming"', f"BEHAVIOUR = {behaviour!r}"))
     flags = ["--handle-state", "--serialize-state"] if state else []
