@@ -15,6 +15,7 @@ keeps its accumulator when it swings. The parts:
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import replace
 from typing import NamedTuple
 
@@ -25,7 +26,7 @@ from multibody import HYDROID
 from multibody.exudyn_simulation import simulate_walk
 from multibody.kinematics import GENERAL_COORDINATES
 
-from .actuators import ActuatorError, make_actuators
+from .actuators import ActuatorError, IdealActuator, make_actuators
 from .controller import Controller
 from .coupling import AbortError, TorqueLaw
 from .fmu_stepping import WARMUP_RAMP
@@ -104,6 +105,9 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
     except ActuatorError as exc:
         return empty_result(reference, settings, WalkStatus.ACTUATOR_FAILURE, str(exc))
     law = TorqueLaw(reference, settings, actuators, mode_inputs)
+    notes = coupling_notes(law, settings)
+    for note in notes:
+        warnings.warn(note, CouplingWarning, stacklevel=2)
     plant = walk_settings(reference, settings)
     q0, dq0 = reference.initial_state()
     walk, aborted = None, ""
@@ -115,6 +119,7 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
         ended = _aborted(law, aborted) if walk is None else _ended(walk, law, reference, settings)
     finally:
         messages = {a.joint: list(getattr(a, "messages", [])) for a in actuators}
+        fmu_warnings = sum(int(getattr(a, "warnings", 0)) for a in actuators)
         for a in actuators:
             a.close()
     frame = ended.timeseries
@@ -140,7 +145,38 @@ def run_cosim(reference: ReferenceGait, settings: CoSimSettings | None = None) -
         start_level_m=float(getattr(walk, "start_level", 0.0)) if walk is not None else 0.0,
         coupling="" if law.ideal else ("lookahead" if law.lookahead else "delayed"),
         condition=ended.condition,
+        notes=notes,
+        fmu_warnings=fmu_warnings,
     )
+
+
+class CouplingWarning(UserWarning):
+    """A walk couples an FMU otherwise than its settings ask (:func:`coupling_notes`)."""
+
+
+def coupling_notes(law: TorqueLaw, settings: CoSimSettings) -> tuple[str, ...]:
+    """What the walk's coupling gives up against ``settings``, in words: the look-ahead coupling downgraded to the
+    delayed one because an FMU cannot get and set its state (its torque then acts one step late, without the
+    interface damper and the step-mean torque), or an FMU without the step-mean output."""
+    if law.ideal:
+        return ()
+    fmus = [a for a in law.acts if not isinstance(a, IdealActuator)]
+    notes = []
+    if settings.coupling == "lookahead" and not law.lookahead:
+        names = sorted({f"{a.path.name} ({a.joint.split('_')[1]})" for a in fmus if not a.can_rollback})
+        notes.append(
+            f"coupling downgraded to delayed: {', '.join(names)} cannot get and set its FMU state "
+            "(canGetAndSetFMUstate false), so every FMU's torque acts one step late, without the interface damper "
+            "and the step-mean torque"
+        )
+    elif law.lookahead and settings.step_mean_torque:
+        names = sorted({f"{a.path.name} ({a.joint.split('_')[1]})" for a in fmus if not a.has_step_mean})
+        if names:
+            notes.append(
+                f"no step-mean torque from {', '.join(names)} (no output torque_mean): its torque at the step's end "
+                "acts over the step, first order in h"
+            )
+    return tuple(notes)
 
 
 def _aborted(law: TorqueLaw, reason: str) -> _Ended:
@@ -196,9 +232,11 @@ __all__ = [
     "CoSimResult",
     "CoSimSettings",
     "Controller",
+    "CouplingWarning",
     "Gains",
     "ViolatedCondition",
     "WalkStatus",
     "actuator_log",
+    "coupling_notes",
     "run_cosim",
 ]

@@ -98,13 +98,17 @@ class CoSimResult:
         events: impacts (multibody.exudyn_simulation's events table).
         actuator: description; output_names: the Real outputs recorded per joint.
         reference: the tracked gait; settings: the options; distance_m: hip travel in x (m).
-        messages: FMU log messages by joint (at most 100 each).
+        messages: FMU log messages by joint, ``(t, status, message)`` (t the step they came from; at most
+            :data:`cosim.actuators.MAX_MESSAGES` each).
         wall_time_s: wall time of the walk.
         start_level_m: how far (m) the start state's leaving foot was raised onto the ground, within the optimiser's
             tolerance (``multibody.exudyn_simulation.START_LEVEL_TOLERANCE``); 0 where it was not below it.
         coupling: the coupling the walk used, ``"lookahead"`` or ``"delayed"`` (:attr:`CoSimSettings.coupling`, or
             ``"delayed"`` where an FMU cannot save its state); empty with the ideal actuator at every joint.
         condition: the contact condition whose violation stopped the walk, None for any other end.
+        notes: what the walk did other than asked, each said as a warning too: a coupling downgraded because an FMU
+            cannot get and set its state, a step mean missing (:func:`cosim.master.coupling_notes`).
+        fmu_warnings: the FMUs' warnings (log messages and call statuses at fmi2Warning), all joints.
     """
 
     status: WalkStatus
@@ -119,11 +123,13 @@ class CoSimResult:
     reference: ReferenceGait
     settings: CoSimSettings
     distance_m: float
-    messages: dict[str, list[tuple[str, str]]]
+    messages: dict[str, list[tuple[float, str, str]]]
     wall_time_s: float
     start_level_m: float = 0.0
     coupling: str = ""
     condition: ViolatedCondition | None = None
+    notes: tuple[str, ...] = ()
+    fmu_warnings: int = 0
 
     @property
     def completed(self) -> bool:

@@ -21,6 +21,8 @@ JOINTS = "energy_joints"
 ROBOT = "energy_robot"
 STEPS = "energy_steps"
 SUMMARY = "summary.json"
+#: The walk's FMU log messages (:func:`fmu_log`), written when there are any.
+FMU_LOG = "fmu_log.csv"
 PLOT_BALANCE = "energy_balance.png"
 PLOT_TRACKING = "torque_tracking.png"
 
@@ -64,9 +66,22 @@ def summarise(result: CoSimResult, extra: dict | None = None) -> tuple[dict, pd.
         "joints": table.to_dict(orient="records"),
         "steps": per_step.to_dict(orient="records"),
         "torque_shortfall": None if shortfall is None else shortfall.as_dict(),
+        "coupling": result.coupling,
+        "coupling_notes": list(result.notes),
+        "fmu_messages": sum(len(m) for m in result.messages.values()),
+        "fmu_warnings": result.fmu_warnings,
+        "fmu_log": FMU_LOG if any(result.messages.values()) else None,
         **(extra or {}),
     }
     return _finite(summary), table, robot
+
+
+def fmu_log(result: CoSimResult) -> pd.DataFrame:
+    """The FMUs' log messages of the walk, one row each: ``t`` (s, the step they came from; negative in the
+    warm-up), ``joint``, ``status`` (OK, Warning, Error, ...) and ``message``, in time order."""
+    rows = [(t, joint, status, text) for joint, kept in result.messages.items() for t, status, text in kept]
+    frame = pd.DataFrame(rows, columns=["t", "joint", "status", "message"])
+    return frame.sort_values("t", kind="stable").reset_index(drop=True)
 
 
 def _finite(value: Any) -> Any:
@@ -102,6 +117,8 @@ def save(result: CoSimResult, directory: str | Path, plots: bool = True, extra: 
     robot_table.to_csv(out / f"{ROBOT}.csv", index=False)
     robot_table.to_parquet(out / f"{ROBOT}.parquet", index=False)
     (out / SUMMARY).write_text(json.dumps(summary, indent=2, allow_nan=False))
+    if summary["fmu_log"]:
+        fmu_log(result).to_csv(out / FMU_LOG, index=False)
     if plots and len(result.timeseries):
         plot(result, table, robot, out)
     return summary

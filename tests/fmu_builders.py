@@ -1,4 +1,4 @@
-"""FMUs for the swap and conformance tests: GearedDC exported with pythonfmu (tests/fmu_models/geared_dc.py), and
+"""FMUs for the swap and conformance tests: GearedDC exported with pythonfmu (studies/examples/swap/geared_dc.py), and
 copies of the shipped ElectricDrive with one thing broken in its model description or archive."""
 
 from __future__ import annotations
@@ -12,7 +12,9 @@ from pathlib import Path
 
 from cosim.actuators import FMU_BUILD
 
-MODEL = Path(__file__).resolve().parent / "fmu_models" / "geared_dc.py"
+ROOT = Path(__file__).resolve().parents[1]
+#: The example of writing an actuator FMU with pythonfmu (README "Swap an actuator").
+MODEL = ROOT / "studies" / "examples" / "swap" / "geared_dc.py"
 ELECTRIC = FMU_BUILD / "ElectricDrive.fmu"
 
 

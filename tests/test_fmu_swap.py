@@ -10,6 +10,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from cosim import ActuatorSpec
 from cosim.actuators import ACTUATORS, FMU_BUILD, ActuatorError, make_actuators, resolve_actuator
 from studies.cli import main
 from studies.study.spec import load_study
@@ -104,23 +105,48 @@ def test_a_bad_actuator_in_a_study_is_a_named_error_at_its_line(tmp_path: Path, 
 
 @pytest.fixture(scope="module")
 def geared_dc(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """GearedDC (tests/fmu_models/geared_dc.py) exported by pythonfmu, with FMU-state support."""
+    """GearedDC (studies/examples/swap/geared_dc.py) exported by pythonfmu, with FMU-state support."""
     return pythonfmu_build(tmp_path_factory.mktemp("pythonfmu"))
 
 
+EXAMPLE = Path(__file__).resolve().parents[1] / "studies" / "examples" / "swap" / "geared_dc.toml"
+
+
 @pytest.mark.slow
-def test_a_pythonfmu_fmu_is_checked_and_walks_through_a_study_file(
+def test_the_example_swap_study_checks_and_walks_a_pythonfmu_fmu(
     geared_dc: Path, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
     assert main(["fmus", "check", str(geared_dc)]) == 0
     assert "FAIL" not in capsys.readouterr().out
-    shutil.copy(geared_dc, tmp_path / "GearedDC.fmu")
-    study = tmp_path / "swap.toml"
-    study.write_text(STUDY + '[cosim]\nactuator = "GearedDC.fmu"\nsteps = 2\n')
+    (tmp_path / "build").mkdir()
+    shutil.copy(geared_dc, tmp_path / "build" / "GearedDC.fmu")
+    study = tmp_path / EXAMPLE.name
+    shutil.copy(EXAMPLE, study)  # the example as it is, next to its FMU
+    spec = load_study(study)
+    assert spec.cosim is not None and spec.cosim.actuator == str((tmp_path / "build" / "GearedDC.fmu").resolve())
     out = tmp_path / "out"
-    assert main(["study", "run", str(study), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    assert main(["study", "run", str(study), "--out", str(out), "--workers", "2", "--quiet"]) == 0
     table = pd.read_csv(out / "table.csv")
-    assert (table["cosim_status"] == "completed").all(), table["cosim_reason"].tolist()
+    assert len(table) == 2 and (table["cosim_status"] == "completed").all(), table["cosim_reason"].tolist()
     assert (table["cosim_steps"] == 2).all()
     assert (table["cosim_balance_residual"] < 1e-2).all()  # the whole robot's balance (issue #7)
     assert "GearedDC.fmu" in (out / "report.md").read_text()
+
+
+def test_a_downgraded_coupling_warns_and_is_in_the_summary(tmp_path: Path) -> None:
+    from cosim import CoSimSettings, run_cosim
+    from cosim.master import CouplingWarning
+    from cosim.output import FMU_LOG, save
+    from tests.cosim_helpers import gait2_reference
+
+    path = pythonfmu_build(tmp_path / "nostate", state=False)
+    settings = CoSimSettings(n_steps=1, actuator=ActuatorSpec("ideal", joints={"knee": str(path)}))
+    with pytest.warns(CouplingWarning, match="coupling downgraded to delayed: GearedDC.fmu \\(knee\\)"):
+        walk = run_cosim(gait2_reference(), settings)
+    assert walk.coupling == "delayed" and walk.notes
+    summary = save(walk, tmp_path / "walk", plots=False)
+    assert summary["coupling"] == "delayed" and "canGetAndSetFMUstate" in summary["coupling_notes"][0]
+    assert summary["fmu_warnings"] == walk.fmu_warnings
+    assert (summary["fmu_log"] == FMU_LOG) == (tmp_path / "walk" / FMU_LOG).is_file()
+    frame = pd.read_csv(tmp_path / "walk" / "timeseries.csv")
+    assert set(frame["right_knee.limited"].unique()) <= {0, 1}  # the FMU's Integer output, in the time series
