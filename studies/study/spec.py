@@ -39,11 +39,18 @@ objective, the starts and seed, an optional co-simulation and the reference case
     gait = 1                 # a case may walk another gait than the study's (comparison of gaits)
 
     [cosim]                  # optional: walk each (case, speed)'s best optimum in co-simulation
-    actuator = "ieha"        # a named actuator (cosim.actuators.ACTUATORS: ideal, ieha, electric)
-    joints = { ankle = "electric" }   # optional: another actuator for a joint kind (ankle, knee, hip)
+    actuator = "ieha"        # a named actuator (cosim.actuators.ACTUATORS: ideal, ieha, electric) or a path to
+                             # an FMU with the common interface, relative to this file
+    joints = { ankle = "electric" }   # optional: another actuator for a joint kind (ankle, knee, hip), or a table:
     parameters = { knee = { tau_direction = 0.1 } }   # optional: FMU parameters over the presets, per joint kind
     steps = 4                # walking steps
     h = 1e-3                 # communication step (s)
+
+    [cosim.joints.knee]      # optional, per joint kind: its FMU (a name or path), parameters and mode mapping
+    fmu = "drives/Knee.fmu"  # optional: another actuator for this joint kind
+    parameters = { i_max = 40.0 }     # optional: FMU parameters (each checked against the FMU when the file is read)
+    storage_mode = 1         # optional: the FMU's mode input in the storage working mode (default 1)
+    held_mode = 1            # optional: ... in the held one (default 1; 0 for the IEHA)
 
     [reduced]                # optional: the variant `hydroid study run FILE --reduced` runs (CI)
     speeds = [0.4, 0.5]      # a subset of the grid (2 speeds); the variant has 1 start and no hops
