@@ -141,7 +141,7 @@ def _ranges(joint: str) -> dict[str, float]:
 
 
 # ---- sizing from a gait (fmus/README.md "Sizing from a gait"); each margin is a stated assumption
-TORQUE_MARGIN = 1.5  # rated torque / the gait's peak |Γ|: authority for the tracking controller's corrections
+TORQUE_MARGIN = 2.0  # rated torque / the gait's peak |Γ|: authority for the tracking controller's corrections
 SPEED_MARGIN = 1.5  # rated speed / the gait's peak |θ̇|: the same for the flow
 POWER_MARGIN = 1.2  # rated motor power / the power the gait asks of the motor (peak of (6.18) or P_i of (6.20))
 ACC_MARGIN = 1.5  # accumulator capacity / the energy it must give back, after the storage path's losses

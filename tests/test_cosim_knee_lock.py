@@ -210,3 +210,27 @@ def test_ieha_knees_halving_h_keeps_the_energy_per_metre(gait2_knee_locked: Refe
         assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
         per_metre.append(table.E_el.sum() / res.distance_m)
     assert per_metre[1] == pytest.approx(per_metre[0], rel=1e-2)
+
+
+#: The IEHA knees sized from the gait (CoSimSettings.sizing = "gait") for C_s physical: ideal ankles and hips.
+SIZED_IEHA_KNEES = ActuatorSpec("ieha", joints={"ankle": "ideal", "hip": "ideal"})
+
+
+@needs_fmus
+@pytest.mark.slow
+def test_ieha_knees_sized_for_c_s_store_and_give_back() -> None:
+    """Issue #27: the C_s optimum of case C1 at 0.4 m/s (the main job's storage case) walked with IEHA knees sized
+    from it: each knee's motor at the P of (6.20) (0.39 W electrical), so in storage mode the motor's power charges the
+    accumulator and in the swing the accumulator covers the demand above it. Measured at h = 1 ms: 4 steps, E_stored_in
+    0.036 and 0.072 J, E_reused 0.063 and 0.032 J (left, right knee), 6.45 J/m (6.48 at 0.5 ms); with Table 3.2's
+    presets (756 W) the same walk re-uses nothing and draws 527 J/m."""
+    reference = _reference(_optimum(2, "C1", "storage", speed=0.4), storage=True)
+    res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=SIZED_IEHA_KNEES, sizing="gait"))
+    assert res.status == "completed", res.reason
+    table = joint_mode_table(res.actuator_log, res.output_names).set_index(["joint", "working_mode"])
+    for knee in ("left_knee", "right_knee"):
+        assert table.loc[(knee, "storage"), "E_stored_in"] > 0, f"{knee}: the motor's power charges the accumulator"
+        assert table.loc[(knee, "normal"), "E_reused"] > 0, f"{knee}: the accumulator gives it back in the swing"
+    assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+    assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    assert res.settings.actuator.parameters["knee"]["P_limit"] < 1.0, "the knee motor sized for (6.20), not 756 W"
