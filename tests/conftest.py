@@ -62,11 +62,56 @@ def heel_toe_states(biped: Biped, rng: np.random.Generator, n: int) -> tuple[np.
     return q, dq, ddq
 
 
-#: The test files that take longest, longest first. With one process per core (``./dev test``: pytest-xdist, one file
-#: per process, ``--no-loadscope-reorder``) they are handed out first, so that none is left running alone at the end.
-LONGEST_FIRST = ("test_thesis_studies.py", "test_gait3.py", "test_study.py", "test_cosim.py", "test_gait12.py")
+#: The test files that take longest, longest first (measured with ``pytest --durations=0``). With one process per core
+#: (``./dev test``: pytest-xdist, one file per process, ``--no-loadscope-reorder``) they are handed out first, so that
+#: none is left running alone at the end.
+LONGEST_FIRST = (
+    "test_thesis_studies.py",
+    "test_gait3.py",
+    "test_search.py",
+    "test_gait12.py",
+    "test_study_runner.py",
+    "test_study_report.py",
+    "test_cosim_tracking.py",
+    "test_study_cosim.py",
+    "test_cosim_knee_lock.py",
+    "test_cosim_contacts.py",
+)
+
+#: Files whose every test is slow (whole studies, gait-3 optimisations: tens of seconds each).
+SLOW_FILES = frozenset({"test_thesis_studies.py", "test_gait3.py"})
+
+#: Tests elsewhere that take more than about 4 s on this machine, or whose module fixture does (by function name;
+#: a parametrised test is slow in every variant). ``./dev test --quick`` skips them and the files above; CI runs all.
+SLOW_TESTS = frozenset(
+    {
+        "test_a_gait3_study_runs_with_its_k_sweep",
+        "test_ideal_actuator_walks_a_gait3_step",
+        "test_cosim_step_walks_each_best_optimum_and_resumes",
+        "test_problems_of_one_structure_share_their_compiled_code",
+        "test_knee_locked_gait_holds_the_stance_knee",
+        "test_gait2_optimum_is_optimal_and_feasible",
+        "test_a_start_that_dips_between_grid_points_is_refined_onto_a_denser_grid",
+        "test_the_nesting_closure_reseeds_a_planted_dearer_case_and_ends_clean",
+        "test_case_start_begins_from_the_source_cases_optimum",
+        "test_infeasible_request_exits_non_zero_with_the_reason",
+        "test_a_leaving_foot_that_comes_back_from_a_few_micrometres_is_no_touchdown",
+        "test_ieha_knees_halving_h_keeps_the_energy_per_metre",
+        "test_knee_locked_gait_has_a_still_knee_and_no_knee_power",
+        "test_optima_of_other_cases_and_speeds_seed_the_search",
+        "test_the_zmp_guard_also_holds_the_torques_the_drive_delivers",
+        "test_support_leg_spring_engagement_is_booked_in_the_robot_balance",
+        "test_the_default_search_reaches_the_best_known_optimum",
+        "test_a_killed_run_resumes_without_recomputing",
+        "test_dask_local_cluster_gives_the_same_table",
+    }
+)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: each file keeps its order
+    for item in items:
+        name = getattr(item, "originalname", item.name)
+        if item.path.name in SLOW_FILES or name in SLOW_TESTS:
+            item.add_marker(pytest.mark.slow)

@@ -97,3 +97,13 @@ def test_no_module_or_function_is_too_long_to_read() -> None:
             if not above.startswith("#"):
                 too_long.append(f"{rel}:{node.lineno} {node.name}: {length} lines and no comment above saying why")
     assert not too_long, "\n".join(too_long)
+
+
+def test_every_test_the_conftest_marks_slow_exists() -> None:
+    """tests/conftest.py marks tests slow by name: a renamed or removed test must leave that list."""
+    from tests.conftest import SLOW_FILES, SLOW_TESTS
+
+    tests = ROOT / "tests"
+    sources = "\n".join(p.read_text() for p in tests.glob("test_*.py"))
+    assert [name for name in sorted(SLOW_TESTS) if f"def {name}(" not in sources] == []
+    assert [name for name in sorted(SLOW_FILES) if not (tests / name).is_file()] == []
