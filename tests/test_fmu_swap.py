@@ -150,3 +150,21 @@ def test_a_downgraded_coupling_warns_and_is_in_the_summary(tmp_path: Path) -> No
     assert (summary["fmu_log"] == FMU_LOG) == (tmp_path / "walk" / FMU_LOG).is_file()
     frame = pd.read_csv(tmp_path / "walk" / "timeseries.csv")
     assert set(frame["right_knee.limited"].unique()) <= {0, 1}  # the FMU's Integer output, in the time series
+
+
+def test_the_report_names_a_downgraded_coupling_and_the_fmu_warnings() -> None:
+    from types import SimpleNamespace
+
+    from studies.study.cosim_section import _coupling_lines
+
+    note = "coupling downgraded to delayed: GearedDC.fmu (knee) cannot get and set its FMU state"
+    walks = [
+        SimpleNamespace(
+            key=SimpleNamespace(case=case, speed=0.5),
+            cosim_summary=lambda n=n: {"coupling_notes": [note], "fmu_warnings": n},
+        )
+        for case, n in (("A", 0), ("C1", 3))
+    ]
+    lines = _coupling_lines(walks)  # type: ignore[arg-type]
+    assert f"- {note} (A at 0.5 m/s, C1 at 0.5 m/s)" in lines
+    assert lines[-1] == "FMU warnings (each walk's `fmu_log.csv` lists them): C1 at 0.5 m/s (3)."

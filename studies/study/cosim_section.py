@@ -80,12 +80,34 @@ def cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord])
             f"{fmt(slid['cosim_E_el_J'].min())} J and more of electrical energy in those walks.",
         ]
     lines += _stopped_lines(spec, table)
+    lines += _coupling_lines(walks)
     by_key = {(w.key.case, w.key.speed): w for w in walks}
     far = table[table["cosim_vs_criterion_pct"].abs() > COSIM_DISAGREEMENT_PCT]
     if len(far):
         lines += ["", f"Where the walk and the criterion differ by more than {COSIM_DISAGREEMENT_PCT:g} %:", ""]
         for r in far.itertuples(index=False):
             lines.append(f"- {r.case} at {r.speed:g} m/s: {_disagreement(r, by_key.get((r.case, r.speed)))}")
+    return lines
+
+
+def _coupling_lines(walks: list[UnitRecord]) -> list[str]:
+    """What the walks' coupling gave up (a downgraded coupling, a missing step mean: ``coupling_notes`` of their
+    summaries) and how many warnings their FMUs logged (``fmu_warnings``, the messages in each walk's fmu_log.csv)."""
+    notes: dict[str, list[str]] = {}
+    warned = []
+    for walk in walks:
+        summary = walk.cosim_summary() or {}
+        where = f"{walk.key.case} at {walk.key.speed:g} m/s"
+        for note in summary.get("coupling_notes") or []:
+            notes.setdefault(note, []).append(where)
+        if summary.get("fmu_warnings"):
+            warned.append(f"{where} ({summary['fmu_warnings']})")
+    lines = []
+    if notes:
+        lines += ["", "Coupling:", ""]
+        lines += [f"- {note} ({', '.join(at)})" for note, at in notes.items()]
+    if warned:
+        lines += ["", f"FMU warnings (each walk's `fmu_log.csv` lists them): {', '.join(warned)}."]
     return lines
 
 
