@@ -130,3 +130,27 @@ def test_sizing_for_storage_needs_a_storing_knee_and_ranges_are_checked() -> Non
         check_ranges("ankle", {**sized, "p0_acc": -1.0})
     with pytest.raises(SizedRangeError, match="not a Real parameter"):
         check_ranges("ankle", {"no_such": 1.0})
+
+
+def test_a_study_chooses_the_sizing_and_it_reaches_the_walk(tmp_path) -> None:
+    """``[cosim] sizing``: "table" by default (the walk's payload and key as before), "gait" in the payload (so another
+    key), the label and the walk's settings; any other value is a named error."""
+    from studies.study.planning import Unit
+    from studies.study.runner import cosim_payload
+    from studies.study.spec import load_study
+    from studies.study.store import COSIM_START, UnitKey, UnitRecord
+    from tests.study_helpers import TINY, _write
+
+    text = TINY + '\n[cosim]\nactuator = "ieha"\n'
+    plain = load_study(_write(tmp_path, text))
+    sized = load_study(_write(tmp_path, text + 'sizing = "gait"\n'))
+    assert plain.cosim.sizing == "table" and sized.cosim.sizing == "gait"
+    assert "sized from the gait" in sized.cosim.label and "sized" not in plain.cosim.label
+    best = UnitRecord(UnitKey(plain.name, "A", 0.4, 0, "d0"), "optimal", "", 0.0, "", tmp_path, {})
+    walk = Unit("A", 0.4, COSIM_START, [("A", 0.4, 0)])
+    payload, key = cosim_payload(plain, walk, best)
+    assert "sizing" not in payload
+    payload, other = cosim_payload(sized, walk, best)
+    assert payload["sizing"] == "gait" and other.digest != key.digest
+    with pytest.raises(ValueError, match="sizing"):
+        load_study(_write(tmp_path, text + 'sizing = "thesis"\n'))

@@ -81,6 +81,8 @@ def cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord])
         ]
     lines += _stopped_lines(spec, table)
     lines += _coupling_lines(walks)
+    lines += _storage_lines(walks)
+    lines += _sizing_lines(spec, walks)
     by_key = {(w.key.case, w.key.speed): w for w in walks}
     far = table[table["cosim_vs_criterion_pct"].abs() > COSIM_DISAGREEMENT_PCT]
     if len(far):
@@ -109,6 +111,68 @@ def _coupling_lines(walks: list[UnitRecord]) -> list[str]:
     if warned:
         lines += ["", f"FMU warnings (each walk's `fmu_log.csv` lists them): {', '.join(warned)}."]
     return lines
+
+
+#: The losses by kind of the working-mode table (cosim.energy.joint_mode_table), in this order where a walk has them.
+LOSS_KINDS = ("motor", "pump", "leak", "valve", "relief", "friction")
+
+
+def _storage_lines(walks: list[UnitRecord]) -> list[str]:
+    """Each walk with a storing joint: per physical joint and working mode, E_el, what went into the accumulator
+    (E_stored_in), what came back (E_reused), and the losses by kind (``energy_joints.csv``)."""
+    rows = []
+    for walk in sorted(walks, key=lambda w: (w.key.case, w.key.speed)):
+        path = walk.path / "energy_joints.csv"
+        if not path.is_file():
+            continue
+        joints = pd.read_csv(path)
+        if "E_stored_in" not in joints or not (joints["working_mode"] == "storage").any():
+            continue
+        for j in joints[joints["joint"].str.contains("knee")].itertuples(index=False):
+            losses = " / ".join(fmt(getattr(j, f"E_loss_{k}", math.nan)) for k in LOSS_KINDS)
+            rows.append(
+                f"| {walk.key.case} | {walk.key.speed:g} | {j.joint} | {j.working_mode} | {fmt(j.E_el)} | "
+                f"{fmt(j.E_stored_in)} | {fmt(j.E_reused)} | {losses} |"
+            )
+    if not rows:
+        return []
+    return [
+        "",
+        "Storage and re-use at the knees (J over the walk; losses: " + " / ".join(LOSS_KINDS) + "):",
+        "",
+        "| case | v (m/s) | joint | mode | E_el | E_stored_in | E_reused | losses |",
+        "|---|---:|---|---|---:|---:|---:|---|",
+        *rows,
+    ]
+
+
+#: The sized IEHA parameters the report shows (the rest are in each walk's summary.json, ``actuator_parameters``).
+SIZED_SHOWN = ("P_limit", "D_a", "T_coulomb", "T_drag", "V0_acc")
+
+
+def _sizing_lines(spec: StudySpec, walks: list[UnitRecord]) -> list[str]:
+    """With ``[cosim] sizing = "gait"``: each walk's sized IEHA knee (fmus/README.md, "Sizing from a gait")."""
+    assert spec.cosim is not None
+    if spec.cosim.sizing != "gait":
+        return []
+    rows = []
+    for walk in sorted(walks, key=lambda w: (w.key.case, w.key.speed)):
+        params = (walk.cosim_summary() or {}).get("actuator_parameters") or {}
+        for kind, values in sorted(params.items()):
+            if "D_a" in values:  # sized (an IEHA joint), not only the study's own parameters
+                cells = " | ".join(fmt(values.get(name, math.nan)) for name in SIZED_SHOWN)
+                rows.append(f"| {walk.key.case} | {walk.key.speed:g} | {kind} | {cells} |")
+    if not rows:
+        return []
+    return [
+        "",
+        "The IEHAs sized from each walked optimum (`cosim.sizing_from_gait`: the motor for C_hex physical, or with "
+        "storage for the P of (6.20), and an accumulator for the rest; SI units):",
+        "",
+        "| case | v (m/s) | joint | " + " | ".join(SIZED_SHOWN) + " |",
+        "|---|---:|---|" + "---:|" * len(SIZED_SHOWN),
+        *rows,
+    ]
 
 
 def _stopped_lines(spec: StudySpec, table: pd.DataFrame) -> list[str]:

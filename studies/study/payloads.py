@@ -108,6 +108,8 @@ def cosim_payload(spec: StudySpec, unit: Unit, best: UnitRecord) -> tuple[dict, 
         payload["parameters"] = {kind: dict(values) for kind, values in spec.cosim.parameters}
     if spec.cosim.modes:  # likewise: the FMU mode input of a working mode, per joint kind
         payload["modes"] = {kind: dict(values) for kind, values in spec.cosim.modes}
+    if spec.cosim.sizing != "table":  # likewise: the IEHAs sized from the walked gait (cosim.sizing_from_gait)
+        payload["sizing"] = spec.cosim.sizing
     payload["build"] = build_digest([spec.cosim.actuator, *dict(spec.cosim.joints or ()).values()])
     key = UnitKey(spec.name, unit.case, unit.speed, COSIM_START, settings_hash(payload))
     return payload, key

@@ -48,7 +48,7 @@ STUDY_KEYS = {
     "title",
 }
 SPEED_KEYS = {"values", "start", "stop", "step"}
-COSIM_KEYS = {"actuator", "steps", "h", "joints", "parameters"}
+COSIM_KEYS = {"actuator", "steps", "h", "joints", "parameters", "sizing"}
 K_SWEEP_KEYS = {"case", "speeds", "joints", "modes", "stiffnesses"}
 REDUCED_KEYS = {"speeds", "steps", "n_grid", "grid_refinements"}
 TOP_KEYS = {"study", "speeds", "optimizer", "cases", "cosim", "k_sweep", "report", "reduced"}
@@ -220,10 +220,27 @@ def cosim(loc: Locator, table: dict | None) -> CosimSpec | None:
         if mapping:
             modes[kind] = mapping
     spec = CosimSpec(
-        actuator, steps, h, tuple(sorted(choices.items())), tuple(sorted(params.items())), tuple(sorted(modes.items()))
+        actuator,
+        steps,
+        h,
+        tuple(sorted(choices.items())),
+        tuple(sorted(params.items())),
+        tuple(sorted(modes.items())),
+        sizing=_sizing(loc, t, table),
     )
     _check_fmus(loc, spec, joints)
     return spec
+
+
+def _sizing(loc: Locator, t: tuple[str, ...], table: dict) -> str:
+    """``[cosim] sizing``: ``"gait"`` sizes every IEHA joint from the walked optimum (``cosim.sizing_from_gait``),
+    ``"table"`` (the default) keeps Table 3.2's presets."""
+    from cosim.settings import SIZINGS
+
+    sizing = get(loc, t, table, "sizing", str, default="table")
+    if sizing not in SIZINGS:
+        raise loc.error(t, "sizing", f"must be one of {', '.join(SIZINGS)}, got {sizing!r}")
+    return sizing
 
 
 #: The keys of a ``[cosim.joints.<kind>]`` table.

@@ -89,6 +89,7 @@ class CosimSpec:
             ``{ knee = { tau_direction = 0.1 } }``.
         modes: per joint kind, the FMU ``mode`` input of the storage and held working modes over the model's
             defaults (``cosim.ActuatorSpec.joint_modes``).
+        sizing: ``"gait"``: the IEHAs sized from each walked optimum (``CoSimSettings.sizing``); ``"table"``: Table 3.2.
     """
 
     actuator: str
@@ -97,6 +98,7 @@ class CosimSpec:
     joints: tuple[tuple[str, str], ...] = ()
     parameters: FmuParameters = ()
     modes: JointModes = ()
+    sizing: str = "table"
 
     @property
     def label(self) -> str:
@@ -104,7 +106,8 @@ class CosimSpec:
         params = [f"{kind} {name} = {value:g}" for kind, values in self.parameters for name, value in values]
         modes = [f"{kind} {mode} mode {code}" for kind, values in self.modes for mode, code in values]
         joints = [f"{kind}: {_shown(name)}" for kind, name in self.joints]
-        return ", ".join([_shown(self.actuator), *joints, *params, *modes])
+        sized = ["sized from the gait"] if self.sizing == "gait" else []
+        return ", ".join([_shown(self.actuator), *joints, *params, *modes, *sized])
 
     def actuator_spec(self):  # -> cosim.ActuatorSpec (imported here: the spec module stays light)
         """The walk's :class:`cosim.ActuatorSpec`: the actuator, its per-joint choices, FMU parameters and modes."""

@@ -173,6 +173,7 @@ def run_cosim_unit(payload: dict) -> Outcome:
                 parameters=payload.get("parameters"),
                 joint_modes=payload.get("modes"),
             ),
+            sizing=payload.get("sizing", "table"),
         )
         walk = run_cosim(reference, settings)
         from cosim.diagnosis import IDEAL_WALK
