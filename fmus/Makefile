@@ -21,7 +21,7 @@ LDLIBS := -lm
 FMI_HEADERS := fmi2Functions.h fmi2FunctionTypes.h fmi2TypesPlatform.h
 BUILD := build
 
-all: $(BUILD)/IEHA.fmu $(BUILD)/ElectricDrive.fmu
+all: $(BUILD)/IEHA.fmu $(BUILD)/ElectricDrive.fmu $(BUILD)/SEA.fmu
 
 # $(1) model identifier, $(2) model folder
 define fmu_rules
@@ -56,6 +56,7 @@ endef
 
 $(eval $(call fmu_rules,IEHA,ieha))
 $(eval $(call fmu_rules,ElectricDrive,electric))
+$(eval $(call fmu_rules,SEA,sea))
 
 clean:
 	rm -rf $(BUILD)

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from cosim import ActuatorSpec, CoSimSettings, run_cosim
-from cosim.actuators import FMUActuator, FMUStatusError, make_actuators
+from cosim.actuators import FMU_BUILD, FMUActuator, FMUStatusError, make_actuators
 from cosim.fmu_check import FMUCheckError, Verdict, check, check_actuator_spec, failures, static_findings
 from studies.cli import main
 from tests.cosim_helpers import needs_fmus
@@ -23,7 +23,7 @@ def _verdicts(path: Path) -> dict[str, Verdict]:
     return {f.item: f.verdict for f in check(path)}
 
 
-@pytest.mark.parametrize("name", ["electric", "ieha"])
+@pytest.mark.parametrize("name", ["electric", "ieha", str(FMU_BUILD / "SEA.fmu")], ids=["electric", "ieha", "sea"])
 def test_the_shipped_fmus_pass_every_check(name: str, capsys: pytest.CaptureFixture) -> None:
     assert main(["fmus", "check", name]) == 0
     out = capsys.readouterr().out

@@ -168,3 +168,24 @@ def test_the_report_names_a_downgraded_coupling_and_the_fmu_warnings() -> None:
     lines = _coupling_lines(walks)  # type: ignore[arg-type]
     assert f"- {note} (A at 0.5 m/s, C1 at 0.5 m/s)" in lines
     assert lines[-1] == "FMU warnings (each walk's `fmu_log.csv` lists them): C1 at 0.5 m/s (3)."
+
+
+def test_the_sea_example_swaps_in_the_third_fmu_by_its_path() -> None:
+    spec = load_study(EXAMPLE.parents[1] / "sea.toml")
+    assert spec.cosim is not None and spec.cosim.actuator == str((FMU_BUILD / "SEA.fmu").resolve())
+    assert spec.cosim.parameters == (("knee", (("k_s", 1500.0),)),)
+    assert spec.cosim.label == "SEA.fmu, knee k_s = 1500, knee held mode 1"
+
+
+@pytest.mark.slow
+def test_the_sea_walks_the_gait_with_balances_that_close() -> None:
+    from cosim import CoSimSettings, run_cosim
+    from cosim.output import summarise
+    from tests.cosim_helpers import gait2_reference
+
+    walk = run_cosim(gait2_reference(), CoSimSettings(n_steps=2, actuator=ActuatorSpec(str(FMU_BUILD / "SEA.fmu"))))
+    assert walk.status == "completed" and walk.coupling == "lookahead" and not walk.notes
+    _, joints, robot = summarise(walk)
+    assert (joints["residual_rel"] < 1e-9).all()  # every joint × mode balance of the SEA closes to rounding
+    assert robot["residual_rel"] < 1e-2  # the whole robot (issue #7)
+    assert {"E_loss_joule", "E_loss_gear"} <= set(joints.columns)  # its losses join the breakdown
