@@ -75,6 +75,7 @@ def add_parser(sub: argparse._SubParsersAction, positive_float) -> None:
         help="when the walk stops, walk it again with the ideal actuator at every joint (summary: ideal_actuator_walk)",
     )
     cos.add_argument("--quiet", action="store_true", help="no progress bar")
+    cos.add_argument("--animate", type=Path, metavar="FILE", help="also draw the walk as a stick figure (.gif or .mp4)")
 
 
 def _reference(args: argparse.Namespace):
@@ -182,6 +183,10 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.h) and 1e-5 <= args.h <= 1e-2):
         raise ValueError(f"--h must be in [1e-5, 1e-2] s, got {args.h}")
     spec = _actuator_spec(args)
+    if args.animate is not None:
+        from cosim.animation import check_target
+
+        check_target(args.animate)
     reference = _reference(args)
     bar = None if args.quiet or not sys.stderr.isatty() else _Bar(args.steps * reference.step_time, args.steps)
     settings = CoSimSettings(h=args.h, n_steps=args.steps, actuator=spec, progress=bar, sizing=args.sizing)
@@ -194,6 +199,10 @@ def run(args: argparse.Namespace) -> int:
             print("walking it again with the ideal actuator at every joint ...", file=sys.stderr)
         ideal = ideal_walk_summary(result)
     summary = save(result, args.out, extra=None if ideal is None else {IDEAL_WALK: ideal})
+    if args.animate is not None and len(result.timeseries):
+        from cosim.animation import animate
+
+        animate(result.timeseries, args.animate, f"{reference.label}, {result.actuator}")
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
