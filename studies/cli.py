@@ -12,6 +12,7 @@ optimisation exits with status 1 and says why.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -195,6 +196,11 @@ def _add_study_parser(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--out", type=Path, help="output directory (default results/<study name>)")
     run.add_argument("--quiet", action="store_true", help="no progress line")
     run.add_argument("--reduced", action="store_true", help="run the file's [reduced] variant (1 start, its speeds)")
+    run.add_argument(
+        "--seed",
+        type=_int_at_least("--seed", 0),
+        help="the search's seed instead of the file's (a replicate run into another --out, see study report)",
+    )
     rep = study_sub.add_parser("report", help="rebuild the table, figures and report.md of a study directory")
     rep.add_argument("dir", type=Path, help="the study's output directory")
     rep.add_argument(
@@ -203,6 +209,12 @@ def _add_study_parser(sub: argparse._SubParsersAction) -> None:
         metavar="DEST",
         help="also copy report.md, the figures and results.csv with their provenance into DEST "
         "(e.g. studies/reports/ch5-gait2)",
+    )
+    rep.add_argument(
+        "--replicate",
+        type=Path,
+        metavar="DIR2",
+        help="the same study run with another --seed: compare the two at every point and publish the lower",
     )
 
 
@@ -312,7 +324,7 @@ def _study(args: argparse.Namespace) -> int:
     from .study.spec import load_study
 
     if args.study_command == "report":
-        path = report_dir(args.dir)
+        path = report_dir(args.dir, replicate=args.replicate)
         print(f"report: {path}")
         if args.publish is not None:
             from .study.publish import publish
@@ -322,6 +334,8 @@ def _study(args: argparse.Namespace) -> int:
     spec = load_study(args.file)
     if args.reduced:
         spec = spec.reduced()
+    if args.seed is not None:
+        spec = dataclasses.replace(spec, seed=args.seed)
     if args.workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
     out = args.out if args.out is not None else Path("results") / spec.name

@@ -18,7 +18,9 @@ import pytest
 
 from studies.cli import main
 from studies.gait.optimize import OptimizerSettings
+from studies.study.nesting import beaten_by_nested
 from studies.study.publish import PROVENANCE, RESULTS_CSV
+from studies.study.replicate import REPLICATE_COLUMNS
 from studies.study.report import COSIM_COLUMNS, REPORT_MD, TABLE_COLUMNS
 from studies.study.spec import StudySpec, load_study, parse_study
 
@@ -55,7 +57,11 @@ def _check_table(spec: StudySpec, table: pd.DataFrame, report: str, published: b
     expected = _expected_columns(spec)
     if published and not set(SEARCH_COLUMNS) & set(table.columns):
         expected = [c for c in expected if c not in SEARCH_COLUMNS]
+    if set(REPLICATE_COLUMNS) & set(table.columns):  # published with its two-seed replicate
+        expected += list(REPLICATE_COLUMNS)
     assert list(table.columns) == expected
+    if not published or set(SEARCH_COLUMNS) <= set(table.columns):  # reports made since the Findings section
+        assert "\n## Findings\n" in report
     keys = sorted(zip(table["case"], table["speed"], strict=True))
     assert keys == sorted((c, v) for c in spec.cases for v in spec.speeds)
     assert set(table["status"]) <= ROW_STATUSES, set(table["status"])
@@ -112,6 +118,22 @@ def _same_as_reference(name: str, table: pd.DataFrame) -> None:
 
 def _published() -> list[Path]:
     return sorted(p for p in REPORTS.iterdir() if p.is_dir()) if REPORTS.is_dir() else []
+
+
+@pytest.mark.parametrize("folder", _published(), ids=lambda p: p.name)
+def test_no_published_row_is_dearer_than_a_case_it_contains_or_a_feasible_point_of_another(folder: Path) -> None:
+    """Nested-clean: the nesting relation re-derived from the published table itself (studies.study.nesting), and
+    the re-seeds' record of other cases' optima that are feasible and cheaper here (``cheaper_elsewhere``)."""
+    import tomllib
+
+    provenance = json.loads((folder / PROVENANCE).read_text())
+    spec = parse_study(tomllib.loads(provenance["study_text"]), THESIS / provenance["study_file"], "")
+    table = pd.read_csv(folder / RESULTS_CSV)
+    beaten = beaten_by_nested(spec, table)
+    assert [(r.case, r.speed, b) for r, b in zip(table.itertuples(), beaten, strict=True) if b] == []
+    if "cheaper_elsewhere" in table:  # reports published on the global search
+        open_rows = table[table["cheaper_elsewhere"].fillna("") != ""]
+        assert open_rows[["case", "speed", "cheaper_elsewhere"]].values.tolist() == []
 
 
 def test_published_report_folders_are_the_thesis_studies() -> None:

@@ -28,6 +28,9 @@ JOINTS: tuple[str, ...] = ("ankle", "knee", "hip")
 #: Default upper bound of an optimised spring stiffness (N·m/rad). Assumption: about 4× the
 #: stiffness that holds the heaviest joint torque of Table 3.2 (157 N·m) over 0.5 rad.
 DEFAULT_K_MAX = 1200.0
+#: Bounds of an optimised knee lock angle β (rad): a straight to a strongly bent knee (about 69°), inside Table 3.2's
+#: ±90° knee range.
+KNEE_ANGLE_BOUNDS = (0.0, 1.2)
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ import numpy as np
 
 from multibody import Biped
 
-from .cases import CaseOptions
+from .cases import KNEE_ANGLE_BOUNDS, CaseOptions
 from .design import DesignAxis, nominal_values
 from .layout import ParameterLayout
 from .tuning import Scales
@@ -65,7 +65,7 @@ class DoubleSupportDesign:
         if case.optimise_stiffness:
             axes.append(DesignAxis("K", 0.0, case.k_max, 0.0, "N·m/rad", "spring stiffness"))
         if case.optimise_knee_angle:
-            axes.append(DesignAxis("beta", 0.0, 1.2, self._free_knee_beta(None), "rad", "knee lock angle β"))
+            axes.append(DesignAxis("beta", *KNEE_ANGLE_BOUNDS, self._free_knee_beta(None), "rad", "knee lock angle β"))
         return tuple(axes)
 
     def _free_knee_beta(self, values: dict[str, float] | None) -> float:

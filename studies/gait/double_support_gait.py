@@ -68,7 +68,7 @@ from multibody.impacts import contact_jacobian, solve_impact
 from multibody.kinematics import B_DS, B_SS
 from multibody.support_dynamics import double_support_terms, optimal_r2x, zmp_moment
 
-from .cases import CaseOptions
+from .cases import KNEE_ANGLE_BOUNDS, CaseOptions
 from .criteria import Criteria, compute_criteria, criterion, integrand_for_search, objective_names, peak_power_cost
 from .double_support_design import DoubleSupportDesign
 from .layout import Block, ParameterLayout
@@ -239,8 +239,8 @@ class DoubleSupportGait(DoubleSupportDesign):
         lower, upper = [-ang] * len(names), [ang] * len(names)
         if self.case.optimise_knee_angle:
             names.append("beta")
-            lower.append(0.0)
-            upper.append(1.2)
+            lower.append(KNEE_ANGLE_BOUNDS[0])
+            upper.append(KNEE_ANGLE_BOUNDS[1])
         blocks.append(Block("ss_end", tuple(names), tuple(lower), tuple(upper), 0.05))
         v = ["ss_dq1", "ss_dq3", "ss_dq5"] if locked else ["ss_dq1", "ss_dq2", "ss_dq3", "ss_dq5"]
         blocks.append(block("ss_velocity", v, -vel, vel, 0.2))

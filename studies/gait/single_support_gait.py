@@ -39,7 +39,7 @@ from multibody.impacts import contact_jacobian, solve_impact
 from multibody.kinematics import B_DS, B_SS
 from multibody.support_dynamics import zmp_moment
 
-from .cases import CaseOptions
+from .cases import KNEE_ANGLE_BOUNDS, CaseOptions
 from .criteria import Criteria, compute_criteria, criterion, integrand_for_search, objective_names, peak_power_cost
 from .design import DesignAxis, nominal_values
 from .layout import Block, ParameterLayout
@@ -186,7 +186,7 @@ class SingleSupportGait:
         lower = [-ang] * len(names)
         upper = [ang] * len(names)
         if "beta" in names:
-            lower[-1], upper[-1] = 0.0, 1.2
+            lower[-1], upper[-1] = KNEE_ANGLE_BOUNDS
         blocks.append(Block("end", tuple(f"end_{n}" for n in names), tuple(lower), tuple(upper), 0.05))
         if self.gait == 2:
             v_names = ["q_p2", "q1", "q3", "q4", "q5"] if locked else ["q_p2", "q1", "q2", "q3", "q4", "q5"]
@@ -259,7 +259,7 @@ class SingleSupportGait:
         if case.optimise_stiffness:
             axes.append(DesignAxis("K", 0.0, case.k_max, 0.0, "N·m/rad", "spring stiffness"))
         if case.optimise_knee_angle:
-            axes.append(DesignAxis("beta", 0.0, 1.2, self.GUESS_KNEE_ANGLE, "rad", "knee lock angle β"))
+            axes.append(DesignAxis("beta", *KNEE_ANGLE_BOUNDS, self.GUESS_KNEE_ANGLE, "rad", "knee lock angle β"))
         return tuple(axes)
 
     #: Default guess: the hip at this share of the straight legs' reach (knees slightly bent).

@@ -4,6 +4,7 @@ report from it alone."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -30,6 +31,7 @@ def write_manifest(
         "study_file": str(spec.path.resolve()),
         "study_text": spec.path.read_text(encoding="utf-8"),
         "variant": spec.variant,
+        "seed": spec.seed,
         "units": [str(r.path.relative_to(out)) for r in records],
         "run": run or {},
         "nesting_closure": closure,
@@ -51,6 +53,8 @@ def read_manifest(out: Path) -> tuple[StudySpec, list[UnitRecord]]:
     spec = load_study(write_text(out / "study.toml", study_text))
     if variant == "reduced":
         spec = spec.reduced()
+    if isinstance(data.get("seed"), int) and data["seed"] != spec.seed:  # run with ``study run --seed``
+        spec = dataclasses.replace(spec, seed=data["seed"])
     store = ResultStore(out)
     records = []
     for rel in units:

@@ -16,6 +16,7 @@ from .columns import COSIM_COLUMNS, MISSING, RECHECK_FAILED, TABLE_COLUMNS, savi
 from .cosim_section import COSIM_DISAGREEMENT_PCT, EXCESS_DOMINANT, EXCESS_EXPLAINED, cosim_section
 from .cosim_section import _disagreement as _disagreement
 from .figures import FIGURE_FILES, figures
+from .findings import findings_section
 from .k_sweep_report import k_sweep, k_sweep_section
 from .manifest import read_closure, read_manifest, write_manifest
 from .markdown import certainty_section, nesting_section, overview
@@ -30,6 +31,7 @@ from .outputs import (
     write_frame,
     write_text,
 )
+from .replicate import agreement_lines, link_replicate, merge_lower, read_replicate
 from .spec_types import StudySpec
 from .store import COSIM_START, UnitRecord
 from .table import study_table, units_table
@@ -69,12 +71,21 @@ __all__ = [
 def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) -> Path:
     """Write table.csv, table.parquet, units.csv, the figures and report.md under ``out``; returns report.md."""
     out = Path(out)
+    replicate = read_replicate(out, spec)
+    agreement: list[str] = []
+    if replicate is not None:  # at each point, the lower of the two runs
+        records, seeds = merge_lower(spec, records, replicate)
     table, best = study_table(spec, records)
+    if replicate is not None:
+        table = table.merge(seeds, on=["case", "speed"], how="left", validate="one_to_one")
+        agreement = agreement_lines(seeds)
     write_frame(table, out / TABLE_CSV, "csv")
     write_frame(table, out / TABLE_PARQUET, "parquet")
     write_frame(units_table(records), out / UNITS_CSV, "csv")
     names = figures(spec, table, best, out, records)
-    lines = overview(spec, table, records, read_closure(out))
+    head = overview(spec, table, records, read_closure(out))
+    lines = [head[0], *findings_section(spec, table), *head[1:]]  # the title, then what the table shows
+    lines += agreement
     lines += certainty_section(table)
     lines += nesting_section(table)
     if spec.cosim is not None:
@@ -89,8 +100,11 @@ def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) ->
     return write_text(out / REPORT_MD, "\n".join(lines))
 
 
-def report_dir(out: str | Path) -> Path:
-    """``hydroid study report DIR``: rebuild the report of the study last run into ``DIR``."""
+def report_dir(out: str | Path, replicate: str | Path | None = None) -> Path:
+    """``hydroid study report DIR``: rebuild the report of the study last run into ``DIR`` (with ``replicate``: first
+    link that run of the study with another seed, :mod:`studies.study.replicate`)."""
     out = Path(out)
     spec, records = read_manifest(out)
+    if replicate is not None:
+        link_replicate(out, Path(replicate), spec)
     return write_report(spec, records, out)

@@ -1,0 +1,146 @@
+"""report.md's Findings (studies.study.findings) and the two-seed replicate (studies.study.replicate): every sentence
+read from the table, and the lower of two runs published with their agreement."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from multibody.errors import StoreError
+from studies.cli import main
+from studies.study.findings import SAME_COST_PCT, equal_cost_speeds, findings_section, speed_ranges
+from studies.study.manifest import read_manifest
+from studies.study.replicate import AGREE_PCT, REPLICATE_JSON
+from studies.study.report import report_dir
+from studies.study.spec import load_study
+from tests.study_helpers import _write, tiny_run
+
+STUDY = """\
+[study]
+name = "f"
+gait = 2
+objective = "torque"
+reference = "A"
+
+[speeds]
+values = [0.2, 0.4, 0.6, 0.8]
+
+[cases.A]
+case = "A"
+
+[cases.B]
+case = "B1"
+joint = "knee"
+k_max = 300.0
+
+[cases.C1]
+case = "C1"
+"""
+
+
+def _table(saving_b: list[float], saving_c: list[float], k: list[float], beta: list[float]) -> pd.DataFrame:
+    speeds = [0.2, 0.4, 0.6, 0.8]
+    rows = []
+    for label, saving in (("A", [0.0] * 4), ("B", saving_b), ("C1", saving_c)):
+        for i, v in enumerate(speeds):
+            rows.append(
+                {
+                    "case": label,
+                    "speed": v,
+                    "status": "optimal",
+                    "saving_pct": saving[i],
+                    "K": k[i] if label == "B" else math.nan,
+                    "beta": beta[i] if label == "C1" else math.nan,
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def test_findings_state_ranges_largest_saving_crossing_and_bounds(tmp_path: Path) -> None:
+    spec = load_study(_write(tmp_path, STUDY))
+    table = _table([10.0, 30.0, 0.2, -5.0], [-1.0, -2.0, -3.0, -4.0], [0.0, 120.0, 300.0, 299.99], [0.1, 0.2, 1.2, 0.3])
+    text = "\n".join(findings_section(spec, table))
+    assert text.startswith("\n## Findings")
+    assert "B saves more than 0.5 % against A at 0.2–0.4 m/s; its largest saving is 30.0 % at 0.4 m/s" in text
+    assert f"it costs the same within {SAME_COST_PCT:g} % at 0.6 m/s" in text
+    assert "C1 saves nothing beyond 0.5 % against A at its 4 speeds; it costs least extra (1.0 %) at 0.2 m/s" in text
+    assert "B's optimised K lies in 0.0–300.0 N·m/rad, on its lower bound (0) at 0.2 m/s" in text
+    assert "and on its upper bound (300) at 0.6, 0.8 m/s" in text  # 299.99 is within 1e-3 of the span from the bound
+    assert "C1's optimised β lies in 5.7–68.8°, on its upper bound (68.8°) at 0.6 m/s" in text
+    assert "A saves" not in text  # the reference is not compared with itself
+
+
+def test_a_sign_change_of_the_saving_is_an_equal_cost_speed() -> None:
+    speeds = np.array([0.2, 0.4, 0.6, 0.8])
+    assert equal_cost_speeds(speeds, np.array([10.0, 2.0, -2.0, -6.0])) == pytest.approx([0.5])
+    assert equal_cost_speeds(speeds, np.array([10.0, 0.1, -0.1, 5.0])) == []  # within ±0.5 %: no crossing
+    assert speed_ranges([0.2, 0.4, 0.8], [0.2, 0.4, 0.6, 0.8]) == "0.2–0.4, 0.8 m/s"
+
+
+def test_findings_without_an_optimum_say_so(tmp_path: Path) -> None:
+    spec = load_study(_write(tmp_path, STUDY))
+    table = _table([1.0] * 4, [1.0] * 4, [1.0] * 4, [0.1] * 4).assign(status="infeasible")
+    assert findings_section(spec, table)[-1] == "- No optimal point yet: nothing to state."
+
+
+def _replicate_of(out: Path, dest: Path, seed: int) -> Path:
+    """A copy of a study store presented as the same study run with another seed."""
+    shutil.copytree(out, dest)
+    manifest = json.loads((dest / "manifest.json").read_text())
+    manifest["seed"] = seed  # as `hydroid study run --seed` records it
+    (dest / "manifest.json").write_text(json.dumps(manifest))
+    return dest
+
+
+def test_the_replicate_is_compared_point_by_point_and_the_lower_run_published(
+    tmp_path_factory: pytest.TempPathFactory, tmp_path: Path
+) -> None:
+    _, tiny_out = tiny_run(tmp_path_factory)
+    out = tmp_path / "a"
+    shutil.copytree(tiny_out, out)
+    other = _replicate_of(tiny_out, tmp_path / "b", seed=4)
+    _, records = read_manifest(other)
+    lowered = next(r for r in records if r.key.case == "C1" and r.key.speed == 0.5 and r.key.start == 0)
+    unit = json.loads((lowered.path / "unit.json").read_text())
+    unit["inputs"]["objective_value"] *= 0.9  # the replicate claims a 10 % lower optimum at C1, 0.5 m/s
+    (lowered.path / "unit.json").write_text(json.dumps(unit))
+
+    report_dir(out, replicate=other)
+    table = pd.read_csv(out / "table.csv")
+    assert json.loads((out / REPLICATE_JSON).read_text())["store"] == str(other.resolve())
+    point = (table["case"] == "C1") & (table["speed"] == 0.5)
+    assert table.loc[point, "published_seed"].tolist() == [4]
+    assert table.loc[point, "seed_gap_pct"].iloc[0] == pytest.approx(100 / 9, rel=1e-9)
+    assert not table.loc[point, "seeds_agree"].iloc[0]
+    assert table.loc[~point, "seeds_agree"].all() and (table.loc[~point, "published_seed"] == 3).all()
+    assert (table.loc[~point, "seed_gap_pct"] <= AGREE_PCT).all()
+    report = (out / "report.md").read_text()
+    assert "two runs with seeds 3 and 4 agree within 0.5 % at 3 of 4 points (75 %)" in report
+    assert "- C1 at 0.5 m/s: seed 3" in report and "seed 4 is lower" in report
+
+    report_dir(out)  # the link stays
+    assert "published_seed" in pd.read_csv(out / "table.csv")
+
+
+def test_a_replicate_with_the_same_seed_or_of_another_study_is_refused(
+    tmp_path_factory: pytest.TempPathFactory, tmp_path: Path
+) -> None:
+    _, tiny_out = tiny_run(tmp_path_factory)
+    same = _replicate_of(tiny_out, tmp_path / "same", seed=3)
+    with pytest.raises(StoreError, match="same seed"):
+        report_dir(tiny_out, replicate=same)
+    assert main(["study", "report", str(tiny_out), "--replicate", str(tmp_path / "nowhere")]) == 4
+    assert not (tiny_out / REPLICATE_JSON).exists()
+
+
+def test_every_replicate_column_is_in_the_data_dictionary() -> None:
+    from studies.columns_dictionary import entry_for
+    from studies.study.replicate import REPLICATE_COLUMNS
+
+    assert [c for c in REPLICATE_COLUMNS if entry_for(c, "table.csv") is None] == []
