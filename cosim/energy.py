@@ -368,6 +368,42 @@ def totals(
         "cost_of_transport": per_m / weight if distance > 0 else float("nan"),
         "balance_residual": robot.get("residual_rel", 0.0),
         **_last_step(per_step),
+        **periodic_cycle(per_step),
+    }
+
+
+#: The measured cycle's stored energy may change by at most this share of its electrical energy for the walk to be in
+#: its periodic steady state (:func:`periodic_cycle`); measured 2.7e-5 on the main job's storage case at 0.4 m/s.
+PERIODIC_TOLERANCE = 1e-3
+#: How a walk reaches its periodic steady state (the summary's ``periodic_method``).
+PERIODIC_METHOD = (
+    "settling walk: the steps before the last two settle the accumulators and other slow states; the last two "
+    "complete steps, one cycle of both legs, are measured"
+)
+
+
+def periodic_cycle(per_step: pd.DataFrame | None) -> dict:
+    """The periodic gait's energy per metre: the last two complete steps (each physical joint once in each role, so
+    a knee that stores in one stance spends in the next swing), after a settling walk of the steps before them; the
+    stored energy's change over that cycle and whether it is within :data:`PERIODIC_TOLERANCE` of its E_el. NaN
+    (and ``periodic`` False) with fewer than three complete steps: at least one to settle."""
+    done = per_step[per_step["complete"].astype(bool)] if per_step is not None and len(per_step) else None
+    if done is None or len(done) < 3:
+        return {
+            "periodic_energy_per_metre_J_per_m": float("nan"),
+            "periodic_E_stored_delta_J": float("nan"),
+            "periodic_steps": [],
+            "periodic": False,
+            "periodic_method": PERIODIC_METHOD,
+        }
+    cycle = done.iloc[-2:]
+    e_el, dist, stored = (float(cycle[c].sum()) for c in ("E_el_J", "distance_m", "E_stored_delta_J"))
+    return {
+        "periodic_energy_per_metre_J_per_m": e_el / dist if dist > 0 else float("nan"),
+        "periodic_E_stored_delta_J": stored,
+        "periodic_steps": [int(k) for k in cycle["step"]],
+        "periodic": bool(abs(stored) <= PERIODIC_TOLERANCE * abs(e_el)),
+        "periodic_method": PERIODIC_METHOD,
     }
 
 

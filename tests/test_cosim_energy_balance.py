@@ -171,3 +171,29 @@ def test_impacts_at_the_walks_last_instant_count_only_with_their_post_impact_row
     assert with_row["E_impact_loss"] == 3.0 and with_row["residual"] == 0.0
     without_row = robot_balance(frame.iloc[: n - 1], events)
     assert without_row["E_impact_loss"] == 0.0 and without_row["residual"] == 0.0
+
+
+def test_periodic_cycle_is_the_last_two_complete_steps() -> None:
+    """cosim.energy.periodic_cycle: the settling walk's measured cycle is its last two complete steps, E/m over both,
+    periodic when their stored energy comes back to within PERIODIC_TOLERANCE of their E_el; fewer than three complete
+    steps leave nothing to settle."""
+    from cosim.energy import PERIODIC_TOLERANCE, periodic_cycle
+
+    steps = pd.DataFrame(
+        {
+            "step": [0, 1, 2, 3, 4],
+            "distance_m": [0.2, 0.25, 0.25, 0.25, 0.1],
+            "E_el_J": [1.0, 2.0, 3.0, 5.0, 9.0],
+            "E_stored_delta_J": [0.5, 0.1, 0.004, -0.002, 0.3],
+            "complete": [True, True, True, True, False],
+        }
+    )
+    cycle = periodic_cycle(steps)
+    assert cycle["periodic_steps"] == [2, 3]
+    assert cycle["periodic_energy_per_metre_J_per_m"] == pytest.approx(8.0 / 0.5, rel=1e-15)
+    assert cycle["periodic_E_stored_delta_J"] == pytest.approx(0.002, rel=1e-12)
+    assert cycle["periodic"] and PERIODIC_TOLERANCE * 8.0 >= 0.002, "0.002 J on 8 J is within the tolerance"
+    unsettled = periodic_cycle(steps.assign(E_stored_delta_J=[0.5, 0.1, 0.05, 0.0, 0.3]))
+    assert not unsettled["periodic"], "0.05 J on 8 J is not periodic"
+    short = periodic_cycle(steps.iloc[:2])
+    assert short["periodic_steps"] == [] and not short["periodic"]

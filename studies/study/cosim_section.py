@@ -10,6 +10,7 @@ import pandas as pd
 from cosim import WalkStatus
 from cosim.actuators import JOINT_KIND
 from cosim.diagnosis import STOP_WINDOW, TorqueShortfall
+from cosim.energy import PERIODIC_METHOD, PERIODIC_TOLERANCE
 
 from .markdown import fmt, fmt_count
 from .spec_types import StudySpec
@@ -81,6 +82,7 @@ def cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord])
         ]
     lines += _stopped_lines(spec, table)
     lines += _coupling_lines(walks)
+    lines += _periodic_lines(walks)
     lines += _storage_lines(walks)
     lines += _sizing_lines(spec, walks)
     by_key = {(w.key.case, w.key.speed): w for w in walks}
@@ -111,6 +113,32 @@ def _coupling_lines(walks: list[UnitRecord]) -> list[str]:
     if warned:
         lines += ["", f"FMU warnings (each walk's `fmu_log.csv` lists them): {', '.join(warned)}."]
     return lines
+
+
+def _periodic_lines(walks: list[UnitRecord]) -> list[str]:
+    """Each walk's periodic energy per metre (``cosim.energy.periodic_cycle``: a settling walk, then the last two
+    steps measured) and whether its stored energy came back to where the cycle started."""
+    rows = []
+    for walk in sorted(walks, key=lambda w: (w.key.case, w.key.speed)):
+        summary = walk.cosim_summary() or {}
+        if summary.get("periodic_steps"):
+            steps = "–".join(str(k + 1) for k in summary["periodic_steps"])
+            rows.append(
+                f"| {walk.key.case} | {walk.key.speed:g} | {steps} | "
+                f"{fmt(summary.get('periodic_energy_per_metre_J_per_m'))} | "
+                f"{fmt(summary.get('periodic_E_stored_delta_J'))} | {'yes' if summary.get('periodic') else 'no'} |"
+            )
+    if not rows:
+        return []
+    return [
+        "",
+        f"Periodic steady state ({PERIODIC_METHOD}; periodic: the cycle's ΔE_stored within "
+        f"{PERIODIC_TOLERANCE:g} of its E_el):",
+        "",
+        "| case | v (m/s) | measured steps | periodic E/m (J/m) | ΔE_stored (J) | periodic |",
+        "|---|---:|---|---:|---:|---|",
+        *rows,
+    ]
 
 
 #: The losses by kind of the working-mode table (cosim.energy.joint_mode_table), in this order where a walk has them.
