@@ -151,3 +151,15 @@ def test_disagreement_reasons_follow_the_sign_of_the_gap() -> None:
     assert "Reason: energy charged into the IEHA accumulators" in both
     assert both.endswith("and actuator losses the criterion does not count.")
     assert "Reason: tracking effort" in _disagreement(row(20.0, cosim_E_loss_J=3.0, cosim_E_stored_delta_J=2.0), None)
+
+
+def test_the_k_column_shows_the_stiffness_of_the_cases_mode() -> None:
+    """Gait 3's mode 6 engages its spring in double support only: K is that stiffness, not the single support's 0."""
+    from types import SimpleNamespace
+
+    from studies.study.table import _stiffness
+
+    mode6 = SimpleNamespace(springs=[0.0] * 6, springs_double_support=[198.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert _stiffness(mode6) == 198.0  # type: ignore[arg-type]
+    single = SimpleNamespace(springs=[0.0, 80.0, 0.0, 0.0, 80.0, 0.0], springs_double_support=None)
+    assert _stiffness(single) == 80.0  # type: ignore[arg-type]
