@@ -27,6 +27,8 @@ MODE_COLOURS = {"normal": "0.55", "storage": "tab:green", "held": "tab:red", "":
 LEG_COLOURS = {"left": "tab:blue", "right": "tab:orange"}
 #: Frames per second of simulated (and played) time.
 FPS = 25
+#: Resolution of the frames (dots per inch of an 8 × 4.5 in figure): 576 × 324 pixels.
+DPI = 72
 
 _LEG_POINTS = {1: ("hip", "knee1", "ankle1"), 2: ("hip", "knee2", "ankle2")}
 _FOOT_POINTS = {1: ("toe1", "heel1", "ankle1", "toe1"), 2: ("toe2", "heel2", "ankle2", "toe2")}
@@ -78,7 +80,7 @@ def animate(timeseries: pd.DataFrame, path: str | Path, title: str = "", fps: in
     writer = _writer(animation, path.suffix.lower(), fps)
     rows = frames(timeseries, fps)
     pos = figure_points(rows)
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = plt.subplots(figsize=(8, 4.5), dpi=DPI)
     xs = np.concatenate([p[:, 0] for p in pos.values()])
     ax.set_xlim(float(xs.min()) - 0.2, float(xs.max()) + 0.2)
     ax.set_ylim(-0.05, 1.6)

@@ -130,7 +130,10 @@ def test_the_example_swap_study_checks_and_walks_a_pythonfmu_fmu(
     assert len(table) == 2 and (table["cosim_status"] == "completed").all(), table["cosim_reason"].tolist()
     assert (table["cosim_steps"] == 2).all()
     assert (table["cosim_balance_residual"] < 1e-2).all()  # the whole robot's balance (issue #7)
-    assert "GearedDC.fmu" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "GearedDC.fmu" in report
+    for case in ("A", "C1"):  # one animation per case at the figures' speed, embedded in the report
+        assert (out / "figures" / f"walk_{case}_v0.5.gif").is_file() and f"(figures/walk_{case}_v0.5.gif)" in report
 
 
 def test_a_downgraded_coupling_warns_and_is_in_the_summary(tmp_path: Path) -> None:

@@ -19,6 +19,7 @@ from .columns import saving_label
 from .outputs import FIGURES
 from .spec_types import StudySpec
 from .store import COSIM_START, UnitRecord
+from .walk_animations import walk_animations
 
 #: Figure files (PNG) every report has; per-case stick, joint and reaction figures are added.
 FIGURE_FILES: tuple[str, ...] = ("criterion_vs_speed.png", "saving_vs_speed.png", "step_vs_speed.png")
@@ -82,6 +83,7 @@ def figures(
         walked = _walk_tables(spec, records, speed)
         if walked:
             names.append(_working_mode_figure(walked, fig_dir / "cosim_working_modes.png"))
+    names += walk_animations(spec, records, speed, fig_dir)  # every walk at the figures' speed, as a stick figure
     if speed is not None:
         names += _gait_figures(spec, best, speed, fig_dir)
     return names

@@ -38,7 +38,7 @@ def publish(out: str | Path, dest: str | Path) -> Path:
     shutil.copy2(out / TABLE_CSV, tmp / RESULTS_CSV)
     if (out / K_SWEEP_CSV).is_file():
         shutil.copy2(out / K_SWEEP_CSV, tmp / K_SWEEP_CSV)
-    for png in sorted((out / FIGURES).glob("*.png")):
+    for png in sorted([*(out / FIGURES).glob("*.png"), *(out / FIGURES).glob("*.gif")]):
         shutil.copy2(png, tmp / FIGURES / png.name)
     made_by, walked_by = set(), set()
     for rel in manifest["units"]:
