@@ -42,6 +42,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from multibody.errors import FMUError
+
 ROOT = Path(__file__).resolve().parents[1]
 #: Where ``make -C fmus`` puts the FMUs and the per-joint presets.
 FMU_BUILD = ROOT / "fmus" / "build"
@@ -147,9 +149,11 @@ class ActuatorError(RuntimeError):
     """
 
 
-class FMUStatusError(ActuatorError):
+class FMUStatusError(ActuatorError, FMUError):
     """An FMI call returned fmi2Discard, fmi2Error or fmi2Fatal: the message names the FMU, the joint, the call, the
-    status and the FMU's own last log message (a walk ends with status ``actuator_failure`` and this reason)."""
+    status and the FMU's own last log message. Inside a walk it ends the walk with status ``actuator_failure`` and
+    this reason; outside one (an :class:`FMUActuator` stepped directly) it is also a
+    :class:`multibody.errors.FMUError`, which the command line exits with status 3."""
 
 
 def resolve_actuator(name: str, base: Path | None = None) -> Path | None:
@@ -547,9 +551,6 @@ class FMUActuator:
         if not self._n_int:
             return real.copy()
         return np.concatenate([real, np.array(self._int[: self._n_int], dtype=np.float64)])
-
-    def integer_outputs(self) -> np.ndarray:
-        return np.array(self._int[: self._n_int], dtype=int)
 
     def close(self) -> None:
         if self._c is None:

@@ -12,6 +12,7 @@ import pytest
 from cosim import ActuatorSpec, CoSimSettings, run_cosim
 from cosim.actuators import FMU_BUILD, FMUActuator, FMUStatusError, make_actuators
 from cosim.fmu_check import FMUCheckError, Verdict, check, check_actuator_spec, failures, static_findings
+from multibody.errors import FMUError
 from studies.cli import main
 from tests.cosim_helpers import needs_fmus
 from tests.fmu_builders import bouncing_ball, edited_copy, failing_electric, no_state, pythonfmu_build, real_mode
@@ -87,6 +88,7 @@ def test_a_dostep_error_is_a_named_error_with_the_fmus_message(failing_fmu: Path
     finally:
         act.close()
     message = str(exc.value)
+    assert isinstance(exc.value, FMUError)  # the command line's exit status 3
     assert "Failing.fmu, joint right_knee: fmi2DoStep(0.050000, 1.000e-03) returned fmi2Error" in message
     assert "the FMU logged: misbehaving drive: doStep fails at t = 0.05 s" in message
     verdicts = {f.item: f for f in check(failing_fmu)}
