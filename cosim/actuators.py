@@ -191,7 +191,7 @@ class ActuatorSpec:
         name: a name of :data:`ACTUATORS` (``"ideal"``, ``"ieha"``, ``"electric"``) or a path to an FMU with the common
             interface.
         parameters: per joint kind (``"ankle"``, ``"knee"``, ``"hip"``), FMI parameter values applied after
-            the presets, e.g. ``{"knee": {"P_limit": 120.0}}``.
+            the presets, e.g. ``{"knee": {"P_limit": 120.0}}``; a physical joint's own (``"right_knee"``) after those.
         use_presets: apply ``fmus/presets.toml`` for the FMU's model identifier.
         joints: per joint kind, another actuator (a name or an FMU path) than ``name``, e.g.
             ``{"knee": "ieha"}`` with ``name="ideal"``: IEHA knees, ideal ankles and hips.
@@ -592,7 +592,7 @@ def make_actuators(spec: ActuatorSpec, start_time: float = 0.0) -> tuple[list, l
     choice = spec.joints or {}
     extra = spec.parameters or {}
     for kind in (*choice, *extra, *(spec.joint_modes or {})):
-        if kind not in _STANCE_ROLE:
+        if kind not in _STANCE_ROLE and not (kind in extra and kind in PHYSICAL_JOINTS):  # a joint's own parameters
             raise ActuatorError(f"actuator: joint kind must be ankle, knee or hip, got {kind!r}")
     for kind, mapping in (spec.joint_modes or {}).items():
         unknown = sorted(set(mapping) - set(WORKING_MODES))
@@ -615,7 +615,7 @@ def make_actuators(spec: ActuatorSpec, start_time: float = 0.0) -> tuple[list, l
             _, md = _Unpacked.get(path)
             ident = md.coSimulation.modelIdentifier if md.coSimulation is not None else ""
             presets = load_presets(ident) if spec.use_presets else {}
-            params = {**presets.get(kind, {}), **extra.get(kind, {})}
+            params = {**presets.get(kind, {}), **extra.get(kind, {}), **extra.get(joint, {})}
             acts.append(FMUActuator(path, joint, params, start_time))
             modes.append(spec.modes_for(kind, ident))
             names[kind] = f"{ident} ({path.name})"

@@ -175,14 +175,31 @@ def sized_parameters(reference: ReferenceGait, criterion: str | None = None) -> 
     return out
 
 
+#: The stance leg of a walk's first step (cosim.roles.StepRoles starts with the left leg in stance), so the right knee
+#: swings first.
+FIRST_SWING_KNEE = "right_knee"
+
+
 def sized_spec(spec: ActuatorSpec, reference: ReferenceGait, criterion: str | None = None) -> ActuatorSpec:
-    """``spec`` with the gait-sized parameters at every joint kind driven by the IEHA; the caller's parameters win."""
+    """``spec`` with the gait-sized parameters at every joint kind driven by the IEHA; the caller's parameters win.
+
+    With a storing knee, the first swing knee's accumulator starts with what one stance at the sized power stores
+    (``fmus/sizing.py``'s ``charged_volume``), and the first stance knee's starts empty, as the cycle leaves them at
+    a touchdown. The FMUs' warm-up at the first demand (``CoSimSettings.warmup``) then moves both accumulators
+    before t = 0. The swing knee's motor, sized at the P of (6.20), cannot hold that demand alone, and the
+    accumulator covers it. The settling walk brings them to the cycle's state (:func:`cosim.energy.periodic_cycle`).
+    """
     kinds = [k for k in ROLE_PAIRS if spec.name_for(k) == "ieha"]
     if not kinds:
         return spec
+    criterion = default_criterion(reference) if criterion is None else criterion
     sized = sized_parameters(reference, criterion)
     own = spec.parameters or {}
     parameters = {k: dict(v) for k, v in own.items()}
     for kind in kinds:
         parameters[kind] = {**sized[kind], **own.get(kind, {})}
+    if criterion == "storage_physical" and "knee" in kinds:
+        storing = reference.step_time - reference.double_time
+        start = {"V_acc_start": sizing_rules().charged_volume(parameters["knee"], storing)}
+        parameters[FIRST_SWING_KNEE] = {**start, **own.get(FIRST_SWING_KNEE, {})}
     return replace(spec, parameters=parameters)

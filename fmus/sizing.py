@@ -214,6 +214,30 @@ def accumulator(energy: float) -> dict[str, float]:
     return {"p0_acc": p0, "V0_acc": energy / per_volume}
 
 
+def accumulator_energy(params: dict[str, float], volume: float) -> float:
+    """The gauge energy ∫ p dV (J) of the accumulator ``params`` (``p0_acc``, ``V0_acc``) holding ``volume`` m³ of
+    liquid, polytropic with N_POLY: the FMU's E_acc (fmus/ieha/model.c)."""
+    n, p0, v0 = N_POLY, params["p0_acc"], params["V0_acc"]
+    return p0 * v0 / (n - 1.0) * ((v0 / (v0 - volume)) ** (n - 1.0) - 1.0) - P_ATM * volume
+
+
+def charged_volume(params: dict[str, float], storing_time: float) -> float:
+    """The liquid volume of a sized accumulator after ``storing_time`` s of storage mode from empty: the motor's shaft
+    surplus P_limit η_motor − T_drag Ω into it at η_hm,s η_v,s, at most up to P_ACC_MAX (by bisection on the volume).
+    It is where the periodic cycle returns the accumulator of the knee that ends its stance."""
+    energy = (params["P_limit"] * ETA_MOTOR - params["T_drag"] * OMEGA_MOTOR) * ETA_HM_STORAGE * STORAGE_VOL_EFF
+    energy *= storing_time
+    v0 = params["V0_acc"]
+    full = v0 * (1.0 - (params["p0_acc"] / (P_ACC_MAX + P_ATM)) ** (1.0 / N_POLY))
+    lo, hi = 0.0, full
+    if accumulator_energy(params, full) <= energy:
+        return full
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if accumulator_energy(params, mid) < energy else (lo, mid)
+    return lo
+
+
 def ieha_from_gait(joint: str, demand: GaitDemand) -> dict[str, float]:
     """IEHA parameters of one joint kind sized from its gait (fmus/README.md "Sizing from a gait").
 

@@ -222,8 +222,9 @@ def test_ieha_knees_sized_for_c_s_store_and_give_back() -> None:
     """Issue #27: the C_s optimum of case C1 at 0.4 m/s (the main job's storage case) walked with IEHA knees sized
     from it: each knee's motor at the P of (6.20) (0.39 W electrical), so in storage mode the motor's power charges the
     accumulator and in the swing the accumulator covers the demand above it. Measured at h = 1 ms: 4 steps, E_stored_in
-    0.036 and 0.072 J, E_reused 0.063 and 0.032 J (left, right knee), 6.45 J/m (6.48 at 0.5 ms); over the periodic
+    0.036 and 0.072 J, E_reused 0.063 and 0.032 J (left, right knee), 6.43 J/m (6.45 at 0.5 ms); over the periodic
     cycle (steps 3 and 4, after a settling walk of two) 6.58 J/m with the stored energy back to 2.7e-5 of its E_el.
+    The first swing knee's accumulator starts with what one stance stores.
     With Table 3.2's presets (756 W) the same walk re-uses nothing and draws 527 J/m."""
     reference = _reference(_optimum(2, "C1", "storage", speed=0.4), storage=True)
     res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=SIZED_IEHA_KNEES, sizing="gait"))
@@ -235,6 +236,7 @@ def test_ieha_knees_sized_for_c_s_store_and_give_back() -> None:
     assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
     assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
     assert res.settings.actuator.parameters["knee"]["P_limit"] < 1.0, "the knee motor sized for (6.20), not 756 W"
+    assert res.settings.actuator.parameters["right_knee"]["V_acc_start"] > 0, "the first swing knee starts charged"
     from cosim.output import summarise
 
     summary = summarise(res)[0]
