@@ -271,7 +271,9 @@ def ieha_from_gait(joint: str, demand: GaitDemand) -> dict[str, float]:
         params |= acc | _storage_unit(max(surplus, deficit), acc["p0_acc"], P_ACC_MAX)
     else:
         params |= _storage_unit(p_limit, P0_ACC, P_ACC_MAX)
-    return {**params, **_ranges(joint)}
+    # the torque clamp at what the relief lets D_a give: the controller's bands (its torque-sign dead band, its
+    # integration band) are fractions of tau_max, so they scale with the sized joint, not with Table 3.2's
+    return {**params, **_ranges(joint), "tau_max": rated["D_a"] * P_RELIEF}
 
 
 def electric(joint: str) -> dict[str, float]:

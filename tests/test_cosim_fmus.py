@@ -69,11 +69,12 @@ def test_ieha_balances_close_per_joint_and_for_the_robot(gait2: ReferenceGait) -
 @pytest.mark.xfail(
     strict=True,
     reason="sized from the gait (CoSimSettings.sizing = 'gait', fmus/README.md 'Sizing from a gait') the all-IEHA "
-    "walk lands its first step and falls in the second: its new swing foot scuffs toe first 0.085 s into the swing "
-    "(t = 0.6101 s at h = 1 ms and 0.5 ms alike, q_p2 = -0.083 rad). The new swing ankle's distributor goes from S1 "
-    "to S3 as its stance torque drains and takes 40 ms to come back while it is asked 0.2-0.35 N.m, and the swing "
-    "knee, asked up to 6.6 N.m by the feedback, is capped by its motor sized for the gait's 2.3 W peak. With Table "
-    "3.2's presets the walk falls at 0.125 s (the swing ankle asked 0.1-0.8 N.m against its 1.57 N.m seal friction)",
+    "walk lands its first step and falls in the second: its new swing foot scuffs toe first 0.11 s into the swing "
+    "(t = 0.635 s at h = 1 ms and 0.5 ms alike, q_p2 = -0.033 rad). The new swing ankle's distributor goes from S1 "
+    "to S3 as its stance torque drains and takes about 40 ms to come back while it is asked 0.2-0.35 N.m, and the "
+    "swing knee, asked up to 6.6 N.m by the feedback, is capped by its motor sized for the gait's 2.3 W peak. With "
+    "Table 3.2's presets the walk falls at 0.125 s (the swing ankle asked 0.1-0.8 N.m against its 1.57 N.m seal "
+    "friction)",
 )
 def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGait) -> None:
     per_metre = []
@@ -85,8 +86,8 @@ def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGai
     assert per_metre[1] == pytest.approx(per_metre[0], rel=1e-2)
 
 
-#: Issue #27: the all-IEHA walk sized from the gait stops 0.085 s into its second step at h = 1 ms and 0.5 ms alike
-#: (t = 0.61008 s and 0.61015 s measured): its stop is the actuator's, converged in h to within this (s).
+#: Issue #27: the all-IEHA walk sized from the gait stops 0.11 s into its second step at h = 1 ms and 0.5 ms alike
+#: (t = 0.6351 s and 0.6340 s measured): its stop is the actuator's, converged in h to within this (s).
 SIZED_STOP_AGREEMENT = 5e-3
 
 
