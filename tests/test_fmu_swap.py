@@ -192,3 +192,13 @@ def test_the_sea_walks_the_gait_with_balances_that_close() -> None:
     assert (joints["residual_rel"] < 1e-9).all()  # every joint × mode balance of the SEA closes to rounding
     assert robot["residual_rel"] < 1e-2  # the whole robot (issue #7)
     assert {"E_loss_joule", "E_loss_gear"} <= set(joints.columns)  # its losses join the breakdown
+
+
+def test_a_study_with_a_failing_fmu_stops_before_any_output(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    edited_copy(tmp_path / "RealMode.fmu", real_mode)
+    study = tmp_path / "study.toml"
+    study.write_text(STUDY + '[cosim]\nactuator = "RealMode.fmu"\n')
+    out = tmp_path / "out"
+    assert main(["study", "run", str(study), "--out", str(out), "--quiet"]) == 2
+    assert not out.exists()
+    assert "mode: type Real, must be Integer or Enumeration" in capsys.readouterr().err
