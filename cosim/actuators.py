@@ -30,6 +30,7 @@ from __future__ import annotations
 import atexit
 import ctypes
 import hashlib
+import os
 import shutil
 import tempfile
 import tomllib
@@ -269,7 +270,8 @@ MAX_MESSAGES = 10000
 
 
 class _Unpacked:
-    """An FMU extracted once per process (removed at exit)."""
+    """An FMU extracted once per process into ``hydroid_cosim_<pid>_<name>_*`` in the temporary directory, removed
+    at exit; the folders of processes that were killed before their exit are removed by the next extraction."""
 
     cache: ClassVar[dict[Path, tuple[str, object]]] = {}
 
@@ -279,7 +281,8 @@ class _Unpacked:
 
         key = path.resolve()
         if key not in cls.cache:
-            directory = tempfile.mkdtemp(prefix=f"hydroid_cosim_{path.stem}_")
+            _remove_orphaned_extractions()
+            directory = tempfile.mkdtemp(prefix=f"{_EXTRACTED}{os.getpid()}_{path.stem}_")
             atexit.register(shutil.rmtree, directory, ignore_errors=True)
             try:
                 md = read_model_description(str(path))
@@ -288,6 +291,24 @@ class _Unpacked:
                 raise ActuatorError(f"actuator: cannot read the FMU {path}: {exc}") from None
             cls.cache[key] = (directory, md)
         return cls.cache[key]
+
+
+_EXTRACTED = "hydroid_cosim_"
+
+
+def _remove_orphaned_extractions() -> None:
+    """Remove the FMU folders (:class:`_Unpacked`) of this host's processes that no longer exist (killed, so their
+    exit handler never ran)."""
+    for folder in Path(tempfile.gettempdir()).glob(f"{_EXTRACTED}*_*_*"):
+        pid = folder.name.removeprefix(_EXTRACTED).split("_", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(folder, ignore_errors=True)
+        except OSError:  # exists (another user's) or cannot tell: leave it
+            pass
 
 
 def load_presets(model_identifier: str, path: Path = PRESETS) -> dict[str, dict[str, float]]:

@@ -5,8 +5,10 @@
 is; ``hydroid summary`` prints the model summary.
 ``hydroid optimize ...`` finds an optimal gait; ``hydroid fmus build`` builds the actuator FMUs;
 ``hydroid study run FILE`` runs a study (``studies.study``) and ``hydroid study report DIR`` reports it.
-Bad arguments get a one-line error naming the argument and exit status 2; an infeasible
-optimisation exits with status 1 and says why.
+Every failure is one line on stderr and an exit status (README, "Exit codes"): 1 a negative result (an
+infeasible optimisation, a walk that stopped), 2 bad input, 3 an actuator FMU, 4 a results store, 5 the
+system refused a file operation (disk full, permission denied: the line names the path), 130 interrupted
+(Ctrl-C; what was finished is kept). Output folders are checked before any work (:mod:`studies.output_guard`).
 """
 
 from __future__ import annotations
@@ -16,8 +18,11 @@ import dataclasses
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from .study.threads import use_single_thread_defaults
@@ -25,6 +30,7 @@ from .study.threads import use_single_thread_defaults
 use_single_thread_defaults()  # before numpy and JAX are imported (studies.study.threads: why, and measured)
 
 from .gait.search import DEFAULT_HOPS, DEFAULT_STARTS  # noqa: E402
+from .output_guard import OPTIMIZE, PUBLISH, REPORT, STUDY, check_output  # noqa: E402
 from .summary import model_summary  # noqa: E402
 
 #: The main job's study: gait 2, the basic robot against the knee locked with storage, 3 speeds, IEHA walks.
@@ -36,8 +42,14 @@ EXIT_USAGE = 2
 EXIT_FMU = 3
 #: A results store or report that cannot be read or written (multibody.errors.StoreError).
 EXIT_STORE = 4
-#: A search stopped by Ctrl-C (its best gait so far is saved): the shell's code for SIGINT.
+#: The system refused a file operation (ENOSPC, EACCES, ...): an OSError, its path named.
+EXIT_OS = 5
+#: Stopped by Ctrl-C (what was finished is kept: a search's best so far, a study's finished units): the shell's
+#: code for SIGINT.
 EXIT_INTERRUPTED = 130
+#: The largest --grid: 10 × the default grid's intervals. Beyond it one local solve takes minutes and the fine-grid
+#: re-check multiplies that (OptimizerSettings.check_refinement).
+MAX_GRID = 401
 
 
 class _Parser(argparse.ArgumentParser):
@@ -61,7 +73,7 @@ def _positive_float(name: str):
     return parse
 
 
-def _int_at_least(name: str, least: int):
+def _int_at_least(name: str, least: int, most: int | None = None):
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -69,6 +81,8 @@ def _int_at_least(name: str, least: int):
             raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
         if value < least:
             raise argparse.ArgumentTypeError(f"{name} must be ≥ {least}, got {value}")
+        if most is not None and value > most:
+            raise argparse.ArgumentTypeError(f"{name} must be ≤ {most}, got {value}")
         return value
 
     return parse
@@ -120,7 +134,12 @@ def _add_optimize_parser(sub: argparse._SubParsersAction) -> None:
     opt.add_argument("--knee-angle", type=float, help="fixed knee lock angle β in degrees (C2; optional for D)")
     opt.add_argument("--objective", default="torque", choices=objective_names())
     _add_search_arguments(opt)
-    opt.add_argument("--grid", type=_int_at_least("--grid", 5), default=41, help="samples of the optimisation grid")
+    opt.add_argument(
+        "--grid",
+        type=_int_at_least("--grid", 5, MAX_GRID),
+        default=41,
+        help=f"samples of the optimisation grid (5 to {MAX_GRID})",
+    )
     opt.add_argument("--json", action="store_true", help="print the result JSON instead of a summary")
     opt.add_argument(
         "--mode", type=int, choices=MODES, help="gait 3: spring activation mode (default B1 6, B2 3, B3 4)"
@@ -224,7 +243,7 @@ def _optimize(args: argparse.Namespace) -> int:
     from .gait.optimize import OptimizerSettings, optimize_gait
     from .gait.result import GaitResult
 
-    knee = math.radians(args.knee_angle) if args.knee_angle is not None else None
+    knee = _knee_angle(args.knee_angle)
     joint = args.joint
     has_modes = GAITS[args.gait].spring_modes
     if has_modes and joint is None and args.case in ("B1", "B2"):
@@ -253,7 +272,7 @@ def _optimize(args: argparse.Namespace) -> int:
         continuation=tuple(args.continue_from),
     )
     seeds = [GaitResult.load(path) for path in args.seed_from]
-    out = _writable_directory(args.out)
+    out = check_output(args.out, OPTIMIZE)
 
     def progress(k: int, n: int, message: str) -> None:
         print(f"[{k}/{n}] {message}", file=sys.stderr, flush=True)
@@ -265,33 +284,39 @@ def _optimize(args: argparse.Namespace) -> int:
     else:
         print(result.summary())
         print(f"  saved to {args.out}")
+    interrupted = "interrupted" in str(result.search.get("stop_reason", ""))
     if sweep is not None and result.ok:
-        from .gait.optimize import stiffness_sweep
-
-        modes = (args.mode,) if args.mode is not None else (1, 2, 3, 4, 5, 6)
-        table = stiffness_sweep(result, args.joint, sweep, modes, settings)
-        table.to_csv(Path(args.out) / "k_sweep.csv", index=False, float_format="%.17g")
-        if not args.json:
-            print(f"  K-sweep ({len(table)} rows, modes {', '.join(map(str, modes))}) saved to {args.out}/k_sweep.csv")
-    if result.status == "cut_short":
+        _write_k_sweep(args, result, sweep, settings)
+    if result.status == "cut_short" or interrupted:
         print(f"hydroid: cut short: {result.message}", file=sys.stderr)
-        return EXIT_INTERRUPTED if "interrupted" in result.search.get("stop_reason", "") else 0
+        return EXIT_INTERRUPTED if interrupted else 0
     if not result.ok:
         print(f"hydroid: {result.status}: {result.message}", file=sys.stderr)
         return EXIT_INFEASIBLE
     return 0
 
 
-def _writable_directory(path: Path) -> Path:
-    """``path`` as a directory results can be written into, checked before any work (a ValueError names why not)."""
-    if path.exists() and not path.is_dir():
-        raise ValueError(f"--out {path}: is a file, not a directory")
-    parent = next((p for p in (path, *path.parents) if p.exists()), Path("."))
-    if not parent.is_dir():
-        raise ValueError(f"--out {path}: {parent} is a file, not a directory")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ValueError(f"--out {path}: {parent} is not writable")
-    return path
+def _knee_angle(degrees: float | None) -> float | None:
+    """``--knee-angle`` (degrees) in radians; an InputError in the user's unit when it is not in [0°, 90°)."""
+    from multibody.errors import InputError
+
+    if degrees is None:
+        return None
+    if not (math.isfinite(degrees) and 0.0 <= degrees < 90.0):
+        raise InputError(f"--knee-angle must lie in [0, 90) degrees (a forward-bent knee), got {degrees:g}")
+    return math.radians(degrees)
+
+
+def _write_k_sweep(args: argparse.Namespace, result, sweep: list[float], settings) -> None:
+    """``optimize --k-sweep``: the optimum re-evaluated over the stiffnesses, written to ``k_sweep.csv``."""
+    from .gait.optimize import stiffness_sweep
+    from .study.outputs import write_frame
+
+    modes = (args.mode,) if args.mode is not None else (1, 2, 3, 4, 5, 6)
+    table = stiffness_sweep(result, args.joint, sweep, modes, settings)
+    write_frame(table, Path(args.out) / "k_sweep.csv", "csv")
+    if not args.json:
+        print(f"  K-sweep ({len(table)} rows, modes {', '.join(map(str, modes))}) saved to {args.out}/k_sweep.csv")
 
 
 def _k_sweep(text: str) -> list[float]:
@@ -318,19 +343,11 @@ _MAIN_JOB = {
 
 
 def _study(args: argparse.Namespace) -> int:
-    from ._git import git_commit
-    from .study.report import report_dir, write_manifest, write_report
-    from .study.runner import run_study
+    from .study.lock import store_lock
     from .study.spec import load_study
 
     if args.study_command == "report":
-        path = report_dir(args.dir, replicate=args.replicate)
-        print(f"report: {path}")
-        if args.publish is not None:
-            from .study.publish import publish
-
-            print(f"published: {publish(args.dir, args.publish)}")
-        return 0
+        return _study_report(args)
     spec = load_study(args.file)
     if args.reduced:
         spec = spec.reduced()
@@ -338,7 +355,17 @@ def _study(args: argparse.Namespace) -> int:
         spec = dataclasses.replace(spec, seed=args.seed)
     if args.workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
-    out = args.out if args.out is not None else Path("results") / spec.name
+    out = check_output(args.out if args.out is not None else Path("results") / spec.name, STUDY)
+    with store_lock(out):  # one run per store: a second refuses at once, naming this one
+        return _study_run(args, spec, out)
+
+
+def _study_run(args: argparse.Namespace, spec, out: Path) -> int:
+    """``hydroid study run``: the units, then the manifest and the report (under the store's lock)."""
+    from ._git import git_commit
+    from .study.report import write_manifest, write_report
+    from .study.runner import run_study
+
     summary = run_study(spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
     run = {
         "workers": args.workers if args.scheduler is None else None,
@@ -359,6 +386,34 @@ def _study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _study_report(args: argparse.Namespace) -> int:
+    """``hydroid study report DIR [--publish DEST]``: both folders checked before the report is rebuilt; a damaged
+    unit is reported as such (and named here), never an abort."""
+    from .study.lock import store_lock
+    from .study.manifest import read_manifest
+    from .study.publish import publish, refuse_own_store
+    from .study.replicate import link_replicate
+    from .study.report import write_report
+    from .study.store import UnitStatus
+
+    out = check_output(args.dir, REPORT)
+    if args.publish is not None:
+        refuse_own_store(out, args.publish)
+        check_output(args.publish, PUBLISH)
+    with store_lock(out, "study report"):
+        spec, records = read_manifest(out)
+        if args.replicate is not None:
+            link_replicate(out, Path(args.replicate), spec)
+        for record in records:
+            if record.status == UnitStatus.DAMAGED:
+                print(f"hydroid: warning: damaged unit, reported as damaged: {record.reason}", file=sys.stderr)
+        path = write_report(spec, records, out)
+        print(f"report: {path}")
+        if args.publish is not None:
+            print(f"published: {publish(out, args.publish)}")
+    return 0
+
+
 def _fmus_build() -> int:
     fmus_dir = Path(__file__).resolve().parents[1] / "fmus"
     if not (fmus_dir / "Makefile").is_file():
@@ -371,30 +426,78 @@ def _fmus_build() -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point; the main job on the embedded defaults is ``hydroid`` with no arguments."""
     args = _build_parser().parse_args(argv)
-    try:
-        if args.command is None:
-            return _study(argparse.Namespace(**_MAIN_JOB))
-        if args.command == "summary":
-            print(model_summary())
-            return 0
-        if args.command == "optimize":
-            return _optimize(args)
-        if args.command == "study":
-            return _study(args)
-        if args.command == "fmus":
-            return args.handler(args) if hasattr(args, "handler") else _fmus_build()
-        if args.command == "cosim":
-            from .cosim_command import run as run_cosim_command
+    with _watching_interrupts() as interrupted:
+        try:
+            if args.command is None:
+                return _study(argparse.Namespace(**_MAIN_JOB))
+            if args.command == "summary":
+                print(model_summary())
+                return 0
+            if args.command == "optimize":
+                return _optimize(args)
+            if args.command == "study":
+                return _study(args)
+            if args.command == "fmus":
+                return args.handler(args) if hasattr(args, "handler") else _fmus_build()
+            if args.command == "cosim":
+                from .cosim_command import run as run_cosim_command
 
-            return run_cosim_command(args)
-    except ValueError as exc:  # every HydroidError is one; each kind has its exit status
-        print(f"hydroid: error: {exc}", file=sys.stderr)
-        return _exit_status(exc)
+                return run_cosim_command(args)
+        except KeyboardInterrupt:
+            return _interrupted()
+        except Exception as exc:
+            if interrupted:  # raised because of the Ctrl-C (Exudyn turns it into a SystemError): an interrupt
+                return _interrupted()
+            if isinstance(exc, ValueError):  # every HydroidError is one; each kind has its exit status
+                print(f"hydroid: error: {exc}", file=sys.stderr)
+                return _exit_status(exc)
+            if isinstance(exc, OSError):
+                print(f"hydroid: error: {_os_error(exc)}", file=sys.stderr)
+                return EXIT_OS
+            raise
     return 0
 
 
+def _interrupted() -> int:
+    print("hydroid: interrupted (what was finished is kept)", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
+def _os_error(exc: OSError) -> str:
+    """One line for an OSError: the path(s) and the system's reason (``/x/y: No space left on device``)."""
+    paths = [str(p) for p in (exc.filename, exc.filename2) if p is not None]
+    reason = exc.strerror or str(exc)
+    return f"{' -> '.join(paths)}: {reason}" if paths else reason
+
+
+@contextmanager
+def _watching_interrupts() -> Iterator[list[int]]:
+    """While the command runs, Ctrl-C raises KeyboardInterrupt as usual and is also recorded in the yielded list, so
+    that an exception a library makes of it (Exudyn's SystemError) is still known as an interrupt. Left alone where
+    SIGINT is ignored (a background job) or outside the main thread."""
+    seen: list[int] = []
+
+    def handler(signum: int, frame) -> None:
+        seen.append(signum)
+        signal.default_int_handler(signum, frame)
+
+    try:
+        previous = signal.getsignal(signal.SIGINT)
+        if previous is signal.SIG_IGN:
+            yield seen
+            return
+        signal.signal(signal.SIGINT, handler)
+    except ValueError:  # not the main thread
+        yield seen
+        return
+    try:
+        yield seen
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _exit_status(exc: ValueError) -> int:
-    """The exit status of an error: bad input (2), an actuator FMU (3), a store (4)."""
+    """The exit status of an error: bad input (2), an actuator FMU (3), a store (4) (README, "Exit codes")."""
     from multibody.errors import FMUError, StoreError
 
     if isinstance(exc, FMUError):

@@ -7,7 +7,8 @@
 ``torque_tracking.png``. The exit status is 0 when the walk completes, 1 for a fall or another stop
 (the status and reason are printed, with the largest actuator torque error before the stop, and with
 ``--compare-ideal`` the status of the same walk with the ideal actuator at every joint: :mod:`cosim.diagnosis`),
-2 for bad arguments.
+2 for bad arguments, 130 for Ctrl-C (``studies.cli``). ``--out`` is checked before anything is computed
+(:mod:`studies.output_guard`) and the files are staged, then renamed into it.
 """
 
 from __future__ import annotations
@@ -178,10 +179,13 @@ def run(args: argparse.Namespace) -> int:
     from cosim.diagnosis import IDEAL_WALK, ideal_walk_summary, torque_shortfall
     from cosim.output import save
 
+    from .output_guard import COSIM, check_output, staged
+
     if args.steps < 1:
         raise ValueError(f"--steps must be ≥ 1, got {args.steps}")
     if not (math.isfinite(args.h) and 1e-5 <= args.h <= 1e-2):
         raise ValueError(f"--h must be in [1e-5, 1e-2] s, got {args.h}")
+    check_output(args.out, COSIM)
     spec = _actuator_spec(args)
     if args.animate is not None:
         from cosim.animation import check_target
@@ -198,7 +202,8 @@ def run(args: argparse.Namespace) -> int:
         if not args.quiet:
             print("walking it again with the ideal actuator at every joint ...", file=sys.stderr)
         ideal = ideal_walk_summary(result)
-    summary = save(result, args.out, extra=None if ideal is None else {IDEAL_WALK: ideal})
+    with staged(args.out) as tmp:
+        summary = save(result, tmp, extra=None if ideal is None else {IDEAL_WALK: ideal})
     if args.animate is not None and len(result.timeseries):
         from cosim.animation import animate
 

@@ -10,12 +10,32 @@ from studies.study.threads import use_single_thread_defaults
 
 use_single_thread_defaults()  # before numpy and JAX are imported: one compute thread per test process
 
+import os  # noqa: E402
+import tempfile  # noqa: E402
+from collections.abc import Iterator  # noqa: E402
+
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from multibody import Biped  # noqa: E402
 
 SEED = 20261213
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _temporary_files_in_pytest_tmp(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """Every temporary file of the tests and of the processes they start (TMPDIR is inherited) goes under pytest's
+    own temporary directory, which pytest prunes: a killed worker's extracted FMUs (cosim.actuators) are not left
+    in the system's temporary directory."""
+    tmp = str(tmp_path_factory.mktemp("tmpdir"))
+    before_env, before = os.environ.get("TMPDIR"), tempfile.tempdir
+    os.environ["TMPDIR"], tempfile.tempdir = tmp, tmp
+    yield
+    tempfile.tempdir = before
+    if before_env is None:
+        os.environ.pop("TMPDIR", None)
+    else:
+        os.environ["TMPDIR"] = before_env
 
 
 @pytest.fixture(scope="session")

@@ -166,37 +166,28 @@ class GaitResult:
         return self.trajectory.to_csv(index=False, float_format="%.17g")
 
     def save(self, directory: str | Path, trajectory_csv: str | None = None) -> Path:
-        """Write ``result.json`` and ``trajectory.csv`` (full float precision) into ``directory``.
+        """Write ``result.json`` and ``trajectory.csv`` (full float precision) into ``directory``, each through a
+        temporary file renamed into place, ``result.json`` last: a reader never sees half a file.
 
         ``trajectory_csv``: the file's text when already rendered by :meth:`trajectory_csv` (the study runner's
         workers render it, so that the process that writes the store does not format every trajectory)."""
         out = Path(directory)
         out.mkdir(parents=True, exist_ok=True)
-        tmp = out / (RESULT_FILE + ".tmp")
-        tmp.write_text(json.dumps(self.to_json_dict(), indent=2, allow_nan=False))
         text = self.trajectory_csv() if trajectory_csv is None else trajectory_csv
-        (out / TRAJECTORY_FILE).write_text(text)
-        tmp.replace(out / RESULT_FILE)
+        result_json = json.dumps(self.to_json_dict(), indent=2, allow_nan=False)
+        for name, content in ((TRAJECTORY_FILE, text), (RESULT_FILE, result_json)):
+            tmp = out / (name + ".tmp")
+            tmp.write_text(content)
+            tmp.replace(out / name)
         return out
 
     @classmethod
     def load(cls, directory: str | Path) -> GaitResult:
-        """Read a result saved by :meth:`save`."""
-        src = Path(directory)
-        path = src / RESULT_FILE
-        if not path.is_file():
-            raise ValueError(f"no {RESULT_FILE} in {src}")
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path} is not valid JSON: {exc}") from exc
-        csv = src / TRAJECTORY_FILE
-        data["trajectory"] = pd.read_csv(csv) if csv.is_file() else pd.DataFrame()
-        known = {f for f in cls.__dataclass_fields__}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"{path}: unknown keys {sorted(unknown)}")
-        return cls(**data)
+        """Read a result saved by :meth:`save`, every field checked (:func:`studies.gait.result_file.load_result`:
+        an :class:`~multibody.errors.InputError` names the file and the problem)."""
+        from .result_file import load_result
+
+        return load_result(directory)
 
 
 def _finite_json(value: Any) -> Any:

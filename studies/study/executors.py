@@ -8,6 +8,7 @@ worker's :class:`~studies.study.workers.Outcome`.
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from collections import deque
@@ -96,7 +97,7 @@ class LocalExecutor:
             max_workers=1,
             mp_context=get_context("spawn"),
             initializer=init_worker,
-            initargs=(str(self.cache_dir),),
+            initargs=(str(self.cache_dir), os.getpid()),  # the workers end with this process (init_worker)
         )
 
     def submit(self, payload: dict) -> Future:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
 from multibody.errors import StoreError
@@ -13,7 +14,7 @@ from multibody.errors import StoreError
 from .outputs import MANIFEST, write_text
 from .spec import load_study
 from .spec_types import StudySpec
-from .store import ResultStore, UnitRecord, read_json
+from .store import ResultStore, UnitRecord, damaged_record, read_json
 
 
 def write_manifest(
@@ -23,7 +24,7 @@ def write_manifest(
     last run went (``run``: workers, wall time, units computed and reused) and its nesting closure
     (``closure``: :attr:`studies.study.runner.RunSummary.closure`). A run that reused every unit keeps the record of
     the run that computed them."""
-    previous = read_json(out / MANIFEST).get("run", {}) if (out / MANIFEST).is_file() else {}
+    previous = _previous_run(out)
     if run is not None and not run.get("computed") and previous.get("computed"):
         run = {**previous, "later_runs_reused_everything": True}
     data = {
@@ -39,28 +40,44 @@ def write_manifest(
     return write_text(out / MANIFEST, json.dumps(data, indent=2))
 
 
+def _previous_run(out: Path) -> dict:
+    """The ``run`` of the manifest ``out`` holds ({} when there is none; one that cannot be read is rewritten, with a
+    warning that names it: the manifest is the run's own, rebuilt from the store)."""
+    if not (out / MANIFEST).is_file():
+        return {}
+    try:
+        run = read_json(out / MANIFEST).get("run", {})
+    except (StoreError, AttributeError) as exc:
+        print(f"hydroid: warning: {exc}; it is written again", file=sys.stderr)
+        return {}
+    return run if isinstance(run, dict) else {}
+
+
 def read_manifest(out: Path) -> tuple[StudySpec, list[UnitRecord]]:
     """The study and its unit records from ``out/manifest.json`` (its study text is written to ``out/study.toml`` and
-    read from there); a :class:`~multibody.errors.StoreError` when the manifest or a unit it lists is missing."""
+    read from there); a :class:`~multibody.errors.StoreError` when the manifest is missing or cannot be read. A unit it
+    lists that is missing or cannot be read is a :attr:`~studies.study.store.UnitStatus.DAMAGED` record (the report
+    shows it so)."""
     path = out / MANIFEST
     if not path.is_file():
         raise StoreError(f"{out}: no {MANIFEST}; run `hydroid study run FILE --out {out}` first")
     data = read_json(path)
     try:
         study_text, units, variant = data["study_text"], data["units"], data.get("variant", "full")
+        if not (isinstance(study_text, str) and isinstance(units, list) and all(isinstance(u, str) for u in units)):
+            raise TypeError("study_text must be a string and units a list of paths")
     except (KeyError, TypeError, AttributeError) as exc:
-        raise StoreError(f"{path}: not a study manifest ({type(exc).__name__}: {exc})") from exc
+        raise StoreError(f"{path}: not a study manifest ({type(exc).__name__}: {exc})") from None
     spec = load_study(write_text(out / "study.toml", study_text))
     if variant == "reduced":
         spec = spec.reduced()
     if isinstance(data.get("seed"), int) and data["seed"] != spec.seed:  # run with ``study run --seed``
         spec = dataclasses.replace(spec, seed=data["seed"])
-    store = ResultStore(out)
     records = []
     for rel in units:
-        rec = store._read(out / rel)
+        rec = ResultStore.read_unit(out / rel)
         if rec is None:
-            raise StoreError(f"{out / rel}: unit listed in {MANIFEST} is missing from the store")
+            rec = damaged_record(out / rel, f"{out / rel}: listed in {MANIFEST}, missing from the store")
         records.append(rec)
     return spec, records
 

@@ -36,6 +36,7 @@ holds the run itself and re-exports the others' public names.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -45,6 +46,7 @@ from typing import Any
 from cosim import WalkStatus
 
 from .executors import AffinityLanes, DaskExecutor, LocalExecutor, Progress
+from .lock import store_lock
 from .payloads import (
     COSIM_FORMAT,
     UNIT_FORMAT,
@@ -194,14 +196,15 @@ def run_study(
     """
     if workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {workers}")
-    run = _StudyRun(spec, Path(out), workers, scheduler, progress, on_unit)
-    try:
-        planned = plan_units(spec)
-        run.execute([u for u in planned if not u.is_cosim])
-        closure = run.close_nesting() if spec.nesting_closure else None
-        run.execute([u for u in planned if u.is_cosim])  # each walks its (case, speed)'s best after the closure
-    finally:
-        run.close()
+    with store_lock(out):  # one run per store (studies.study.lock); the CLI holds it already
+        run = _StudyRun(spec, Path(out), workers, scheduler, progress, on_unit)
+        try:
+            planned = plan_units(spec)
+            run.execute([u for u in planned if not u.is_cosim])
+            closure = run.close_nesting() if spec.nesting_closure else None
+            run.execute([u for u in planned if u.is_cosim])  # each walks its (case, speed)'s best after the closure
+        finally:
+            run.close()
     return RunSummary(
         planned=len(run.order),
         reused=run.reused,
@@ -406,7 +409,9 @@ class _StudyRun:
             self.failed += 1
             return None
         stored = self.store.get(key)
-        if stored is not None and stored.status != UnitStatus.ERROR:
+        if stored is not None and stored.status == UnitStatus.DAMAGED:
+            print(f"hydroid: warning: damaged unit, computed again: {stored.reason}", file=sys.stderr, flush=True)
+        elif stored is not None and stored.status != UnitStatus.ERROR:
             if stored.inputs.get("objective_value") is None:
                 stored.inputs["objective_value"] = math.inf
             self.reused += 1

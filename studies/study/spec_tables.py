@@ -9,6 +9,7 @@ the file is parsed, so a gait or criterion registered at run time is accepted.
 from __future__ import annotations
 
 import math
+from itertools import pairwise
 from typing import Any
 
 from studies.gait.cases import JOINTS as JOINT_KINDS
@@ -127,6 +128,10 @@ def reference_case(loc: Locator, study: dict, cases: dict) -> str:
     return reference
 
 
+#: Two speeds closer than this (m/s) are the same speed: a study's units and table rows are keyed by speed.
+SAME_SPEED = 1e-9
+
+
 def speeds(loc: Locator, table: dict) -> tuple[float, ...]:
     """``[speeds]``: ``values = [...]`` or ``start``/``stop``/``step`` (stop included); ascending, positive, unique."""
     t = ("speeds",)
@@ -149,9 +154,10 @@ def speeds(loc: Locator, table: dict) -> tuple[float, ...]:
     for v in values:
         if v <= 0:
             raise loc.error(t, "values", f"every speed must be positive (m/s), got {v}")
-    if len(set(values)) != len(values):
-        raise loc.error(t, "values", f"speeds repeat: {values}")
-    return tuple(sorted(values))
+    ordered = sorted(values)
+    if any(b - a <= SAME_SPEED for a, b in pairwise(ordered)):
+        raise loc.error(t, "values", f"speeds repeat (equal within {SAME_SPEED:g} m/s): {values}")
+    return tuple(ordered)
 
 
 def _listed_speeds(loc: Locator, t: tuple[str, ...], table: dict) -> list[float]:

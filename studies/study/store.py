@@ -13,8 +13,14 @@ optimisation depends on (gait, case options with derived values resolved, object
 settings, the start's seed and its initial point when warm-started), so a changed setting
 invalidates exactly the units it changes. A unit is written into a temporary directory and then
 renamed into place (``os.replace``): a killed run leaves finished units whole and nothing else
-(stray ``.tmp-*`` directories are ignored and removed on the next run). A unit's status is a
-:class:`UnitStatus`; a store file that cannot be read raises :class:`multibody.errors.StoreError`.
+(stray ``.tmp-*`` directories are ignored and removed on the next run, which holds the store's lock:
+:mod:`studies.study.lock`). A unit's status is a :class:`UnitStatus`.
+
+A unit whose files cannot be read (a ``unit.json``, ``result.json``, ``trajectory.csv`` or ``summary.json`` that is
+missing, cut short or edited: :func:`studies.gait.result_file.load_result` checks an optimum's two) is read as a
+record of status :attr:`UnitStatus.DAMAGED` whose reason names the file and the problem. It counts as not done: a
+run computes it again (the damaged folder is moved aside to ``.damaged-*``, never deleted) and a report shows it as
+damaged; it never stops the study. No finished unit is ever deleted.
 """
 
 from __future__ import annotations
@@ -54,6 +60,8 @@ class UnitStatus(StrEnum):
     SKIPPED = "skipped"
     #: A walk whose (case, speed) has no optimum to walk.
     NOT_WALKED = "not_walked"
+    #: A unit whose stored files cannot be read (module docstring); computed again by the next run.
+    DAMAGED = "damaged"
 
 
 #: The optimiser's statuses, the ones a finished optimisation unit has (studies.gait.result.STATUSES).
@@ -102,20 +110,22 @@ class UnitRecord:
     inputs: dict
 
     def result(self) -> GaitResult | None:
-        """The stored :class:`GaitResult`, or None for a unit that raised; a :class:`StoreError` when it cannot be
-        read."""
-        if not (self.path / "result.json").is_file():
+        """The stored :class:`GaitResult`, or None for a unit that raised or is damaged; a :class:`StoreError` when it
+        cannot be read."""
+        if self.status == UnitStatus.DAMAGED or not (self.path / "result.json").is_file():
             return None
         try:
             return GaitResult.load(self.path)
-        except ValueError as exc:
+        except (OSError, ValueError) as exc:
             raise StoreError(f"{self.path}: the stored result cannot be read: {exc}") from exc
 
     def cosim_summary(self) -> dict | None:
         """A co-simulation unit's ``summary.json``, or None when it did not run; a :class:`StoreError` when it
         cannot be read."""
         path = self.path / "summary.json"
-        return read_json(path) if path.is_file() else None
+        if self.status == UnitStatus.DAMAGED or not path.is_file():
+            return None
+        return read_json(path)
 
 
 class ResultStore:
@@ -129,14 +139,16 @@ class ResultStore:
         return self.root / key.relative()
 
     def has(self, key: UnitKey, retry_errors: bool = True) -> bool:
-        """True when ``key`` is finished (with ``retry_errors``, a unit that raised counts as not done)."""
+        """True when ``key`` is finished (with ``retry_errors``, a unit that raised counts as not done; a damaged one
+        never counts)."""
         record = self.get(key)
-        if record is None:
+        if record is None or record.status == UnitStatus.DAMAGED:
             return False
         return not (retry_errors and record.status == UnitStatus.ERROR)
 
     def get(self, key: UnitKey) -> UnitRecord | None:
-        return self._read(self.path(key))
+        """The stored unit of ``key`` (a :attr:`UnitStatus.DAMAGED` record when its files cannot be read), or None."""
+        return self.read_unit(self.path(key), key)
 
     def put(
         self,
@@ -215,19 +227,29 @@ class ResultStore:
                 "inputs": inputs,
             }
             (tmp / UNIT_FILE).write_text(json.dumps(meta, indent=2, allow_nan=False))
-            if final.exists():  # a retried error unit: replace it
-                old = final.parent / f".tmp-old-{final.name}-{uuid.uuid4().hex[:8]}"
-                os.replace(final, old)
-                os.replace(tmp, final)
-                shutil.rmtree(old, ignore_errors=True)
+            if final.exists():
+                self._replace(final, tmp)
             else:
                 os.replace(tmp, final)
         finally:
             if tmp.exists():
                 shutil.rmtree(tmp, ignore_errors=True)
-        record = self._read(final)
+        record = self.read_unit(final, key)
         assert record is not None
         return record
+
+    def _replace(self, final: Path, tmp: Path) -> None:
+        """Put the new unit ``tmp`` in the place of the stored ``final``: a unit that raised is removed, a damaged one
+        is moved aside to ``.damaged-*`` (someone may want to look at it), a finished one is never replaced."""
+        old = self.read_unit(final)
+        if old is not None and old.status not in (UnitStatus.ERROR, UnitStatus.DAMAGED):
+            raise StoreError(f"{final}: a finished unit is in the store already; it is not replaced")
+        damaged = old is None or old.status == UnitStatus.DAMAGED
+        aside = final.parent / f"{'.damaged' if damaged else '.tmp-old'}-{final.name}-{uuid.uuid4().hex[:8]}"
+        os.replace(final, aside)
+        os.replace(tmp, final)
+        if not damaged:
+            shutil.rmtree(aside, ignore_errors=True)
 
     def records(self, study: str | None = None) -> list[UnitRecord]:
         """Every finished unit (of ``study`` when given), in a stable order."""
@@ -238,9 +260,9 @@ class ResultStore:
             return []
         out = []
         for meta in sorted(base.rglob(UNIT_FILE)):
-            if any(part.startswith(".tmp-") for part in meta.parts):
+            if any(part.startswith((".tmp-", ".damaged-")) for part in meta.parts):
                 continue
-            record = self._read(meta.parent)
+            record = self.read_unit(meta.parent)
             if record is not None:
                 out.append(record)
         return out
@@ -256,27 +278,82 @@ class ResultStore:
         return len(stray)
 
     @staticmethod
-    def _read(path: Path) -> UnitRecord | None:
-        """The unit stored in the directory ``path``, None when it has no ``unit.json``; a :class:`StoreError` when
-        that file cannot be read."""
-        meta_path = path / UNIT_FILE
-        if not meta_path.is_file():
+    def read_unit(path: Path, key: UnitKey | None = None) -> UnitRecord | None:
+        """The unit stored in the directory ``path``: None when there is nothing there; a record of status
+        :attr:`UnitStatus.DAMAGED` naming the file and the problem when its files cannot be read (``key``: the key it
+        is read for, else the one its path names)."""
+        if not path.exists():
             return None
-        meta = read_json(meta_path)
         try:
-            k = meta["key"]
-            key = UnitKey(k["study"], k["case"], float(k["speed"]), int(k["start"]), k["digest"])
-            return UnitRecord(
-                key=key,
-                status=meta["status"],
-                reason=meta["reason"],
-                wall_time_s=float(meta["wall_time_s"]),
-                worker=meta.get("worker", ""),
-                path=path,
-                inputs=meta.get("inputs", {}),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise StoreError(f"{meta_path}: not a unit record ({type(exc).__name__}: {exc})") from exc
+            record = _read_record(path)
+            _check_files(record)
+            return record
+        except StoreError as exc:
+            return damaged_record(path, str(exc), key)
+
+
+def _read_record(path: Path) -> UnitRecord:
+    """The record of ``path/unit.json``; a :class:`StoreError` naming it when it is missing or not a unit record."""
+    meta_path = path / UNIT_FILE
+    if not meta_path.is_file():
+        raise StoreError(f"{meta_path}: missing")
+    meta = read_json(meta_path)
+    try:
+        k = meta["key"]
+        key = UnitKey(str(k["study"]), str(k["case"]), float(k["speed"]), int(k["start"]), str(k["digest"]))
+        if not (isinstance(meta["status"], str) and isinstance(meta["reason"], str)):
+            raise TypeError("status and reason must be strings")
+        inputs = meta.get("inputs", {})
+        if not isinstance(inputs, dict):
+            raise TypeError("inputs must be an object")
+        return UnitRecord(
+            key=key,
+            status=meta["status"],
+            reason=meta["reason"],
+            wall_time_s=float(meta["wall_time_s"]),
+            worker=str(meta.get("worker", "")),
+            path=path,
+            inputs=inputs,
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise StoreError(f"{meta_path}: not a unit record ({type(exc).__name__}: {exc})") from None
+
+
+def _check_files(record: UnitRecord) -> None:
+    """A :class:`StoreError` naming the first file of ``record`` that cannot be read: an optimum's ``result.json`` and
+    ``trajectory.csv`` (:func:`studies.gait.result_file.load_result`), a walk's ``summary.json``."""
+    if record.key.start == COSIM_START:
+        summary = record.path / "summary.json"
+        if summary.is_file() and not isinstance(read_json(summary), dict):
+            raise StoreError(f"{summary}: not a walk summary (a JSON object)")
+        return
+    if record.status in GAIT_STATUSES and not (record.path / "result.json").is_file():
+        raise StoreError(f"{record.path / 'result.json'}: missing (the unit found a gait)")
+    record.result()
+
+
+def damaged_record(path: Path, reason: str, key: UnitKey | None = None) -> UnitRecord:
+    """The :attr:`UnitStatus.DAMAGED` record of the unit directory ``path`` (its key from ``key`` or from the path
+    itself: ``units/<study>/<case>/v<speed>/<leaf>``)."""
+    if key is None:
+        key = _key_of_path(path)
+    return UnitRecord(key, UnitStatus.DAMAGED, reason, 0.0, "", path, {})
+
+
+def _key_of_path(path: Path) -> UnitKey:
+    """The key a unit directory's path names; a StoreError when it is not a unit's path."""
+    parts = path.parts
+    try:
+        study, case, tag, leaf = parts[-4:]
+        speed = float(tag.removeprefix("v"))
+        if leaf.startswith("cosim-"):
+            start, digest = COSIM_START, leaf.removeprefix("cosim-")
+        else:
+            start_text, _, digest = leaf.removeprefix("s").rpartition("-")
+            start = int(start_text)
+    except ValueError:
+        raise StoreError(f"{path}: not a unit's directory (units/<study>/<case>/v<speed>/s<start>-<hash>)") from None
+    return UnitKey(study, case, speed, start, digest)
 
 
 def read_json(path: Path) -> Any:

@@ -7,8 +7,12 @@ JAX's persistent compilation cache; a Dask cluster's workers run the same functi
 
 from __future__ import annotations
 
+import ctypes
 import os
+import signal
 import socket
+import sys
+import threading
 import time
 import traceback
 from collections.abc import Iterator
@@ -84,10 +88,43 @@ def spawning_with(env: dict[str, str]) -> Iterator[None]:
                 os.environ[k] = v
 
 
-def init_worker(cache_dir: str | None = None) -> None:
+def init_worker(cache_dir: str | None = None, parent: int | None = None) -> None:
     """Local worker process start-up: the worker environment (:func:`worker_environment`; already
-    inherited when spawned through :func:`spawning_with`, set again for other process starters)."""
+    inherited when spawned through :func:`spawning_with`, set again for other process starters), and, with
+    ``parent`` (the run's PID), an exit when that process dies (:func:`exit_with_parent`)."""
     os.environ.update(worker_environment(cache_dir))
+    if parent is not None:
+        exit_with_parent(parent)
+
+
+#: Linux's prctl(2) option that sends this process a signal when its parent dies.
+PR_SET_PDEATHSIG = 1
+#: How often the fallback watchdog looks at the parent PID (s).
+PARENT_POLL_S = 0.5
+
+
+def exit_with_parent(parent: int) -> None:
+    """End this worker when the process ``parent`` dies, however it dies (``kill -9`` included): otherwise a killed
+    run leaves its workers (each holding its JAX and model state, some 500 MB) and the resource tracker running.
+
+    Linux's parent-death signal (prctl PR_SET_PDEATHSIG, SIGKILL) does it at once; a daemon thread that polls
+    :func:`os.getppid` every :data:`PARENT_POLL_S` s does it where prctl is missing, and covers a parent that died
+    before the signal was set."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # no libc prctl: the watchdog alone
+            pass
+    if os.getppid() != parent:
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), name="hydroid-parent-watch", daemon=True).start()
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)  # the run is gone: nobody will read this worker's results
 
 
 def error_outcome(exc: BaseException, wall_time_s: float = 0.0, worker: str = "", trace: bool = False) -> Outcome:
