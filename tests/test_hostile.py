@@ -255,6 +255,31 @@ def test_kill_9_of_a_run_leaves_no_process_of_it(tiny: tuple[Path, Path], tmp_pa
                 os.kill(pid, signal.SIGKILL)
 
 
+@pytest.mark.slow
+def test_ctrl_c_of_a_run_is_130_keeps_its_units_and_stops_its_workers(tiny: tuple[Path, Path], tmp_path: Path) -> None:
+    """SIGINT to the run's main process alone (not its process group): the workers are terminated, not left to
+    finish their units; what was stored stays whole; the next run resumes from it."""
+    out = tmp_path / "out"
+    run = _start_run(tiny[0], out, workers=2)
+    try:
+        _wait_for(lambda: len(_workers(run.pid)) >= 2, run, "two workers")
+        family = set(_workers(run.pid))
+        time.sleep(1.0)
+        run.send_signal(signal.SIGINT)
+        _, err = run.communicate(timeout=60)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+    text = err.decode()
+    assert run.returncode == EXIT_INTERRUPTED and "Traceback" not in text and "interrupted" in text, text
+    deadline = time.monotonic() + 5.0
+    while any(_running(p) for p in family) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [p for p in family if _running(p)]
+    records = ResultStore(out).records()
+    assert all(r.status != UnitStatus.DAMAGED for r in records) and not (out / LOCK_FILE).exists()
+
+
 def _workers(pid: int) -> list[int]:
     """The spawned worker processes among the children of ``pid``."""
     out = []
@@ -282,6 +307,7 @@ def test_cosim_refuses_a_truncated_trajectory(gait_dir: Path, tmp_path: Path, ca
     refused(code, err, EXIT_USAGE, str(gait_dir / "trajectory.csv"), "truncated")
 
 
+@pytest.mark.slow
 def test_a_damaged_unit_is_reported_then_computed_again(store: Path, tiny: tuple[Path, Path], capsys) -> None:
     """A unit whose trajectory was cut short: the report names it and shows its row as damaged (rc 0); the next run
     computes it again, moving the damaged folder aside (nothing deleted) and reusing the other units."""
@@ -478,8 +504,8 @@ def test_an_fmu_without_binaries_for_this_platform_is_named(gait_dir: Path, tmp_
                 dst.writestr(item, src.read(item))
     argv = ["cosim", "--result", gait_dir, "--actuator", fmu, "--steps", "1", "--out", tmp_path / "walk", "--quiet"]
     code, _, err = cli(argv, capsys)
-    assert code in (1, EXIT_FMU) and "Traceback" not in err, err
-    assert "NoBinaries.fmu" in err
+    refused(code, err, EXIT_USAGE, "NoBinaries.fmu", "binaries")  # checked before any output (cosim.fmu_check)
+    assert not (tmp_path / "walk").exists()
 
 
 # ----------------------------------------------------------------------- 9. interrupts and a full disk

@@ -139,9 +139,14 @@ class LocalExecutor:
             self._fill()
         return done
 
-    def close(self) -> None:
-        # Every worker is told to stop first, then waited for: their interpreters (JAX loaded) exit side by side,
-        # not one after the other.
+    def close(self, abort: bool = False) -> None:
+        """Stop the workers. Every worker is told to stop first, then waited for: their interpreters (JAX loaded)
+        exit side by side, not one after the other. ``abort`` (the run was interrupted or failed): the workers are
+        terminated, not left to finish units nobody will store."""
+        if abort:
+            for pool in self.pools:
+                for process in list(getattr(pool, "_processes", {}).values()):
+                    process.terminate()
         for pool in self.pools:
             pool.shutdown(wait=False, cancel_futures=True)
         for pool in self.pools:
@@ -173,7 +178,7 @@ class DaskExecutor:
         done, _ = wait(list(pending), return_when="FIRST_COMPLETED")
         return set(done)
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
         if self.own:
             self.client.close()
 

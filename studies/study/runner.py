@@ -203,8 +203,10 @@ def run_study(
             run.execute([u for u in planned if not u.is_cosim])
             closure = run.close_nesting() if spec.nesting_closure else None
             run.execute([u for u in planned if u.is_cosim])  # each walks its (case, speed)'s best after the closure
-        finally:
-            run.close()
+        except BaseException:  # Ctrl-C or a failure: the finished units are stored; the workers are stopped now
+            run.close(abort=True)
+            raise
+        run.close()
     return RunSummary(
         planned=len(run.order),
         reused=run.reused,
@@ -242,9 +244,9 @@ class _StudyRun:
         self.bar = Progress(0, enabled=progress)
         self.executor: Any = None
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
         if self.executor is not None:
-            self.executor.close()
+            self.executor.close(abort)
 
     # ------------------------------------------------------------------ resolution
     def case_done(self, label: str) -> bool:

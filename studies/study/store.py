@@ -40,6 +40,8 @@ from multibody.errors import StoreError
 from studies.gait.result import GAIT_STATUSES, STATUSES, GaitResult
 
 UNIT_FILE = "unit.json"
+#: Folders of the store that are not units: in-flight writes, and units moved aside (:meth:`ResultStore._replace`).
+ASIDE_PREFIXES = (".tmp-", ".damaged-", ".replaced-")
 #: The ``start`` of a co-simulation unit (studies.study.runner).
 COSIM_START = -1
 #: The ``start`` of a unit that re-seeds a case from another case's optimum (the nesting closure, :mod:`nesting`).
@@ -239,16 +241,19 @@ class ResultStore:
         return record
 
     def _replace(self, final: Path, tmp: Path) -> None:
-        """Put the new unit ``tmp`` in the place of the stored ``final``: a unit that raised is removed, a damaged one
-        is moved aside to ``.damaged-*`` (someone may want to look at it), a finished one is never replaced."""
+        """Put the new unit ``tmp`` in the place of the stored ``final``. A record the runner made itself (a unit that
+        raised, one skipped or not walked) is removed; any other is moved aside, never deleted: a damaged one to
+        ``.damaged-*``, a finished one (which a run does not compute again) to ``.replaced-*``."""
         old = self.read_unit(final)
-        if old is not None and old.status not in (UnitStatus.ERROR, UnitStatus.DAMAGED):
-            raise StoreError(f"{final}: a finished unit is in the store already; it is not replaced")
-        damaged = old is None or old.status == UnitStatus.DAMAGED
-        aside = final.parent / f"{'.damaged' if damaged else '.tmp-old'}-{final.name}-{uuid.uuid4().hex[:8]}"
+        status = old.status if old is not None else UnitStatus.DAMAGED
+        if status in (UnitStatus.ERROR, UnitStatus.SKIPPED, UnitStatus.NOT_WALKED):
+            kind, keep = ".tmp-old", False
+        else:
+            kind, keep = (".damaged" if status == UnitStatus.DAMAGED else ".replaced"), True
+        aside = final.parent / f"{kind}-{final.name}-{uuid.uuid4().hex[:8]}"
         os.replace(final, aside)
         os.replace(tmp, final)
-        if not damaged:
+        if not keep:
             shutil.rmtree(aside, ignore_errors=True)
 
     def records(self, study: str | None = None) -> list[UnitRecord]:
@@ -260,7 +265,7 @@ class ResultStore:
             return []
         out = []
         for meta in sorted(base.rglob(UNIT_FILE)):
-            if any(part.startswith((".tmp-", ".damaged-")) for part in meta.parts):
+            if any(part.startswith(ASIDE_PREFIXES) for part in meta.parts):
                 continue
             record = self.read_unit(meta.parent)
             if record is not None:
