@@ -550,10 +550,6 @@ class FMUActuator:
         status = self._get_real(self._c, self._vr_out, self._n_real, self._out)
         if status:
             self._check(status, "fmi2GetReal(outputs)", len(self.messages))
-        if self._n_int:
-            status = self._get_integer(self._c, self._vr_int, self._n_int, self._int)
-            if status:
-                self._check(status, "fmi2GetInteger(outputs)", len(self.messages))
 
     def use_step_mean(self, on: bool) -> None:
         """Whether :meth:`torque` is the torque's mean over the last step (STEP_MEAN_TORQUE, which the FMU must
@@ -567,10 +563,14 @@ class FMUActuator:
         return self._out[self._torque_at]
 
     def outputs(self) -> np.ndarray:
-        """Every output (:attr:`output_names`) after the last step."""
+        """Every output (:attr:`output_names`) after the last step (the Integer ones read here: the probes and redone
+        steps of the look-ahead coupling read only the Real ones)."""
         real = np.frombuffer(self._out, dtype=np.float64)  # type: ignore[call-overload]  # a ctypes buffer
         if not self._n_int:
             return real.copy()
+        status = self._get_integer(self._c, self._vr_int, self._n_int, self._int)
+        if status:
+            self._check(status, "fmi2GetInteger(outputs)", len(self.messages))
         return np.concatenate([real, np.array(self._int[: self._n_int], dtype=np.float64)])
 
     def close(self) -> None:
