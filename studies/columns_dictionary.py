@@ -1,14 +1,15 @@
 """The data dictionary: every column the project writes, with its unit and meaning, in one place.
 
-Files: a study's ``table.csv`` (published as ``results.csv``) and ``units.csv``; a walk's ``timeseries.csv``,
-``energy_joints.csv``, ``energy_steps.csv``, ``energy_robot.csv``, ``fmu_log.csv`` and the keys of its
-``summary.json`` (its ``joints``, ``steps`` and ``robot`` entries are the rows of the three energy tables).
+Files: a study's ``table.csv`` (published as ``results.csv``), ``units.csv`` and ``k_sweep.csv``; an optimised
+step's ``trajectory.csv``; a walk's ``timeseries.csv``, ``energy_joints.csv``, ``energy_steps.csv``,
+``energy_robot.csv``, ``fmu_log.csv`` and the keys of its ``summary.json`` (its ``joints``, ``steps`` and ``robot``
+entries are the rows of the three energy tables).
 
 Names are exact or templates: ``{i}`` is a joint *role* 1..6 (1 stance ankle, 2 stance knee, 3 stance hip, 4 swing
 hip, 5 swing knee, 6 swing ankle; model.md §1, (3.28)), always a ``_{i}`` suffix; ``{joint}`` is a *physical* joint
-(``left_ankle`` … ``right_hip``), always a ``{joint}.`` prefix; ``{coordinate}`` a general coordinate, ``{kind}`` a loss
-kind, ``{criterion}`` a registered criterion. ``docs/columns.csv`` is generated from here
-(``.venv/bin/python -m studies.columns_dictionary > docs/columns.csv``); tests/test_columns_dictionary.py fails,
+(``left_ankle`` … ``right_hip``), always a ``{joint}.`` prefix; ``{coordinate}`` a general coordinate, ``{angle}``
+a link angle, ``{kind}`` a loss kind, ``{criterion}`` a registered criterion. ``docs/columns.csv`` is generated from
+here (``.venv/bin/python -m studies.columns_dictionary > docs/columns.csv``); tests/test_columns_dictionary.py fails,
 naming the column and the file, when a written column has no entry.
 """
 
@@ -39,6 +40,8 @@ _STEPS = "energy_steps.csv, summary.json steps"
 _ROBOT = "energy_robot.csv, summary.json robot"
 _SUMMARY = "summary.json"
 _LOG = "fmu_log.csv"
+_TRAJ = "trajectory.csv"
+_KSWEEP = "k_sweep.csv"
 _FMU = "the FMU's modelDescription.xml (shipped FMUs: fmus/README.md)"
 
 _ENTRIES: tuple[tuple[str, str, str, str], ...] = (
@@ -240,6 +243,33 @@ _ENTRIES: tuple[tuple[str, str, str, str], ...] = (
     ("fmu_messages", _SUMMARY, "–", "log messages of the FMUs (in fmu_log.csv)"),
     ("fmu_warnings", _SUMMARY, "–", "FMU warnings: messages and call statuses at fmi2Warning"),
     ("fmu_log", _SUMMARY, "–", "the file of the FMU messages, null when none"),
+    # ---------------------------------------------------------------- trajectory.csv (an optimised step)
+    ("t", _TRAJ, "s", "time in the step"),
+    ("{angle}", _TRAJ, "rad", "absolute link angle of the single-support model (annex C)"),
+    ("dq_{angle}", _TRAJ, "rad/s", "its rate"),
+    ("ddq_{angle}", _TRAJ, "rad/s²", "its acceleration"),
+    ("theta_{i}", _TRAJ, "rad", "joint angle of role i (3.28)"),
+    ("dtheta_{i}", _TRAJ, "rad/s", "its rate"),
+    ("torque_{i}", _TRAJ, "N·m", "the optimum's actuator torque at role i (inverse dynamics (3.9), springs taken off)"),
+    ("spring_torque_{i}", _TRAJ, "N·m", "the spring torque at role i (0 without springs)"),
+    ("knee_lock_torque", _TRAJ, "N·m", "torque the knee lock carries"),
+    ("R1x", _TRAJ, "N", "stance foot reaction along x"),
+    ("R1y", _TRAJ, "N", "stance foot reaction along y"),
+    ("zmp", _TRAJ, "m", "zero-moment point (4.18)"),
+    ("cog_x", _TRAJ, "m", "centre of gravity, x"),
+    ("cog_y", _TRAJ, "m", "centre of gravity, y"),
+    ("heel2_y", _TRAJ, "m", "swing heel height (4.20)"),
+    ("toe2_y", _TRAJ, "m", "swing toe height (4.20)"),
+    # ---------------------------------------------------------------- k_sweep.csv (gait 3, §5.5)
+    ("mode", _KSWEEP, "–", "spring activation mode 1–6 (§5.5)"),
+    ("joint", _KSWEEP, "–", "the spring's joint kind"),
+    ("K", _KSWEEP, "N·m/rad", "the spring's stiffness"),
+    ("{criterion}", _KSWEEP, "the criterion's unit", "the basic optimum's criterion with the spring engaged"),
+    ("max_violation", _KSWEEP, "constraint's unit", "largest constraint violation with the spring"),
+    ("worst_constraint", _KSWEEP, "–", "the constraint of max_violation"),
+    ("feasible", _KSWEEP, "–", "every constraint holds"),
+    ("status", _KSWEEP, "–", "evaluated, or no_basic_optimum"),
+    ("speed", _KSWEEP, "m/s", "walking speed"),
     # ---------------------------------------------------------------- fmu_log.csv
     ("status", _LOG, "–", "the message's FMI status: OK, Warning, Discard, Error, Fatal"),
     ("message", _LOG, "–", "the FMU's message"),
@@ -279,6 +309,7 @@ def _template(name: str) -> re.Pattern[str]:
         "joint": "|".join(PHYSICAL_JOINTS),
         "coordinate": "|".join(GENERAL_COORDINATES),
         "criterion": "|".join(criterion_names()),
+        "angle": "q_p1|q_p2|q1|q2|q3|q4|q5",
         "kind": "[A-Za-z0-9_]+",
         "output": "[A-Za-z0-9_]+",
     }

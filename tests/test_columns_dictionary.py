@@ -55,7 +55,7 @@ def test_every_study_table_column_has_an_entry() -> None:
 def test_every_column_a_walk_writes_has_an_entry(tmp_path: Path) -> None:
     from cosim import ActuatorSpec, CoSimSettings, run_cosim
     from cosim.output import save
-    from tests.cosim_helpers import gait2_reference
+    from tests.cosim_helpers import gait2_optimum, gait2_reference
 
     actuator = ActuatorSpec("ideal", joints={"knee": "ieha", "hip": "electric"})
     save(run_cosim(gait2_reference(), CoSimSettings(n_steps=1, actuator=actuator)), tmp_path, plots=False)
@@ -66,5 +66,6 @@ def test_every_column_a_walk_writes_has_an_entry(tmp_path: Path) -> None:
     written["summary.json robot"] = list(summary["robot"])
     written["summary.json joints"] = sorted({k for row in summary["joints"] for k in row})
     written["summary.json steps"] = sorted({k for row in summary["steps"] for k in row})
+    written["trajectory.csv"] = list(gait2_optimum().trajectory.columns)  # the walked optimum's
     absent = missing(written)
     assert not absent, what_to_add(absent)
