@@ -1,6 +1,7 @@
 """Real-time factor of the co-simulation: 4 walking steps of the gait-2 optimum at h = 1 ms, side by side
-with 6 IEHA FMUs, 6 electric FMUs, the ideal actuator, and the Exudyn walk alone (the plant with a
-tabulated torque law, no master): ``python benchmarks/cosim_realtime.py [--repeat N]``.
+with 6 IEHA FMUs (Table 3.2's presets, and sized from the gait: ``sizing="gait"``), 6 electric FMUs, the ideal
+actuator, and the Exudyn walk alone (the plant with a tabulated torque law, no master):
+``python benchmarks/cosim_realtime.py [--repeat N]``.
 
 Real-time factor = simulated time / wall time of ``run_cosim`` (best of N, set-up included); µs per step =
 wall time / communication steps. "loop µs/step" is the walk loop alone: the wall time between the first and the
@@ -45,13 +46,15 @@ def main() -> None:
     print(f"{'actuator':<22} {'checked':<10} {'sim s':>7} {'wall s':>7} {'RTF':>7} {'µs/step':>8} {'loop µs/step':>13}")
 
     rows = {}
-    for name in ("ideal", "electric", "ieha"):
+    for name, sizing in (("ideal", "table"), ("electric", "table"), ("ieha", "table"), ("ieha sized", "gait")):
+        actuator = ActuatorSpec(name.split()[0])
         best = None
-        checked = run_cosim(ref, CoSimSettings(n_steps=args.steps, actuator=ActuatorSpec(name))).status
+        checked = run_cosim(ref, CoSimSettings(n_steps=args.steps, actuator=actuator, sizing=sizing)).status
         marks: list[tuple[float, float]] = []  # (wall, simulated) time at each progress callback
         timing = CoSimSettings(
             n_steps=args.steps,
-            actuator=ActuatorSpec(name),
+            actuator=actuator,
+            sizing=sizing,
             check_contacts=False,
             flat_landing_tolerance=0.5,
             min_hip_height=0.0,
@@ -75,7 +78,7 @@ def main() -> None:
 
     _plant_alone(ref, args.repeat, args.steps)
     ideal = rows["ideal"][4]
-    for name in ("electric", "ieha"):
+    for name in ("electric", "ieha", "ieha sized"):
         print(
             f"FMU coupling cost per step, {name}: {rows[name][4] / ideal:.2f}× the ideal actuator "
             f"(walk loop alone: {rows[name][5] / rows['ideal'][5]:.2f}×)"
