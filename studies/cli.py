@@ -331,15 +331,11 @@ def _k_sweep(text: str) -> list[float]:
     return [k_max_v * i / (n_v - 1) for i in range(n_v)]
 
 
-_MAIN_JOB = {
-    "study_command": "run",
-    "file": MAIN_STUDY,
-    "out": MAIN_OUT,
-    "workers": os.cpu_count() or 1,
-    "scheduler": None,
-    "quiet": False,
-    "reduced": False,
-}
+def _main_job_arguments() -> argparse.Namespace:
+    """``hydroid`` alone: ``study run`` of the main study into results/main on every core, parsed like a typed
+    command so that every option of ``study run`` has its default."""
+    argv = ["study", "run", str(MAIN_STUDY), "--out", str(MAIN_OUT), "--workers", str(os.cpu_count() or 1)]
+    return _build_parser().parse_args(argv)
 
 
 def _study(args: argparse.Namespace) -> int:
@@ -429,7 +425,7 @@ def main(argv: list[str] | None = None) -> int:
     with _watching_interrupts() as interrupted:
         try:
             if args.command is None:
-                return _study(argparse.Namespace(**_MAIN_JOB))
+                return _study(_main_job_arguments())
             if args.command == "summary":
                 print(model_summary())
                 return 0

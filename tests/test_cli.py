@@ -20,6 +20,8 @@ def test_main_job_runs_the_embedded_main_study(monkeypatch: pytest.MonkeyPatch) 
     assert main([]) == 0
     (args,) = seen
     assert args.study_command == "run" and args.file == cli.MAIN_STUDY and args.out == cli.MAIN_OUT
+    typed = cli._build_parser().parse_args(["study", "run", str(cli.MAIN_STUDY)])
+    assert set(vars(typed)) <= set(vars(args))  # every option of `study run` has a value (its default)
     spec = load_study(cli.MAIN_STUDY)
     assert spec.name == "main"
     assert {c.gait for c in spec.cases.values()} == {2} and len(spec.speeds) == 3
