@@ -23,6 +23,8 @@ from .spec_types import CaseSpec, StudySpec
 #: Savings within ±this (%) are no difference: the reproducibility tolerance of a study's optima (two seeds agree to
 #: it, studies/README.md).
 SAME_COST_PCT = 0.5
+#: The walk's energy per metre a co-simulated saving is read from: the periodic gait's where the table has it.
+ENERGY_COLUMNS = ("cosim_periodic_energy_per_metre", "cosim_energy_per_metre")
 #: A value within this share of its bound's span sits on the bound.
 ON_BOUND_FRACTION = 1e-3
 
@@ -127,7 +129,8 @@ def _bound_note(values: np.ndarray, speeds: np.ndarray, bounds: tuple[float, flo
 def _cosim_lines(spec: StudySpec, ok: pd.DataFrame) -> list[str]:
     """Per case, the co-simulated saving (E/m of the walks) beside the criterion's at the speeds where both the case
     and the reference walked to the end."""
-    if "cosim_status" not in ok or "cosim_energy_per_metre" not in ok:
+    energy = next((c for c in ENERGY_COLUMNS if c in ok), None)
+    if "cosim_status" not in ok or energy is None:
         return []
     walked = ok[ok["cosim_status"] == WalkStatus.COMPLETED]
     reference = walked[walked["case"] == spec.reference].set_index("speed")
@@ -140,9 +143,10 @@ def _cosim_lines(spec: StudySpec, ok: pd.DataFrame) -> list[str]:
             continue
         parts = []
         for r in rows.itertuples(index=False):
-            e_ref = float(reference.loc[r.speed, "cosim_energy_per_metre"])
-            walk_saving = 100.0 * (e_ref - float(r.cosim_energy_per_metre)) / e_ref
+            e_ref = float(reference.loc[r.speed, energy])
+            walk_saving = 100.0 * (e_ref - float(getattr(r, energy))) / e_ref
             parts.append(f"{walk_saving:.1f} % at {r.speed:g} m/s (criterion {float(r.saving_pct):.1f} %)")
-        head = f"- {label}'s co-simulated saving against {spec.reference} (E/m of the walks): "
+        what = "periodic E/m of the walks" if energy == ENERGY_COLUMNS[0] else "E/m of the walks"
+        head = f"- {label}'s co-simulated saving against {spec.reference} ({what}): "
         lines.append(head + "; ".join(parts) + ".")
     return lines
