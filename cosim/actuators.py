@@ -480,9 +480,11 @@ class FMUActuator:
         self._n_real = len(vr_out)
         self._vr_out = (ctypes.c_uint * len(vr_out))(*vr_out)
         self._out = (ctypes.c_double * len(vr_out))()
+        self._out_view = np.ctypeslib.as_array(self._out)
         self._n_int = len(vr_int)
         self._vr_int = (ctypes.c_uint * max(len(vr_int), 1))(*vr_int)
         self._int = (ctypes.c_int * max(len(vr_int), 1))()
+        self._int_view = np.ctypeslib.as_array(self._int)
         self._vr_mode = (ctypes.c_uint * 1)(variables["mode"].valueReference)
         self._mode_value = (ctypes.c_int * 1)(0)
         self._mode = 0
@@ -565,13 +567,15 @@ class FMUActuator:
     def outputs(self) -> np.ndarray:
         """Every output (:attr:`output_names`) after the last step (the Integer ones read here: the probes and redone
         steps of the look-ahead coupling read only the Real ones)."""
-        real = np.frombuffer(self._out, dtype=np.float64)  # type: ignore[call-overload]  # a ctypes buffer
         if not self._n_int:
-            return real.copy()
+            return self._out_view.copy()
         status = self._get_integer(self._c, self._vr_int, self._n_int, self._int)
         if status:
             self._check(status, "fmi2GetInteger(outputs)", len(self.messages))
-        return np.concatenate([real, np.array(self._int[: self._n_int], dtype=np.float64)])
+        values = np.empty(self._n_real + self._n_int)
+        values[: self._n_real] = self._out_view
+        values[self._n_real :] = self._int_view[: self._n_int]
+        return values
 
     def close(self) -> None:
         if self._c is None:

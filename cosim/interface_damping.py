@@ -36,7 +36,8 @@ def probe_sensitivity(act: object, t: float, h: float, inputs: tuple, delta: flo
     fully and the spring by ½ δ h (the linear rate change gives ⅓ δ h: the damper errs on the stable side).
     δ = max(``delta``, :data:`SENSITIVITY_DELTA`), ``delta`` being the joint's last change of rate (a secant
     across the friction's kink). A negative value (the actuator pushing along an unexpected motion) is not
-    applied: returns max(c, 0)."""
+    applied: returns max(c, 0). The FMU is left at the saved state with ``inputs`` set: an FMU state holds its
+    input values (FMI 2.0, §2.1.8), so the restore sets them back."""
     torque_ref, omega, theta, code = inputs
     delta = max(SENSITIVITY_DELTA, delta)
     if mean:  # the whole step perturbed, from the saved state
@@ -52,8 +53,7 @@ def probe_sensitivity(act: object, t: float, h: float, inputs: tuple, delta: flo
     act.set_inputs(torque_ref, omega - delta, theta, code)  # type: ignore[attr-defined]
     act.step(start, span, (omega - delta) * span)  # type: ignore[attr-defined]
     tau_minus = act.torque()  # type: ignore[attr-defined]
-    act.restore_state(0, read_outputs=False)  # type: ignore[attr-defined]
-    act.set_inputs(torque_ref, omega, theta, code)  # type: ignore[attr-defined]
+    act.restore_state(0, read_outputs=False)  # type: ignore[attr-defined]  # with the inputs (FMI 2.0 §2.1.8)
     return max(0.0, -(tau_plus - tau_minus) / (2.0 * delta))
 
 

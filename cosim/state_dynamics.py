@@ -49,6 +49,10 @@ class StateDynamics:
             self._state, self._map = key, (L_G, L_R, (jt[1:] - L_G).T, (reaction[1:] - L_R).T)
         return self._map
 
+    def maps_now(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The maps of the last state :meth:`maps` was asked for (the same object while the state is the same)."""
+        return self._map
+
     def joint_torques(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Γ_joint (6,) that gives the accelerations ``ddq`` (q_ss) at the state (q, q̇): the inverse dynamics (3.9)."""
         L_G, _, K_G, _ = self.maps(q, dq)

@@ -90,8 +90,9 @@ class ZmpGuard:
         row = self.T[1]
         self.N_lock = np.linalg.svd(row[None, :])[2][1:].T  # (6, 5)
         self._free = [0, 2, 3, 4, 5]  # the joint rows without the locked knee
-        self._rhs6, self._rhs5 = np.zeros((6, 2)), np.zeros((5, 2))
-        self._rhs6[0, 1] = self._rhs5[0, 1] = 1.0  # the second column: ∂/∂Γ1
+        #: D = K_R K_Γ⁻¹ of the last state's maps, per knee lock (the master asks twice per state)
+        self._reaction_maps: tuple | None = None
+        self._reaction_map: dict[bool, np.ndarray] = {}
         #: the spring torque of the last state asked for (the master asks twice per step)
         self._spring_state: bytes | None = None
         self._spring: np.ndarray | None = None
@@ -106,6 +107,22 @@ class ZmpGuard:
             self._spring_state, self._spring = key, self.springs.torque((self.T @ q)[None, :])[0]
         return L_G, L_R, K_G, K_R, self._spring
 
+    def _reaction_matrix(self, knee_locked: bool) -> np.ndarray:
+        """D = K_R K_Γ⁻¹ (2, 6) at the state of the last :meth:`_maps`, or with the knee locked K_R N (K_Γ,free N)⁻¹
+        (2, 5) on the free torques (module docstring); computed once per state and lock."""
+        maps = self.dynamics.maps_now()
+        if maps is not self._reaction_maps:
+            self._reaction_maps, self._reaction_map = maps, {}
+        D = self._reaction_map.get(knee_locked)
+        if D is None:
+            _, _, K_G, K_R = maps
+            if knee_locked:
+                D = K_R @ self.N_lock @ np.linalg.inv(K_G[self._free] @ self.N_lock)
+            else:
+                D = K_R @ np.linalg.inv(K_G)
+            self._reaction_map[knee_locked] = D
+        return D
+
     def limit(
         self,
         q: np.ndarray,
@@ -119,25 +136,17 @@ class ZmpGuard:
         ``zmp_ref``: the reference's own ZMP at this instant (m from the ankle); where the optimum goes nearer
         an edge than the margin, the bound on that side is moved out to it plus the margin, never past the
         edge (module docstring)."""
-        L_G, L_R, K_G, K_R, spring = self._maps(q, dq)
+        L_G, L_R, _, _, spring = self._maps(q, dq)
         gamma = np.array(torque, dtype=float)
         joint = gamma.copy()
         if spring is not None:
             joint -= spring  # the springs spare K (θ − θ0), (3.24)
-        # The accelerations the torques make and their derivative in Γ1: K x = [Γ − L, e_1] (one solve).
-        if knee_locked:
-            free = self._free
-            rhs = self._rhs5
-            rhs[:, 0] = joint[free] - L_G[free]
-            x = self.N_lock @ np.linalg.solve(K_G[free] @ self.N_lock, rhs)
-        else:
-            rhs = self._rhs6
-            rhs[:, 0] = joint - L_G
-            x = np.linalg.solve(K_G, rhs)
-        R = L_R + K_R @ x[:, 0]
+        # R1 = L_R + D (Γ − L_Γ), and its derivative in Γ1 is D's first column (Γ1 is the first free torque).
+        D = self._reaction_matrix(knee_locked)
+        R = L_R + D @ ((joint - L_G)[self._free] if knee_locked else joint - L_G)
         if R[1] <= 0.0:  # the foot lifts off whatever the ankle does: that is (4.17)'s failure, not the ZMP's
             return GuardResult(gamma, 0.0)
-        d_ankle = K_R @ x[:, 1]
+        d_ankle = D[:, 0]
         lo, hi = self.lo, self.hi
         if zmp_ref is not None and np.isfinite(zmp_ref):
             lo = max(min(lo, zmp_ref - self.margin), self.heel)

@@ -267,6 +267,7 @@ class _PhaseRun:
         self.t_solve = 0.0  # absolute time at the start of the running Exudyn solve
         self.step = self.h
         self.failure = ""
+        self._undamped = False  # the tree's damper is known to be zero (set_damping skips rewriting it)
 
     # ----------------------------------------------------------- torque law
     def law(self, t: float, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
@@ -295,9 +296,17 @@ class _PhaseRun:
         if method is None or self.sampling != "step":
             return
         if reset:
+            if self._undamped:
+                return
             c, w = np.zeros(N_JOINTS), np.zeros(N_JOINTS)
         else:
-            c, w = self._checked_damping(method())
+            damping = method()
+            c = damping[0]
+            # D = 0 already and still: the offset ω acts through D only, so nothing changes (ω is then not read)
+            if self._undamped and isinstance(c, np.ndarray) and c.shape == (N_JOINTS,) and not c.any():
+                return
+            c, w = self._checked_damping(damping)
+        self._undamped = not c.any()
         # Joint i is the tree coordinate z_j = s θ_i (P is a signed selection): D_j = c_i, offset s omega_i.
         mbs, tree = self.sys.mbs, self.sys.tree
         mbs.SetObjectParameter(tree, "jointDControlVector", np.abs(self.PT) @ c)
