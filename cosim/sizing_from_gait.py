@@ -134,6 +134,7 @@ def joint_demands(reference: ReferenceGait, criterion: str | None = None, sample
             motor_power=motor,
             stored_energy=float(np.sum(np.diff(cycle_t) * 0.5 * (excess[1:] + excess[:-1]))) if storing else 0.0,
             criterion_power=storage_power(cycle, cycle_t, storing),
+            role_torque=float(np.max(np.abs(torque[:, [stance, swing]]), axis=0).min()),
         )
     return demands
 

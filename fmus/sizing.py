@@ -71,6 +71,7 @@ ETA_MOTOR = _table_default("eta_motor")
 ETA_HM_PUMP = _table_default("eta_hm_pump")
 ETA_HM_STORAGE = _table_default("eta_hm_storage")
 N_POLY = _table_default("n_poly")
+BETA = _table_default("beta")
 
 
 def _ieha_rated(gamma: float, dtheta: float, theta: tuple[float, float]) -> dict[str, float]:
@@ -147,6 +148,10 @@ POWER_MARGIN = 1.2  # rated motor power / the power the gait asks of the motor (
 ACC_MARGIN = 1.5  # accumulator capacity / the energy it must give back, after the storage path's losses
 J_ACT_KNEE = 5e-4  # kg·m², vane rotor inertia of the Table 3.2 knee (the FMU default), scaled by similarity
 BREAKAWAY_FRACTION = 0.1  # tau_direction / T_coulomb: the break-away compensation's torque scale (the knee's 0.1 N·m)
+SIDE_HOLD_TIME = 2e-3  # s, the distributor's S2 passage: the swing knee's measured S1 -> S3 crossing on gait 2 (the
+#                       spool's band at 2/T_13 plus the pilot's build-up); fmus/README.md "Side hold"
+SIDE_HOLD_FRACTION = 0.5  # the side hold's band at the gait's peak speed, at most this fraction of the smaller role's
+#                           peak |Γ|: the torque error the hold accepts stays inside what the joint must deliver
 CTRL_BANDWIDTH = 300.0  # rad/s, torque-loop crossover of a sized joint: 57 deg phase margin with the 1 ms valve and
 #                         1 ms carriage lags (90 − 2 atan(0.3) deg)
 
@@ -164,7 +169,8 @@ class GaitDemand:
             demand above it;
         stored_energy: what the accumulator must give at the joint, ∫ max(0, |Γθ̇| − motor_power) dt (J); 0 for a
             joint that does not store;
-        criterion_power: P_i of (6.20) as the criterion C_s computes it, lossless (W; = ``power`` without storage).
+        criterion_power: P_i of (6.20) as the criterion C_s computes it, lossless (W; = ``power`` without storage);
+        role_torque: the smaller of the two roles' peak |Γ| (N·m; 0: unknown, no side hold).
     """
 
     torque: float
@@ -174,6 +180,16 @@ class GaitDemand:
     motor_power: float
     stored_energy: float = 0.0
     criterion_power: float = 0.0
+    role_torque: float = 0.0
+
+
+def side_hold_time(rated: dict[str, float], demand: GaitDemand) -> float:
+    """The controller's side hold (fmus/ieha/model.c, ``wanted_side``) of a sized joint: SIDE_HOLD_TIME where the band
+    it opens at the gait's peak speed, β D_a² |θ̇| t / V_c (the torque the vane builds in the blocked chambers over an
+    S2 passage), is at most SIDE_HOLD_FRACTION of the smaller role's peak |Γ|; else 0 (the swing ankle: its band is
+    several times its whole swing demand, and a held side would leave it uncontrolled)."""
+    band = BETA * rated["D_a"] ** 2 * demand.speed * SIDE_HOLD_TIME / rated["V_c"]
+    return SIDE_HOLD_TIME if band <= SIDE_HOLD_FRACTION * demand.role_torque else 0.0
 
 
 def round_trip_efficiency() -> float:
@@ -261,6 +277,7 @@ def ieha_from_gait(joint: str, demand: GaitDemand) -> dict[str, float]:
         "P_limit": p_limit,
         "J_act": J_ACT_KNEE * (rated["D_a"] / ieha("knee")["D_a"]) ** (5.0 / 3.0),
         "tau_direction": BREAKAWAY_FRACTION * rated["T_coulomb"],
+        "side_hold_time": side_hold_time(rated, demand),
         "ctrl_bandwidth": CTRL_BANDWIDTH,
     }
     if demand.stored_energy > 0.0:

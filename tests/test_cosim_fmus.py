@@ -110,6 +110,33 @@ def test_ieha_sized_from_the_gait_walks_a_step_at_every_joint(gait2: ReferenceGa
     assert stops[1] == pytest.approx(stops[0], abs=SIZED_STOP_AGREEMENT)
 
 
+#: IEHA knees sized from the gait, ideal ankles and hips (the chapter-7 studies' actuators).
+SIZED_KNEES = ActuatorSpec("ieha", joints={"ankle": "ideal", "hip": "ideal"})
+
+
+@needs_fmus
+@pytest.mark.slow
+def test_sized_ieha_knees_walk_the_gait_with_their_side_hold(gait2: ReferenceGait) -> None:
+    """Issue #27: the gait-2 optimum walks 4 steps with IEHA knees sized from the gait, every balance closed. The swing
+    knee's side hold (fmus/sizing.py ``side_hold_time``) carries it through the small sign changes of its demand at the
+    end of the swing; without it the knee passes S2 into S3 there, lands the foot off the plan, and the new stance
+    knee, asked up to 64 N·m by the feedback against its 4.7 N·m clamp, lets the walk fall in step 2 (t = 0.787 s)."""
+    res = run_cosim(gait2, CoSimSettings(n_steps=4, actuator=SIZED_KNEES, sizing="gait"))
+    assert res.status == "completed", (res.status, res.reason, res.t_status)
+    table = joint_mode_table(res.actuator_log, res.output_names)
+    assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+    assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    without = run_cosim(
+        gait2,
+        CoSimSettings(
+            n_steps=2,
+            actuator=ActuatorSpec("ieha", parameters={"knee": {"side_hold_time": 0.0}}, joints=SIZED_KNEES.joints),
+            sizing="gait",
+        ),
+    )
+    assert without.status != "completed"
+
+
 #: The interface damper (cosim.interface_damping) on the all-IEHA walk: the fall is the actuator's, not the
 #: coupling's, when halving h moves it by less than this (s); measured 0.3 ms between h = 0.5 ms and 0.25 ms.
 CONVERGED_FALL_TIME = 2e-3

@@ -154,3 +154,42 @@ def test_a_study_chooses_the_sizing_and_it_reaches_the_walk(tmp_path) -> None:
     assert payload["sizing"] == "gait" and other.digest != key.digest
     with pytest.raises(ValueError, match="sizing"):
         load_study(_write(tmp_path, text + 'sizing = "thesis"\n'))
+
+
+#: A sign-changing dip of the swing knee's demand while it moves (fmus/README.md "Side hold"): the torque may pass
+#: the dip's −0.08 N·m by at most this (N·m) with the sized side hold (measured: it stops 0.009 N·m short, held in S1
+#: by the seal friction); without it the S2 passage's chamber lock overshoots by more than OVERSHOOT_WITHOUT (0.2).
+OVERSHOOT_WITH_HOLD = 0.03
+OVERSHOOT_WITHOUT = 0.1
+
+
+@needs_fmus
+def test_the_side_hold_keeps_a_moving_knee_on_its_side_through_a_small_opposite_demand() -> None:
+    """The gait-sized knee (side_hold_time from fmus/sizing.py) moving at 3 rad/s, asked 0.3 N·m with a 10 ms dip to
+    −0.08 N·m: the distributor stays in S1 and the torque follows the dip without overshoot; with the hold off it
+    goes through S2 into S3, where the vane compresses its blocked chambers and the torque overshoots the dip."""
+    sized = sized_parameters(gait2_reference())
+    knee = sized["knee"]
+    assert knee["side_hold_time"] == sizing_rules().SIDE_HOLD_TIME
+    assert sized["ankle"]["side_hold_time"] == 0.0, "the swing ankle's band exceeds its whole swing demand"
+    dip, low = (0.3, 0.31), -0.08
+    minimum = {}
+    for hold in (knee["side_hold_time"], 0.0):
+        slave = Slave(IEHA_FMU, params={**knee, "side_hold_time": hold})
+        rec = run(
+            slave,
+            H,
+            400,
+            lambda k, t: {"torque_ref": low if dip[0] <= t < dip[1] else 0.3, "omega": 3.0 * min(1.0, t / 0.1)},
+            [*OUTPUTS, "distributor"],
+        )
+        window = slice(round(dip[0] / H), round((dip[1] + 0.03) / H))
+        if hold:
+            assert set(rec["distributor"][window]) == {1}, "held in S1"
+        else:
+            assert {2, 3} <= set(rec["distributor"][window]), "through S2 into S3"
+        minimum[hold] = rec["torque"][window].min()
+        assert _relative_balance(rec) < BALANCE_REL_TOL
+        slave.free()
+    assert minimum[knee["side_hold_time"]] > low - OVERSHOOT_WITH_HOLD
+    assert minimum[0.0] < low - OVERSHOOT_WITHOUT

@@ -391,6 +391,16 @@ static double motor_electric(double shaft, double eta) { return shaft >= 0.0 ? s
 
 /* ---- torque controller with power limiter ---- */
 
+/* The side the hydraulic torque tau_h needs: 1 (S1, positive), 3 (S3, negative), or the present one d within the
+ * dead band. Connected (d = 1 or 3), the band to cross to the other side is widened by the torque an S2 passage of
+ * side_hold_time costs: the vane moving at omega compresses the blocked chambers by beta D_a |omega| t / V_c. */
+static int wanted_side(ModelInstance* inst, int d, double tau_h, double omega) {
+    double band = 0.005 * M(tau_max);
+    const int opposite = (d == 1 && tau_h < 0.0) || (d == 3 && tau_h > 0.0);
+    if (opposite) band += M(beta) * M(D_a) * M(D_a) * fabs(omega) * M(side_hold_time) / M(V_c);
+    return fabs(tau_h) > band ? (tau_h > 0.0 ? 1 : 3) : d;
+}
+
 static void controller(ModelInstance* inst, const Inputs* in, double p1, double p2, double pA, double pB, double s,
                        double V, double pacc, Control* c) {
     double u;
@@ -405,8 +415,15 @@ static void controller(ModelInstance* inst, const Inputs* in, double p1, double 
         const double tau_f_hat = friction_compensation(inst, in->omega, in->tau_ref);
         c->err = in->tau_ref - (M(D_a) * (p1 - p2) - tau_f_hat); /* on the joint torque */
         const int d = distributor_of(inst, s);
-        const double tau_h_ref = in->tau_ref + tau_f_hat; /* hydraulic torque needed */
-        const int want = fabs(tau_h_ref) > 0.005 * M(tau_max) ? (tau_h_ref > 0.0 ? 1 : 3) : d;
+        double tau_h_ref = in->tau_ref + tau_f_hat; /* hydraulic torque needed */
+        const int want = wanted_side(inst, d, tau_h_ref, in->omega);
+        if (M(side_hold_time) > 0.0 && d == want && d != 2 && (d == 1 ? tau_h_ref < 0.0 : tau_h_ref > 0.0)) {
+            /* held on its side against a small opposite demand (side_hold_time): aim at the pilot hold pressure,
+             * which keeps the distributor there, instead of draining the side into S2 */
+            const double hold = 0.2 * M(dp_switch) * M(D_a);
+            tau_h_ref = d == 1 ? hold : -hold;
+            c->err = tau_h_ref - M(D_a) * (p1 - p2);
+        }
         /* vane flow feedforward, led by the valve and carriage lags with the filtered derivative of omega */
         const double omega_dot = (in->omega - M(omega_f)) / M(tau_omega_filter);
         const double ff = M(D_a) * (in->omega + (M(tau_valve) + M(tau_carriage)) * omega_dot) / (M(D_p_max) * M(Omega));
@@ -548,6 +565,7 @@ int model_check_parameters(ModelInstance* inst) {
     NONNEG(b_visc);
     NONNEG(T_coulomb);
     NONNEG(tau_direction);
+    NONNEG(side_hold_time);
     POSITIVE(omega_smooth);
     NONNEG(J_act);
     POSITIVE(p_relief);
