@@ -481,6 +481,8 @@ class FMUActuator:
         self._vr_out = (ctypes.c_uint * len(vr_out))(*vr_out)
         self._out = (ctypes.c_double * len(vr_out))()
         self._out_view = np.ctypeslib.as_array(self._out)
+        self._vr_torque = (ctypes.c_uint * 1)(vr_out[self._torque_at])  # the output torque() returns, alone
+        self._torque_value = (ctypes.c_double * 1)()
         self._n_int = len(vr_int)
         self._vr_int = (ctypes.c_uint * max(len(vr_int), 1))(*vr_int)
         self._int = (ctypes.c_int * max(len(vr_int), 1))()
@@ -548,6 +550,32 @@ class FMUActuator:
         if read_outputs:
             self._get_outputs()
 
+    def probe_torques(self, t: float, h: float, inputs: tuple, omegas: tuple[float, ...]) -> list[float]:
+        """The torque (:meth:`torque`) over [t, t + h] at each joint rate of ``omegas``, each stepped from the state
+        saved in slot 0 with ``inputs`` (torque_ref, ω, θ, mode; ω replaced) and restored after (the interface
+        damper's probes, :mod:`cosim.interface_damping`): only that output is read. The FMU is left at the saved
+        state, its inputs with it (an FMU state holds its input values, FMI 2.0 §2.1.8)."""
+        c, values, torques = self._c, self._in, []
+        torque_ref, _, theta, _ = inputs
+        self.t_now = t
+        for omega in omegas:
+            logged = len(self.messages)
+            values[0], values[1], values[2] = torque_ref, omega, theta
+            status = self._set_real(c, self._vr_in, 3, values)
+            if status:
+                self._check(status, "fmi2SetReal(torque_ref, omega, theta)", logged)
+            status = self._do_step(c, t, h, 1)
+            if status:
+                self._check(status, f"fmi2DoStep({t:.6f}, {h:.3e})", logged)
+            status = self._get_real(c, self._vr_torque, 1, self._torque_value)
+            if status:
+                self._check(status, "fmi2GetReal(torque)", logged)
+            status = self._set_state(c, self._state)
+            if status:
+                self._check(status, "fmi2SetFMUstate", logged)
+            torques.append(self._torque_value[0])
+        return torques
+
     def _get_outputs(self) -> None:
         status = self._get_real(self._c, self._vr_out, self._n_real, self._out)
         if status:
@@ -559,6 +587,7 @@ class FMUActuator:
         if on and not self.has_step_mean:
             raise ActuatorError(f"actuator {self.path.name}: no output {STEP_MEAN_TORQUE!r} (mean torque over a step)")
         self._torque_at = self.output_names.index(STEP_MEAN_TORQUE) if on else 0
+        self._vr_torque[0] = self._vr_out[self._torque_at]
 
     def torque(self) -> float:
         """The torque that acts on the joint over the last step (:meth:`use_step_mean`)."""

@@ -40,6 +40,10 @@ def probe_sensitivity(act: object, t: float, h: float, inputs: tuple, delta: flo
     input values (FMI 2.0, §2.1.8), so the restore sets them back."""
     torque_ref, omega, theta, code = inputs
     delta = max(SENSITIVITY_DELTA, delta)
+    probe = getattr(act, "probe_torques", None)
+    if mean and probe is not None:  # the two steps in one call, reading the torque alone
+        tau_plus, tau_minus = probe(t, h, inputs, (omega + delta, omega - delta))
+        return max(0.0, -(tau_plus - tau_minus) / (2.0 * delta))
     if mean:  # the whole step perturbed, from the saved state
         start, span, slot = t, h, 0
     else:  # its second half perturbed, from the state at t + h/2 kept in the probe slot
