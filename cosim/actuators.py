@@ -315,8 +315,15 @@ def load_presets(model_identifier: str, path: Path = PRESETS) -> dict[str, dict[
     """``{kind: {parameter: value}}`` for one model identifier from ``fmus/presets.toml`` (empty if absent)."""
     if not path.is_file():
         return {}
-    data = tomllib.loads(path.read_text())
+    stat = path.stat()
+    data = _parsed_presets(path, stat.st_mtime_ns, stat.st_size)
     return {kind: dict(values) for kind, values in data.get(model_identifier, {}).items()}
+
+
+@lru_cache(maxsize=8)
+def _parsed_presets(path: Path, mtime_ns: int, size: int) -> dict:
+    """The presets file parsed, once per version of it (a walk asks for it once per joint)."""
+    return tomllib.loads(path.read_text())
 
 
 @lru_cache(maxsize=32)

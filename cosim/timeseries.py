@@ -36,7 +36,7 @@ def build_timeseries(
     for i in range(6):
         frame[f"theta_{i + 1}"] = theta[:, i]
         frame[f"dtheta_{i + 1}"] = dtheta[:, i]
-        frame = frame.rename(columns={f"Gamma{i + 1}": f"Gamma_{i + 1}"})
+    frame = frame.rename(columns={f"Gamma{i + 1}": f"Gamma_{i + 1}" for i in range(6)})
     tau = _add_reference_angles(frame, law.phase_starts, reference)  # type: ignore[attr-defined]
     # Actuator outputs at every sample: the snapshots taken at each sync, matched by time.
     log = actuator_log(law)
