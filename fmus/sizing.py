@@ -148,6 +148,9 @@ POWER_MARGIN = 1.2  # rated motor power / the power the gait asks of the motor (
 ACC_MARGIN = 1.5  # accumulator capacity / the energy it must give back, after the storage path's losses
 J_ACT_KNEE = 5e-4  # kg·m², vane rotor inertia of the Table 3.2 knee (the FMU default), scaled by similarity
 BREAKAWAY_FRACTION = 0.1  # tau_direction / T_coulomb: the break-away compensation's torque scale (the knee's 0.1 N·m)
+BREAKAWAY_MIN_RATIO = 10.0  # break-away compensation only where the smaller role's peak |Γ| ≥ this × T_coulomb
+T_BUILD = 0.1  # s, the motor pressurises a chamber's fluid volume V_c to the design pressure within this (the
+#                 FMUs' warm-up builds the walk's pressures in about this, cosim.settings.CoSimSettings.warmup)
 SIDE_HOLD_TIME = 2e-3  # s, the distributor's S2 passage: the swing knee's measured S1 -> S3 crossing on gait 2 (the
 #                       spool's band at 2/T_13 plus the pilot's build-up); fmus/README.md "Side hold"
 SIDE_HOLD_FRACTION = 0.5  # the side hold's band at the gait's peak speed, at most this fraction of the smaller role's
@@ -183,6 +186,16 @@ class GaitDemand:
     role_torque: float = 0.0
 
 
+def breakaway_scale(rated: dict[str, float], demand: GaitDemand) -> float:
+    """``tau_direction`` of a sized joint: BREAKAWAY_FRACTION × T_coulomb where the smaller role's peak |Γ| is at least
+    BREAKAWAY_MIN_RATIO × T_coulomb, else 0 (friction compensated at the measured ω). Near rest the break-away
+    compensation expects the friction along the demand; where the demand is of the order of the seal friction its sign
+    is not that of the motion (the swing ankle holds the foot's weight while the foot turns either way), and a wrong
+    guess costs 2 T_coulomb."""
+    t_c = rated["T_coulomb"]
+    return BREAKAWAY_FRACTION * t_c if demand.role_torque >= BREAKAWAY_MIN_RATIO * t_c else 0.0
+
+
 def side_hold_time(rated: dict[str, float], demand: GaitDemand) -> float:
     """The controller's side hold (fmus/ieha/model.c, ``wanted_side``) of a sized joint: SIDE_HOLD_TIME where the band
     it opens at the gait's peak speed, β D_a² |θ̇| t / V_c (the torque the vane builds in the blocked chambers over an
@@ -202,6 +215,16 @@ def round_trip_efficiency() -> float:
 def forward_efficiency() -> float:
     """Shaft to joint through the pump: η_hm η_v."""
     return ETA_HM_PUMP * VOLUMETRIC_EFF_PUMP
+
+
+def pressurising_power(rated: dict[str, float]) -> float:
+    """The motor's power floor (W, electrical): the power that compresses a chamber's V_c to the design pressure within
+    T_BUILD, ½ (V_c/β) p_design² / T_BUILD through the pump's η_hm, plus the idle drag, through the motor's η. A joint
+    whose gait asks little power (the locked knee's swing: 0.29 W) must still build the torque its feedback asks when it
+    leaves the lock; the chambers' fluid, mostly the dead volume, sets that energy, not the gait."""
+    p_design = P_DESIGN_FRACTION * P_RELIEF
+    build = 0.5 * rated["V_c"] / BETA * p_design**2 / T_BUILD
+    return (build / ETA_HM_PUMP + rated["T_drag"] * OMEGA_MOTOR) / ETA_MOTOR
 
 
 def electrical_power(rated: dict[str, float], power: float, torque: float) -> float:
@@ -272,11 +295,13 @@ def ieha_from_gait(joint: str, demand: GaitDemand) -> dict[str, float]:
     lo, hi = (math.radians(a) for a in TABLE_3_2[joint]["theta_deg"])
     rated = _ieha_rated(gamma, dtheta, (lo, hi))
     p_limit = electrical_power(rated, POWER_MARGIN * demand.motor_power, demand.torque_at_peak)
+    if demand.stored_energy == 0.0:  # a storing joint's accumulator covers what its motor cannot (energy manager)
+        p_limit = max(p_limit, pressurising_power(rated))
     params = {
         **rated,
         "P_limit": p_limit,
         "J_act": J_ACT_KNEE * (rated["D_a"] / ieha("knee")["D_a"]) ** (5.0 / 3.0),
-        "tau_direction": BREAKAWAY_FRACTION * rated["T_coulomb"],
+        "tau_direction": breakaway_scale(rated, demand),
         "side_hold_time": side_hold_time(rated, demand),
         "ctrl_bandwidth": CTRL_BANDWIDTH,
     }

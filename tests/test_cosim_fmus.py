@@ -69,12 +69,11 @@ def test_ieha_balances_close_per_joint_and_for_the_robot(gait2: ReferenceGait) -
 @pytest.mark.xfail(
     strict=True,
     reason="sized from the gait (CoSimSettings.sizing = 'gait', fmus/README.md 'Sizing from a gait') the all-IEHA "
-    "walk lands its first step and falls in the second: its new swing foot scuffs toe first 0.11 s into the swing "
-    "(t = 0.635 s at h = 1 ms and 0.5 ms alike, q_p2 = -0.033 rad). The new swing ankle's distributor goes from S1 "
-    "to S3 as its stance torque drains and takes about 40 ms to come back while it is asked 0.2-0.35 N.m, and the "
-    "swing knee, asked up to 6.6 N.m by the feedback, is capped by its motor sized for the gait's 2.3 W peak. With "
-    "Table 3.2's presets the walk falls at 0.125 s (the swing ankle asked 0.1-0.8 N.m against its 1.57 N.m seal "
-    "friction)",
+    "walk of this optimum lands its first step 3 ms early and falls in the second (t = 0.614 s at h = 1 and 0.5 ms, "
+    "toe first, q_p2 = -0.069 rad): its swing ankle, asked 0.1 N.m against a 0.13 N.m seal friction, is 3 mrad off at "
+    "the touchdown, the new stance leg leaves the impact 0.8 rad/s off at the knee, and the feedback then asks the "
+    "stance knee and ankle for -47 and -42 N.m against their 4.7 and 16.6 N.m clamps (relief x D_a). With Table 3.2's "
+    "presets the walk falls at 0.125 s (the swing ankle asked 0.1-0.8 N.m against its 1.57 N.m seal friction)",
 )
 def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGait) -> None:
     per_metre = []
@@ -86,15 +85,15 @@ def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGai
     assert per_metre[1] == pytest.approx(per_metre[0], rel=1e-2)
 
 
-#: Issue #27: the all-IEHA walk sized from the gait stops 0.11 s into its second step at h = 1 ms and 0.5 ms alike
-#: (t = 0.6351 s and 0.6340 s measured): its stop is the actuator's, converged in h to within this (s).
+#: Issue #27: the all-IEHA walk sized from the gait stops 0.09 s into its second step at h = 1 ms and 0.5 ms alike
+#: (t = 0.6137 s and 0.6141 s measured): its stop is the actuator's, converged in h to within this (s).
 SIZED_STOP_AGREEMENT = 5e-3
 
 
 @needs_fmus
 @pytest.mark.slow
 def test_ieha_sized_from_the_gait_walks_a_step_at_every_joint(gait2: ReferenceGait) -> None:
-    """Issue #27: sized from the gait (the swing ankle's seal friction 0.099 N.m instead of Table 3.2's 1.57) the IEHA
+    """Issue #27: sized from the gait (the swing ankle's seal friction 0.13 N.m instead of Table 3.2's 1.57) the IEHA
     at all six joints lands the first step at h = 1 ms, where the table presets fall at 0.125 s, with every balance
     closed; the stop in the second step is the same at h = 0.5 ms (the strict xfail above says why it stops)."""
     stops = []
@@ -108,6 +107,30 @@ def test_ieha_sized_from_the_gait_walks_a_step_at_every_joint(gait2: ReferenceGa
         assert knee["T_coulomb"] < 0.05 * 1.08, "the knee's seal friction scaled down with its size"
         stops.append(res.t_status)
     assert stops[1] == pytest.approx(stops[0], abs=SIZED_STOP_AGREEMENT)
+
+
+@needs_fmus
+@pytest.mark.slow
+def test_ieha_sized_from_the_gait_at_every_joint_walks_four_steps() -> None:
+    """Issue #27: the C_hex optimum of gait 2, case A, at 0.4 m/s (the reduced chapter-7 study's: one space-filling
+    start, 21 grid points) walks 4 steps at h = 1 ms with the IEHA at all six joints sized from it, every balance
+    closed: the first all-IEHA walk that completes. Measured: 46.4 J/m, joint balances 1.4e-14, robot 2.8e-5. It is
+    marginal: at h = 0.5 ms its first swing foot lands toe first (t = 0.589 s), and the 0.5 m/s optima do not walk
+    (the strict xfail above)."""
+    from studies.gait.cases import CaseOptions
+    from studies.gait.optimize import OptimizerSettings, optimize_gait
+
+    settings = OptimizerSettings(starts=1, design="space-filling", seed=0, hops=0, n_grid=21)
+    result = optimize_gait(2, 0.4, CaseOptions("A"), "hydraulic", settings)
+    assert result.ok, result.message
+    res = run_cosim(_reference(result), CoSimSettings(n_steps=4, actuator=ActuatorSpec("ieha"), sizing="gait"))
+    assert res.status == "completed", (res.status, res.reason, res.t_status)
+    table = joint_mode_table(res.actuator_log, res.output_names)
+    assert set(table.joint) == set(PHYSICAL_JOINTS)
+    assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+    assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    ankle = res.settings.actuator.parameters["ankle"]
+    assert ankle["tau_direction"] == 0.0 and ankle["side_hold_time"] == 0.0, "the swing ankle: neither (fmus/sizing.py)"
 
 
 #: IEHA knees sized from the gait, ideal ankles and hips (the chapter-7 studies' actuators).
