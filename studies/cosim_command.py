@@ -65,7 +65,12 @@ def add_parser(sub: argparse._SubParsersAction, positive_float) -> None:
         metavar="KIND.NAME=VALUE",
         help="an FMU parameter for one joint kind, e.g. knee.P_limit=60 (repeatable)",
     )
-    cos.add_argument("--sizing", choices=("gait", "table"), default="table", help="IEHAs sized from the gait or table")
+    cos.add_argument(
+        "--sizing",
+        choices=("gait", "table"),
+        default="gait",
+        help="IEHAs sized from the walked gait (default) or from Table 3.2 (fmus/presets.toml)",
+    )
     cos.add_argument("--steps", type=int, default=4, help="walking steps")
     cos.add_argument("--h", type=positive_float("--h"), default=1e-3, help="communication step (s)")
     cos.add_argument("--out", type=Path, required=True, help="output directory")

@@ -133,8 +133,9 @@ def test_sizing_for_storage_needs_a_storing_knee_and_ranges_are_checked() -> Non
 
 
 def test_a_study_chooses_the_sizing_and_it_reaches_the_walk(tmp_path) -> None:
-    """``[cosim] sizing``: "table" by default (the walk's payload and key as before), "gait" in the payload (so another
-    key), the label and the walk's settings; any other value is a named error."""
+    """``[cosim] sizing``: "gait" by default for a study that walks an IEHA, "table" for one that does not; "table"
+    keeps the walk's payload and key as before the sizing existed, "gait" is in the payload (so another key), the label
+    and the walk's settings; any other value is a named error."""
     from studies.study.planning import Unit
     from studies.study.runner import cosim_payload
     from studies.study.spec import load_study
@@ -142,9 +143,12 @@ def test_a_study_chooses_the_sizing_and_it_reaches_the_walk(tmp_path) -> None:
     from tests.study_helpers import TINY, _write
 
     text = TINY + '\n[cosim]\nactuator = "ieha"\n'
-    plain = load_study(_write(tmp_path, text))
-    sized = load_study(_write(tmp_path, text + 'sizing = "gait"\n'))
+    sized = load_study(_write(tmp_path, text))
+    plain = load_study(_write(tmp_path, text + 'sizing = "table"\n'))
     assert plain.cosim.sizing == "table" and sized.cosim.sizing == "gait"
+    knees = load_study(_write(tmp_path, TINY + '\n[cosim]\nactuator = "ideal"\njoints = { knee = "ieha" }\n'))
+    assert knees.cosim.sizing == "gait", "an IEHA at one joint kind is an IEHA study"
+    assert load_study(_write(tmp_path, TINY + '\n[cosim]\nactuator = "electric"\n')).cosim.sizing == "table"
     assert "sized from the gait" in sized.cosim.label and "sized" not in plain.cosim.label
     best = UnitRecord(UnitKey(plain.name, "A", 0.4, 0, "d0"), "optimal", "", 0.0, "", tmp_path, {})
     walk = Unit("A", 0.4, COSIM_START, [("A", 0.4, 0)])

@@ -232,18 +232,19 @@ def cosim(loc: Locator, table: dict | None) -> CosimSpec | None:
         tuple(sorted(choices.items())),
         tuple(sorted(params.items())),
         tuple(sorted(modes.items())),
-        sizing=_sizing(loc, t, table),
+        sizing=_sizing(loc, t, table, "ieha" in {actuator, *choices.values()}),
     )
     _check_fmus(loc, spec, joints)
     return spec
 
 
-def _sizing(loc: Locator, t: tuple[str, ...], table: dict) -> str:
-    """``[cosim] sizing``: ``"gait"`` sizes every IEHA joint from the walked optimum (``cosim.sizing_from_gait``),
-    ``"table"`` (the default) keeps Table 3.2's presets."""
+def _sizing(loc: Locator, t: tuple[str, ...], table: dict, ieha: bool) -> str:
+    """``[cosim] sizing``: ``"gait"`` sizes every IEHA joint from the walked optimum (``cosim.sizing_from_gait``), the
+    default of a study that walks an IEHA (issue #27: the thesis' premise, model.md §6, is a motor sized for its gait);
+    ``"table"`` keeps Table 3.2's presets, the default otherwise (only IEHAs are sized)."""
     from cosim.settings import SIZINGS
 
-    sizing = get(loc, t, table, "sizing", str, default="table")
+    sizing = get(loc, t, table, "sizing", str, default="gait" if ieha else "table")
     if sizing not in SIZINGS:
         raise loc.error(t, "sizing", f"must be one of {', '.join(SIZINGS)}, got {sizing!r}")
     return sizing
