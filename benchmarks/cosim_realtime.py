@@ -10,9 +10,8 @@ communication steps between them, without the set-up and the assembly of the tab
 given both ways: a walk that stops early (the IEHA) spreads its fixed set-up over fewer steps.
 The timing runs switch the contact checks off and accept any touchdown
 (``check_contacts=False``, ``flat_landing_tolerance=0.5``), so that an actuator walks on through a scuff or an
-off-flat landing; the status of a normal run (checks on) is printed beside. The IEHA's timing walk still stops
-(its swing foot lands 0.56 rad off flat, then the robot falls), so its whole-run figure spreads the set-up over
-fewer steps than the others'.
+off-flat landing; the status of a normal run (checks on) is printed beside. A timing walk that still stops early
+spreads its set-up over fewer steps than the others', so its whole-run figure and its loop figure differ.
 Results and method: ``benchmarks/cosim_realtime.md``.
 """
 
