@@ -151,8 +151,9 @@ BREAKAWAY_FRACTION = 0.1  # tau_direction / T_coulomb: the break-away compensati
 BREAKAWAY_MIN_RATIO = 10.0  # break-away compensation only where the smaller role's peak |Γ| ≥ this × T_coulomb
 T_BUILD = 0.1  # s, the motor pressurises a chamber's fluid volume V_c to the design pressure within this (the
 #                 FMUs' warm-up builds the walk's pressures in about this, cosim.settings.CoSimSettings.warmup)
-SIDE_HOLD_TIME = 2e-3  # s, the distributor's S2 passage: the swing knee's measured S1 -> S3 crossing on gait 2 (the
-#                       spool's band at 2/T_13 plus the pilot's build-up); fmus/README.md "Side hold"
+#: s, the distributor's S2 passage: the spool crosses its S2 band (2 s_band of its stroke of 2) at 2/T_13, in
+#: s_band T_13 = 1.5 ms with the variable table's spool (fmus/README.md "Sizing from a gait", side hold)
+SIDE_HOLD_TIME = _table_default("s_band") * _table_default("T_13")
 SIDE_HOLD_FRACTION = 0.5  # the side hold's band at the gait's peak speed, at most this fraction of the smaller role's
 #                           peak |Γ|: the torque error the hold accepts stays inside what the joint must deliver
 CTRL_BANDWIDTH = 300.0  # rad/s, torque-loop crossover of a sized joint: 57 deg phase margin with the 1 ms valve and

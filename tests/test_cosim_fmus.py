@@ -69,7 +69,7 @@ def test_ieha_balances_close_per_joint_and_for_the_robot(gait2: ReferenceGait) -
 @pytest.mark.xfail(
     strict=True,
     reason="sized from the gait (CoSimSettings.sizing = 'gait', fmus/README.md 'Sizing from a gait') the all-IEHA "
-    "walk of this optimum lands its first step 3 ms early and falls in the second (t = 0.614 s at h = 1 and 0.5 ms, "
+    "walk of this optimum lands its first step 3 ms early and falls in the second (t = 0.615 s at h = 1 and 0.5 ms, "
     "toe first, q_p2 = -0.069 rad): its swing ankle, asked 0.1 N.m against a 0.13 N.m seal friction, is 3 mrad off at "
     "the touchdown, the new stance leg leaves the impact 0.8 rad/s off at the knee, and the feedback then asks the "
     "stance knee and ankle for -47 and -42 N.m against their 4.7 and 16.6 N.m clamps (relief x D_a). With Table 3.2's "
@@ -86,7 +86,7 @@ def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGai
 
 
 #: Issue #27: the all-IEHA walk sized from the gait stops 0.09 s into its second step at h = 1 ms and 0.5 ms alike
-#: (t = 0.6137 s and 0.6141 s measured): its stop is the actuator's, converged in h to within this (s).
+#: (t = 0.6149 s and 0.6151 s measured): its stop is the actuator's, converged in h to within this (s).
 SIZED_STOP_AGREEMENT = 5e-3
 
 
@@ -158,6 +158,24 @@ def test_sized_ieha_knees_walk_the_gait_with_their_side_hold(gait2: ReferenceGai
         ),
     )
     assert without.status != "completed"
+
+
+@needs_fmus
+@pytest.mark.slow
+def test_gait3_walks_with_sized_ieha_knees() -> None:
+    """Issue #27: the gait-3 optimum (case A, C_Γ, 0.5 m/s; about a minute to optimise) walks 4 steps with IEHA knees
+    sized from it, every balance closed. Its swing knee, extending at about 2 rad/s and asked −1.5 to −5.6 N·m, used to
+    cycle S1 ↔ S3 every ~20 ms and the heel struck with a negative impulse (fmus/README.md, "Sizing from a gait"):
+    the side hold and the wrong-side pilot flow keep it on S3. Without the hold it stops at that heel strike."""
+    reference = _reference(_optimum(3, "A", "torque"))
+    res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=SIZED_KNEES, sizing="gait"))
+    assert res.status == "completed", (res.status, res.reason, res.t_status)
+    table = joint_mode_table(res.actuator_log, res.output_names)
+    assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+    assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    spec = ActuatorSpec("ieha", parameters={"knee": {"side_hold_time": 0.0}}, joints=SIZED_KNEES.joints)
+    without = run_cosim(reference, CoSimSettings(n_steps=4, actuator=spec, sizing="gait"))
+    assert without.status == "impact", (without.status, without.reason)
 
 
 #: The interface damper (cosim.interface_damping) on the all-IEHA walk: the fall is the actuator's, not the

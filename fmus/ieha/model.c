@@ -435,7 +435,13 @@ static void controller(ModelInstance* inst, const Inputs* in, double p1, double 
              * at least enough flow to open S2's centre by 1.5 dp_switch, plus the vane flow when it drains
              * the connected chamber (on the wrong side, feeding it would hold the distributor there). */
             const double dir = want == 1 ? 1.0 : -1.0;
-            const double pilot = 1.5 * M(dp_switch) * M(G_centre) / (M(D_p_max) * M(Omega));
+            /* connected on the wrong side, the pilot pressure builds across that side's open paths (A or B to the
+             * tank, G_dist at full opening), not across the centre: with the side hold, the flow for 1.5 dp_switch
+             * there (else the command hovers at the threshold and the spool cycles S1 <-> S3) */
+            double o1, o3, oc;
+            openings(inst, s, &o1, &o3, &oc);
+            const double G_pilot = d != 2 && M(side_hold_time) > 0.0 ? M(G_dist) * (d == 1 ? o1 : o3) : M(G_centre);
+            const double pilot = 1.5 * M(dp_switch) * fmax(G_pilot, M(G_centre)) / (M(D_p_max) * M(Omega));
             u = dir * fmax(pilot, dir * M(K_p) * c->err);
             if (d != 2) u += want == 1 ? fmax(ff, 0.0) : fmin(ff, 0.0);
         } else {
