@@ -133,6 +133,42 @@ def test_ieha_sized_from_the_gait_at_every_joint_walks_four_steps() -> None:
     assert ankle["tau_direction"] == 0.0 and ankle["side_hold_time"] == 0.0, "the swing ankle: neither (fmus/sizing.py)"
 
 
+#: The swing ankle's friction lead (fmus/ieha/variables.toml ``friction_lead``) with which the acceptance walk
+#: completes: a value fitted on that optimum (h = 1 ms: 5 ms 1 step, 5.5 ms 3, 6 ms 4, 6.5 and 7 ms 1), not the
+#: sizing's default.
+ACCEPTANCE_ANKLE_LEAD = 6e-3
+
+
+@needs_fmus
+@pytest.mark.slow
+def test_the_acceptance_walk_completes_with_the_ankles_friction_lead() -> None:
+    """Issue #27's acceptance walk, ``hydroid cosim --gait 2 --speed 0.5 --actuator ieha --steps 4`` (its own default
+    search, T = 0.477 s; the IEHA at every joint sized from the gait), at h = 1 ms: sized as the CLI does it lands its
+    first step 2.4 ms early toe first (t = 0.474 s, the swing ankle 11 mrad off: its hydraulic torque reverses with the
+    seal friction an S2 passage after the foot does). With the ankle's friction compensated at the rate predicted
+    6 ms ahead it completes 4 steps with every balance closed (measured 44.7 J/m, joint balances 1.2e-14, robot
+    6.8e-5; also at h = 0.5 ms). The lead is fitted on this optimum and is not the sizing's: it makes the reduced
+    chapter-7 A optimum at 0.4 m/s, which walks without it, fall in step 3."""
+    from studies.gait.cases import CaseOptions
+    from studies.gait.optimize import OptimizerSettings, optimize_gait
+    from studies.gait.search import DEFAULT_HOPS, DEFAULT_STARTS
+
+    result = optimize_gait(
+        2, 0.5, CaseOptions("A"), "torque", OptimizerSettings(starts=DEFAULT_STARTS, hops=DEFAULT_HOPS)
+    )
+    assert result.ok, result.message
+    reference = _reference(result)
+    sized = run_cosim(reference, CoSimSettings(n_steps=4, actuator=ActuatorSpec("ieha"), sizing="gait"))
+    assert sized.status != "completed"
+    lead = ActuatorSpec("ieha", parameters={"ankle": {"friction_lead": ACCEPTANCE_ANKLE_LEAD}})
+    res = run_cosim(reference, CoSimSettings(n_steps=4, actuator=lead, sizing="gait"))
+    assert res.status == "completed", (res.status, res.reason, res.t_status)
+    table = joint_mode_table(res.actuator_log, res.output_names)
+    assert set(table.joint) == set(PHYSICAL_JOINTS)
+    assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+    assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+
+
 #: IEHA knees sized from the gait, ideal ankles and hips (the chapter-7 studies' actuators).
 SIZED_KNEES = ActuatorSpec("ieha", joints={"ankle": "ideal", "hip": "ideal"})
 

@@ -412,7 +412,10 @@ static void controller(ModelInstance* inst, const Inputs* in, double p1, double 
     if (in->storage) u = 0.0; /* joint held: the pump idles */
     else if (M(control) == 1) u = M(valve_cmd_manual);
     else {
-        const double tau_f_hat = friction_compensation(inst, in->omega, in->tau_ref);
+        /* the friction expected at the rate predicted friction_lead ahead (omega_f's filtered derivative): the
+         * hydraulic torque then reverses with the seal friction when the motion does, not an S2 passage later */
+        const double omega_ahead = in->omega + M(friction_lead) * (in->omega - M(omega_f)) / M(tau_omega_filter);
+        const double tau_f_hat = friction_compensation(inst, omega_ahead, in->tau_ref);
         c->err = in->tau_ref - (M(D_a) * (p1 - p2) - tau_f_hat); /* on the joint torque */
         const int d = distributor_of(inst, s);
         double tau_h_ref = in->tau_ref + tau_f_hat; /* hydraulic torque needed */
@@ -572,6 +575,7 @@ int model_check_parameters(ModelInstance* inst) {
     NONNEG(T_coulomb);
     NONNEG(tau_direction);
     NONNEG(side_hold_time);
+    NONNEG(friction_lead);
     POSITIVE(omega_smooth);
     NONNEG(J_act);
     POSITIVE(p_relief);
