@@ -16,7 +16,7 @@ from cosim import ActuatorSpec, CoSimSettings, ReferenceGait, run_cosim
 from cosim.actuators import PHYSICAL_JOINTS, role_of
 from cosim.diagnosis import IDEAL_WALK, STOP_WINDOW, ideal_walk_summary, torque_shortfall
 from cosim.energy import ROBOT_BALANCE_TOLERANCE, robot_balance
-from cosim.master import STATUSES
+from cosim.master import STATUSES, CouplingWarning
 from cosim.output import save
 from multibody import HYDROID, Biped
 from tests.cosim_helpers import TRACKING_TOLERANCE, _tracking_error, gait2_ideal_walk, gait2_reference, needs_fmus
@@ -96,7 +96,8 @@ def test_torque_shortfall_follows_the_coupling_the_walk_used(gait2: ReferenceGai
         self.can_rollback = False
 
     monkeypatch.setattr(FMUActuator, "__init__", without_states)
-    res = run_cosim(gait2, CoSimSettings(n_steps=1, actuator=ActuatorSpec("electric"), check_contacts=False))
+    with pytest.warns(CouplingWarning, match="downgraded to delayed"):  # never silent
+        res = run_cosim(gait2, CoSimSettings(n_steps=1, actuator=ActuatorSpec("electric"), check_contacts=False))
     assert res.settings.coupling == "lookahead" and res.coupling == "delayed"
     stopped = dataclasses.replace(res, status="fall", t_status=float(res.actuator_log["t"].iloc[-1]))
     shortfall = torque_shortfall(stopped)
