@@ -98,8 +98,8 @@ def test_reduced_variant_runs_end_to_end(name: str, tmp_path: Path) -> None:
         assert (out / figure).is_file(), figure
 
 
-#: The reduced variants' tables as the code computed them before the restructuring of issue #30 (``tests/data``): the
-#: restructuring changed no behaviour, so each run must give the same statuses and numbers.
+#: The reduced variants' tables as the code computes them (``tests/data``): a change meant to alter a result
+#: regenerates its table in the same commit and says why; any other change must give the same statuses and numbers.
 REFERENCE_TABLES = Path(__file__).resolve().parent / "data" / "reduced_tables"
 #: Numbers of a run against its reference: the same code path on the same kind of machine, so to rounding.
 REFERENCE_RTOL = 1e-9
