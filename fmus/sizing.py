@@ -287,9 +287,10 @@ def ieha_from_gait(joint: str, demand: GaitDemand) -> dict[str, float]:
     joint that stores gets an accumulator that gives ACC_MARGIN × ``demand.stored_energy`` at the joint after the
     return path's losses, and a storage unit that passes both the motor's surplus and the deficit at the precharge.
     """
-    if min(demand.torque, demand.speed, demand.torque_at_peak) <= 0.0 or min(
-        demand.motor_power, demand.stored_energy
-    ) < 0.0:
+    if (
+        min(demand.torque, demand.speed, demand.torque_at_peak) <= 0.0
+        or min(demand.motor_power, demand.stored_energy) < 0.0
+    ):
         raise ValueError(f"{joint}: a gait demand needs positive peak torque and speed, got {demand}")
     gamma = TORQUE_MARGIN * demand.torque
     dtheta = SPEED_MARGIN * demand.speed

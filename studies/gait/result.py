@@ -15,6 +15,7 @@ RESULT_FILE = "result.json"
 TRAJECTORY_FILE = "trajectory.csv"
 COORDINATES = ("q_p2", "q1", "q2", "q3", "q4", "q5")
 
+
 class GaitStatus(StrEnum):
     """How an optimisation ended (a ``str``: results and stores keep the plain strings)."""
 
