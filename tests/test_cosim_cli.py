@@ -72,7 +72,10 @@ def test_cli_cosim_explains_a_stop(gait2_result, tmp_path: Path, capsys) -> None
 
     gait_dir = gait2_result.save(tmp_path / "gait")
     out = tmp_path / "cosim"
-    args = ["cosim", "--result", str(gait_dir), "--actuator", "ieha", "--steps", "1", "--out", str(out)]
+    # Table 3.2's IEHAs at every joint stop in the first swing (the swing ankle's demand is below its seal friction;
+    # sized from the gait, this one step completes).
+    args = ["cosim", "--result", str(gait_dir), "--actuator", "ieha", "--sizing", "table", "--steps", "1"]
+    args += ["--out", str(out)]
     assert main([*args, "--quiet", "--compare-ideal"]) == 1
     err = capsys.readouterr().err.splitlines()
     assert err[1].startswith("  largest actuator torque error in the 20 ms before the stop: ") and "(ieha)" in err[1]
