@@ -16,7 +16,7 @@ from multibody.errors import StoreError
 from studies.cli import main
 from studies.study.findings import SAME_COST_PCT, equal_cost_speeds, findings_section, speed_ranges
 from studies.study.manifest import read_manifest
-from studies.study.replicate import AGREE_PCT, REPLICATE_JSON
+from studies.study.replicate import AGREE_PCT, REPLICATE_COLUMNS, REPLICATE_JSON
 from studies.study.report import report_dir
 from studies.study.spec import load_study
 from tests.study_helpers import _write, tiny_run
@@ -113,6 +113,7 @@ def test_the_replicate_is_compared_point_by_point_and_the_lower_run_published(
 
     report_dir(out, replicate=other)
     table = pd.read_csv(out / "table.csv")
+    assert list(table.columns[-len(REPLICATE_COLUMNS) :]) == list(REPLICATE_COLUMNS)  # the documented order
     assert json.loads((out / REPLICATE_JSON).read_text())["store"] == str(other.resolve())
     point = (table["case"] == "C1") & (table["speed"] == 0.5)
     assert table.loc[point, "published_seed"].tolist() == [4]

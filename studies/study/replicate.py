@@ -126,7 +126,7 @@ def merge_lower(
     frame["seeds_agree"] = (frame["seed_gap_pct"] <= AGREE_PCT).astype("boolean")
     both_missing = frame["objective_seed_a"].isna() & frame["objective_seed_b"].isna()
     frame.loc[both_missing, "seeds_agree"] = pd.NA
-    return merged, frame
+    return merged, frame[["case", "speed", *REPLICATE_COLUMNS]]
 
 
 def _gap_pct(a: float, b: float) -> float:
