@@ -30,6 +30,7 @@ from .study.threads import use_single_thread_defaults
 use_single_thread_defaults()  # before numpy and JAX are imported (studies.study.threads: why, and measured)
 
 from .gait.search import DEFAULT_HOPS, DEFAULT_STARTS  # noqa: E402
+from .interrupts import raise_if_interrupted  # noqa: E402
 from .output_guard import OPTIMIZE, PUBLISH, REPORT, STUDY, check_output  # noqa: E402
 from .summary import model_summary  # noqa: E402
 
@@ -275,6 +276,7 @@ def _optimize(args: argparse.Namespace) -> int:
     out = check_output(args.out, OPTIMIZE)
 
     def progress(k: int, n: int, message: str) -> None:
+        raise_if_interrupted()
         print(f"[{k}/{n}] {message}", file=sys.stderr, flush=True)
 
     result = optimize_gait(args.gait, args.speed, case, args.objective, settings, progress=progress, seed_results=seeds)
@@ -471,10 +473,13 @@ def _watching_interrupts() -> Iterator[list[int]]:
     """While the command runs, Ctrl-C raises KeyboardInterrupt as usual and is also recorded in the yielded list, so
     that an exception a library makes of it (Exudyn's SystemError) is still known as an interrupt. Left alone where
     SIGINT is ignored (a background job) or outside the main thread."""
-    seen: list[int] = []
+    from . import interrupts
+
+    interrupts.reset()
+    seen = interrupts.RECEIVED
 
     def handler(signum: int, frame) -> None:
-        seen.append(signum)
+        interrupts.record(signum)
         signal.default_int_handler(signum, frame)
 
     try:

@@ -132,12 +132,18 @@ def reference_gait(result, storage: bool | None = None):
 
 
 class _Bar:
-    """A one-line progress bar on stderr."""
+    """The walk's progress point: stops the walk on a Ctrl-C (:mod:`studies.interrupts`) and, when ``shown``, draws
+    a one-line progress bar on stderr."""
 
-    def __init__(self, total: float, steps: int) -> None:
-        self.total, self.steps = total, steps
+    def __init__(self, total: float, steps: int, shown: bool = True) -> None:
+        self.total, self.steps, self.shown = total, steps, shown
 
     def __call__(self, t: float, done: int) -> None:
+        from .interrupts import raise_if_interrupted
+
+        raise_if_interrupted()
+        if not self.shown:
+            return
         frac = min(1.0, t / self.total) if self.total > 0 else 1.0
         n = int(30 * frac)
         print(f"\r[{'#' * n}{'.' * (30 - n)}] t = {t:6.3f} s, step {done}/{self.steps}", end="", file=sys.stderr)
@@ -197,10 +203,11 @@ def run(args: argparse.Namespace) -> int:
 
         check_target(args.animate)
     reference = _reference(args)
-    bar = None if args.quiet or not sys.stderr.isatty() else _Bar(args.steps * reference.step_time, args.steps)
+    shown = not args.quiet and sys.stderr.isatty()
+    bar = _Bar(args.steps * reference.step_time, args.steps, shown)
     settings = CoSimSettings(h=args.h, n_steps=args.steps, actuator=spec, progress=bar, sizing=args.sizing)
     result = run_cosim(reference, settings)
-    if bar is not None:
+    if shown:
         print(file=sys.stderr)
     ideal = None
     if args.compare_ideal and not result.completed:

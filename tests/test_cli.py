@@ -143,3 +143,17 @@ def test_optimize_refuses_an_output_path_it_cannot_write_before_any_work(tmp_pat
     blocker.write_text("x")
     code = main(["optimize", "--gait", "2", "--speed", "0.5", "--out", str(blocker / "sub"), "--quick"])
     assert code == 2 and "is a file, not a directory" in capsys.readouterr().err
+
+
+def test_an_interrupt_dropped_by_a_gc_callback_stops_the_walk_at_its_next_progress_point() -> None:
+    """A KeyboardInterrupt raised inside a garbage-collection callback is printed and dropped by Python; the recorded
+    SIGINT still stops the walk at its progress callback (studies.interrupts), and the next command starts clean."""
+    from studies import interrupts
+    from studies.cosim_command import _Bar
+
+    bar = _Bar(1.0, 1, shown=False)
+    bar(0.1, 0)  # no interrupt: nothing happens
+    interrupts.record(2)
+    with pytest.raises(KeyboardInterrupt):
+        bar(0.2, 0)
+    assert main(["summary"]) == 0 and interrupts.RECEIVED == []

@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim import WalkStatus
+from studies.interrupts import raise_if_interrupted
 
 from .executors import AffinityLanes, DaskExecutor, LocalExecutor, Progress
 from .lock import store_lock
@@ -427,7 +428,8 @@ class _StudyRun:
         return self.executor.submit(payload), (unit, key, payload)
 
     def _collect(self, pending: dict[Any, tuple[Unit, UnitKey, dict]]) -> None:
-        """Wait for at least one pending unit; store every finished one's outcome."""
+        """Wait for at least one pending unit; store every finished one's outcome (then a Ctrl-C the wait dropped stops
+        the run, :mod:`studies.interrupts`)."""
         for future in self.executor.wait(set(pending)):
             unit, key, payload = pending.pop(future)
             try:
@@ -440,6 +442,7 @@ class _StudyRun:
             self.finish(unit, rec, rec.status)
             if self.on_unit is not None:
                 self.on_unit(rec)
+        raise_if_interrupted()  # after the finished units are stored
 
     # ------------------------------------------------------------------ the nesting closure
     def _seeded(self, target: str, speed: float, source: UnitRecord) -> bool:
