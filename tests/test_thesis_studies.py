@@ -132,7 +132,7 @@ def test_no_published_row_is_dearer_than_a_case_it_contains_or_a_feasible_point_
     beaten = beaten_by_nested(spec, table)
     assert [(r.case, r.speed, b) for r, b in zip(table.itertuples(), beaten, strict=True) if b] == []
     if "cheaper_elsewhere" in table:  # reports published on the global search
-        open_rows = table[table["cheaper_elsewhere"].fillna("") != ""]
+        open_rows = table[table["cheaper_elsewhere"].astype("string").fillna("") != ""]
         assert open_rows[["case", "speed", "cheaper_elsewhere"]].values.tolist() == []
 
 
