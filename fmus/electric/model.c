@@ -84,30 +84,22 @@ static int note_limited(ModelInstance* inst, int limited, double tau_ref) {
 
 void model_reset(ModelInstance* inst) { (void)inst; }
 
-#define CHECK(cond, name, value, unit, what)                                                                       \
-    do {                                                                                                           \
-        if (!(cond)) {                                                                                             \
-            log_error(inst, "invalid parameter %s = %g %s: %s", name, (double)(value), unit, what);                \
-            ++bad;                                                                                                 \
-        }                                                                                                          \
-    } while (0)
-
 int model_check_parameters(ModelInstance* inst) {
     int bad = 0;
-    CHECK(M(K_t) > 0 && isfinite(M(K_t)), "K_t", M(K_t), "N.m/A", "torque constant must be > 0");
-    CHECK(M(R) >= 0 && isfinite(M(R)), "R", M(R), "Ohm", "resistance must be >= 0");
-    CHECK(M(L) >= 0 && isfinite(M(L)), "L", M(L), "H", "inductance must be >= 0");
-    CHECK(M(N) > 0 && isfinite(M(N)), "N", M(N), "", "gear ratio must be > 0");
-    CHECK(M(eta_gear) > 0 && M(eta_gear) <= 1, "eta_gear", M(eta_gear), "", "efficiency must be in (0, 1]");
-    CHECK(M(J_rotor) >= 0 && isfinite(M(J_rotor)), "J_rotor", M(J_rotor), "kg.m2", "inertia must be >= 0");
-    CHECK(M(tau_i) > 0 && isfinite(M(tau_i)), "tau_i", M(tau_i), "s", "current-loop time constant must be > 0");
-    CHECK(M(i_max) > 0 && isfinite(M(i_max)), "i_max", M(i_max), "A", "current limit must be > 0");
-    CHECK(M(regen) == 0 || M(regen) == 1, "regen", M(regen), "", "must be 0 or 1");
-    CHECK(M(tau_brake_max) >= 0 && isfinite(M(tau_brake_max)), "tau_brake_max", M(tau_brake_max), "N.m",
+    CHECK_PARAM(M(K_t) > 0 && isfinite(M(K_t)), "K_t", M(K_t), "N.m/A", "torque constant must be > 0");
+    CHECK_PARAM(M(R) >= 0 && isfinite(M(R)), "R", M(R), "Ohm", "resistance must be >= 0");
+    CHECK_PARAM(M(L) >= 0 && isfinite(M(L)), "L", M(L), "H", "inductance must be >= 0");
+    CHECK_PARAM(M(N) > 0 && isfinite(M(N)), "N", M(N), "", "gear ratio must be > 0");
+    CHECK_PARAM(M(eta_gear) > 0 && M(eta_gear) <= 1, "eta_gear", M(eta_gear), "", "efficiency must be in (0, 1]");
+    CHECK_PARAM(M(J_rotor) >= 0 && isfinite(M(J_rotor)), "J_rotor", M(J_rotor), "kg.m2", "inertia must be >= 0");
+    CHECK_PARAM(M(tau_i) > 0 && isfinite(M(tau_i)), "tau_i", M(tau_i), "s", "current-loop time constant must be > 0");
+    CHECK_PARAM(M(i_max) > 0 && isfinite(M(i_max)), "i_max", M(i_max), "A", "current limit must be > 0");
+    CHECK_PARAM(M(regen) == 0 || M(regen) == 1, "regen", M(regen), "", "must be 0 or 1");
+    CHECK_PARAM(M(tau_brake_max) >= 0 && isfinite(M(tau_brake_max)), "tau_brake_max", M(tau_brake_max), "N.m",
           "brake capacity must be >= 0");
-    CHECK(M(tau_max) > 0 && isfinite(M(tau_max)), "tau_max", M(tau_max), "N.m", "must be > 0");
-    CHECK(M(omega_max) > 0 && isfinite(M(omega_max)), "omega_max", M(omega_max), "rad/s", "must be > 0");
-    CHECK(M(theta_min) < M(theta_max) && isfinite(M(theta_min)) && isfinite(M(theta_max)), "theta_min",
+    CHECK_PARAM(M(tau_max) > 0 && isfinite(M(tau_max)), "tau_max", M(tau_max), "N.m", "must be > 0");
+    CHECK_PARAM(M(omega_max) > 0 && isfinite(M(omega_max)), "omega_max", M(omega_max), "rad/s", "must be > 0");
+    CHECK_PARAM(M(theta_min) < M(theta_max) && isfinite(M(theta_min)) && isfinite(M(theta_max)), "theta_min",
           M(theta_min), "rad", "must be finite and below theta_max");
     return bad;
 }

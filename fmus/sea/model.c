@@ -45,23 +45,15 @@ static double current_gain(ModelInstance* inst, double power) {
 
 void model_reset(ModelInstance* inst) { (void)inst; }
 
-#define CHECK(cond, name, value, unit, what)                                                                       \
-    do {                                                                                                           \
-        if (!(cond)) {                                                                                             \
-            log_error(inst, "invalid parameter %s = %g %s: %s", name, (double)(value), unit, what);                \
-            ++bad;                                                                                                 \
-        }                                                                                                          \
-    } while (0)
-
 int model_check_parameters(ModelInstance* inst) {
     int bad = 0;
-    CHECK(M(k_s) > 0 && isfinite(M(k_s)), "k_s", M(k_s), "N.m/rad", "spring stiffness must be > 0");
-    CHECK(M(K_c) > 0 && isfinite(M(K_c)), "K_c", M(K_c), "1/s", "torque-loop bandwidth must be > 0");
-    CHECK(M(K_t) > 0 && isfinite(M(K_t)), "K_t", M(K_t), "N.m/A", "torque constant must be > 0");
-    CHECK(M(R) >= 0 && isfinite(M(R)), "R", M(R), "Ohm", "resistance must be >= 0");
-    CHECK(M(N) > 0 && isfinite(M(N)), "N", M(N), "", "gear ratio must be > 0");
-    CHECK(M(eta_gear) > 0 && M(eta_gear) <= 1, "eta_gear", M(eta_gear), "", "efficiency must be in (0, 1]");
-    CHECK(M(tau_max) > 0 && isfinite(M(tau_max)), "tau_max", M(tau_max), "N.m", "must be > 0");
+    CHECK_PARAM(M(k_s) > 0 && isfinite(M(k_s)), "k_s", M(k_s), "N.m/rad", "spring stiffness must be > 0");
+    CHECK_PARAM(M(K_c) > 0 && isfinite(M(K_c)), "K_c", M(K_c), "1/s", "torque-loop bandwidth must be > 0");
+    CHECK_PARAM(M(K_t) > 0 && isfinite(M(K_t)), "K_t", M(K_t), "N.m/A", "torque constant must be > 0");
+    CHECK_PARAM(M(R) >= 0 && isfinite(M(R)), "R", M(R), "Ohm", "resistance must be >= 0");
+    CHECK_PARAM(M(N) > 0 && isfinite(M(N)), "N", M(N), "", "gear ratio must be > 0");
+    CHECK_PARAM(M(eta_gear) > 0 && M(eta_gear) <= 1, "eta_gear", M(eta_gear), "", "efficiency must be in (0, 1]");
+    CHECK_PARAM(M(tau_max) > 0 && isfinite(M(tau_max)), "tau_max", M(tau_max), "N.m", "must be > 0");
     return bad;
 }
 

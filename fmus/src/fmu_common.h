@@ -62,6 +62,15 @@ void log_event(ModelInstance* inst, const char* fmt, ...) __attribute__((format(
 void log_warning(ModelInstance* inst, const char* fmt, ...) __attribute__((format(printf, 2, 3)));
 void log_error(ModelInstance* inst, const char* fmt, ...) __attribute__((format(printf, 2, 3)));
 
+/* In model_check_parameters: log an invalid parameter (its name, value, unit and rule) and count it in `bad`. */
+#define CHECK_PARAM(cond, name, value, unit, what)                                                                 \
+    do {                                                                                                           \
+        if (!(cond)) {                                                                                             \
+            log_error(inst, "invalid parameter %s = %g %s: %s", name, (double)(value), unit, what);                \
+            ++bad;                                                                                                 \
+        }                                                                                                          \
+    } while (0)
+
 /* Clamp input value v to [lo, hi]. While it is out of range bit `bit` of *latch is set; the warning
  * (naming the input) is logged once at the onset and *warned is set. NaN is replaced by the value in
  * [lo, hi] closest to 0. */
