@@ -297,30 +297,57 @@ def robot_balance(timeseries: pd.DataFrame, events: pd.DataFrame) -> dict[str, f
     )
 
 
-#: Columns of :func:`step_table`.
-STEP_COLUMNS: tuple[str, ...] = ("step", "t_start", "t_end", "distance_m", "E_el_J", "E_stored_delta_J", "complete")
+#: Columns of :func:`step_table` (and, per loss kind an actuator reports, ``E_loss_<kind>_J``).
+STEP_COLUMNS: tuple[str, ...] = (
+    "step",
+    "t_start",
+    "t_end",
+    "distance_m",
+    "E_el_J",
+    "E_mech_J",
+    "E_loss_J",
+    "E_stored_delta_J",
+    "complete",
+)
+#: The cumulative joint outputs whose increments over a step make its parts: E_el = E_mech + E_loss + ΔE_stored per
+#: joint (the FMU's balance), and E_loss is split by the kinds the actuators report.
+_STEP_PARTS = {"E_el_J": "E_el", "E_mech_J": "E_mech", "E_loss_J": "E_loss", "E_stored_delta_J": "E_stored"}
+
+
+def _loss_kinds(timeseries: pd.DataFrame) -> list[str]:
+    """The loss kinds (``motor``, ``pump``, …) any joint reports as a cumulative ``<joint>.E_loss_<kind>``."""
+    kinds: list[str] = []
+    for column in timeseries.columns:
+        joint, _, name = column.partition(".")
+        if joint in PHYSICAL_JOINTS and name.startswith("E_loss_") and name[7:] not in kinds:
+            kinds.append(name[7:])
+    return kinds
 
 
 def step_table(timeseries: pd.DataFrame, completed: bool) -> pd.DataFrame:
-    """Electrical energy and accumulator change per walking step, from the samples' cumulative outputs.
+    """Electrical energy and its parts per walking step, from the samples' cumulative outputs.
 
     A step runs from its first sample to its touchdown (its last sample, pre-impact); its distance is the hip's
     travel in x over it. A step is complete when the walk went through its touchdown: every step before the last
     one, and the last one when the walk ``completed``. The steps' E_el add up to the walk's (the joints' E_el,
-    counted from t = 0). The last complete step is the walk's steady state once the start has settled, e.g. an
-    IEHA accumulator that fills in each knee's first stance and stays full (:func:`totals`).
+    counted from t = 0). Its parts: the joints' net mechanical work ``E_mech_J``, their losses ``E_loss_J`` and by
+    kind ``E_loss_<kind>_J``, and the change of their stored energy; per joint E_el = E_mech + E_loss + ΔE_stored.
     """
     needed = ["t", "step", "x_origin", "q_x_h", *(f"{j}.E_el" for j in PHYSICAL_JOINTS)]
     if not len(timeseries) or any(c not in timeseries for c in needed):
         return pd.DataFrame(columns=list(STEP_COLUMNS))
-    stored_cols = [f"{j}.E_stored" for j in PHYSICAL_JOINTS if f"{j}.E_stored" in timeseries]
+    parts = {**_STEP_PARTS, **{f"E_loss_{k}_J": f"E_loss_{k}" for k in _loss_kinds(timeseries)}}
+
+    def summed(output: str) -> np.ndarray | float:
+        cols = [f"{j}.{output}" for j in PHYSICAL_JOINTS if f"{j}.{output}" in timeseries]
+        return timeseries[cols].to_numpy().sum(axis=1) if cols else 0.0
+
     frame = pd.DataFrame(
         {
             "step": timeseries["step"].to_numpy(),
             "t": timeseries["t"].to_numpy(),
             "x": (timeseries["x_origin"] + timeseries["q_x_h"]).to_numpy(),
-            "e_el": timeseries[[f"{j}.E_el" for j in PHYSICAL_JOINTS]].to_numpy().sum(axis=1),
-            "e_st": timeseries[stored_cols].to_numpy().sum(axis=1) if stored_cols else 0.0,
+            **{name: summed(output) for name, output in parts.items()},
         }
     )
     g = frame.groupby("step", sort=True)
@@ -332,12 +359,11 @@ def step_table(timeseries: pd.DataFrame, completed: bool) -> pd.DataFrame:
             "t_start": first["t"].to_numpy(),
             "t_end": last["t"].to_numpy(),
             "distance_m": (last["x"] - first["x"]).to_numpy(),
-            "E_el_J": (last["e_el"] - first["e_el"]).to_numpy(),
-            "E_stored_delta_J": (last["e_st"] - first["e_st"]).to_numpy(),
+            **{name: (last[name] - first[name]).to_numpy() for name in parts},
             "complete": (steps < steps.max()) | bool(completed),
         }
     )
-    return out
+    return out[[*STEP_COLUMNS, *(c for c in parts if c not in STEP_COLUMNS)]]
 
 
 def totals(
@@ -385,7 +411,9 @@ PERIODIC_METHOD = (
 def periodic_cycle(per_step: pd.DataFrame | None) -> dict:
     """The periodic gait's energy per metre: the last two complete steps (each physical joint once in each role, so
     a knee that stores in one stance spends in the next swing), after a settling walk of the steps before them; the
-    stored energy's change over that cycle and whether it is within :data:`PERIODIC_TOLERANCE` of its E_el. NaN
+    stored energy's change over that cycle and whether it is within :data:`PERIODIC_TOLERANCE` of its E_el; and its
+    parts per metre (``periodic_parts_J_per_m``: the :func:`step_table` parts, net mechanical work, each loss kind,
+    the losses of no reported kind as ``E_loss_other``, and the stored energy's change), which add up to its E/m. NaN
     (and ``periodic`` False) with fewer than three complete steps: at least one to settle."""
     done = per_step[per_step["complete"].astype(bool)] if per_step is not None and len(per_step) else None
     if done is None or len(done) < 3:
@@ -395,6 +423,7 @@ def periodic_cycle(per_step: pd.DataFrame | None) -> dict:
             "periodic_steps": [],
             "periodic": False,
             "periodic_method": PERIODIC_METHOD,
+            "periodic_parts_J_per_m": {},
         }
     cycle = done.iloc[-2:]
     e_el, dist, stored = (float(cycle[c].sum()) for c in ("E_el_J", "distance_m", "E_stored_delta_J"))
@@ -404,7 +433,21 @@ def periodic_cycle(per_step: pd.DataFrame | None) -> dict:
         "periodic_steps": [int(k) for k in cycle["step"]],
         "periodic": bool(abs(stored) <= PERIODIC_TOLERANCE * abs(e_el)),
         "periodic_method": PERIODIC_METHOD,
+        "periodic_parts_J_per_m": _parts(cycle, dist) if dist > 0 else {},
     }
+
+
+def _parts(cycle: pd.DataFrame, distance: float) -> dict[str, float]:
+    """The cycle's E_el per metre split into its parts (:func:`periodic_cycle`), keys without the ``_J`` suffix."""
+    kinds = [c for c in cycle.columns if c.startswith("E_loss_") and c != "E_loss_J"]
+    total = {c: float(cycle[c].sum()) for c in ("E_mech_J", "E_loss_J", "E_stored_delta_J", *kinds) if c in cycle}
+    if "E_mech_J" not in total:  # a step table of E_el and distances only: no parts to give
+        return {}
+    parts = {"E_mech": total["E_mech_J"] / distance}
+    parts.update({k.removesuffix("_J"): total[k] / distance for k in kinds})
+    parts["E_loss_other"] = (total["E_loss_J"] - sum(total[k] for k in kinds)) / distance
+    parts["E_stored_delta"] = total["E_stored_delta_J"] / distance
+    return parts
 
 
 def _last_step(per_step: pd.DataFrame | None) -> dict[str, float]:

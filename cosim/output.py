@@ -110,7 +110,7 @@ def save(result: CoSimResult, directory: str | Path, plots: bool = True, extra: 
     frame.to_parquet(out / f"{TIMESERIES}.parquet", index=False)
     table.to_csv(out / f"{JOINTS}.csv", index=False)
     table.to_parquet(out / f"{JOINTS}.parquet", index=False)
-    steps = pd.DataFrame(summary["steps"], columns=list(STEP_COLUMNS))
+    steps = pd.DataFrame(summary["steps"]) if summary["steps"] else pd.DataFrame(columns=list(STEP_COLUMNS))
     steps.to_csv(out / f"{STEPS}.csv", index=False)
     steps.to_parquet(out / f"{STEPS}.parquet", index=False)
     robot_table = pd.DataFrame([robot])

@@ -197,3 +197,15 @@ def test_periodic_cycle_is_the_last_two_complete_steps() -> None:
     assert not unsettled["periodic"], "0.05 J on 8 J is not periodic"
     short = periodic_cycle(steps.iloc[:2])
     assert short["periodic_steps"] == [] and not short["periodic"]
+    # Its parts per metre: the joints' work, each loss kind, the losses of no kind, the stored change; they add up.
+    with_parts = steps.assign(
+        E_mech_J=[0.2, 1.0, 1.5, 2.5, 5.0],
+        E_loss_J=[0.3, 0.9, 1.496, 2.502, 3.7],
+        E_loss_pump_J=[0.1, 0.5, 1.0, 2.0, 3.0],
+    )
+    parts = periodic_cycle(with_parts)["periodic_parts_J_per_m"]
+    assert parts == pytest.approx(
+        {"E_mech": 8.0, "E_loss_pump": 6.0, "E_loss_other": 1.996, "E_stored_delta": 0.004}, rel=1e-12
+    )
+    assert sum(parts.values()) == pytest.approx(cycle["periodic_energy_per_metre_J_per_m"], rel=1e-12)
+    assert cycle["periodic_parts_J_per_m"] == {}, "a step table of E_el and distances only has no parts"

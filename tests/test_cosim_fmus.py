@@ -20,7 +20,9 @@ from cosim.energy import (
     ROBOT_BALANCE_TOLERANCE,
     coupling_table,
     joint_mode_table,
+    periodic_cycle,
     robot_balance,
+    step_table,
 )
 from cosim.master import STATUSES
 from tests.cosim_helpers import (
@@ -185,6 +187,12 @@ def test_sized_ieha_knees_walk_the_gait_with_their_side_hold(gait2: ReferenceGai
     table = joint_mode_table(res.actuator_log, res.output_names)
     assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
     assert robot_balance(res.timeseries, res.events)["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+    # The periodic cycle's E/m in parts (the IEHA knees' loss kinds, the ideal joints' work): they add up to it.
+    cycle = periodic_cycle(step_table(res.timeseries, res.completed))
+    parts = cycle["periodic_parts_J_per_m"]
+    assert cycle["periodic"] and {"E_mech", "E_loss_motor", "E_loss_pump", "E_loss_valve"} <= set(parts)
+    assert sum(parts.values()) == pytest.approx(cycle["periodic_energy_per_metre_J_per_m"], rel=JOINT_BALANCE_TOLERANCE)
+    assert abs(parts["E_loss_other"]) <= JOINT_BALANCE_TOLERANCE * cycle["periodic_energy_per_metre_J_per_m"]
     without = run_cosim(
         gait2,
         CoSimSettings(

@@ -145,3 +145,43 @@ def test_every_replicate_column_is_in_the_data_dictionary() -> None:
     from studies.study.replicate import REPLICATE_COLUMNS
 
     assert [c for c in REPLICATE_COLUMNS if entry_for(c, "table.csv") is None] == []
+
+
+def _walk(tmp_path: Path, case: str, speed: float, energy: float, parts: dict | None, periodic: bool = True):
+    """A completed walk's unit record with its summary's periodic cycle (``parts`` None: a summary without them)."""
+    from studies.study.store import COSIM_START, UnitKey, UnitRecord
+
+    path = tmp_path / f"{case}-{speed:g}"
+    path.mkdir()
+    summary = {"status": "completed", "periodic": periodic, "periodic_energy_per_metre_J_per_m": energy}
+    if parts is not None:
+        summary["periodic_parts_J_per_m"] = parts
+    (path / "summary.json").write_text(json.dumps(summary))
+    return UnitRecord(UnitKey("f", case, speed, COSIM_START, "0"), "completed", "", 0.0, "w", path, {})
+
+
+def test_measured_savings_set_the_walks_saving_in_parts_beside_the_criterions(tmp_path: Path) -> None:
+    """studies.study.measured_savings: per speed the co-simulated saving (periodic E/m) beside the criterion's, and the
+    parts in percentage points of the reference's E/m, which add up to the co-simulated saving."""
+    from studies.study.measured_savings import measured_savings_section
+
+    spec = load_study(_write(tmp_path, STUDY))
+    table = _table([10.0, 30.0, 0.2, -5.0], [-1.0] * 4, [1.0] * 4, [0.1] * 4)
+    a = {"E_mech": 10.0, "E_loss_motor": 5.0, "E_loss_pump": 4.0, "E_loss_other": 0.5, "E_stored_delta": 0.5}
+    b = {"E_mech": 9.0, "E_loss_motor": 4.0, "E_loss_pump": 1.0, "E_loss_other": 0.0, "E_stored_delta": -1.0}
+    walks = [
+        _walk(tmp_path, "A", 0.4, 20.0, a),
+        _walk(tmp_path, "B", 0.4, 13.0, b),
+        _walk(tmp_path, "A", 0.6, 20.0, a),
+        _walk(tmp_path, "B", 0.6, 13.0, b, periodic=False),  # not in its periodic steady state: not compared
+        _walk(tmp_path, "C1", 0.4, 25.0, None),  # without parts and without a time series to recompute them
+    ]
+    lines = measured_savings_section(spec, table, walks)
+    assert lines[1] == "## Measured savings (co-simulated against A)"
+    header = next(line for line in lines if line.startswith("| case"))
+    assert header.endswith("| joint work | motor | pump | other losses | stored |")
+    rows = [line for line in lines if line.startswith("| B ")]
+    # 100 (20 − 13) / 20 = 35 %: joint work 5, motor 5, pump 15, other 2.5, stored 7.5 points
+    assert rows == ["| B | 0.4 | 30.0 | 35.0 | 13.000 | 20.000 | 5.0 | 5.0 | 15.0 | 2.5 | 7.5 |"]
+    assert not any(line.startswith("| C1 ") for line in lines)
+    assert measured_savings_section(spec, table, walks[:1]) == [], "no case walked beside the reference"

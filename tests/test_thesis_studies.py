@@ -51,12 +51,18 @@ def _expected_columns(spec: StudySpec) -> list[str]:
     return list(TABLE_COLUMNS) + (list(COSIM_COLUMNS) if spec.cosim is not None else [])
 
 
+#: Table columns added since some committed reports were published (the walks' periodic E/m).
+LATER_COLUMNS = ("cosim_periodic_energy_per_metre",)
+
+
 def _check_table(spec: StudySpec, table: pd.DataFrame, report: str, published: bool = False) -> None:
     """One row per case × speed (nothing dropped), the documented columns, and every point that is not
     optimal named in report.md with its speed."""
     expected = _expected_columns(spec)
     if published and not set(SEARCH_COLUMNS) & set(table.columns):
         expected = [c for c in expected if c not in SEARCH_COLUMNS]
+    if published:  # a report published before a later column is checked without it until it is republished
+        expected = [c for c in expected if c in table.columns or c not in LATER_COLUMNS]
     if set(REPLICATE_COLUMNS) & set(table.columns):  # published with its two-seed replicate
         expected += list(REPLICATE_COLUMNS)
     assert list(table.columns) == expected

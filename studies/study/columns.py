@@ -86,7 +86,9 @@ COUNT_COLUMNS = (
 #: cosim_E_mech_J, cosim_E_loss_J, cosim_E_stored_delta_J, cosim_E_unmet_J (motoring work demanded but not delivered),
 #: cosim_energy_per_metre (J/m), cosim_last_step_energy_per_metre (J/m: the last complete step alone, the walk's steady
 #: state once the start has settled, e.g. once an IEHA accumulator has filled, :func:`cosim.energy.step_table`),
-#: cosim_cost_of_transport, cosim_tracking_error_max_rad, cosim_balance_residual (whole robot, relative),
+#: cosim_periodic_energy_per_metre (J/m: the periodic gait's, measured over the last two steps after a settling walk;
+#: NaN unless the stored energy returned over them, :func:`cosim.energy.periodic_cycle`), cosim_cost_of_transport,
+#: cosim_tracking_error_max_rad, cosim_balance_residual (whole robot, relative),
 #: cosim_E_impact_J (kinetic energy lost in the impacts), cosim_E_spring_switch_J (spring energy gained at the leg
 #: exchanges, :func:`cosim.energy.robot_balance`), cosim_E_friction_J (lost by a rear toe that slid on the ground,
 #: ``CoSimSettings.rear_toe_sliding``; 0 without a slide), cosim_criterion (the criterion the walk is compared with: the
@@ -108,6 +110,7 @@ COSIM_COLUMNS: tuple[str, ...] = (
     "cosim_E_unmet_J",
     "cosim_energy_per_metre",
     "cosim_last_step_energy_per_metre",
+    "cosim_periodic_energy_per_metre",
     "cosim_cost_of_transport",
     "cosim_tracking_error_max_rad",
     "cosim_balance_residual",

@@ -52,12 +52,13 @@ def cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord])
         f"## Co-simulation ({spec.cosim.label}, {spec.cosim.steps} steps, h = {spec.cosim.h:g} s)",
         "",
         "Each (case, speed)'s best optimum walked by the Exudyn biped with one actuator per physical joint. "
-        "E/m: measured electrical energy per metre; last step: the same over the walk's last step alone (its "
-        "steady state once the start has settled, e.g. once an IEHA accumulator has filled); the criterion is "
-        "the optimiser's estimate of the same quantity; Δ = 100 (E/m − criterion) / criterion. E/m is given for "
-        "completed walks only (the table's cosim columns keep what a stopped walk measured).",
+        "E/m: measured electrical energy per metre over the whole walk; periodic: the same over the periodic "
+        "gait's cycle, the last two steps once a settling walk has brought the accumulators and other slow states "
+        "to where the cycle returns them (the periodic steady state below); the criterion is the optimiser's "
+        "estimate of the same quantity; Δ = 100 (E/m − criterion) / criterion. E/m is given for completed walks "
+        "only (the table's cosim columns keep what a stopped walk measured).",
         "",
-        "| case | v (m/s) | walk | steps | E/m (J/m) | last step (J/m) | criterion | value (J/m) | Δ (%) "
+        "| case | v (m/s) | walk | steps | E/m (J/m) | periodic (J/m) | criterion | value (J/m) | Δ (%) "
         "| tracking (rad) | balance |",
         "|---|---:|---|---:|---:|---:|---|---:|---:|---:|---:|",
     ]
@@ -65,7 +66,7 @@ def cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord])
         lines.append(
             f"| {row.case} | {row.speed:g} | {row.cosim_status} | {fmt_count(row.cosim_steps)} | "
             f"{fmt(row.cosim_energy_per_metre if row.cosim_status == WalkStatus.COMPLETED else math.nan)} | "
-            f"{fmt(row.cosim_last_step_energy_per_metre if row.cosim_status == WalkStatus.COMPLETED else math.nan)} | "
+            f"{fmt(row.cosim_periodic_energy_per_metre if row.cosim_status == WalkStatus.COMPLETED else math.nan)} | "
             f"{row.cosim_criterion} | {fmt(row.cosim_criterion_value)} | "
             f"{fmt(row.cosim_vs_criterion_pct, 1)} | {fmt(row.cosim_tracking_error_max_rad)} | "
             f"{fmt(row.cosim_balance_residual)} |"

@@ -139,13 +139,15 @@ def _cosim_lines(spec: StudySpec, ok: pd.DataFrame) -> list[str]:
         if label == spec.reference:
             continue
         rows = walked[(walked["case"] == label) & walked["speed"].isin(reference.index)].sort_values("speed")
-        if not len(rows):
-            continue
         parts = []
         for r in rows.itertuples(index=False):
-            e_ref = float(reference.loc[r.speed, energy])
-            walk_saving = 100.0 * (e_ref - float(getattr(r, energy))) / e_ref
+            e_ref, e_case = float(reference.loc[r.speed, energy]), float(getattr(r, energy))
+            if not (math.isfinite(e_case) and e_ref > 0):  # a walk without a periodic cycle to compare
+                continue
+            walk_saving = 100.0 * (e_ref - e_case) / e_ref
             parts.append(f"{walk_saving:.1f} % at {r.speed:g} m/s (criterion {float(r.saving_pct):.1f} %)")
+        if not parts:
+            continue
         what = "periodic E/m of the walks" if energy == ENERGY_COLUMNS[0] else "E/m of the walks"
         head = f"- {label}'s co-simulated saving against {spec.reference} ({what}): "
         lines.append(head + "; ".join(parts) + ".")

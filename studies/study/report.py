@@ -20,6 +20,7 @@ from .findings import findings_section
 from .k_sweep_report import k_sweep, k_sweep_section
 from .manifest import read_closure, read_manifest, write_manifest
 from .markdown import certainty_section, nesting_section, overview
+from .measured_savings import measured_savings_section
 from .outputs import (
     FIGURES,
     K_SWEEP_CSV,
@@ -89,7 +90,9 @@ def write_report(spec: StudySpec, records: list[UnitRecord], out: str | Path) ->
     lines += certainty_section(table)
     lines += nesting_section(table)
     if spec.cosim is not None:
-        lines += cosim_section(spec, table, [r for r in records if r.key.start == COSIM_START])
+        walks = [r for r in records if r.key.start == COSIM_START]
+        lines += cosim_section(spec, table, walks)
+        lines += measured_savings_section(spec, table, walks)
     if spec.k_sweep is not None:
         sweep, sweep_figs = k_sweep(spec, best, out)
         names += sweep_figs

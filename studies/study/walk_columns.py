@@ -46,6 +46,7 @@ def walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
         return float(v) if isinstance(v, (int, float)) else math.nan
 
     robot = summary.get("robot") or {}
+    periodic = num("periodic_energy_per_metre_J_per_m") if summary.get("periodic") else math.nan
     out.update(
         cosim_steps=summary.get("steps_completed", math.nan),
         cosim_distance_m=num("distance_m"),
@@ -56,6 +57,7 @@ def walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
         cosim_E_unmet_J=sum(float(j.get("E_unmet") or 0.0) for j in summary.get("joints", [])),
         cosim_energy_per_metre=num("energy_per_metre_J_per_m"),
         cosim_last_step_energy_per_metre=num("last_step_energy_per_metre_J_per_m"),
+        cosim_periodic_energy_per_metre=periodic,
         cosim_cost_of_transport=num("cost_of_transport"),
         cosim_tracking_error_max_rad=num("tracking_error_max_rad"),
         cosim_balance_residual=float(robot.get("residual_rel", math.nan) or math.nan),
