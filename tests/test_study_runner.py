@@ -270,7 +270,9 @@ def test_a_local_worker_starts_with_one_compute_thread(tmp_path: Path, monkeypat
     try:
         executor = runner._LocalExecutor(1)
         env = executor._start(0, None, task=_initial_environment).result(timeout=120)
+        workers = [p for pool in executor.pools for p in pool._processes.values()]
         executor.close()
+        assert workers and not any(p.is_alive() for p in workers), "close() returns once its workers have exited"
     finally:
         runner.COMPILATION_CACHE = old
     for key, value in runner.SINGLE_THREAD_ENV.items():

@@ -76,6 +76,10 @@ class AffinityLanes(Generic[T]):
         return [i for i in range(len(self.queues)) if i not in self.busy]
 
 
+#: How long (s) a stopping worker gets to exit before it is terminated (its interpreter unloads JAX, ~1 s).
+WORKER_EXIT_TIMEOUT = 30.0
+
+
 class LocalExecutor:
     """Local spawned worker processes, one single-process pool per :class:`AffinityLanes` lane.
 
@@ -143,14 +147,19 @@ class LocalExecutor:
         """Stop the workers. Every worker is told to stop first, then waited for: their interpreters (JAX loaded)
         exit side by side, not one after the other. ``abort`` (the run was interrupted or failed): the workers are
         terminated, not left to finish units nobody will store."""
+        processes = [p for pool in self.pools for p in list((getattr(pool, "_processes", None) or {}).values())]
         if abort:
-            for pool in self.pools:
-                for process in list(getattr(pool, "_processes", {}).values()):
-                    process.terminate()
+            for process in processes:
+                process.terminate()
         for pool in self.pools:
             pool.shutdown(wait=False, cancel_futures=True)
-        for pool in self.pools:
-            pool.shutdown(wait=True)
+        # the pools' manager threads are gone after shutdown(wait=False), so a second shutdown(wait=True) would
+        # return at once: wait for the worker processes themselves
+        for process in processes:
+            process.join(WORKER_EXIT_TIMEOUT)
+            if process.is_alive():
+                process.terminate()
+                process.join(WORKER_EXIT_TIMEOUT)
 
 
 class DaskExecutor:
