@@ -152,6 +152,7 @@ def test_a_held_store_is_refused_naming_its_holder(store: Path, tiny: tuple[Path
         for args in (["study", "run", tiny[0], "--out", store, "--quiet"], ["study", "report", store]):
             code, _, err = cli(args, capsys)
             refused(code, err, EXIT_STORE, "PID 4242 on host elsewhere", str(store / LOCK_FILE))
+            assert ("another --out" in err) == (args[1] == "run"), "only a run has an --out to change"
     finally:
         os.close(fd)
 

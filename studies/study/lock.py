@@ -60,8 +60,9 @@ def _acquire(path: Path, out: Path, command: str) -> int:
         except BlockingIOError:
             holder = _describe(_read_holder(fd))
             os.close(fd)
+            other = ", or use another --out" if command == "study run" else ""
             raise StoreError(
-                f"{out}: in use by {holder} (lock file {path}); wait for it to end or stop it, or use another --out"
+                f"{out}: in use by {holder} (lock file {path}); wait for it to end or stop it{other}"
             ) from None
         try:
             same_file = os.fstat(fd).st_ino == os.stat(path).st_ino
