@@ -9,6 +9,7 @@ ffmpeg is installed.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -103,8 +104,13 @@ def animate(timeseries: pd.DataFrame, path: str | Path, title: str = "", fps: in
 
     movie = animation.FuncAnimation(fig, draw, frames=len(rows), blit=False)
     path.parent.mkdir(parents=True, exist_ok=True)
-    movie.save(str(path), writer=writer)
-    plt.close(fig)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")  # renamed into place: a killed run leaves no half movie
+    try:
+        movie.save(str(tmp), writer=writer)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+        plt.close(fig)
     return path
 
 
