@@ -188,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``hydroid cosim`` (module docstring)."""
     from cosim import CoSimSettings, run_cosim
     from cosim.diagnosis import IDEAL_WALK, ideal_walk_summary, torque_shortfall
-    from cosim.output import save
+    from cosim.output import FMU_LOG, save
 
     from .output_guard import COSIM, check_output, staged
 
@@ -223,13 +223,18 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
+        periodic = summary.get("periodic_energy_per_metre_J_per_m") if summary.get("periodic") else None
+        warnings = summary.get("fmu_warnings") or 0
         print(
             f"{reference.label}, actuator {result.actuator}: {result.status} after {result.steps_completed} steps "
             f"({result.distance_m:.3f} m) at t = {result.t_status:.4f} s\n"
             f"  E_el = {summary.get('E_el_J', float('nan')):.3f} J, "
-            f"{summary.get('energy_per_metre_J_per_m') or float('nan'):.3f} J/m, "
-            f"CoT = {summary.get('cost_of_transport') or float('nan'):.4f}, "
-            f"robot balance residual {summary['robot']['residual_rel']:.2e}\n  saved to {args.out}"
+            f"{summary.get('energy_per_metre_J_per_m') or float('nan'):.3f} J/m"
+            + (f" (periodic gait {periodic:.3f} J/m)" if periodic is not None else "")
+            + f", CoT = {summary.get('cost_of_transport') or float('nan'):.4f}, "
+            f"robot balance residual {summary['robot']['residual_rel']:.2e}\n"
+            + (f"  {warnings} FMU warning(s), listed in {FMU_LOG}\n" if warnings else "")
+            + f"  saved to {args.out}"
         )
     if result.status != "completed":
         print(f"hydroid: {result.status}: {result.reason} (t = {result.t_status:.4f} s)", file=sys.stderr)

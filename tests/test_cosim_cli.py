@@ -91,3 +91,20 @@ def test_cli_cosim_bad_arguments_are_one_line_errors(tmp_path: Path, capsys) -> 
     assert code == 2
     err = capsys.readouterr().err
     assert "no result.json" in err and len(err.strip().splitlines()) == 1
+
+
+@needs_fmus
+def test_cli_cosim_counts_the_fmu_warnings_on_the_console(gait2_result, tmp_path: Path, capsys) -> None:
+    """The FMUs' warnings (here the ankle drives' current limit, cut to 0.5 A) are counted in the printed summary, and
+    their messages are in fmu_log.csv."""
+    import json
+
+    from studies.cli import main
+
+    gait_dir = gait2_result.save(tmp_path / "gait")
+    out = tmp_path / "cosim"
+    args = ["cosim", "--result", str(gait_dir), "--actuator", "electric", "--param", "ankle.i_max=0.5", "--steps", "1"]
+    assert main([*args, "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["fmu_warnings"] > 0 and (out / "fmu_log.csv").is_file()
+    assert f"  {summary['fmu_warnings']} FMU warning(s), listed in fmu_log.csv" in capsys.readouterr().out
