@@ -295,6 +295,15 @@ def test_k_sweep_reevaluates_the_basic_optimum(optimum: tuple[GaitResult, GaitRe
     zero = table[table.K == 0.0]
     assert np.allclose(zero.torque, result.criteria["torque"], rtol=1e-9)  # K = 0 is the basic gait
     assert (table[table.K == 50.0].torque != result.criteria["torque"]).all()
+    # every column k_sweep.csv gets has an entry in the data dictionary (docs/columns.csv)
+    from studies.columns_dictionary import missing, what_to_add
+    from studies.study.k_sweep_report import sweep_rows
+
+    rows = sweep_rows(result, "knee", [0.0], [2], SPEED)
+    assert list(rows["status"]) == ["evaluated"] and rows["torque"].iloc[0] == pytest.approx(result.criteria["torque"])
+    without = sweep_rows(None, "knee", [0.0], [2], SPEED)  # no basic optimum at that speed
+    absent = missing({"k_sweep.csv": sorted({*rows.columns, *without.columns})})
+    assert not absent, what_to_add(absent)
 
 
 def test_bad_gait3_requests_are_named(biped: Biped) -> None:

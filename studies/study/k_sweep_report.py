@@ -4,16 +4,33 @@ springs, K swept and not re-optimised; its table, figures and report section."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
 
 from studies.gait.criteria import criterion
+from studies.gait.result import GaitResult
 
 from .figures import plt_agg, save_figure
 from .markdown import fmt
 from .outputs import FIGURES, K_SWEEP_CSV, write_frame
 from .spec_types import StudySpec
+
+
+def sweep_rows(
+    basic: GaitResult | None, joint: str, stiffnesses: Sequence[float], modes: Sequence[int], speed: float
+) -> pd.DataFrame:
+    """The rows of ``k_sweep.csv`` for one joint at one speed: ``basic`` (the best basic optimum there) re-evaluated
+    at each mode and K (:func:`studies.gait.optimize.stiffness_sweep`), or, without one, rows ``no_basic_optimum``."""
+    from studies.gait.optimize import stiffness_sweep
+
+    if basic is None:
+        rows = [{"mode": m, "joint": joint, "K": k} for m in modes for k in stiffnesses]
+        df = pd.DataFrame(rows).assign(status="no_basic_optimum")
+    else:
+        df = stiffness_sweep(basic, joint, list(stiffnesses), modes=tuple(modes)).assign(status="evaluated")
+    return df.assign(speed=speed)
 
 
 def k_sweep(spec: StudySpec, best: dict, out: Path) -> tuple[pd.DataFrame, list[str]]:
@@ -23,21 +40,13 @@ def k_sweep(spec: StudySpec, best: dict, out: Path) -> tuple[pd.DataFrame, list[
     engaged as the mode's table says (:func:`studies.gait.optimize.stiffness_sweep`), without
     re-optimising. A speed without a basic optimum has rows with status ``no_basic_optimum``.
     """
-    from studies.gait.optimize import stiffness_sweep
-
     ks = spec.k_sweep
     assert ks is not None
     frames = []
     for speed in ks.speeds:
         at = min(spec.speeds, key=lambda v: abs(v - speed))
         basic = best.get((ks.case, at))
-        for joint in ks.joints:
-            if basic is None:
-                rows = [{"mode": m, "joint": joint, "K": k} for m in ks.modes for k in ks.stiffnesses]
-                df = pd.DataFrame(rows).assign(status="no_basic_optimum")
-            else:
-                df = stiffness_sweep(basic, joint, list(ks.stiffnesses), modes=ks.modes).assign(status="evaluated")
-            frames.append(df.assign(speed=at))
+        frames += [sweep_rows(basic, joint, ks.stiffnesses, ks.modes, at) for joint in ks.joints]
     sweep = pd.concat(frames, ignore_index=True)
     write_frame(sweep, out / K_SWEEP_CSV, "csv")
     plt = plt_agg()
