@@ -185,3 +185,22 @@ def test_measured_savings_set_the_walks_saving_in_parts_beside_the_criterions(tm
     assert rows == ["| B | 0.4 | 30.0 | 35.0 | 13.000 | 20.000 | 5.0 | 5.0 | 15.0 | 2.5 | 7.5 |"]
     assert not any(line.startswith("| C1 ") for line in lines)
     assert measured_savings_section(spec, table, walks[:1]) == [], "no case walked beside the reference"
+
+
+def test_the_storage_table_lists_every_joint_with_an_actuator_model(tmp_path: Path) -> None:
+    """The working-mode table of a storing walk (studies.study.cosim_section): every physical joint whose actuator
+    reports losses or storage, in each working mode, not only the knees; an ideal joint (no losses) is left out."""
+    from studies.study.cosim_section import _storage_lines
+
+    walk = _walk(tmp_path, "B", 0.4, 13.0, {})
+    row = {"E_el": 1.0, "E_stored_in": 0.0, "E_reused": 0.0, "E_loss": 0.5, "E_loss_motor": 0.5}
+    joints = pd.DataFrame(
+        [
+            {"joint": "left_knee", "working_mode": "storage", **row, "E_stored_in": 0.3},
+            {"joint": "left_ankle", "working_mode": "normal", **row},
+            {"joint": "left_hip", "working_mode": "normal", **row, "E_loss": 0.0, "E_loss_motor": 0.0},
+        ]
+    )
+    joints.to_csv(walk.path / "energy_joints.csv", index=False)
+    shown = [line.split(" | ")[2] for line in _storage_lines([walk]) if line.startswith("| B ")]
+    assert shown == ["left_knee", "left_ankle"]

@@ -147,8 +147,9 @@ LOSS_KINDS = ("motor", "pump", "leak", "valve", "relief", "friction")
 
 
 def _storage_lines(walks: list[UnitRecord]) -> list[str]:
-    """Each walk with a storing joint: per physical joint and working mode, E_el, what went into the accumulator
-    (E_stored_in), what came back (E_reused), and the losses by kind (``energy_joints.csv``)."""
+    """Each walk with a storing joint: per physical joint with an actuator model (losses or storage; not an ideal
+    one) and working mode, E_el, what went into the accumulator (E_stored_in), what came back (E_reused), and the
+    losses by kind (``energy_joints.csv``)."""
     rows = []
     for walk in sorted(walks, key=lambda w: (w.key.case, w.key.speed)):
         path = walk.path / "energy_joints.csv"
@@ -157,7 +158,8 @@ def _storage_lines(walks: list[UnitRecord]) -> list[str]:
         joints = pd.read_csv(path)
         if "E_stored_in" not in joints or not (joints["working_mode"] == "storage").any():
             continue
-        for j in joints[joints["joint"].str.contains("knee")].itertuples(index=False):
+        modelled = (joints["E_loss"].abs() > 0) | (joints["E_stored_in"].abs() > 0) | (joints["E_reused"].abs() > 0)
+        for j in joints[modelled].itertuples(index=False):
             losses = " / ".join(fmt(getattr(j, f"E_loss_{k}", math.nan)) for k in LOSS_KINDS)
             rows.append(
                 f"| {walk.key.case} | {walk.key.speed:g} | {j.joint} | {j.working_mode} | {fmt(j.E_el)} | "
@@ -167,7 +169,9 @@ def _storage_lines(walks: list[UnitRecord]) -> list[str]:
         return []
     return [
         "",
-        "Storage and re-use at the knees (J over the walk; losses: " + " / ".join(LOSS_KINDS) + "):",
+        "Storage and re-use per joint (the joints with an actuator model; J over the walk; losses: "
+        + " / ".join(LOSS_KINDS)
+        + "):",
         "",
         "| case | v (m/s) | joint | mode | E_el | E_stored_in | E_reused | losses |",
         "|---|---:|---|---|---:|---:|---:|---|",
