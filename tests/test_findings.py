@@ -110,6 +110,9 @@ def test_the_replicate_is_compared_point_by_point_and_the_lower_run_published(
     unit = json.loads((lowered.path / "unit.json").read_text())
     unit["inputs"]["objective_value"] *= 0.9  # the replicate claims a 10 % lower optimum at C1, 0.5 m/s
     (lowered.path / "unit.json").write_text(json.dumps(unit))
+    result = json.loads((lowered.path / "result.json").read_text())
+    result["provenance"]["git_commit"] = "f" * 40  # and was computed by another commit
+    (lowered.path / "result.json").write_text(json.dumps(result))
 
     report_dir(out, replicate=other)
     table = pd.read_csv(out / "table.csv")
@@ -127,6 +130,11 @@ def test_the_replicate_is_compared_point_by_point_and_the_lower_run_published(
 
     report_dir(out)  # the link stays
     assert "published_seed" in pd.read_csv(out / "table.csv")
+    # the provenance names the commits of both runs, whose rows the table mixes
+    from studies.study.publish import PROVENANCE, publish
+
+    provenance = json.loads((publish(out, tmp_path / "published") / PROVENANCE).read_text())
+    assert "f" * 40 in provenance["results_git_commits"] and len(provenance["results_git_commits"]) >= 2
 
 
 def test_a_replicate_with_the_same_seed_or_of_another_study_is_refused(

@@ -20,6 +20,7 @@ from studies._git import git_commit
 from studies.output_guard import PUBLISH, check_output, remove_stale, staged, written_files
 
 from .outputs import FIGURES, K_SWEEP_CSV, MANIFEST, REPORT_MD, TABLE_CSV
+from .replicate import REPLICATE_JSON
 from .store import read_json
 
 RESULTS_CSV = "results.csv"
@@ -102,16 +103,29 @@ def _write_publication(out: Path, tmp: Path, manifest: dict) -> None:
         )
 
 
-def _provenance(out: Path, manifest: dict) -> dict:
-    """``provenance.json``: the study, its text, the commits that computed its units and wrote the report, the run."""
+def _commits(store: Path, manifest: dict) -> tuple[set[str], set[str]]:
+    """The commits that computed the optimisations and the walks a study manifest lists."""
     made_by, walked_by = set(), set()
+    for rel in manifest["units"]:
+        result = store / rel / "result.json"
+        if result.is_file():
+            made_by.add(read_json(result).get("provenance", {}).get("git_commit", "unknown"))
+        elif (store / rel / "summary.json").is_file():  # a walk
+            walked_by.add(read_json(store / rel / "unit.json")["inputs"].get("git_commit", "unknown"))
+    return made_by, walked_by
+
+
+def _provenance(out: Path, manifest: dict) -> dict:
+    """``provenance.json``: the study, its text, the commits that computed its units (and its replicate's, whose rows
+    the report may publish: :mod:`studies.study.replicate`) and wrote the report, the run."""
     try:
-        for rel in manifest["units"]:
-            result = out / rel / "result.json"
-            if result.is_file():
-                made_by.add(read_json(result).get("provenance", {}).get("git_commit", "unknown"))
-            elif (out / rel / "summary.json").is_file():  # a walk
-                walked_by.add(read_json(out / rel / "unit.json")["inputs"].get("git_commit", "unknown"))
+        made_by, walked_by = _commits(out, manifest)
+        link = out / REPLICATE_JSON
+        if link.is_file():
+            other = Path(read_json(link)["store"])
+            made, walked = _commits(other, read_json(other / MANIFEST))
+            made_by |= made
+            walked_by |= walked
         return {
             "study": manifest["study"],
             "variant": manifest.get("variant", "full"),
