@@ -195,3 +195,31 @@ def test_optima_of_other_cases_and_speeds_seed_the_search() -> None:
     assert continued.search["local_solves"] == 2 and continued.ok
     with pytest.raises(ValueError, match="gait-2 optimum cannot start a gait-1"):
         optimize_gait(1, 0.6, CaseOptions(), "torque", quick, seed_results=[basic])
+
+
+def test_a_local_solve_never_ends_dearer_than_an_accepted_start(monkeypatch: pytest.MonkeyPatch) -> None:
+    """studies.gait.optimize._LocalSolver.no_dearer_than_start: where SLSQP leaves a start that is itself an
+    accepted gait (feasible on the fine grid, KKT) for a dearer point, the start is the outcome; an infeasible start
+    is never kept."""
+    from scipy.optimize import OptimizeResult
+
+    import studies.gait.optimize as gopt
+    from tests.cosim_helpers import gait2_optimum
+
+    optimum = gait2_optimum()
+    settings = OptimizerSettings(starts=1, hops=0)
+    problem = make_problem(2, 0.5, CaseOptions("A"), "torque", Biped())
+    x_opt = np.array([optimum.parameters[n] for n in problem.layout.names])
+    solver = gopt._LocalSolver(problem, settings)
+    honest = solver.solve(x_opt, "the optimum")
+    assert honest.feasible and honest.value <= optimum.criteria["torque"] * (1 + 1e-12)
+
+    uphill = np.clip(x_opt * 1.02, problem.layout.lower, problem.layout.upper)  # a dearer or infeasible end
+    monkeypatch.setattr(
+        gopt, "solve_start", lambda *_a, **_k: OptimizeResult(x=uphill, success=True, status=0, nit=7, message="ok")
+    )
+    kept = solver.solve(x_opt, "the optimum")
+    assert kept.feasible and np.array_equal(kept.x, x_opt) and kept.detail[0].kept_start
+    assert kept.value == pytest.approx(honest.value, rel=1e-12) and int(kept.detail[0].nit) == 7
+    moved = solver.solve(uphill * 1.05, "far away")  # a start that is no gait is not kept
+    assert not getattr(moved.detail[0], "kept_start", False)

@@ -58,13 +58,16 @@ def test_case_start_begins_from_the_source_cases_optimum(tiny: tuple[Path, Path]
         "parameters": source.result().parameters,
         "knee_angle": None,
     }
-    # the closure does not start B1 from A's optimum again: the case start did
-    assert all(r.inputs["reseeded_from"]["case"] == "B1" for r in summary.records if r.key.start == RESEED_START)
+    # the closure re-seeds B1 from A's optimum all the same: only a re-seed checks the projected point itself
+    reseeds = [r for r in summary.records if r.key.start == RESEED_START]
+    from_a = [r for r in reseeds if r.key.case == "B1"]
+    assert len(from_a) == 1 and from_a[0].inputs["reseeded_from"]["case"] == "A"
+    assert from_a[0].inputs["start_point"]["feasible"], "A's optimum at K = 0 is a gait of B1"
     assert start.status == "optimal", start.reason
     # no worse, to the nesting tolerance (measured: K stays 0 here, the objectives equal to 3e-7 relative)
     assert start.inputs["objective_value"] <= source.inputs["objective_value"] * (1 + NESTING_TOLERANCE)
     table, _ = study_table(spec, summary.records)
-    assert table.loc[table["case"] == "B1", "starts"].item() == 2
+    assert table.loc[table["case"] == "B1", "starts"].item() == 3  # its search, the case start, the re-seed
     assert table.loc[table["case"] == "A", "reseeded_from"].item() == "B1"
     message = _bad(text.replace('start_from = "A"', 'start_from = "Z"'), tmp_path)
     assert "cases.B1.start_from" in message and "unknown case 'Z'" in message, message

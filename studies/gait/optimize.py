@@ -25,6 +25,7 @@ from typing import Any
 import jax
 import numpy as np
 import pandas as pd
+from scipy.optimize import OptimizeResult
 
 from multibody import HYDROID, Biped
 
@@ -354,6 +355,34 @@ class _LocalSolver:
             found = again
         return found
 
+    def no_dearer_than_start(self, x0: np.ndarray, found: tuple) -> tuple:
+        """A local solve never ends dearer than its start: where the start is itself a gait the optimiser accepts
+        (feasible on the fine grid, first-order conditions within ``kkt_tolerance``) and its criterion as reported
+        (on the fine grid) is below that of where SLSQP ended, the start is the outcome. SLSQP minimises the criterion
+        on its own grid, which differs from the reported one: from case A's optimum (K = 0) a knee-spring case B2
+        ended 2.6e-5 dearer than A as reported."""
+        layout = self.problem.layout
+        x = np.clip(np.asarray(x0, dtype=float), layout.lower, layout.upper)
+        ended_ok = bool(found[0].success and not found[4])
+        if ended_ok and np.array_equal(x, found[1]):
+            return found
+        start = self.outcome(OptimizeResult(x=x, success=True, status=0, nit=0, message="the start"))
+        if start[4] or not math.isfinite(start[5]):
+            return found
+        if ended_ok and self.reported_value(x) >= self.reported_value(found[1]):
+            return found
+        if self.compiled.kkt_residual(x, layout.lower, layout.upper) > self.settings.kkt_tolerance:
+            return found
+        start[0].nit = int(found[0].nit)
+        start[0].kept_start = True
+        start[0].message = f"kept its start, an accepted gait cheaper than where SLSQP ended ({found[0].message})"
+        return start
+
+    def reported_value(self, x: np.ndarray) -> float:
+        """The criterion of ``x`` as a result reports it: on the fine grid, of the problem it is reported with."""
+        _d, _t, criteria = _evaluate(self.report, _project(self.problem, self.report, x), self.checker.fine_basis)
+        return criteria.get(self.problem.objective, math.inf)
+
     def solve(self, x0: np.ndarray, origin: str) -> LocalOutcome:
         found = self.outcome(solve_start(self.compiled, x0, self.settings))
         if self.prelude is not None and not (found[0].success and not found[4]):
@@ -366,6 +395,7 @@ class _LocalSolver:
                 found = second
             found[0].nit = total
         found = self.refine(found)
+        found = self.no_dearer_than_start(x0, found)
         res, x, worst, _name, violated, value = found
         feasible = bool(res.success and not violated)
         x_report = _project(self.problem, self.report, x)
@@ -404,6 +434,8 @@ def _result_of(solver: _LocalSolver, log: SearchLog, wall: float) -> GaitResult:
         status, message = GaitStatus.OPTIMAL, "converged; every constraint holds on the fine grid"
         if getattr(res, "refined_grid", None) is not None:
             message += f"; grid refined to {res.refined_grid} points"
+        if getattr(res, "kept_start", False):
+            message += "; at its start, which SLSQP left for a dearer point"
         if log.cut_short:
             status = GaitStatus.CUT_SHORT
             message = f"{log.stop_reason} after {len(log.outcomes)} local solves; best so far: {message}"

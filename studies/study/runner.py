@@ -446,10 +446,16 @@ class _StudyRun:
 
     # ------------------------------------------------------------------ the nesting closure
     def _seeded(self, target: str, speed: float, source: UnitRecord) -> bool:
-        """Whether a unit of (target, speed) already started from ``source`` (a case start, ``start_from``)."""
+        """Whether a re-seed of (target, speed) already started from ``source``. A case start (``start_from``) from
+        the same optimum does not count: only a re-seed checks the projected point itself (``start_point``, the
+        closure's "cheaper elsewhere"), and a case start that SLSQP took uphill leaves the row dearer than it."""
         for r in self.records_of(target, speed):
             named = r.inputs.get("x0_named") or {}
-            if named.get("case") == source.key.case and named.get("digest") == source.key.digest:
+            if (
+                r.key.start == RESEED_START
+                and named.get("case") == source.key.case
+                and named.get("digest") == source.key.digest
+            ):
                 return True
         return False
 
