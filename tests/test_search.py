@@ -198,9 +198,9 @@ def test_optima_of_other_cases_and_speeds_seed_the_search() -> None:
 
 
 def test_a_local_solve_never_ends_dearer_than_an_accepted_start(monkeypatch: pytest.MonkeyPatch) -> None:
-    """studies.gait.optimize._LocalSolver.no_dearer_than_start: where SLSQP leaves a start that is itself an
-    accepted gait (feasible on the fine grid, KKT) for a dearer point, the start is the outcome; an infeasible start
-    is never kept."""
+    """studies.gait.optimize._LocalSolver.no_dearer_than_start: where SLSQP leaves a start that is itself a gait
+    (feasible on the fine grid) for a point dearer as reported, the start is the outcome; an infeasible start is never
+    kept."""
     from scipy.optimize import OptimizeResult
 
     import studies.gait.optimize as gopt

@@ -356,11 +356,11 @@ class _LocalSolver:
         return found
 
     def no_dearer_than_start(self, x0: np.ndarray, found: tuple) -> tuple:
-        """A local solve never ends dearer than its start: where the start is itself a gait the optimiser accepts
-        (feasible on the fine grid, first-order conditions within ``kkt_tolerance``) and its criterion as reported
-        (on the fine grid) is below that of where SLSQP ended, the start is the outcome. SLSQP minimises the criterion
-        on its own grid, which differs from the reported one: from case A's optimum (K = 0) a knee-spring case B2
-        ended 2.6e-5 dearer than A as reported."""
+        """A local solve never ends dearer than its start: where the start is itself a gait (feasible on the fine
+        grid, as a result is accepted) and its criterion as reported (on the fine grid) is below that of where SLSQP
+        ended, or SLSQP ended at no gait, the start is the outcome. SLSQP minimises the criterion on its own grid,
+        which differs from the reported one: from case A's optimum (K = 0) a knee-spring case B2 ended 2.6e-5 dearer
+        than A as reported, a point lower than A's on SLSQP's grid."""
         layout = self.problem.layout
         x = np.clip(np.asarray(x0, dtype=float), layout.lower, layout.upper)
         ended_ok = bool(found[0].success and not found[4])
@@ -371,11 +371,9 @@ class _LocalSolver:
             return found
         if ended_ok and self.reported_value(x) >= self.reported_value(found[1]):
             return found
-        if self.compiled.kkt_residual(x, layout.lower, layout.upper) > self.settings.kkt_tolerance:
-            return found
         start[0].nit = int(found[0].nit)
         start[0].kept_start = True
-        start[0].message = f"kept its start, an accepted gait cheaper than where SLSQP ended ({found[0].message})"
+        start[0].message = f"kept its start, a gait cheaper as reported than where SLSQP ended ({found[0].message})"
         return start
 
     def reported_value(self, x: np.ndarray) -> float:
