@@ -20,7 +20,7 @@ from studies._git import git_commit
 from studies.output_guard import PUBLISH, check_output, remove_stale, staged, written_files
 
 from .outputs import FIGURES, K_SWEEP_CSV, MANIFEST, REPORT_MD, TABLE_CSV
-from .replicate import REPLICATE_JSON
+from .replicate import linked_store
 from .store import read_json
 
 RESULTS_CSV = "results.csv"
@@ -120,9 +120,8 @@ def _provenance(out: Path, manifest: dict) -> dict:
     the report may publish: :mod:`studies.study.replicate`) and wrote the report, the run."""
     try:
         made_by, walked_by = _commits(out, manifest)
-        link = out / REPLICATE_JSON
-        if link.is_file():
-            other = Path(read_json(link)["store"])
+        other = linked_store(out)
+        if other is not None:
             made, walked = _commits(other, read_json(other / MANIFEST))
             made_by |= made
             walked_by |= walked

@@ -55,16 +55,25 @@ def link_replicate(out: Path, replicate_out: Path, spec: StudySpec) -> Path:
     return write_text(out / REPLICATE_JSON, json.dumps({"store": str(replicate_out.resolve())}, indent=2))
 
 
-def read_replicate(out: Path, spec: StudySpec) -> Replicate | None:
-    """The replicate linked to ``out``, or None; a named :class:`StoreError` when the link points nowhere."""
+def linked_store(out: Path) -> Path | None:
+    """The output directory of the replicate linked to ``out`` (``replicate.json``), or None; a named
+    :class:`StoreError` when the link is not one."""
     path = out / REPLICATE_JSON
     if not path.is_file():
         return None
     data = read_json(path)
     if not isinstance(data, dict) or not isinstance(data.get("store"), str):
         raise StoreError(f"{path}: not a replicate link (expected {{'store': '<directory>'}})")
-    other = load_replicate_at(Path(data["store"]))
-    _check_same_study(spec, other.spec, Path(data["store"]))
+    return Path(data["store"])
+
+
+def read_replicate(out: Path, spec: StudySpec) -> Replicate | None:
+    """The replicate linked to ``out``, or None; a named :class:`StoreError` when the link points nowhere."""
+    store = linked_store(out)
+    if store is None:
+        return None
+    other = load_replicate_at(store)
+    _check_same_study(spec, other.spec, store)
     return other
 
 
