@@ -223,3 +223,32 @@ def test_a_local_solve_never_ends_dearer_than_an_accepted_start(monkeypatch: pyt
     assert kept.value == pytest.approx(honest.value, rel=1e-12) and int(kept.detail[0].nit) == 7
     moved = solver.solve(uphill * 1.05, "far away")  # a start that is no gait is not kept
     assert not getattr(moved.detail[0], "kept_start", False)
+
+
+def test_a_start_where_the_model_is_singular_is_an_infeasible_outcome_not_an_error() -> None:
+    """A hop clipped to β = 0 (gait 1, knee locked) closes the swing leg straight: the Jacobian of the still swing
+    ankle (4.9) is singular there. The local solve reports a non-finite, infeasible outcome; it does not raise
+    numpy's LinAlgError (which ended every C1 and D unit of a gait-1 study)."""
+    import studies.gait.optimize as gopt
+
+    problem = make_problem(1, 0.4, CaseOptions("C1"), "torque", Biped())
+    # the hop of ch5-gait1's C1 search at 0.4 m/s (seed 0) that raised: end_beta (4th) clipped to its bound 0
+    x = np.array(
+        [
+            -0.34841831,
+            0.16734787,
+            0.06976757,
+            0.0,
+            -0.50167963,
+            -0.17021103,
+            0.2366925,
+            0.05200506,
+            -0.25105665,
+            0.29390807,
+            -0.0765722,
+        ]
+    )
+    solver = gopt._LocalSolver(problem, OptimizerSettings(starts=1, hops=0, max_iterations=5))
+    assert gopt._evaluate(problem, x, solver.checker.fine_basis)[2] == {}
+    outcome = solver.solve(x, "a straight swing knee")
+    assert not outcome.feasible

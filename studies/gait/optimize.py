@@ -459,9 +459,12 @@ def _result_of(solver: _LocalSolver, log: SearchLog, wall: float) -> GaitResult:
 
 def _evaluate(problem: GaitProblem, x: np.ndarray, basis: object) -> tuple[float, float, dict]:
     """d (gaits 1/2) or D walked per step (gait 3), T, and every criterion of the step of ``x`` on ``basis``
-    (empty where the model is not finite)."""
+    (empty where the model is not finite, as where a closing Jacobian such as (4.9)'s is singular)."""
     with np.errstate(all="ignore"):
-        step = problem.step(x, basis, np)
+        try:
+            step = problem.step(x, basis, np)
+        except np.linalg.LinAlgError:  # JAX returns non-finite values there; numpy raises
+            return math.nan, math.nan, {}
         return float(step["d"]), float(step["T"]), _criteria(problem, step)
 
 
