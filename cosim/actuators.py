@@ -267,6 +267,8 @@ class IdealActuator:
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 #: Log messages kept per FMU instance (a walk's log file lists them; the warnings are all counted).
 MAX_MESSAGES = 10000
+#: A failed call's message names at most this many of the FMU's error messages (the latest ones).
+NAMED_ERRORS = 5
 
 
 class _Unpacked:
@@ -442,9 +444,13 @@ class FMUActuator:
             raise FMUStatusError(self._named(what or "FMI call", str(exc))) from None
 
     def _named(self, call: str, problem: str) -> str:
-        """The message of a failed call: FMU, joint, call, problem, and the FMU's last log message."""
-        last = f"; the FMU logged: {self.messages[-1][2]}" if self.messages else ""
-        return f"actuator {self.path.name}, joint {self.joint}: {call} {problem}{last}"
+        """The message of a failed call: FMU, joint, call, problem, and what the FMU logged: its last
+        :data:`NAMED_ERRORS` error messages (a failed initialisation logs each bad parameter, then a summary), else
+        its last message."""
+        errors = [m for _t, level, m in self.messages if level in ("Error", "Fatal")][-NAMED_ERRORS:]
+        shown = errors or [m for _t, _level, m in self.messages[-1:]]
+        logged = f"; the FMU logged: {' | '.join(shown)}" if shown else ""
+        return f"actuator {self.path.name}, joint {self.joint}: {call} {problem}{logged}"
 
     def _check(self, status: int, call: str, logged: int) -> None:
         """Raise on fmi2Discard/Error/Fatal; count an fmi2Warning that logged nothing since ``logged`` messages."""

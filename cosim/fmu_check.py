@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 from functools import lru_cache
@@ -221,6 +221,36 @@ def _parameters(path: Path, mtime_ns: int) -> dict[str, str]:
 
 
 @lru_cache(maxsize=64)
+def _ranges(path: Path, mtime_ns: int) -> dict[str, tuple[float, float]]:
+    from fmpy import read_model_description
+
+    md = read_model_description(str(path))
+    out = {}
+    for v in md.modelVariables:
+        if v.causality == "parameter" and v.type in ("Real", "Integer") and (v.min is not None or v.max is not None):
+            out[v.name] = (-math.inf if v.min is None else float(v.min), math.inf if v.max is None else float(v.max))
+    return out
+
+
+def parameter_ranges(path: str | Path) -> dict[str, tuple[float, float]]:
+    """The declared ``[min, max]`` of the FMU's numeric parameters that declare one (cached by file); FMI 2.0 makes a
+    value set outside it an error of the FMU."""
+    path = Path(path).resolve()
+    return _ranges(path, path.stat().st_mtime_ns)
+
+
+def out_of_range(path: str | Path, values: Mapping[str, object]) -> list[str]:
+    """``name = value (declared range [min, max])`` for each of ``values`` outside the FMU's declared range."""
+    ranges = parameter_ranges(path)
+    found = []
+    for name, value in values.items():
+        lo, hi = ranges.get(name, (-math.inf, math.inf))
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and not lo <= float(value) <= hi:
+            found.append(f"{name} = {value!r} (declared range [{lo:g}, {hi:g}])")
+    return found
+
+
+@lru_cache(maxsize=64)
 def _cached_static(path: Path, mtime_ns: int, size: int) -> tuple[Finding, ...]:
     return tuple(static_findings(path))
 
@@ -257,8 +287,8 @@ def check_actuator_spec(
     Returns each FMU kind's coupling finding (:func:`coupling_of`).
 
     Raises:
-        FMUCheckError: a name that resolves to nothing, a non-conforming FMU, a parameter the FMU lacks, a parameter
-            set at a joint kind whose actuator is the ideal built-in.
+        FMUCheckError: a name that resolves to nothing, a non-conforming FMU, a parameter the FMU lacks or set
+            outside its declared range, a parameter set at a joint kind whose actuator is the ideal built-in.
     """
     coupling: dict[str, Finding] = {}
     for kind in kinds:
@@ -281,6 +311,9 @@ def check_actuator_spec(
             have = ", ".join(sorted(parameter_names(path))) or "none"
             problem = f"no parameter {', '.join(lacking)} (its parameters: {have})"
             raise FMUCheckError(f"{kind} actuator {path.name}: {problem}")
+        outside = out_of_range(path, (spec.parameters or {}).get(kind, {}))
+        if outside:
+            raise FMUCheckError(f"{kind} actuator {path.name}: outside the FMU's declared range: {'; '.join(outside)}")
         coupling[kind] = next(f for f in found if f.item == "FMU state")
     return coupling
 
@@ -464,7 +497,9 @@ __all__ = [
     "coupling_of",
     "driven_findings",
     "failures",
+    "out_of_range",
     "parameter_names",
+    "parameter_ranges",
     "require_conforming",
     "static_findings",
 ]

@@ -72,6 +72,32 @@ def test_the_cosim_command_refuses_a_failing_fmu_before_any_output(tmp_path: Pat
         check_actuator_spec(ActuatorSpec("electric", parameters={"knee": {"P_nope": 1.0}}))
 
 
+def test_a_parameter_outside_its_declared_range_is_named_before_any_walk(tmp_path: Path) -> None:
+    """FMI 2.0 makes a value outside a variable's declared [min, max] an error: the static check names it (kind,
+    FMU, parameter, value, range) before any optimisation or output; a value inside the range passes."""
+    with pytest.raises(
+        FMUCheckError, match=r"knee actuator IEHA.fmu: outside .*P_limit = -3.0 \(declared range \[0, inf\]\)"
+    ):
+        check_actuator_spec(ActuatorSpec("ieha", parameters={"knee": {"P_limit": -3.0}}))
+    with pytest.raises(FMUCheckError, match=r"eta_motor = 1.5 \(declared range \[0, 1\]\)"):
+        check_actuator_spec(ActuatorSpec("ieha", parameters={"hip": {"eta_motor": 1.5}}))
+    assert "knee" in check_actuator_spec(ActuatorSpec("ieha", parameters={"knee": {"P_limit": 40.0}}))
+    out = tmp_path / "walk"
+    args = ["cosim", "--gait", "2", "--speed", "0.5", "--actuator", "ieha", "--param", "knee.P_limit=-3"]
+    assert main([*args, "--out", str(out)]) == 2
+    assert not out.exists()
+
+
+def test_a_failed_initialisation_names_every_bad_parameter_the_fmu_logged() -> None:
+    """An FMU that rejects its parameters at fmi2ExitInitializationMode logs each one, then a summary: the error names
+    them all, not only the summary's "see the messages above"."""
+    with pytest.raises(FMUStatusError) as exc:
+        FMUActuator(FMU_BUILD / "IEHA.fmu", "left_knee", {"P_limit": -3.0, "T_drag": -1.0}, 0.0)
+    message = str(exc.value)
+    assert "fmi2ExitInitializationMode" in message and "2 invalid parameter value(s)" in message
+    assert "P_limit" in message and "T_drag" in message
+
+
 @pytest.fixture(scope="module")
 def failing_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """ElectricDrive rebuilt around a doStep that returns fmi2Error from t = 0.05 s on."""
