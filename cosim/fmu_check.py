@@ -225,16 +225,16 @@ def _ranges(path: Path, mtime_ns: int) -> dict[str, tuple[float, float]]:
     from fmpy import read_model_description
 
     md = read_model_description(str(path))
-    out = {}
-    for v in md.modelVariables:
-        if v.causality == "parameter" and v.type in ("Real", "Integer") and (v.min is not None or v.max is not None):
-            out[v.name] = (-math.inf if v.min is None else float(v.min), math.inf if v.max is None else float(v.max))
-    return out
+    return {
+        v.name: (-math.inf if v.min is None else float(v.min), math.inf if v.max is None else float(v.max))
+        for v in md.modelVariables
+        if v.causality == "parameter" and v.type in ("Real", "Integer")
+    }
 
 
 def parameter_ranges(path: str | Path) -> dict[str, tuple[float, float]]:
-    """The declared ``[min, max]`` of the FMU's numeric parameters that declare one (cached by file); FMI 2.0 makes a
-    value set outside it an error of the FMU."""
+    """The declared ``[min, max]`` of the FMU's Real and Integer parameters, ±inf where it declares none (cached by
+    file); FMI 2.0 makes a value set outside it an error of the FMU."""
     path = Path(path).resolve()
     return _ranges(path, path.stat().st_mtime_ns)
 

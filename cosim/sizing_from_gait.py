@@ -23,7 +23,6 @@ from functools import cache
 from types import ModuleType
 
 import numpy as np
-from fmpy import read_model_description
 
 from multibody.errors import FMUError, InputError
 
@@ -139,17 +138,13 @@ def joint_demands(reference: ReferenceGait, criterion: str | None = None, sample
     return demands
 
 
-@cache
 def _declared_ranges(model: str) -> dict[str, tuple[float, float]]:
-    """The (min, max) each parameter of the named FMU declares (±inf where it declares none)."""
-    md = read_model_description(str(FMU_BUILD / NAMED_FMUS[model]))
-    out = {}
-    for v in md.modelVariables:
-        if v.causality == "parameter" and v.type == "Real":
-            lo = -math.inf if v.min is None else float(v.min)
-            hi = math.inf if v.max is None else float(v.max)
-            out[v.name] = (lo, hi)
-    return out
+    """The (min, max) each Real parameter of the named FMU declares (±inf where it declares none)."""
+    from .fmu_check import parameter_names, parameter_ranges
+
+    path = FMU_BUILD / NAMED_FMUS[model]
+    ranges = parameter_ranges(path)
+    return {name: ranges[name] for name, kind in parameter_names(path).items() if kind == "Real"}
 
 
 def check_ranges(kind: str, params: dict[str, float], model: str = "ieha") -> None:
