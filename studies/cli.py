@@ -387,13 +387,23 @@ def _study_run(args: argparse.Namespace, spec, out: Path) -> int:
 def _study_report(args: argparse.Namespace) -> int:
     """``hydroid study report DIR [--publish DEST]``: both folders checked before the report is rebuilt; a damaged
     unit is reported as such (and named here), never an abort."""
+    from multibody.errors import InputError
+
     from .study.lock import store_lock
     from .study.manifest import read_manifest
+    from .study.outputs import MANIFEST
     from .study.publish import publish, refuse_own_store
     from .study.replicate import link_replicate
     from .study.report import write_report
     from .study.store import UnitStatus
 
+    unfinished = Path(args.dir)
+    if (unfinished / "units").is_dir() and not (unfinished / MANIFEST).exists():
+        raise InputError(
+            f"study report {unfinished}: no {MANIFEST}: the study run that fills this store has not finished (it "
+            "writes its manifest and report after its last unit; it was interrupted or is still running). Run the "
+            f"same `hydroid study run FILE --out {unfinished}` again: it keeps every finished unit, then reports"
+        )
     out = check_output(args.dir, REPORT)
     if args.publish is not None:
         refuse_own_store(out, args.publish)

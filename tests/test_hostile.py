@@ -157,6 +157,14 @@ def test_a_held_store_is_refused_naming_its_holder(store: Path, tiny: tuple[Path
         os.close(fd)
 
 
+def test_a_report_of_an_unfinished_run_says_to_resume_it(store: Path, capsys) -> None:
+    """A run interrupted (or killed) before its last unit leaves units and no manifest: ``study report`` names that
+    and the command that finishes it, instead of calling the store's own files someone else's."""
+    (store / "manifest.json").unlink()
+    code, _, err = cli(["study", "report", store], capsys)
+    refused(code, err, EXIT_USAGE, "no manifest.json", "has not finished", f"--out {store}")
+
+
 def test_a_stale_lock_is_taken_over_with_a_message(store: Path, tiny: tuple[Path, Path], capsys) -> None:
     gone = subprocess.Popen(["true"])
     gone.wait()  # a PID of this host that no longer runs
