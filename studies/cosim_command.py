@@ -93,6 +93,9 @@ def _reference(args: argparse.Namespace):
         if args.speed is None:
             raise ValueError("--gait needs --speed")
         from .gait.cases import CaseOptions
+
+        if args.storage and not CaseOptions(args.case, joint=args.joint).knee_locked:
+            raise ValueError(f"--storage: case {args.case} has no locked stance knee to store in (C1, C2, D lock it)")
         from .gait.optimize import OptimizerSettings, optimize_gait
 
         print(f"optimising gait {args.gait}, case {args.case}, v = {args.speed} m/s ...", file=sys.stderr, flush=True)
@@ -113,13 +116,18 @@ def reference_gait(result, storage: bool | None = None):
     Args:
         result: the optimum to walk.
         storage: the locked stance knee stores energy (IEHA mode 1); None: on when the gait was
-            optimised for C_s (``objective == "storage"``). Only a knee-locked gait can store.
+            optimised for C_s (``objective == "storage"``) with a locked knee. Only a knee-locked gait can store:
+            True for another is a ValueError.
     """
     from cosim import ReferenceGait
 
     if not result.is_gait:
         raise ValueError(f"the result is not a gait ({result.status}: {result.message}); nothing to walk")
     locked = result.knee_lock_angle is not None
+    if storage and not locked:
+        raise ValueError(
+            f"--storage: case {result.case} has no locked stance knee to store in (the knee-locked cases C1, C2, D do)"
+        )
     storage = (result.objective == "storage") if storage is None else bool(storage)
     return ReferenceGait.from_trajectory(
         result.trajectory,

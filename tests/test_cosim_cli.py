@@ -108,3 +108,17 @@ def test_cli_cosim_counts_the_fmu_warnings_on_the_console(gait2_result, tmp_path
     summary = json.loads((out / "summary.json").read_text())
     assert summary["fmu_warnings"] > 0 and (out / "fmu_log.csv").is_file()
     assert f"  {summary['fmu_warnings']} FMU warning(s), listed in fmu_log.csv" in capsys.readouterr().out
+
+
+def test_storage_asked_of_a_gait_without_a_locked_knee_is_a_named_error(gait2_result, tmp_path: Path) -> None:
+    """``--storage`` on a case whose stance knee is never locked (here A) is refused before any optimisation or output,
+    not walked without storage; the default (storage for a C_s optimum with a locked knee) stays silent."""
+    from studies.cli import main
+    from studies.cosim_command import reference_gait
+
+    out = tmp_path / "walk"
+    assert main(["cosim", "--gait", "2", "--speed", "0.5", "--storage", "--out", str(out), "--quiet"]) == 2
+    assert not out.exists()
+    with pytest.raises(ValueError, match="case A has no locked stance knee"):
+        reference_gait(gait2_optimum(), storage=True)
+    assert not reference_gait(gait2_optimum()).storage
