@@ -342,6 +342,7 @@ def _main_job_arguments() -> argparse.Namespace:
 
 def _study(args: argparse.Namespace) -> int:
     from .study.lock import store_lock
+    from .study.manifest import refuse_another_run
     from .study.spec import load_study
 
     if args.study_command == "report":
@@ -355,6 +356,7 @@ def _study(args: argparse.Namespace) -> int:
         raise ValueError(f"--workers must be ≥ 1, got {args.workers}")
     out = check_output(args.out if args.out is not None else Path("results") / spec.name, STUDY)
     with store_lock(out):  # one run per store: a second refuses at once, naming this one
+        refuse_another_run(out, spec)
         return _study_run(args, spec, out)
 
 

@@ -165,6 +165,25 @@ def test_a_report_of_an_unfinished_run_says_to_resume_it(store: Path, capsys) ->
     refused(code, err, EXIT_USAGE, "no manifest.json", "has not finished", f"--out {store}")
 
 
+@pytest.mark.parametrize(
+    ("edit", "named"),
+    [(("seed = 3", "seed = 4"), "seed 3 (this run: 4)"), (('name = "tiny"', 'name = "other"'), "study 'tiny'")],
+    ids=["another seed", "another study"],
+)
+def test_a_run_of_another_study_or_seed_into_a_store_is_refused(
+    edit: tuple[str, str], named: str, store: Path, tmp_path: Path, capsys, monkeypatch
+) -> None:
+    """It would replace the store's manifest and report, and another seed's units would pool with this seed's into one
+    best: refused before any work, the store untouched."""
+    _no_work(monkeypatch)
+    other = tmp_path / "other.toml"
+    other.write_text(TINY.replace(*edit))
+    manifest = (store / "manifest.json").read_bytes()
+    code, _, err = cli(["study", "run", other, "--out", store, "--quiet"], capsys)
+    refused(code, err, EXIT_USAGE, named, "another --out")
+    assert (store / "manifest.json").read_bytes() == manifest
+
+
 def test_a_stale_lock_is_taken_over_with_a_message(store: Path, tiny: tuple[Path, Path], capsys) -> None:
     gone = subprocess.Popen(["true"])
     gone.wait()  # a PID of this host that no longer runs

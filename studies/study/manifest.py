@@ -9,7 +9,7 @@ import json
 import sys
 from pathlib import Path
 
-from multibody.errors import StoreError
+from multibody.errors import InputError, StoreError
 
 from .outputs import MANIFEST, write_text
 from .spec import load_study
@@ -38,6 +38,30 @@ def write_manifest(
         "nesting_closure": closure,
     }
     return write_text(out / MANIFEST, json.dumps(data, indent=2))
+
+
+def refuse_another_run(out: Path, spec: StudySpec) -> None:
+    """A store holds the runs of one study, variant and seed: an :class:`~multibody.errors.InputError` for a run of
+    another into it, which would replace that run's manifest and report and, with another seed, pool the two seeds'
+    units into one best (a replicate goes into its own ``--out``, :mod:`studies.study.replicate`). A changed file of
+    the same study resumes and extends its run. A manifest that cannot be read is left to :func:`write_manifest`."""
+    if not (out / MANIFEST).is_file():
+        return
+    try:
+        data = read_json(out / MANIFEST)
+    except StoreError:
+        return
+    if not isinstance(data, dict):
+        return
+    mine = {"study": spec.name, "variant": spec.variant, "seed": spec.seed}
+    differ = [
+        f"{key} {data[key]!r} (this run: {value!r})" for key, value in mine.items() if data.get(key, value) != value
+    ]
+    if differ:
+        raise InputError(
+            f"study run --out {out}: holds the run of another study, variant or seed: {'; '.join(differ)}; give "
+            "another --out (a replicate with another --seed goes into its own folder)"
+        )
 
 
 def _previous_run(out: Path) -> dict:
