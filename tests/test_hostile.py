@@ -182,6 +182,10 @@ def test_a_run_of_another_study_or_seed_into_a_store_is_refused(
     code, _, err = cli(["study", "run", other, "--out", store, "--quiet"], capsys)
     refused(code, err, EXIT_USAGE, named, "another --out")
     assert (store / "manifest.json").read_bytes() == manifest
+    if "seed" in named:  # a first run that did not finish has no manifest: its stored units give its seed
+        (store / "manifest.json").unlink()
+        code, _, err = cli(["study", "run", other, "--out", store, "--quiet"], capsys)
+        refused(code, err, EXIT_USAGE, named, "another --out")
 
 
 def test_a_stale_lock_is_taken_over_with_a_message(store: Path, tiny: tuple[Path, Path], capsys) -> None:

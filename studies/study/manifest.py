@@ -44,14 +44,10 @@ def refuse_another_run(out: Path, spec: StudySpec) -> None:
     """A store holds the runs of one study, variant and seed: an :class:`~multibody.errors.InputError` for a run of
     another into it, which would replace that run's manifest and report and, with another seed, pool the two seeds'
     units into one best (a replicate goes into its own ``--out``, :mod:`studies.study.replicate`). A changed file of
-    the same study resumes and extends its run. A manifest that cannot be read is left to :func:`write_manifest`."""
-    if not (out / MANIFEST).is_file():
-        return
-    try:
-        data = read_json(out / MANIFEST)
-    except StoreError:
-        return
-    if not isinstance(data, dict):
+    the same study resumes and extends its run. A manifest that cannot be read is left to :func:`write_manifest`;
+    without one (a first run that did not finish) a stored search unit of this study gives its seed."""
+    data = _store_identity(out, spec)
+    if data is None:
         return
     mine = {"study": spec.name, "variant": spec.variant, "seed": spec.seed}
     differ = [
@@ -62,6 +58,24 @@ def refuse_another_run(out: Path, spec: StudySpec) -> None:
             f"study run --out {out}: holds the run of another study, variant or seed: {'; '.join(differ)}; give "
             "another --out (a replicate with another --seed goes into its own folder)"
         )
+
+
+def _store_identity(out: Path, spec: StudySpec) -> dict | None:
+    """What ``out`` holds: its manifest's study, variant and seed, else the seed of one stored search unit of
+    ``spec``'s study (None when neither can be read)."""
+    if (out / MANIFEST).is_file():
+        try:
+            data = read_json(out / MANIFEST)
+        except StoreError:
+            return None
+        return data if isinstance(data, dict) else None
+    for path in (out / "units" / spec.name).glob("*/*/s[0-9]*/unit.json"):  # a cold search unit: start ≥ 0
+        try:
+            seed = read_json(path)["inputs"]["settings"]["seed"]
+        except (StoreError, KeyError, TypeError):
+            continue
+        return {"seed": seed}
+    return None
 
 
 def _previous_run(out: Path) -> dict:
