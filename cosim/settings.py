@@ -152,9 +152,11 @@ class CoSimSettings:
         if not isinstance(self.gains, Gains):
             raise ValueError(f"CoSimSettings.gains must be a Gains, got {type(self.gains).__name__}")
         if self.feedback and 2.0 * self.gains.zeta * self.gains.omega_n * self.h > MAX_DAMPING_STEP:
+            h_max = MAX_DAMPING_STEP / (2.0 * self.gains.zeta * self.gains.omega_n)
             raise ValueError(
                 f"CoSimSettings.gains: 2 ζ ω_n h = {2 * self.gains.zeta * self.gains.omega_n * self.h:.3f} exceeds "
-                f"{MAX_DAMPING_STEP} (the sample-and-hold loop is not stable); lower gains.omega_n or h"
+                f"{MAX_DAMPING_STEP} (the sample-and-hold loop is not stable): at ω_n = {self.gains.omega_n:g} rad/s "
+                f"h must be ≤ {h_max:.4g} s (or gains.omega_n lower)"
             )
         if self.coupling not in COUPLINGS:
             raise ValueError(f"CoSimSettings.coupling must be 'lookahead' or 'delayed', got {self.coupling!r}")
