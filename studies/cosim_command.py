@@ -68,8 +68,8 @@ def add_parser(sub: argparse._SubParsersAction, positive_float) -> None:
     cos.add_argument(
         "--sizing",
         choices=("gait", "table"),
-        default="gait",
-        help="IEHAs sized from the walked gait (default) or from Table 3.2 (fmus/presets.toml)",
+        default=None,
+        help="IEHAs sized from the walked gait (the default with an IEHA) or from Table 3.2 (fmus/presets.toml)",
     )
     cos.add_argument("--steps", type=int, default=4, help="walking steps")
     cos.add_argument("--h", type=positive_float("--h"), default=1e-3, help="communication step (s)")
@@ -192,6 +192,15 @@ def _actuator_spec(args: argparse.Namespace):
     return spec
 
 
+def _sizing(args: argparse.Namespace, spec) -> str:
+    """``--sizing``: ``gait`` by default where a joint is an IEHA (only IEHAs are sized), else ``table``; ``gait``
+    asked of a walk without an IEHA is a ValueError, not a summary that claims a sizing nothing had."""
+    ieha = any(spec.name_for(kind) == "ieha" for kind in ("ankle", "knee", "hip"))
+    if args.sizing == "gait" and not ieha:
+        raise ValueError("--sizing gait: only IEHA joints are sized from the gait, and this walk drives none with one")
+    return args.sizing or ("gait" if ieha else "table")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``hydroid cosim`` (module docstring)."""
     from cosim import CoSimSettings, run_cosim
@@ -206,6 +215,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--h must be in [1e-5, 1e-2] s, got {args.h}")
     check_output(args.out, COSIM)
     spec = _actuator_spec(args)
+    sizing = _sizing(args, spec)
     if args.animate is not None:
         from cosim.animation import check_target
 
@@ -213,7 +223,7 @@ def run(args: argparse.Namespace) -> int:
     reference = _reference(args)
     shown = not args.quiet and sys.stderr.isatty()
     bar = _Bar(args.steps * reference.step_time, args.steps, shown)
-    settings = CoSimSettings(h=args.h, n_steps=args.steps, actuator=spec, progress=bar, sizing=args.sizing)
+    settings = CoSimSettings(h=args.h, n_steps=args.steps, actuator=spec, progress=bar, sizing=sizing)
     result = run_cosim(reference, settings)
     if shown:
         print(file=sys.stderr)

@@ -122,3 +122,14 @@ def test_storage_asked_of_a_gait_without_a_locked_knee_is_a_named_error(gait2_re
     with pytest.raises(ValueError, match="case A has no locked stance knee"):
         reference_gait(gait2_optimum(), storage=True)
     assert not reference_gait(gait2_optimum()).storage
+
+
+def test_gait_sizing_asked_of_a_walk_without_an_ieha_is_a_named_error(tmp_path: Path) -> None:
+    """Only IEHA joints are sized from the gait: ``--sizing gait`` with the electric drive everywhere is refused before
+    any work (its summary would claim a sizing nothing had)."""
+    from studies.cli import main
+
+    out = tmp_path / "walk"
+    args = ["cosim", "--gait", "2", "--speed", "0.5", "--actuator", "electric", "--sizing", "gait", "--out", str(out)]
+    assert main([*args, "--quiet"]) == 2
+    assert not out.exists()

@@ -89,6 +89,7 @@ def test_a_study_takes_fmu_paths_per_joint_parameters_and_modes(tmp_path: Path) 
     [
         ('[cosim]\nactuator = "electric"\n[cosim.joints.knee]\nparameters = { P_nope = 1.0 }\n', "no parameter P_nope"),
         ('[cosim]\nactuator = "ieha"\nparameters = { knee = { P_limit = -3.0 } }\n', "P_limit = -3.0 (declared range"),
+        ('[cosim]\nactuator = "electric"\nsizing = "gait"\n', "'gait' sizes IEHA joints only"),
         ('[cosim]\nactuator = "ideal"\nparameters = { knee = { i_max = 1.0 } }\n', "the ideal actuator has no param"),
         ('[cosim]\nactuator = "Missing.fmu"\n', "no FMU at"),
         ('[cosim]\nactuator = "RealMode.fmu"\n', "mode: type Real, must be Integer"),

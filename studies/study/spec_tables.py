@@ -247,6 +247,8 @@ def _sizing(loc: Locator, t: tuple[str, ...], table: dict, ieha: bool) -> str:
     sizing = get(loc, t, table, "sizing", str, default="gait" if ieha else "table")
     if sizing not in SIZINGS:
         raise loc.error(t, "sizing", f"must be one of {', '.join(SIZINGS)}, got {sizing!r}")
+    if sizing == "gait" and not ieha:
+        raise loc.error(t, "sizing", "'gait' sizes IEHA joints only, and this [cosim] drives none with one")
     return sizing
 
 
