@@ -34,14 +34,13 @@ def add_parser(sub: argparse._SubParsersAction, positive_float) -> None:
     src = cos.add_mutually_exclusive_group(required=True)
     src.add_argument("--result", type=Path, help="a saved optimisation (result.json + trajectory.csv)")
     src.add_argument("--gait", type=int, choices=tuple(GAITS), help="optimise this gait first (with --case, --speed)")
-    cos.add_argument("--case", default="A", choices=CASES)
-    cos.add_argument("--joint", choices=JOINTS, help="spring joint (cases B1, B2)")
-    cos.add_argument("--speed", type=positive_float("--speed"), help="walking speed (m/s), with --gait")
-    cos.add_argument("--objective", default="torque", choices=objective_names())
+    cos.add_argument("--case", choices=CASES, help="with --gait: the case (default A)")
+    cos.add_argument("--joint", choices=JOINTS, help="with --gait: the spring joint (cases B1, B2)")
+    cos.add_argument("--speed", type=positive_float("--speed"), help="with --gait: walking speed (m/s)")
+    cos.add_argument("--objective", choices=objective_names(), help="with --gait: the criterion (default torque)")
     cos.add_argument(
         "--starts",
         type=int,
-        default=DEFAULT_STARTS,
         help=f"with --gait: the search's starts (default {DEFAULT_STARTS}, then basin hopping; 1: one local solve)",
     )
     cos.add_argument(
@@ -88,23 +87,32 @@ def _reference(args: argparse.Namespace):
     from .gait.result import GaitResult
 
     if args.result is not None:
+        given = [
+            f"--{name}" for name in ("case", "joint", "speed", "objective", "starts") if getattr(args, name) is not None
+        ]
+        if given:
+            raise ValueError(
+                f"{', '.join(given)}: only with --gait; the optimum of --result has its own case, speed and criterion"
+            )
         result = GaitResult.load(args.result)
     else:
         if args.speed is None:
             raise ValueError("--gait needs --speed")
         from .gait.cases import CaseOptions
 
-        if args.storage and not CaseOptions(args.case, joint=args.joint).knee_locked:
-            raise ValueError(f"--storage: case {args.case} has no locked stance knee to store in (C1, C2, D lock it)")
+        case, objective = args.case or "A", args.objective or "torque"
+        starts = DEFAULT_STARTS if args.starts is None else args.starts
+        if args.storage and not CaseOptions(case, joint=args.joint).knee_locked:
+            raise ValueError(f"--storage: case {case} has no locked stance knee to store in (C1, C2, D lock it)")
         from .gait.optimize import OptimizerSettings, optimize_gait
 
-        print(f"optimising gait {args.gait}, case {args.case}, v = {args.speed} m/s ...", file=sys.stderr, flush=True)
+        print(f"optimising gait {args.gait}, case {case}, v = {args.speed} m/s ...", file=sys.stderr, flush=True)
         result = optimize_gait(
             args.gait,
             args.speed,
-            CaseOptions(args.case, joint=args.joint),
-            args.objective,
-            OptimizerSettings(starts=args.starts, hops=0 if args.starts == 1 else DEFAULT_HOPS),
+            CaseOptions(case, joint=args.joint),
+            objective,
+            OptimizerSettings(starts=starts, hops=0 if starts == 1 else DEFAULT_HOPS),
         )
         result.save(Path(args.out) / "gait")
     return reference_gait(result, args.storage)

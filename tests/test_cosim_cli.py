@@ -133,3 +133,19 @@ def test_gait_sizing_asked_of_a_walk_without_an_ieha_is_a_named_error(tmp_path: 
     args = ["cosim", "--gait", "2", "--speed", "0.5", "--actuator", "electric", "--sizing", "gait", "--out", str(out)]
     assert main([*args, "--quiet"]) == 2
     assert not out.exists()
+
+
+def test_the_options_of_an_optimisation_given_with_a_saved_result_are_a_named_error(
+    gait2_result, tmp_path: Path, capsys
+) -> None:
+    """``--result`` walks the saved optimum at its own case, speed and criterion: ``--speed 0.8`` with it is refused
+    (before, the walk ran at the optimum's 0.5 m/s), naming every such option given."""
+    from studies.cli import main
+
+    saved = tmp_path / "gait"
+    gait2_result.save(saved)
+    out = tmp_path / "walk"
+    args = ["cosim", "--result", str(saved), "--speed", "0.8", "--objective", "energy", "--out", str(out), "--quiet"]
+    assert main(args) == 2
+    assert not out.exists()
+    assert "--speed, --objective: only with --gait" in capsys.readouterr().err
