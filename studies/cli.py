@@ -161,13 +161,11 @@ def _add_search_arguments(opt: argparse.ArgumentParser) -> None:
     search.add_argument(
         "--starts",
         type=_int_at_least("--starts", 1),
-        default=DEFAULT_STARTS,
         help=f"starts: the default guess, then a space-filling design (default {DEFAULT_STARTS})",
     )
     search.add_argument(
         "--hops",
         type=_int_at_least("--hops", 0),
-        default=DEFAULT_HOPS,
         help=f"basin hopping stops after this many hops in a row without improvement (default {DEFAULT_HOPS}; 0: none)",
     )
     search.add_argument(
@@ -262,7 +260,10 @@ def _optimize(args: argparse.Namespace) -> int:
         knee_angle=knee,
         mode=None if sweep is not None else args.mode,
     )
-    starts, hops = (1, 0) if args.quick else (args.starts, args.hops)
+    if args.quick and (args.starts is not None or args.hops is not None):
+        raise ValueError("--quick is one local solve (--starts 1 --hops 0); give it without --starts or --hops")
+    starts = 1 if args.quick else DEFAULT_STARTS if args.starts is None else args.starts
+    hops = 0 if args.quick else DEFAULT_HOPS if args.hops is None else args.hops
     settings = OptimizerSettings(
         n_grid=args.grid,
         starts=starts,

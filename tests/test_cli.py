@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 
@@ -157,3 +158,11 @@ def test_an_interrupt_dropped_by_a_gc_callback_stops_the_walk_at_its_next_progre
     with pytest.raises(KeyboardInterrupt):
         bar(0.2, 0)
     assert main(["summary"]) == 0 and interrupts.RECEIVED == []
+
+
+def test_quick_with_a_search_budget_is_a_named_error(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """``--quick`` is one local solve: given with ``--starts`` or ``--hops`` it would silently drop them."""
+    for budget in (["--starts", "5"], ["--hops", "3"]):
+        out = tmp_path / "opt"
+        assert main(["optimize", "--gait", "2", "--speed", "0.5", "--quick", *budget, "--out", str(out)]) == 2
+        assert "--quick is one local solve" in capsys.readouterr().err and not out.exists()
