@@ -252,3 +252,15 @@ def test_a_start_where_the_model_is_singular_is_an_infeasible_outcome_not_an_err
     assert gopt._evaluate(problem, x, solver.checker.fine_basis)[2] == {}
     outcome = solver.solve(x, "a straight swing knee")
     assert not outcome.feasible
+
+
+def test_a_hop_onto_a_singular_point_of_a_peak_power_problem_is_no_error() -> None:
+    """A hop sets the C_hex epigraph variables from the hopped motion's peaks (``with_motion_peaks``); at the same
+    singular hop (β = 0, gait 1) that motion does not exist, and the point goes on as it is (the local solve then
+    finds it non-finite) instead of raising numpy's LinAlgError out of the search."""
+    problem = make_problem(1, 0.4, CaseOptions("C1"), "hydraulic", Biped())
+    x = np.array(problem.default_guess(), dtype=float)
+    hop = [-0.34841831, 0.16734787, 0.06976757, 0.0, -0.50167963, -0.17021103, 0.2366925, 0.05200506, -0.25105665]
+    x[:11] = [*hop, 0.29390807, -0.0765722]  # the motion of the hop that raised (its end_beta, 4th, at 0)
+    assert problem.layout.names[3] == "end_beta" and x[3] == 0.0
+    assert np.array_equal(problem.with_motion_peaks(x), x)

@@ -246,7 +246,10 @@ class DoubleSupportDesign:
         """``x`` with its peak-power variables just above its motion's own: 1.1 × the sampled peak + 1 W
         per role (the knee of C_s with the knee locked: the larger of its two roles' peaks)."""
         x = np.array(x, dtype=float)
-        st = self.step(x, self.grids(n_grid), np)
+        try:
+            st = self.step(x, self.grids(n_grid), np)
+        except np.linalg.LinAlgError:  # a singular closing Jacobian: no motion to take peaks of; x as it is
+            return x
         peaks = np.abs(np.concatenate([st["ds"]["power"], st["ss"]["power"]])).max(axis=0)
         index = self.layout.index("peak_power")
         if index.stop - index.start == 5:

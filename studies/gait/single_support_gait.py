@@ -352,7 +352,10 @@ class SingleSupportGait:
             return x
         index = self.layout.index("peak_power")
         basis = SplineBasis.with_via_point(uniform_grid(n_grid))
-        peaks = np.abs(self.step(x, basis, np)["power"]).max(axis=0)
+        try:
+            peaks = np.abs(self.step(x, basis, np)["power"]).max(axis=0)
+        except np.linalg.LinAlgError:  # a singular closing Jacobian (4.9): no motion to take peaks of; x as it is
+            return x
         if index.stop - index.start == 5:
             peaks = np.array([peaks[0], peaks[2], peaks[3], peaks[5], peaks[4]])
         x[index] = 1.1 * peaks + 1.0
