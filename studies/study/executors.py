@@ -147,19 +147,27 @@ class LocalExecutor:
         """Stop the workers. Every worker is told to stop first, then waited for: their interpreters (JAX loaded)
         exit side by side, not one after the other. ``abort`` (the run was interrupted or failed): the workers are
         terminated, not left to finish units nobody will store."""
-        processes = [p for pool in self.pools for p in list((getattr(pool, "_processes", None) or {}).values())]
+        processes = self._processes()
         if abort:
             for process in processes:
                 process.terminate()
         for pool in self.pools:
             pool.shutdown(wait=False, cancel_futures=True)
         # the pools' manager threads are gone after shutdown(wait=False), so a second shutdown(wait=True) would
-        # return at once: wait for the worker processes themselves
+        # return at once: wait for the worker processes themselves (and any a pool listed only by then)
+        processes += [p for p in self._processes() if p not in processes]
         for process in processes:
             process.join(WORKER_EXIT_TIMEOUT)
             if process.is_alive():
                 process.terminate()
                 process.join(WORKER_EXIT_TIMEOUT)
+            if process.is_alive():  # one that outlived SIGTERM too: killed, so that close() never leaves a worker
+                process.kill()
+                process.join()
+
+    def _processes(self) -> list:
+        """The pools' worker processes."""
+        return [p for pool in self.pools for p in list((getattr(pool, "_processes", None) or {}).values())]
 
 
 class DaskExecutor:
