@@ -184,6 +184,10 @@ def resolve_actuator(name: str, base: Path | None = None) -> Path | None:
     return path
 
 
+#: The joint kinds an actuator is chosen for; each has a stance and a swing role.
+JOINT_KINDS: tuple[str, ...] = ("ankle", "knee", "hip")
+
+
 @dataclass(frozen=True)
 class ActuatorSpec:
     """Which actuator drives the joints.
@@ -214,6 +218,11 @@ class ActuatorSpec:
     def name_for(self, kind: str) -> str:
         """The actuator (a name or an FMU path) at the joints of ``kind`` (``"ankle"``, ``"knee"``, ``"hip"``)."""
         return (self.joints or {}).get(kind, self.name)
+
+    def kinds_driven_by(self, name: str) -> list[str]:
+        """The joint kinds of :data:`JOINT_KINDS` whose actuator is ``name`` (e.g. the IEHA's, which gait sizing
+        sizes)."""
+        return [kind for kind in JOINT_KINDS if self.name_for(kind) == name]
 
     def resolve(self, name: str | None = None) -> Path | None:
         """The FMU path of ``name`` (default: :attr:`name`), None for the ideal actuator (:func:`resolve_actuator`)."""

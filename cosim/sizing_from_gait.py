@@ -185,7 +185,7 @@ def sized_spec(spec: ActuatorSpec, reference: ReferenceGait, criterion: str | No
     before t = 0. The swing knee's motor, sized at the P of (6.20), cannot hold that demand alone, and the
     accumulator covers it. The settling walk brings them to the cycle's state (:func:`cosim.energy.periodic_cycle`).
     """
-    kinds = [k for k in ROLE_PAIRS if spec.name_for(k) == "ieha"]
+    kinds = spec.kinds_driven_by("ieha")
     if not kinds:
         return spec
     criterion = default_criterion(reference) if criterion is None else criterion

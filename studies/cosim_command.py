@@ -103,7 +103,7 @@ def _reference(args: argparse.Namespace):
         case, objective = args.case or "A", args.objective or "torque"
         starts = DEFAULT_STARTS if args.starts is None else args.starts
         if args.storage and not CaseOptions(case, joint=args.joint).knee_locked:
-            raise ValueError(f"--storage: case {case} has no locked stance knee to store in (C1, C2, D lock it)")
+            raise _no_knee_to_store_in(case)
         from .gait.optimize import OptimizerSettings, optimize_gait
 
         print(f"optimising gait {args.gait}, case {case}, v = {args.speed} m/s ...", file=sys.stderr, flush=True)
@@ -133,9 +133,7 @@ def reference_gait(result, storage: bool | None = None):
         raise ValueError(f"the result is not a gait ({result.status}: {result.message}); nothing to walk")
     locked = result.knee_lock_angle is not None
     if storage and not locked:
-        raise ValueError(
-            f"--storage: case {result.case} has no locked stance knee to store in (the knee-locked cases C1, C2, D do)"
-        )
+        raise _no_knee_to_store_in(result.case)
     storage = (result.objective == "storage") if storage is None else bool(storage)
     return ReferenceGait.from_trajectory(
         result.trajectory,
@@ -145,6 +143,11 @@ def reference_gait(result, storage: bool | None = None):
         springs=tuple(result.springs),
         label=f"gait {result.gait}, case {result.case}, v = {result.speed:g} m/s",
     )
+
+
+def _no_knee_to_store_in(case: str) -> ValueError:
+    """The error of ``--storage`` asked of a case whose stance knee is never locked."""
+    return ValueError(f"--storage: case {case} has no locked stance knee to store in (C1, C2, D lock it)")
 
 
 class _Bar:
@@ -203,7 +206,7 @@ def _actuator_spec(args: argparse.Namespace):
 def _sizing(args: argparse.Namespace, spec) -> str:
     """``--sizing``: ``gait`` by default where a joint is an IEHA (only IEHAs are sized), else ``table``; ``gait``
     asked of a walk without an IEHA is a ValueError, not a summary that claims a sizing nothing had."""
-    ieha = any(spec.name_for(kind) == "ieha" for kind in ("ankle", "knee", "hip"))
+    ieha = bool(spec.kinds_driven_by("ieha"))
     if args.sizing == "gait" and not ieha:
         raise ValueError("--sizing gait: only IEHA joints are sized from the gait, and this walk drives none with one")
     return args.sizing or ("gait" if ieha else "table")
