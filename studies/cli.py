@@ -495,6 +495,15 @@ def _watching_interrupts() -> Iterator[list[int]]:
         interrupts.record(signum)
         signal.default_int_handler(signum, frame)
 
+    previous_unraisable = sys.unraisablehook
+
+    def unraisable(info: sys.UnraisableHookArgs) -> None:
+        """An interrupt raised inside a garbage-collection callback is dropped by Python with a traceback on stderr;
+        it is recorded and raised again at the next progress point, so the traceback is left out."""
+        if info.exc_type is not None and issubclass(info.exc_type, KeyboardInterrupt) and seen:
+            return
+        previous_unraisable(info)
+
     try:
         previous = signal.getsignal(signal.SIGINT)
         if previous is signal.SIG_IGN:
@@ -504,10 +513,12 @@ def _watching_interrupts() -> Iterator[list[int]]:
     except ValueError:  # not the main thread
         yield seen
         return
+    sys.unraisablehook = unraisable
     try:
         yield seen
     finally:
         signal.signal(signal.SIGINT, previous)
+        sys.unraisablehook = previous_unraisable
 
 
 def _exit_status(exc: ValueError) -> int:

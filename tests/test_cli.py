@@ -160,6 +160,36 @@ def test_an_interrupt_dropped_by_a_gc_callback_stops_the_walk_at_its_next_progre
     assert main(["summary"]) == 0 and interrupts.RECEIVED == []
 
 
+def test_an_interrupt_dropped_inside_a_finaliser_prints_no_traceback(monkeypatch: pytest.MonkeyPatch) -> None:
+    """While a command runs, the interrupt Python drops inside a finaliser (JAX's gc callback) is not handed to the
+    unraisable hook (which prints a traceback): it is recorded, and the next progress point raises it. Any other
+    dropped exception still is."""
+    import gc
+    import sys
+
+    from studies import cli as cli_module
+    from studies import interrupts
+
+    class Finalised:
+        def __init__(self, exc: type[BaseException]) -> None:
+            self.exc = exc
+
+        def __del__(self) -> None:
+            raise self.exc
+
+    printed: list[type[BaseException] | None] = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda info: printed.append(info.exc_type))
+    with cli_module._watching_interrupts() as seen:
+        interrupts.record(2)
+        Finalised(KeyboardInterrupt)
+        gc.collect()
+        assert seen == [2] and printed == []
+        Finalised(RuntimeError)
+        gc.collect()
+        assert printed == [RuntimeError]
+    interrupts.reset()
+
+
 def test_quick_with_a_search_budget_is_a_named_error(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     """``--quick`` is one local solve: given with ``--starts`` or ``--hops`` it would silently drop them."""
     for budget in (["--starts", "5"], ["--hops", "3"]):
