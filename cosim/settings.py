@@ -162,6 +162,11 @@ class CoSimSettings:
             raise ValueError(f"CoSimSettings.coupling must be 'lookahead' or 'delayed', got {self.coupling!r}")
         if self.sizing not in SIZINGS:
             raise ValueError(f"CoSimSettings.sizing must be 'gait' or 'table', got {self.sizing!r}")
+        if self.sizing == "gait" and not self.actuator.kinds_driven_by("ieha"):
+            raise ValueError(
+                "CoSimSettings.sizing = 'gait' sizes IEHA joints only, and this actuator drives none with one "
+                f"({self.actuator.name!r}); use sizing = 'table' or an IEHA joint"
+            )
 
     def _check_times_and_margins(self) -> None:
         if not (math.isfinite(self.warmup) and self.warmup >= 0):

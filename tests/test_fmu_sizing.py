@@ -132,6 +132,17 @@ def test_sizing_for_storage_needs_a_storing_knee_and_ranges_are_checked() -> Non
         check_ranges("ankle", {"no_such": 1.0})
 
 
+def test_gait_sizing_of_a_walk_without_an_ieha_is_a_named_error() -> None:
+    """``CoSimSettings(sizing="gait")`` sizes IEHA joints only: asked of a walk that drives none with one, it is refused
+    (as ``--sizing gait`` and ``[cosim] sizing = "gait"`` are), not a walk whose record claims a sizing it never had."""
+    from cosim import ActuatorSpec, CoSimSettings
+
+    for spec in (ActuatorSpec("electric"), ActuatorSpec("ideal")):
+        with pytest.raises(ValueError, match="sizes IEHA joints only"):
+            CoSimSettings(actuator=spec, sizing="gait")
+    assert CoSimSettings(actuator=ActuatorSpec("ideal", joints={"knee": "ieha"}), sizing="gait").sizing == "gait"
+
+
 def test_a_study_chooses_the_sizing_and_it_reaches_the_walk(tmp_path) -> None:
     """``[cosim] sizing``: "gait" by default for a study that walks an IEHA, "table" for one that does not; "table"
     keeps the walk's payload and key as before the sizing existed, "gait" is in the payload (so another key), the label
