@@ -128,6 +128,12 @@ _ENTRIES: tuple[tuple[str, str, str, str], ...] = (
     ("cosim_shortfall_unmet_J", _TABLE, "J", "motoring work not delivered in the 20 ms before the stop"),
     ("cosim_ideal_status", _TABLE, "–", "the same walk with the ideal actuator at every joint"),
     ("cosim_ideal_reason", _TABLE, "–", "why that walk stopped"),
+    ("cosim_every_joint_status", _TABLE, "–", "the same walk with the study's actuator at every joint"),
+    ("cosim_every_joint_reason", _TABLE, "–", "why that walk stopped"),
+    ("cosim_every_joint_steps", _TABLE, "–", "its complete steps"),
+    ("cosim_every_joint_energy_per_metre", _TABLE, "J/m", "its E_el per metre (completed walks)"),
+    ("cosim_every_joint_periodic_energy_per_metre", _TABLE, "J/m", "its periodic gait's E_el per metre"),
+    ("cosim_every_joint_shortfall", _TABLE, "–", "its largest actuator torque error before a stop"),
     # ---------------------------------------------------------------- units.csv
     ("start", _UNITS, "–", "the unit's start index (negative: warm, case or re-seed starts; a walk's own)"),
     ("digest", _UNITS, "–", "hash of the unit's inputs (its key)"),

@@ -45,7 +45,8 @@ def test_every_study_table_column_has_an_entry() -> None:
         worker="w",
         reason="",
     )
-    written = {"table.csv": table_columns(cosim=True), "units.csv": list(units_table([record]).columns)}  # type: ignore[list-item]
+    units = list(units_table([record]).columns)  # type: ignore[list-item]
+    written = {"table.csv": table_columns(cosim=True, every_joint=True), "units.csv": units}
     absent = missing(written)
     assert not absent, what_to_add(absent)
 

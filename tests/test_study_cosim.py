@@ -115,3 +115,58 @@ def test_cosim_parameters_reach_the_walk_and_its_key(tmp_path: Path) -> None:
     assert payload["parameters"] == {"knee": {"tau_direction": 0.1}}
     other = load_study(_write(tmp_path, text.replace("0.1", "0.2")))
     assert cosim_payload(other, walk, best)[1].digest != key.digest
+
+
+def test_also_every_joint_walks_each_optimum_again_with_the_actuator_everywhere(
+    tiny: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """``[cosim] also_every_joint``: each best optimum is walked a second time with the study's actuator at all six
+    joints (the ``joints`` choices dropped); that walk is the one run_cosim gives with the actuator everywhere, and its
+    status, energy and stops reach the table, the report and the Findings. Asked without a joint on another actuator,
+    or of the ideal actuator, it is a named error."""
+    from cosim import ActuatorSpec, CoSimSettings, run_cosim
+    from cosim.output import summarise
+    from studies.cosim_command import reference_gait
+    from studies.gait.result import GaitResult
+    from studies.study.columns import EVERY_JOINT_COLUMNS
+    from studies.study.every_joint import EVERY_JOINT_WALK
+
+    study, reference_out = tiny
+    cosim = '\n[cosim]\nactuator = "electric"\njoints = { knee = "ideal" }\nsteps = 1\n'
+    text = study.read_text() + cosim + "also_every_joint = true\n"
+    spec = load_study(_write(tmp_path, text))
+    assert spec.cosim.also_every_joint and spec.cosim.every_joint_spec().name_for("knee") == "electric"
+    out = tmp_path / "out"
+    shutil.copytree(reference_out / "units", out / "units")
+    summary = run_study(spec, out, workers=2, progress=False)
+    walks = [r for r in summary.records if r.key.start == COSIM_START]
+    assert len(walks) == N_UNITS
+    table, _ = study_table(spec, summary.records)
+    assert list(table.columns[-len(EVERY_JOINT_COLUMNS) :]) == list(EVERY_JOINT_COLUMNS)
+    assert (table["cosim_every_joint_status"] != "").all(), table["cosim_every_joint_reason"]
+    walk = walks[0]
+    second = walk.cosim_summary()[EVERY_JOINT_WALK]
+    optimum = next(r for r in summary.records if r.key.digest == walk.inputs["optimum"]["digest"])
+    direct = run_cosim(
+        reference_gait(GaitResult.load(optimum.path)), CoSimSettings(n_steps=1, actuator=ActuatorSpec("electric"))
+    )
+    assert second["status"] == direct.status and second["steps_completed"] == direct.steps_completed
+    per_metre = summarise(direct)[0].get("energy_per_metre_J_per_m")
+    if direct.completed:
+        assert second["energy_per_metre_J_per_m"] == pytest.approx(per_metre, rel=1e-12)
+    report = write_report(spec, summary.records, out).read_text()
+    done = int((table["cosim_every_joint_status"] == "completed").sum())
+    assert "### With electric at every joint" in report and f"{done} of {N_UNITS} complete 1 steps" in report
+    findings = report.split("## Findings")[1].split("\n## ")[0]
+    assert f"- With electric at every joint, {done} of {N_UNITS} optima complete 1 steps" in findings
+    for bad, said in (
+        (study.read_text() + '\n[cosim]\nactuator = "electric"\nalso_every_joint = true\n', "already drives every"),
+        (
+            study.read_text()
+            + '\n[cosim]\nactuator = "ideal"\njoints = { knee = "electric" }\nalso_every_joint = true\n',
+            "ideal actuator at every joint",
+        ),
+        (study.read_text() + cosim + 'also_every_joint = "yes"\n', "also_every_joint"),
+    ):
+        with pytest.raises(ValueError, match=said):
+            load_study(_write(tmp_path, bad))

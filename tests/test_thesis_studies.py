@@ -18,6 +18,7 @@ import pytest
 
 from studies.cli import main
 from studies.gait.optimize import OptimizerSettings
+from studies.study.columns import EVERY_JOINT_COLUMNS
 from studies.study.nesting import beaten_by_nested
 from studies.study.publish import PROVENANCE, RESULTS_CSV
 from studies.study.replicate import REPLICATE_COLUMNS
@@ -48,7 +49,9 @@ SEARCH_COLUMNS = ("cheaper_elsewhere", "best_from", "reseeded_from", "local_solv
 
 
 def _expected_columns(spec: StudySpec) -> list[str]:
-    return list(TABLE_COLUMNS) + (list(COSIM_COLUMNS) if spec.cosim is not None else [])
+    if spec.cosim is None:
+        return list(TABLE_COLUMNS)
+    return [*TABLE_COLUMNS, *COSIM_COLUMNS, *(EVERY_JOINT_COLUMNS if spec.cosim.also_every_joint else ())]
 
 
 #: Table columns added since some committed reports were published (the walks' periodic E/m).

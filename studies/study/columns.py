@@ -130,9 +130,25 @@ COSIM_COLUMNS: tuple[str, ...] = (
 )
 
 
-def table_columns(cosim: bool = False) -> list[str]:
-    """The table's columns, in order, with every criterion registered now; with ``cosim`` the walk's too."""
-    return [*_BEFORE_CRITERIA, *criterion_names(), *_AFTER_CRITERIA, *(COSIM_COLUMNS if cosim else ())]
+#: The table's columns of the second walk (after the walk's own, with ``[cosim] also_every_joint``,
+#: :mod:`studies.study.every_joint`): its status, why it stopped, its complete steps, E/m over the walk and over the
+#: periodic cycle (completed walks only, NaN otherwise) and, where it stopped, its largest actuator torque error before
+#: the stop (:mod:`cosim.diagnosis`).
+EVERY_JOINT_COLUMNS: tuple[str, ...] = (
+    "cosim_every_joint_status",
+    "cosim_every_joint_reason",
+    "cosim_every_joint_steps",
+    "cosim_every_joint_energy_per_metre",
+    "cosim_every_joint_periodic_energy_per_metre",
+    "cosim_every_joint_shortfall",
+)
+
+
+def table_columns(cosim: bool = False, every_joint: bool = False) -> list[str]:
+    """The table's columns, in order, with every criterion registered now; with ``cosim`` the walk's too, and with
+    ``every_joint`` the second walk's."""
+    walks = (*COSIM_COLUMNS, *(EVERY_JOINT_COLUMNS if every_joint else ())) if cosim else ()
+    return [*_BEFORE_CRITERIA, *criterion_names(), *_AFTER_CRITERIA, *walks]
 
 
 #: The table's columns without ``[cosim]``, with the criteria registered when this module was imported (a table

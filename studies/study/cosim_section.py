@@ -12,8 +12,9 @@ from cosim.actuators import JOINT_KIND
 from cosim.diagnosis import STOP_WINDOW, TorqueShortfall
 from cosim.energy import PERIODIC_METHOD, PERIODIC_TOLERANCE
 
+from .every_joint import every_joint_lines
 from .markdown import fmt, fmt_count
-from .spec_types import StudySpec
+from .spec_types import StudySpec, shown_actuator
 from .store import UnitRecord
 
 #: A walk whose energy per metre differs from its criterion by more than this (%) is explained in the report.
@@ -82,6 +83,8 @@ def cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord])
             f"{fmt(slid['cosim_E_el_J'].min())} J and more of electrical energy in those walks.",
         ]
     lines += _stopped_lines(spec, table)
+    if spec.cosim.also_every_joint:
+        lines += every_joint_lines(shown_actuator(spec.cosim.actuator), spec.cosim.steps, table)
     lines += _coupling_lines(walks)
     lines += _periodic_lines(walks)
     lines += _storage_lines(walks)

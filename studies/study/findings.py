@@ -18,7 +18,8 @@ from cosim import WalkStatus
 from studies.gait.cases import DEFAULT_K_MAX, KNEE_ANGLE_BOUNDS
 from studies.gait.result import GaitStatus
 
-from .spec_types import CaseSpec, StudySpec
+from .every_joint import every_joint_finding
+from .spec_types import CaseSpec, StudySpec, shown_actuator
 
 #: Savings within ±this (%) are no difference: the reproducibility tolerance of a study's optima (two seeds agree to
 #: it, studies/README.md).
@@ -39,6 +40,8 @@ def findings_section(spec: StudySpec, table: pd.DataFrame) -> list[str]:
             lines += _saving_lines(label, spec.reference, rows)
         lines += _parameter_lines(label, case, rows)
     lines += _cosim_lines(spec, ok)
+    if spec.cosim is not None and spec.cosim.also_every_joint:
+        lines += every_joint_finding(shown_actuator(spec.cosim.actuator), spec.cosim.steps, ok)
     if not lines:
         lines = ["- No optimal point yet: nothing to state."]
     return ["", "## Findings", "", *lines]

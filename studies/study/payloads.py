@@ -110,6 +110,8 @@ def cosim_payload(spec: StudySpec, unit: Unit, best: UnitRecord) -> tuple[dict, 
         payload["modes"] = {kind: dict(values) for kind, values in spec.cosim.modes}
     if spec.cosim.sizing != "table":  # likewise: the IEHAs sized from the walked gait (cosim.sizing_from_gait)
         payload["sizing"] = spec.cosim.sizing
+    if spec.cosim.also_every_joint:  # likewise: a second walk with the actuator at every joint (every_joint)
+        payload["also_every_joint"] = True
     payload["build"] = build_digest([spec.cosim.actuator, *dict(spec.cosim.joints or ()).values()])
     key = UnitKey(spec.name, unit.case, unit.speed, COSIM_START, settings_hash(payload))
     return payload, key

@@ -45,6 +45,8 @@ objective, the starts and seed, an optional co-simulation and the reference case
     parameters = { knee = { tau_direction = 0.1 } }   # optional: FMU parameters over the presets, per joint kind
     steps = 4                # walking steps
     h = 1e-3                 # communication step (s)
+    sizing = "gait"          # optional: IEHAs sized from each optimum ("gait", the default with an IEHA) or "table"
+    also_every_joint = true  # optional: walk each optimum again with `actuator` at all six joints (needs `joints`)
 
     [cosim.joints.knee]      # optional, per joint kind: its FMU (a name or path), parameters and mode mapping
     fmu = "drives/Knee.fmu"  # optional: another actuator for this joint kind

@@ -49,7 +49,7 @@ STUDY_KEYS = {
     "title",
 }
 SPEED_KEYS = {"values", "start", "stop", "step"}
-COSIM_KEYS = {"actuator", "steps", "h", "joints", "parameters", "sizing"}
+COSIM_KEYS = {"actuator", "steps", "h", "joints", "parameters", "sizing", "also_every_joint"}
 K_SWEEP_KEYS = {"case", "speeds", "joints", "modes", "stiffnesses"}
 REDUCED_KEYS = {"speeds", "steps", "n_grid", "grid_refinements"}
 TOP_KEYS = {"study", "speeds", "optimizer", "cases", "cosim", "k_sweep", "report", "reduced"}
@@ -233,9 +233,23 @@ def cosim(loc: Locator, table: dict | None) -> CosimSpec | None:
         tuple(sorted(params.items())),
         tuple(sorted(modes.items())),
         sizing=_sizing(loc, t, table, "ieha" in {actuator, *choices.values()}),
+        also_every_joint=_also_every_joint(loc, t, table, actuator, choices),
     )
     _check_fmus(loc, spec, joints)
     return spec
+
+
+def _also_every_joint(loc: Locator, t: tuple[str, ...], table: dict, actuator: str, choices: dict[str, str]) -> bool:
+    """``[cosim] also_every_joint``: a second walk of each optimum with ``actuator`` at all six joints; it needs
+    ``joints`` that put another actuator somewhere (else the walk already is that one), and an FMU to walk."""
+    also = get(loc, t, table, "also_every_joint", bool, default=False)
+    if also and not any(choice != actuator for choice in choices.values()):
+        raise loc.error(t, "also_every_joint", f"the walk already drives every joint with {actuator!r} (no joints)")
+    if also and actuator == "ideal":
+        raise loc.error(
+            t, "also_every_joint", "the ideal actuator at every joint is already each stopped walk's diagnosis"
+        )
+    return also
 
 
 def _sizing(loc: Locator, t: tuple[str, ...], table: dict, ieha: bool) -> str:

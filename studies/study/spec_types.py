@@ -90,6 +90,9 @@ class CosimSpec:
         modes: per joint kind, the FMU ``mode`` input of the storage and held working modes over the model's
             defaults (``cosim.ActuatorSpec.joint_modes``).
         sizing: ``"gait"``: the IEHAs sized from each walked optimum (``CoSimSettings.sizing``); ``"table"``: Table 3.2.
+        also_every_joint: walk each optimum a second time with :attr:`actuator` at all six joints (the ``joints``
+            choices dropped), so that a study whose walks keep some joints on another actuator still shows what
+            its actuator does everywhere (:mod:`studies.study.every_joint`).
     """
 
     actuator: str
@@ -99,15 +102,16 @@ class CosimSpec:
     parameters: FmuParameters = ()
     modes: JointModes = ()
     sizing: str = "table"
+    also_every_joint: bool = False
 
     @property
     def label(self) -> str:
         """``ieha`` or e.g. ``ieha, ankle: electric, knee tau_direction = 0.1``; an FMU path by its file name."""
         params = [f"{kind} {name} = {value:g}" for kind, values in self.parameters for name, value in values]
         modes = [f"{kind} {mode} mode {code}" for kind, values in self.modes for mode, code in values]
-        joints = [f"{kind}: {_shown(name)}" for kind, name in self.joints]
+        joints = [f"{kind}: {shown_actuator(name)}" for kind, name in self.joints]
         sized = ["sized from the gait"] if self.sizing == "gait" else []
-        return ", ".join([_shown(self.actuator), *joints, *params, *modes, *sized])
+        return ", ".join([shown_actuator(self.actuator), *joints, *params, *modes, *sized])
 
     def actuator_spec(self):  # -> cosim.ActuatorSpec (imported here: the spec module stays light)
         """The walk's :class:`cosim.ActuatorSpec`: the actuator, its per-joint choices, FMU parameters and modes."""
@@ -120,8 +124,20 @@ class CosimSpec:
             joint_modes={kind: dict(values) for kind, values in self.modes} or None,
         )
 
+    def every_joint_spec(self):  # -> cosim.ActuatorSpec
+        """The second walk's :class:`cosim.ActuatorSpec` (:attr:`also_every_joint`,
+        :func:`studies.study.every_joint.every_joint_actuator`)."""
+        from .every_joint import every_joint_actuator
 
-def _shown(actuator: str) -> str:
+        return every_joint_actuator(
+            self.actuator,
+            dict(self.joints),
+            {kind: dict(values) for kind, values in self.parameters},
+            {kind: dict(values) for kind, values in self.modes},
+        )
+
+
+def shown_actuator(actuator: str) -> str:
     """An actuator as a report shows it: a name as it is, an FMU path by its file name."""
     return Path(actuator).name if actuator.endswith(".fmu") else actuator
 

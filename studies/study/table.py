@@ -17,6 +17,7 @@ from studies.gait.criteria import criterion_names
 from studies.gait.result import GaitResult
 
 from .columns import COUNT_COLUMNS, MISSING, RECHECK_FAILED, saving_column, table_columns
+from .every_joint import every_joint_columns
 from .nesting import beaten_by_nested, cheaper_elsewhere
 from .planning import CASE_START, SEARCH, WARM_START, WARM_START_DOWN
 from .spec_types import CaseSpec, StudySpec
@@ -34,7 +35,8 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
             walks[(r.key.case, r.key.speed)] = r
         else:
             groups.setdefault((r.key.case, r.key.speed), []).append(r)
-    columns = table_columns(cosim=spec.cosim is not None)
+    every_joint = spec.cosim is not None and spec.cosim.also_every_joint
+    columns = table_columns(cosim=spec.cosim is not None, every_joint=every_joint)
     rows, best_results = [], {}
     projected: dict[tuple[str, float], list[tuple[str, float]]] = {}
     for label, case in spec.cases.items():
@@ -46,7 +48,10 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
             if points := _feasible_reseed_points(recs):
                 projected[(label, speed)] = points
             if spec.cosim is not None:
-                row.update(walk_columns(walks.get((label, speed)), case.objective, row))
+                walk = walks.get((label, speed))
+                row.update(walk_columns(walk, case.objective, row))
+                if every_joint:
+                    row.update(every_joint_columns(None if walk is None else walk.cosim_summary()))
             rows.append(row)
     table = pd.DataFrame(rows, columns=columns)
     column = saving_column(spec.saving_criterion)

@@ -38,7 +38,8 @@ class Outcome:
         worker: ``host:pid`` of the worker process ("" when it did not run).
         trajectory_csv: an optimum's trajectory file, rendered by the worker (in parallel, not by the run loop).
         start_point: a re-seed's check of its projected start point (``{"feasible", "objective_value", ...}``).
-        summary_extra: more keys of a walk's ``summary.json`` (the ideal-actuator walk of a stopped one).
+        summary_extra: more keys of a walk's ``summary.json`` (the ideal-actuator walk of a stopped one, the second walk
+            of ``[cosim] also_every_joint``).
         git_commit: the commit of the walking code (stored with a walk, not in its key).
     """
 
@@ -216,14 +217,20 @@ def run_cosim_unit(payload: dict) -> Outcome:
         from cosim.diagnosis import IDEAL_WALK
         from studies._git import git_commit
 
-        ideal = _ideal_walk(walk)
+        from .every_joint import EVERY_JOINT_WALK, every_joint_walk
+
+        extra = {}
+        if (ideal := _ideal_walk(walk)) is not None:
+            extra[IDEAL_WALK] = ideal
+        if payload.get("also_every_joint"):
+            extra[EVERY_JOINT_WALK] = every_joint_walk(payload, reference)
         return Outcome(
             status=walk.status,
             reason=walk.reason,
             result=walk,
             wall_time_s=time.perf_counter() - t0,
             worker=worker,
-            summary_extra=None if ideal is None else {IDEAL_WALK: ideal},
+            summary_extra=extra or None,
             git_commit=git_commit(),
         )
     except Exception as exc:  # a failed unit is recorded, the sweep goes on
