@@ -120,7 +120,7 @@ def torque_shortfall(result: CoSimResult, window: float = STOP_WINDOW) -> Torque
 
 def ideal_counterpart(result: CoSimResult) -> CoSimResult:
     """The walk of ``result``'s reference with its settings but the ideal actuator at every joint (module docstring)."""
-    settings = dataclasses.replace(result.settings, actuator=ActuatorSpec("ideal"), progress=None)
+    settings = dataclasses.replace(result.settings, actuator=ActuatorSpec("ideal"), progress=None, sizing="table")
     return run_cosim(result.reference, settings)
 
 

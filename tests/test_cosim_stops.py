@@ -82,6 +82,19 @@ def test_a_stopped_walk_names_its_largest_actuator_torque_error(
     assert fall.status != "completed" and torque_shortfall(fall) is None and ideal_walk_summary(fall) is None
 
 
+def test_the_ideal_counterpart_of_a_walk_sized_from_its_gait_walks() -> None:
+    """The ideal-actuator diagnosis keeps the walk's settings but its actuator, and so its sizing: an IEHA walk sized
+    from the gait (sizing = "gait") gets an ideal walk with the table sizing, not a refusal of gait sizing without an
+    IEHA (a stopped chapter-7 walk's diagnosis said "error" so)."""
+    from types import SimpleNamespace
+
+    from cosim.diagnosis import ideal_counterpart
+
+    sized = CoSimSettings(n_steps=1, actuator=ActuatorSpec("ieha"), sizing="gait")
+    ideal = ideal_counterpart(SimpleNamespace(settings=sized, reference=gait2_reference()))  # type: ignore[arg-type]
+    assert ideal.status == "completed" and ideal.settings.sizing == "table", ideal.reason
+
+
 @needs_fmus
 def test_torque_shortfall_follows_the_coupling_the_walk_used(gait2: ReferenceGait, monkeypatch) -> None:
     """An FMU that cannot save its state gets the delayed coupling whatever CoSimSettings.coupling says (its torque at a
