@@ -109,6 +109,25 @@ def test_dask_local_cluster_gives_the_same_table(tiny: tuple[Path, Path], tmp_pa
     )
 
 
+def test_the_manifest_keeps_the_study_text_that_ran(tiny: tuple[Path, Path], tmp_path: Path) -> None:
+    """A study file edited while its study runs: the manifest (and so the report and its provenance) keeps the text
+    the run was read from, not the edited file's."""
+    import json
+
+    from studies.study.report import write_manifest
+
+    study, reference_out = tiny
+    copy = _write(tmp_path, study.read_text())
+    spec = load_study(copy)
+    copy.write_text(copy.read_text() + '\n[cosim]\nactuator = "ieha"\n')  # edited after the run read it
+    out = tmp_path / "out"
+    shutil.copytree(reference_out / "units", out / "units")
+    summary = run_study(spec, out, workers=1, progress=False)
+    write_manifest(spec, out, summary.records)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["study_text"] == study.read_text()
+
+
 def test_a_changed_setting_invalidates_only_what_it_changes(tmp_path: Path) -> None:
     base = load_study(_write(tmp_path, TINY, "a.toml"))
     changed = load_study(_write(tmp_path, TINY.replace('case = "C1"', 'case = "C1"\nknee_angle = 5.0'), "b.toml"))

@@ -30,7 +30,7 @@ def write_manifest(
     data = {
         "study": spec.name,
         "study_file": str(spec.path.resolve()),
-        "study_text": spec.path.read_text(encoding="utf-8"),
+        "study_text": spec.text or spec.path.read_text(encoding="utf-8"),
         "variant": spec.variant,
         "seed": spec.seed,
         "units": [str(r.path.relative_to(out)) for r in records],

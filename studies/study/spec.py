@@ -158,4 +158,5 @@ def parse_study(data: dict, path: Path, text: str) -> StudySpec:
         k_sweep=k_sweep,
         stick_speed=stick_speed,
         **reduced,
+        text=text,
     )

@@ -177,6 +177,8 @@ class StudySpec:
         variant: ``"full"``, or ``"reduced"`` for the variant :meth:`reduced` returns.
         nesting_closure: re-seed every case from the other cases' optima until the nesting holds (on by default: a
             case dearer than a case it contains has a local optimum).
+        text: the file's text as it was read: the manifest keeps it, so that a file edited while its study runs
+            does not claim to be what ran ("": a spec made in code, whose manifest reads the file).
     """
 
     path: Path
@@ -202,6 +204,7 @@ class StudySpec:
     variant: str = "full"
     warm_start_down: bool = False
     nesting_closure: bool = True
+    text: str = field(default="", repr=False, compare=False)
 
     def reduced(self) -> StudySpec:
         """The study's reduced variant (``[reduced]``): its speeds, one start, no hops and no warm start, fewer
