@@ -84,7 +84,8 @@ def cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord])
         ]
     lines += _stopped_lines(spec, table)
     if spec.cosim.also_every_joint:
-        lines += every_joint_lines(shown_actuator(spec.cosim.actuator), spec.cosim.steps, table)
+        sized = spec.cosim.sizing == "gait" and spec.cosim.actuator == "ieha"
+        lines += every_joint_lines(shown_actuator(spec.cosim.actuator), spec.cosim.steps, sized, table)
     lines += _coupling_lines(walks)
     lines += _periodic_lines(walks)
     lines += _storage_lines(walks)

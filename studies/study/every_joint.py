@@ -100,8 +100,9 @@ def _walked(table: pd.DataFrame) -> pd.DataFrame:
     return table[table["cosim_every_joint_status"].fillna("") != ""]
 
 
-def every_joint_lines(actuator: str, steps: int, table: pd.DataFrame) -> list[str]:
-    """report.md: the second walks, how many complete, and each stop with its reason and largest torque error."""
+def every_joint_lines(actuator: str, steps: int, sized: bool, table: pd.DataFrame) -> list[str]:
+    """report.md: the second walks, how many complete, and each stop with its reason and largest torque error;
+    ``sized``: their IEHAs are sized from each gait (else Table 3.2's presets)."""
     walked = _walked(table)
     if not len(walked):
         return []
@@ -110,8 +111,8 @@ def every_joint_lines(actuator: str, steps: int, table: pd.DataFrame) -> list[st
         "",
         f"### With {actuator} at every joint",
         "",
-        f"Each walked optimum walked a second time with {actuator} at all six joints (`[cosim] also_every_joint`, "
-        f"sized as above): {len(done)} of {len(walked)} complete {steps} steps.",
+        f"Each walked optimum walked a second time with {actuator} at all six joints (`[cosim] also_every_joint`"
+        f"{', each IEHA sized from the gait' if sized else ''}): {len(done)} of {len(walked)} complete {steps} steps.",
         "",
         "| case | v (m/s) | walk | steps | E/m (J/m) | periodic (J/m) |",
         "|---|---:|---|---:|---:|---:|",
