@@ -12,7 +12,7 @@ from cosim.actuators import JOINT_KIND
 from cosim.diagnosis import STOP_WINDOW, TorqueShortfall
 from cosim.energy import PERIODIC_METHOD, PERIODIC_TOLERANCE
 
-from .every_joint import every_joint_lines
+from .every_joint import every_joint_lines, every_joint_sizing
 from .markdown import fmt, fmt_count
 from .spec_types import StudySpec, shown_actuator
 from .store import UnitRecord
@@ -84,7 +84,7 @@ def cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord])
         ]
     lines += _stopped_lines(spec, table)
     if spec.cosim.also_every_joint:
-        sized = spec.cosim.sizing == "gait" and spec.cosim.actuator == "ieha"
+        sized = every_joint_sizing(spec.cosim.actuator, spec.cosim.sizing) == "gait"
         lines += every_joint_lines(shown_actuator(spec.cosim.actuator), spec.cosim.steps, sized, table)
     lines += _coupling_lines(walks)
     lines += _periodic_lines(walks)

@@ -14,6 +14,7 @@ import pandas as pd
 from cosim import WalkStatus
 
 from .columns import EVERY_JOINT_COLUMNS, RECHECK_FAILED
+from .markdown import fmt, fmt_count
 
 #: The key of the second walk in the walk's ``summary.json``.
 EVERY_JOINT_WALK = "every_joint_walk"
@@ -32,6 +33,11 @@ def every_joint_actuator(actuator: str, joints: dict | None, parameters: dict | 
     )
 
 
+def every_joint_sizing(actuator: str, sizing: str) -> str:
+    """The second walk's sizing: the study's where its actuator is the IEHA (only IEHAs are sized), else the table."""
+    return sizing if actuator == "ieha" else "table"
+
+
 def every_joint_walk(payload: dict, reference: Any) -> dict:
     """Walk ``reference`` with the walk payload's actuator at every joint; its summary for the table and report.
     Never raises: an exception is the summary of an ``error`` walk (the study's own walk is kept)."""
@@ -48,7 +54,7 @@ def every_joint_walk(payload: dict, reference: Any) -> dict:
             actuator=every_joint_actuator(
                 actuator, payload.get("joints"), payload.get("parameters"), payload.get("modes")
             ),
-            sizing=payload.get("sizing", "table") if actuator == "ieha" else "table",
+            sizing=every_joint_sizing(actuator, payload.get("sizing", "table")),
         )
         walk = run_cosim(reference, settings)
         summary, _, _ = summarise(walk)
@@ -117,8 +123,6 @@ def every_joint_lines(actuator: str, steps: int, sized: bool, table: pd.DataFram
         "| case | v (m/s) | walk | steps | E/m (J/m) | periodic (J/m) |",
         "|---|---:|---|---:|---:|---:|",
     ]
-    from .markdown import fmt, fmt_count
-
     for r in walked.itertuples(index=False):
         lines.append(
             f"| {r.case} | {r.speed:g} | {r.cosim_every_joint_status} | {fmt_count(r.cosim_every_joint_steps)} | "
@@ -153,5 +157,6 @@ __all__ = [
     "every_joint_columns",
     "every_joint_finding",
     "every_joint_lines",
+    "every_joint_sizing",
     "every_joint_walk",
 ]

@@ -49,9 +49,10 @@ def study_table(spec: StudySpec, records: list[UnitRecord]) -> tuple[pd.DataFram
                 projected[(label, speed)] = points
             if spec.cosim is not None:
                 walk = walks.get((label, speed))
-                row.update(walk_columns(walk, case.objective, row))
+                summary = None if walk is None else walk.cosim_summary()  # read once for both column groups
+                row.update(walk_columns(walk, summary, case.objective, row))
                 if every_joint:
-                    row.update(every_joint_columns(None if walk is None else walk.cosim_summary()))
+                    row.update(every_joint_columns(summary))
             rows.append(row)
     table = pd.DataFrame(rows, columns=columns)
     column = saving_column(spec.saving_criterion)

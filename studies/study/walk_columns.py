@@ -18,9 +18,10 @@ from .columns import COSIM_COLUMNS, MISSING, RECHECK_FAILED
 from .store import UnitRecord
 
 
-def walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
-    """The :data:`~studies.study.columns.COSIM_COLUMNS` of one (case, speed) from its co-simulation unit; ``row``:
-    the optimisation columns of the same row (the criterion the walk is compared with is one of them)."""
+def walk_columns(walk: UnitRecord | None, summary: dict | None, objective: str, row: dict) -> dict:
+    """The :data:`~studies.study.columns.COSIM_COLUMNS` of one (case, speed) from its co-simulation unit and that
+    unit's ``summary.json`` (``summary``, None where it has none); ``row``: the optimisation columns of the same row
+    (the criterion the walk is compared with is one of them)."""
     out: dict = {c: math.nan for c in COSIM_COLUMNS}
     compared = criterion(objective).comparison
     out.update(
@@ -37,7 +38,6 @@ def walk_columns(walk: UnitRecord | None, objective: str, row: dict) -> dict:
     out["cosim_status"] = walk.status
     if walk.status != WalkStatus.COMPLETED:
         out["cosim_reason"] = (walk.reason or "").splitlines()[0] if walk.reason else ""
-    summary = walk.cosim_summary()
     if summary is None:
         return out
 
