@@ -56,7 +56,12 @@ _phase_context = phase_context
 
 #: A walk's reason that starts so is an unexpected touchdown (multibody.exudyn_simulation's wording), which
 #: :func:`cosim.outcome.touchdown_context` places in the reference's swing.
-_TOUCHDOWN_REASONS = ("swing foot lands at", "gait 3 expects a heel strike")
+_TOUCHDOWN_REASONS = (
+    "swing foot lands at",
+    "gait 3 expects a heel strike",
+    "landing_toe impact",
+    "landing_heel impact",
+)
 
 
 class _Ended(NamedTuple):

@@ -27,6 +27,14 @@ PLOT_BALANCE = "energy_balance.png"
 PLOT_TRACKING = "torque_tracking.png"
 
 
+def off_flat_touchdowns(events: pd.DataFrame) -> int:
+    """How many times the swing foot touched down on its toe or heel, off flat, and was held there to rock
+    (CoSimSettings.rocking_landing): a landing that was not flat, or a scuff mid-swing."""
+    if not len(events) or "kind" not in events:
+        return 0
+    return int(events["kind"].astype(str).str.startswith("landing_").sum())
+
+
 def summarise(result: CoSimResult, extra: dict | None = None) -> tuple[dict, pd.DataFrame, dict]:
     """The JSON summary (issue #7's keys; a stopped walk's ``torque_shortfall``, :mod:`cosim.diagnosis`; then
     ``extra``), the per-joint × mode table and the whole-robot balance."""
@@ -59,6 +67,7 @@ def summarise(result: CoSimResult, extra: dict | None = None) -> tuple[dict, pd.
         "start_level_m": result.start_level_m,
         "tracking_error_max_rad": err,
         "zmp_guard_steps": int((frame["zmp_guard"].fillna(0.0) != 0.0).sum()) if "zmp_guard" in frame else 0,
+        "off_flat_touchdowns": off_flat_touchdowns(result.events),
         **tot,
         "robot": robot,
         "wall_time_s": result.wall_time_s,

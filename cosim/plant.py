@@ -48,6 +48,10 @@ def walk_settings(reference: ReferenceGait, settings: CoSimSettings) -> WalkSett
         rear_toe_contact=settings.rear_toe_contact,
         rear_toe_sliding=settings.rear_toe_sliding and settings.rear_toe_contact,
         rear_heel_contact=settings.rear_heel_contact,
+        rocking_landing=settings.rocking_landing
+        and reference.double is None
+        and settings.rear_toe_contact
+        and settings.rear_heel_contact,
         # β: the stance knee's angle, constant while locked
         knee_latch=float(reference.theta(np.zeros(1))[0][0, 1]) if latch else None,
     )

@@ -88,6 +88,10 @@ class CoSimSettings:
         rear_toe_sliding: a held toe whose reaction leaves the friction cone (4.19) slides with Coulomb friction μ R2y
             until it stops or lets go; its work is booked in the robot balance. False: leaving the cone is a slip.
         rear_heel_contact: the mirror of ``rear_toe_contact`` for a leaving foot that tips back onto its heel.
+        rocking_landing: flat-foot gaits: a swing foot that touches down on its toe or heel, more than
+            ``flat_landing_tolerance`` off flat, is held on that end and rocks onto its sole, whose other end's
+            touchdown is the landing (``WalkSettings.rocking_landing``); it holds that end with the rear-point
+            models, so it is off unless both rear contacts are on. False: such a touchdown is a fall.
         zmp_guard_delivered: with the ZMP guard and the look-ahead coupling, the guard also checks the torques the
             actuators deliver over the step (:mod:`cosim.guard_hook`): a lagging drive delivers only part of a
             demand's jump at a leg exchange. False: the guard acts on the demands only.
@@ -129,6 +133,7 @@ class CoSimSettings:
     rear_toe_contact: bool = True
     rear_toe_sliding: bool = True
     rear_heel_contact: bool = True
+    rocking_landing: bool = True
     zmp_guard_delivered: bool = True
     unlock_lead: float = UNLOCK_LEAD
     computed_torque: bool = True

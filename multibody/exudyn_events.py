@@ -94,7 +94,7 @@ class PhaseEnds:
         #: height where that is larger (a foot that has not risen above the height within which a touchdown is taken
         #: as tangential has not left it)
         self.arm_height = max(EVENT_ARM_HEIGHT, options.tangential_touchdown)
-        self.armed = dict.fromkeys(options.events, False)
+        self.armed = {name: name in options.armed for name in options.events}
         self.toe_cone, self.latch, self.knee_row = options.toe_cone, options.latch, knee_row
         self.rear_contact, self.toe_slide, self.held_point = model.rear_contact, model.toe_slide, str(model.held_point)
         layout = model.multiplier_layout()

@@ -82,6 +82,11 @@ class PhaseOptions:
     """h > 0 (m): an event point that comes within h of the ground and turns up again lands at its lowest sample (the
     zero-velocity landings of gait 1 and gait 3's heel, model.md §4–§5); 0 by default: only a crossing counts."""
 
+    armed: tuple[str, ...] = ()
+    """Event points that count as having left the ground from the phase's start (a landing foot's other end, held
+    up by the foot's angle, however little: :attr:`multibody.exudyn_walk_types.WalkSettings.rocking_landing`); none
+    by default, each must first rise above ``EVENT_ARM_HEIGHT``."""
+
     contacts: tuple[str, ...] = ()
     """Event points (``"toe2"``, ``"heel2"``) whose sinking before they have left the ground starts a rear contact
     (``contact_event="rear_toe"``, ``"rear_heel"``) instead of a violation; none by default."""
@@ -164,6 +169,7 @@ def check_phase(
         ground_check=bool(options.ground_check),
         tangential_touchdown=float(tangential),
         contacts=tuple(options.contacts),
+        armed=tuple(options.armed),
     )
 
 
@@ -189,6 +195,8 @@ def _check_contact_options(model: ExudynBiped, options: PhaseOptions) -> None:
         raise ValueError("knee_lock: the floating model has no stance knee to lock")
     if not set(contacts) <= {"toe2", "heel2"} or not set(contacts) <= set(options.events):
         raise ValueError(f"contacts: only 'toe2' and 'heel2', as events, can start a contact; got {contacts}")
+    if not set(options.armed) <= set(options.events):
+        raise ValueError(f"armed: only event points can count as off the ground; got {options.armed}")
     _check_toe_options(model, options.toe_cone, options.toe_friction)
     if model.settings.method == "rk44" and (model.support != "single" or knee_lock or model.rear_contact):
         raise ValueError(

@@ -125,10 +125,18 @@ class _RearContacts(_ContactChecks, _Levelling):
         return self.hold(t, point, qg, dqg, level=level)
 
     def hold(
-        self, t: float, point: str, qg: np.ndarray, dqg: np.ndarray, slide: float | None = None, level: float = 0.0
+        self,
+        t: float,
+        point: str,
+        qg: np.ndarray,
+        dqg: np.ndarray,
+        slide: float | None = None,
+        level: float = 0.0,
+        label: str | None = None,
     ) -> _Next:
         """Take up the rear-toe (rear-heel) contact: its impact, checked ((4.21)–(4.22)), then single support with
-        ``point`` held; ``slide`` = c: it starts sliding from rest after its no-slip impact (:meth:`take_up`).
+        ``point`` held; ``slide`` = c: it starts sliding from rest after its no-slip impact (:meth:`take_up`);
+        ``label``: the impact's name in the events table and the checks, its kind by default.
 
         With ``rear_toe_sliding``, a point whose no-slip impulse would leave the friction cone slides through the
         impact instead (:mod:`multibody.impacts`, "Sliding rear toe": the impulse on the cone's edge, c = ±μ with
@@ -137,35 +145,47 @@ class _RearContacts(_ContactChecks, _Levelling):
         it slides, which comes straight back: sliding through the impact costs µJ, where sticking would take an
         impulse outside the cone."""
         kind = self.rear_kind(point)
+        name = label or kind
         hit = self.impact(kind, qg, dqg)
-        c = self.sliding_coefficient(hit.impulse, hit.labels, point) if slide is None else None
+        c = None
+        if slide is None:
+            slip = float(self.models["floating"].point_velocities(qg, dqg, (point,))[point][0])
+            c = self.sliding_coefficient(hit.impulse, hit.labels, point, slip)
         if c is not None:
             hit = self.impact(kind, qg, dqg, friction=c)
             slip = float(self.models["floating"].point_velocities(qg, hit.dq_plus, (point,))[point][0])
             if c * slip >= 0.0:  # the friction would have stopped it within the impact, yet sticking needs more
-                self.log_event(t, kind, point, qg, dqg, hit, level)
+                self.log_event(t, name, point, qg, dqg, hit, level)
                 self.violate(
-                    t, f"{kind} impact: the {point[:-1]} neither sticks (outside the cone) nor slides ({slip:.3g} m/s)"
+                    t, f"{name} impact: the {point[:-1]} neither sticks (outside the cone) nor slides ({slip:.3g} m/s)"
                 )
                 return "violation"
-        self.log_event(t, kind, point, qg, dqg, hit, level)
-        if not self.check_impact(t, kind, hit.impulse, hit.labels, qg, hit.dq_plus) and self.s.stop_on_violation:
+        self.log_event(t, name, point, qg, dqg, hit, level)
+        if not self.check_impact(t, name, hit.impulse, hit.labels, qg, hit.dq_plus) and self.s.stop_on_violation:
             return "violation"
         self.toe_held, self.heel_held = point == "toe2", point == "heel2"
         c = slide if slide is not None else c
         self.toe_slide, self.toe_normal = (c, 0.0) if c is not None else (0.0, 0.0)
         return ("single", qg[1:7], hit.dq_plus[1:7])
 
-    def sliding_coefficient(self, impulse: np.ndarray, labels: tuple, point: str = "toe2") -> float | None:
-        """c = ±μ (the no-slip tangential impulse's sign) where a rear-toe (rear-heel) impact's no-slip impulse leaves
-        the friction cone, as :meth:`check_impact` would find it (normal impulse above ``impulse_tolerance``), and
-        the point may slide (``rear_toe_sliding``); None where it sticks."""
+    def sliding_coefficient(
+        self, impulse: np.ndarray, labels: tuple, point: str = "toe2", slip: float = 0.0
+    ) -> float | None:
+        """c = ±μ where the point may slide (``rear_toe_sliding``) and a rear-toe (rear-heel) impact's no-slip impulse
+        is one the ground cannot give, as :meth:`check_impact` would find it (normal impulse beyond
+        ``impulse_tolerance``): outside the friction cone, c with the no-slip tangential impulse's sign; or pulling,
+        because stopping the point's horizontal ``slip`` (m/s, before the impact) would take a pull, c against
+        that slip (a swing foot's end that touches the ground moving forward). None where it sticks."""
         if not self.s.rear_toe_sliding:
             return None
         name = point[:-1]
         ix, iy = float(impulse[labels.index(f"I2x_{name}")]), float(impulse[labels.index(f"I2y_{name}")])
-        if abs(iy) <= self.s.impulse_tolerance or iy <= 0.0 or abs(ix) <= self.p.mu * iy:
-            return None  # a contact without impact ((4.21) checks none), a pull ((4.21) rejects it), or it sticks
+        if abs(iy) <= self.s.impulse_tolerance:
+            return None  # a contact without impact: (4.21) checks none
+        if iy < 0.0:
+            return -math.copysign(self.p.mu, slip) if slip != 0.0 else None
+        if abs(ix) <= self.p.mu * iy:
+            return None  # it sticks
         return math.copysign(self.p.mu, ix)
 
     # ------------------------------------------------------- caught after an impact

@@ -76,6 +76,17 @@ held end lets go: the foot then rocks onto the other end (``_Walk.rocks_onto``, 
 energy booked as ``E_level``). A point let go and caught again at one instant slides (``_Walk.take_up``): its
 sticking contact would pull, and free it goes straight back down.
 
+Rocking landing (``WalkSettings.rocking_landing``, with both rear contacts; gaits 1 and 2). A swing foot that
+touches down on its toe or heel more than ``flat_landing_tolerance`` off flat is held on that end, with the
+rear-point models of foot 2 beside the flat stance foot: the end's no-slip impact (logged ``"landing_toe"``,
+``"landing_heel"``), sliding through it where its impulse would leave the friction cone or would pull (stopping
+the end's horizontal motion would take a pull: the end slides against that motion). The step goes on (the torque
+law's ``continue_phase``) with the foot turning about the held end until its other end reaches the ground: that
+touchdown is the flat landing, with its impact (3.35) and the leg exchange. The held end may let go on the way, as a
+rear contact does; the foot is then free until it touches again. The model holds the stance foot flat through all
+of it, so a landing whose impact would lift the stance foot ((4.21) on I1y) ends the walk: the robot carried by the
+landing end alone is not modelled. Off (the default), such a touchdown is a violation, ``"not flat"``.
+
 Knee latch (``WalkSettings.knee_latch`` = β, with the knee lock). The knee-locked flat-foot gaits lock the landing
 knee at its touchdown ((3.43)–(3.45)), where the optimum has it reach β with a fast extension (about 7 rad/s in the
 chapter-5 gait-1 optima C1, C2, D). A walk's touchdown comes a few ms early or late (gait 1 lands at zero velocity:
@@ -229,8 +240,9 @@ def _walk_phases(walk: _Walk, support: str, q: np.ndarray, dq: np.ndarray) -> tu
             t = float(rec.t[-1])
         if terminal is not None:
             return terminal, _terminal_reason(terminal, rec, settings, support, reason), t
-        continuing = rec.contact_event is not None
         nxt = walk.transition(support, rec)
+        # the same step goes on after a rear contact's change, and after a swing foot's landing on one end
+        continuing = rec.contact_event is not None or walk.rocking is not None
         walk.phase += 1
         if isinstance(nxt, str):
             return nxt, reason, t

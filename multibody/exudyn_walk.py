@@ -57,12 +57,18 @@ class _Walk(_Touchdowns):
 
     def _phase_options(self, support: str, t: float) -> PhaseOptions:
         """What ends the next phase: in single support the swing foot's landing (or, with a rear point held, none but
-        its release, slide or stop) and the knee's latch; in double support toe 1's landing, heel 2 watched."""
+        its release, slide or stop; with the landing foot held on one end, the other end's touchdown) and the knee's
+        latch; in double support toe 1's landing, heel 2 watched."""
         single = support == "single"
         contacts: tuple[str, ...] = ()
         events: tuple[str, ...]
         watch: tuple[str, ...]
-        if single and self.toe_held:
+        armed: tuple[str, ...] = ()
+        rocking = single and self.rocking is not None and (self.toe_held or self.heel_held)
+        if rocking:  # the landing foot held on one end: the other one's touchdown is the flat landing
+            events = armed = ("heel2",) if self.toe_held else ("toe2",)
+            watch = ()
+        elif single and self.toe_held:
             events, watch = (), ("heel2",)
         elif single and self.heel_held:
             events, watch = (), ("toe2",)
@@ -83,8 +89,9 @@ class _Walk(_Touchdowns):
             watch=watch,
             knee_lock=self.s.knee_lock and single and not self.latching,
             ground_check=self.s.check_contacts,
-            tangential_touchdown=self.s.tangential_touchdown if single else 0.0,
+            tangential_touchdown=self.s.tangential_touchdown if single and not rocking else 0.0,
             contacts=contacts,
+            armed=armed,
             toe_cone=cone,
             toe_friction=friction,
             latch=self.latch if (self.latching and single) else None,

@@ -4,7 +4,8 @@ After a phase ends at an event, :meth:`_Touchdowns.transition` turns its last st
 
 * single support, gait ``"flat"``: the swing foot lands flat (to ``flat_landing_tolerance``); the state is levelled
   onto the ground, the flat impact (3.35) applied (``"flat_knee_locked"`` (3.45) under the knee lock, or the plain
-  one where the landing knee is left free for its latch), then the legs exchanged, E (3.47)–(3.48);
+  one where the landing knee is left free for its latch), then the legs exchanged, E (3.47)–(3.48); a foot that
+  lands off flat is held on the end it lands on and rocks onto its sole (``rocking_landing``), or is a violation;
 * single support, gait ``"heel_toe"``: heel 2 strikes; the legs are exchanged *before* the heel impact (3.39), as
   (4.12) does, and double support follows;
 * double support: toe 1 lands, the toe impact (3.42) (``"toe_knee_locked"`` (3.46) under the knee lock), and
@@ -48,7 +49,7 @@ class _Touchdowns(_RearContacts):
             return self.latch_knee(rec)
         if rec.contact_event is not None:
             return self.rear_foot_event(rec)
-        self.toe_held, self.heel_held = False, False
+        self.toe_held, self.heel_held, self.rocking = False, False, None
         self.rear_toe_contacts, self.toe_slide, self.released = 0, 0.0, None
         model = self.models[support]
         qg, dqg = model.general_state(rec.q[-1], rec.dq[-1])
@@ -69,6 +70,8 @@ class _Touchdowns(_RearContacts):
         about its toe or heel is caught there."""
         t, point = float(rec.t[-1]), str(rec.event)
         if abs(qg[1]) > self.s.flat_landing_tolerance:
+            if self.s.rocking_landing:
+                return self._land_on_end(t, point, qg, dqg)
             self.violate(t, f"swing foot lands at q_p2 = {qg[1]:.4g} rad ({point} first), not flat")
             return "violation"
         q_level = self.level_flat_landing(rec.q[-1])
@@ -87,6 +90,14 @@ class _Touchdowns(_RearContacts):
         if not ok and self.s.stop_on_violation:
             return "violation"
         return ("single", q_next[1:7], dq_next[1:7])
+
+    def _land_on_end(self, t: float, point: str, qg: np.ndarray, dqg: np.ndarray) -> _Next:
+        """Gaits 1, 2 with ``rocking_landing``: the swing foot touches down off flat on ``point`` (its toe or heel),
+        held there by the point's impact beside the stance foot (the rear-point model's, logged ``landing_toe`` or
+        ``landing_heel``), and the step goes on until the foot's other end lands, the flat landing."""
+        self.rocking = point
+        self.rear_toe_contacts = 1
+        return self.hold(t, point, qg, dqg, label=f"landing_{point[:-1]}")
 
     def _landing_impact(self, t: float, qg: np.ndarray, dqg: np.ndarray) -> tuple[str, _ImpactOutcome]:
         """The flat landing's impact kind and outcome: knee-locked under the knee lock, except where the landing knee

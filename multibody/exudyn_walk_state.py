@@ -91,6 +91,9 @@ class _WalkState:
         #: sticks; and the normal reaction the slide starts with (N)
         self.toe_slide = 0.0
         self.toe_normal = 0.0
+        #: the swing foot is landing on this end ("toe2", "heel2") and rocks onto its sole, whose other end's
+        #: touchdown is the flat landing (WalkSettings.rocking_landing); None otherwise
+        self.rocking: str | None = None
         #: the friction work of the sliding toe since the walk's start (J, ≤ 0)
         self.w_friction = 0.0
 

@@ -51,6 +51,11 @@ class WalkSettings:
         rear_heel_contact: the same for a leaving foot's heel ("Rear-heel contact"); off: that is a violation.
         knee_latch: with ``knee_lock`` (gait ``"flat"``): the latch angle β (rad) at which the landing knee locks
             ("Knee latch"); None: it locks at the touchdown, where the knee is.
+        rocking_landing: gait ``"flat"``: a swing foot that lands on its toe or heel, off flat by more than
+            ``flat_landing_tolerance``, is held there (that point's no-slip impact, sliding where it leaves the
+            cone) and rocks onto its sole; the touchdown of its other end is the flat landing
+            (:mod:`multibody.exudyn_simulation`, "Rocking landing"); off: such a landing is a violation. It holds
+            the point with the rear-point models, so it needs ``rear_toe_contact`` and ``rear_heel_contact``.
     """
 
     gait: str = "flat"
@@ -70,6 +75,7 @@ class WalkSettings:
     rear_toe_sliding: bool = False
     rear_heel_contact: bool = False
     knee_latch: float | None = None
+    rocking_landing: bool = False
 
     def __post_init__(self) -> None:
         choice("WalkSettings.gait", self.gait, GAITS)
@@ -103,6 +109,11 @@ class WalkSettings:
             raise ValueError("WalkSettings.rear_toe_contact needs solver method 'trapezoidal' (a constraint)")
         if self.solver.method == "rk44" and self.rear_heel_contact:
             raise ValueError("WalkSettings.rear_heel_contact needs solver method 'trapezoidal' (a constraint)")
+        if self.rocking_landing and not (self.gait == "flat" and self.rear_toe_contact and self.rear_heel_contact):
+            raise ValueError(
+                "WalkSettings.rocking_landing needs gait 'flat' and both rear_toe_contact and rear_heel_contact "
+                "(the landing foot's toe or heel is held with the rear-point models)"
+            )
         if self.knee_latch is not None:
             if not (self.knee_lock and self.gait == "flat"):
                 raise ValueError(

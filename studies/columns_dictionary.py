@@ -232,6 +232,7 @@ _ENTRIES: tuple[tuple[str, str, str, str], ...] = (
     ("start_level_m", _SUMMARY, "m", "how far the start's leaving foot was raised onto the ground"),
     ("tracking_error_max_rad", _SUMMARY, "rad", "largest |θ_i − θ_ref,i|"),
     ("zmp_guard_steps", _SUMMARY, "–", "samples where the ZMP guard changed the demand"),
+    ("off_flat_touchdowns", _SUMMARY, "–", "swing-foot touchdowns on the toe or heel, held there to rock flat"),
     ("E_mech_J", _SUMMARY, "J", "mechanical work of all actuators"),
     ("E_loss_J", _SUMMARY, "J", "their losses"),
     ("E_impact_loss_J", _SUMMARY, "J", "impact losses"),

@@ -62,11 +62,12 @@ def test_knee_latch_locks_an_early_landing_knee_at_beta(gait1_knee_locked: Refer
     """CoSimSettings.knee_latch: with the electric drive every touchdown comes a few ms early, the landing knee still
     short of β. The latch lets it reach β and locks it there with an impact that stops the knee and takes kinetic
     energy; the walk completes. Locked at the touchdown instead, the knee stays 17 mrad off β for the next step and
-    its swing foot lands off flat."""
+    its swing foot lands off flat (a fall without the rocking landing)."""
     beta = float(gait1_knee_locked.theta(np.zeros(1))[0][0, 1])
     walks = {
         latch: run_cosim(
-            gait1_knee_locked, CoSimSettings(n_steps=4, actuator=ActuatorSpec("electric"), knee_latch=latch)
+            gait1_knee_locked,
+            CoSimSettings(n_steps=4, actuator=ActuatorSpec("electric"), knee_latch=latch, rocking_landing=latch),
         )
         for latch in (True, False)
     }

@@ -10,7 +10,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from multibody import Biped, leg_exchange_matrix
+from multibody import GENERAL_COORDINATES, Biped, leg_exchange_matrix
 from multibody.exudyn_model import ExudynBiped, SolverSettings
 from multibody.exudyn_simulation import WalkSettings
 
@@ -380,3 +380,90 @@ def test_a_located_contact_above_the_ground_is_not_taken_up(biped: Biped) -> Non
     assert support == "single" and not (walk.heel_held or walk.toe_held) and not walk.events
     np.testing.assert_array_equal(q_next, above)
     np.testing.assert_array_equal(dq_next, up)
+
+
+# ------------------------------------------------------------------------------------------- rocking landing
+#: The off-flat start of the rocking-landing test: the swing foot's angle q_p2 (rad; < 0 toe first) and its landing
+#: end's height (m) and downward speed (m/s) there, the robot's weight held by gravity compensation but at the swing
+#: ankle.
+ROCKING_FOOT_ANGLE = 0.02
+ROCKING_HEIGHT, ROCKING_SPEED = 2e-4, 0.05
+
+
+#: What the rocking-landing test's foot touches with, in order: on its toe it rocks flat about it; on its heel, its
+#: ankle passive, the heel's impact stops it and lets it go at once (the foot tips forward), so it lands on its
+#: toe, then flat.
+ROCKING_SEQUENCES = {"toe2": ("toe2", "heel2"), "heel2": ("heel2", "toe2", "heel2")}
+
+
+@pytest.mark.parametrize("point", ["toe2", "heel2"])
+def test_a_foot_landing_on_one_end_is_held_there_and_rocks_flat(biped: Biped, point: str) -> None:
+    """WalkSettings.rocking_landing: a swing foot that touches down 20 mrad off flat on its toe (heel) is held there
+    by that end's impact (``landing_toe``, ``landing_heel``), rocks about it, and lands flat when its other end
+    arrives (the flat impact (3.35), the step counted). Each impact stops what it holds (the landing end with the
+    stance foot at rest, then the whole landing foot) to 1e-12 m/s, never creates kinetic energy, and agrees with the
+    analytic impact map to 1e-12; a held end does not move, pressed onto the ground, until it lets go. Without the
+    rocking landing the same touchdown is a violation."""
+    from multibody import HYDROID
+    from multibody.exudyn_simulation import _Walk, simulate_walk
+
+    rear = {"rear_toe_contact": True, "rear_toe_sliding": True, "rear_heel_contact": True, "impulse_tolerance": 0.05}
+    q = biped.flat_feet_configuration(0.03, 0.66, 0.05, 0.25)[0].copy()  # the centre of mass over the stance foot
+    q[0] = -ROCKING_FOOT_ANGLE if point == "toe2" else ROCKING_FOOT_ANGLE
+    q = _Walk(WalkSettings(**rear), HYDROID, None, None)._put_at_height(q, point, ROCKING_HEIGHT, True)
+    dq = np.linalg.pinv(biped.jacobian(point, q, "single")) @ np.array([0.0, -ROCKING_SPEED])
+    actuation = biped.actuation_matrix("single")
+
+    def hold_weight(t: float, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Gravity compensation at every joint but the swing ankle, which lets the landing foot turn and load its
+        landing end."""
+        torque = np.linalg.lstsq(actuation, biped.gravity_vector(x, "single"), rcond=None)[0]
+        torque[5] = 0.0
+        return torque
+
+    res = simulate_walk(q, dq, hold_weight, WalkSettings(n_steps=1, rocking_landing=True, **rear))
+    assert res.status == "ok", res.reason
+    points = ROCKING_SEQUENCES[point]
+    assert list(res.events["kind"]) == [*(f"landing_{p[:-1]}" for p in points[:-1]), "flat"]
+    assert list(res.events["point"]) == list(points)
+    eb = ExudynBiped("floating")
+    samples = res.samples
+    for k, event in enumerate(res.events.itertuples()):
+        assert event.ke_plus <= event.ke_minus * (1.0 + 1e-12), "an impact never creates kinetic energy"
+        assert event.impact_map_difference < 1e-12
+        flat = k == len(points) - 1  # the old stance foot leaves the flat impact (4.23)
+        stopped = ("heel2", "toe2") if flat else (event.point, "heel1", "toe1")
+        after = eb.point_velocities(event.q_minus, event.dq_plus, stopped)
+        assert max(np.abs(v).max() for v in after.values()) < 1e-12
+        if flat:
+            assert abs(event.q_minus[1]) < 1e-9, "the foot is flat when its other end lands"
+            continue
+        t_next = res.events["t"].iloc[k + 1]
+        rocking = samples[(samples["phase"] > event.phase) & (samples["t"] <= t_next)]
+        rocking = rocking[rocking["phase"] == rocking["phase"].iloc[0]]  # until it lets go or lands flat
+        held = eb.point_positions(rocking[list(GENERAL_COORDINATES)].to_numpy(), (event.point,))[event.point]
+        assert np.max(np.abs(held - held[0])) < 1e-9, "the landing end is held"
+        assert (rocking["R2y"].iloc[:-1] > 0.0).all(), "and pressed onto the ground"
+        assert len(rocking) > (5 if k == len(points) - 2 else 0), "the last end held rocks the foot flat"
+    off = simulate_walk(q, dq, hold_weight, WalkSettings(n_steps=1, **rear))
+    assert off.status == "violation" and "not flat" in off.reason
+    with pytest.raises(ValueError, match="rocking_landing needs"):
+        WalkSettings(rocking_landing=True)
+
+
+def test_an_end_whose_no_slip_stop_would_pull_slides_against_its_motion() -> None:
+    """A swing foot's end that touches the ground moving forward: stopping it without slip would take a pulling
+    normal impulse, which the ground cannot give, so it slides, c = −μ sign(ẋ) (against its motion); with no
+    horizontal motion there is nothing to slide (None); a normal impulse within ``impulse_tolerance`` is no impact."""
+    from multibody import HYDROID
+
+    walk = _rear_heel_walk()
+    labels = ("I1x", "I1y", "M1", "I2x_heel", "I2y_heel")
+    pull = np.array([0.0, 1.0, 0.0, -0.4, -0.3])
+    assert walk.sliding_coefficient(pull, labels, "heel2", slip=0.8) == -HYDROID.mu
+    assert walk.sliding_coefficient(pull, labels, "heel2", slip=-0.8) == HYDROID.mu
+    assert walk.sliding_coefficient(pull, labels, "heel2", slip=0.0) is None
+    tiny = np.array([0.0, 1.0, 0.0, -0.4, -0.01])
+    assert walk.sliding_coefficient(tiny, labels, "heel2", slip=0.8) is None
+    outside = np.array([0.0, 1.0, 0.0, -0.4, 0.3])  # |I2x| > μ I2y: slides with the no-slip impulse's sign
+    assert walk.sliding_coefficient(outside, labels, "heel2", slip=0.8) == -HYDROID.mu
