@@ -70,6 +70,11 @@ def add_parser(sub: argparse._SubParsersAction, positive_float) -> None:
         default=None,
         help="IEHAs sized from the walked gait (the default with an IEHA) or from Table 3.2 (fmus/presets.toml)",
     )
+    cos.add_argument(
+        "--rocking-landing",
+        action="store_true",
+        help="a swing foot that lands on its toe or heel, off flat, is held there and rocks flat (else a fall)",
+    )
     cos.add_argument("--steps", type=int, default=4, help="walking steps")
     cos.add_argument("--h", type=positive_float("--h"), default=1e-3, help="communication step (s)")
     cos.add_argument("--out", type=Path, required=True, help="output directory")
@@ -234,7 +239,9 @@ def run(args: argparse.Namespace) -> int:
     reference = _reference(args)
     shown = not args.quiet and sys.stderr.isatty()
     bar = _Bar(args.steps * reference.step_time, args.steps, shown)
-    settings = CoSimSettings(h=args.h, n_steps=args.steps, actuator=spec, progress=bar, sizing=sizing)
+    settings = CoSimSettings(
+        h=args.h, n_steps=args.steps, actuator=spec, progress=bar, sizing=sizing, rocking_landing=args.rocking_landing
+    )
     result = run_cosim(reference, settings)
     if shown:
         print(file=sys.stderr)

@@ -149,3 +149,23 @@ def test_the_options_of_an_optimisation_given_with_a_saved_result_are_a_named_er
     assert main(args) == 2
     assert not out.exists()
     assert "--speed, --objective: only with --gait" in capsys.readouterr().err
+
+
+@needs_fmus
+@pytest.mark.slow
+def test_cli_rocking_landing_walks_through_an_off_flat_touchdown(gait2_result, tmp_path: Path) -> None:
+    """``--rocking-landing``: the all-IEHA walk of this optimum (sized from the gait) touches down toe first on its
+    second step; without the flag that is a fall, with it the foot rocks flat and the 2 steps complete, the summary
+    counting the one off-flat touchdown."""
+    import json
+
+    from studies.cli import main
+
+    gait_dir = gait2_result.save(tmp_path / "gait")
+    args = ["cosim", "--result", str(gait_dir), "--actuator", "ieha", "--steps", "2", "--quiet"]
+    assert main([*args, "--out", str(tmp_path / "plain")]) == 1
+    plain = json.loads((tmp_path / "plain" / "summary.json").read_text())
+    assert plain["status"] == "fall" and "not flat" in plain["reason"] and plain["off_flat_touchdowns"] == 0
+    assert main([*args, "--rocking-landing", "--out", str(tmp_path / "rocking")]) == 0
+    rocking = json.loads((tmp_path / "rocking" / "summary.json").read_text())
+    assert rocking["status"] == "completed" and rocking["off_flat_touchdowns"] == 1

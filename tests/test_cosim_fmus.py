@@ -87,6 +87,33 @@ def test_ieha_walks_and_halving_h_keeps_the_energy_per_metre(gait2: ReferenceGai
     assert per_metre[1] == pytest.approx(per_metre[0], rel=1e-2)
 
 
+#: The rocking landing's all-IEHA walk: its coupling residual Σ_j (W_plant − E_mech) over the gross plant work, first
+#: order in h (measured 0.66 % at h = 1 ms, 0.33 % at 0.5 ms).
+ROCKING_COUPLING_RESIDUAL = 1e-2
+
+
+@needs_fmus
+@pytest.mark.slow
+def test_ieha_at_every_joint_walks_two_steps_with_the_rocking_landing(gait2: ReferenceGait) -> None:
+    """Issue #27: the walk of the strict xfail above, with CoSimSettings.rocking_landing: its second touchdown, toe
+    first and off flat, is held on the toe and rocks onto the sole, and the walk completes 2 steps at h = 1 and 0.5 ms
+    with every balance closed and the coupling residual halving with h (measured 41.67 and 41.64 J/m)."""
+    residual = {}
+    for h in (1e-3, 5e-4):
+        settings = CoSimSettings(n_steps=2, h=h, actuator=ActuatorSpec("ieha"), sizing="gait", rocking_landing=True)
+        res = run_cosim(gait2, settings)
+        assert res.status == "completed", (res.status, res.reason, res.t_status)
+        assert list(res.events["kind"]) == ["flat", "landing_toe", "flat"]
+        table = joint_mode_table(res.actuator_log, res.output_names)
+        assert table.residual_rel.max() < JOINT_BALANCE_TOLERANCE
+        robot = robot_balance(res.timeseries, res.events)
+        assert robot["residual_rel"] < ROBOT_BALANCE_TOLERANCE
+        coupling = coupling_table(res.timeseries, res.actuator_log)
+        residual[h] = abs(coupling.residual.sum()) / (robot["W_pos"] - robot["W_neg"])
+        assert residual[h] < ROCKING_COUPLING_RESIDUAL
+    assert residual[5e-4] < 0.6 * residual[1e-3], residual
+
+
 #: Issue #27: the all-IEHA walk sized from the gait stops 0.09 s into its second step at h = 1 ms and 0.5 ms alike
 #: (t = 0.6149 s and 0.6151 s measured): its stop is the actuator's, converged in h to within this (s).
 SIZED_STOP_AGREEMENT = 5e-3

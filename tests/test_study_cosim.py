@@ -117,6 +117,33 @@ def test_cosim_parameters_reach_the_walk_and_its_key(tmp_path: Path) -> None:
     assert cosim_payload(other, walk, best)[1].digest != key.digest
 
 
+def test_rocking_landing_reaches_the_walk_and_its_key(tmp_path: Path) -> None:
+    """``[cosim] rocking_landing``: in the walk's payload only when set (the stored walks of a file without it keep
+    their keys), another key when set, and the walk's CoSimSettings get it; not a boolean is a named error."""
+    from studies.study.runner import cosim_payload
+    from studies.study.store import UnitKey, UnitRecord
+    from studies.study.workers import run_cosim_unit
+
+    text = TINY + '\n[cosim]\nactuator = "ideal"\nsteps = 1\n'
+    plain = load_study(_write(tmp_path, text))
+    rocking = load_study(_write(tmp_path, text + "rocking_landing = true\n"))
+    assert not plain.cosim.rocking_landing and rocking.cosim.rocking_landing
+    best = UnitRecord(UnitKey(plain.name, "A", 0.4, 0, "d0"), "optimal", "", 0.0, "", tmp_path, {})
+    walk = Unit("A", 0.4, COSIM_START, [("A", 0.4, 0)])
+    payload, key = cosim_payload(plain, walk, best)
+    assert "rocking_landing" not in payload
+    payload_on, key_on = cosim_payload(rocking, walk, best)
+    assert payload_on["rocking_landing"] is True and key_on.digest != key.digest
+    seen = []
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("studies.cosim_command.reference_gait", lambda result, storage=None: object())
+        mp.setattr("cosim.run_cosim", lambda reference, settings: seen.append(settings) or 1 / 0)
+        run_cosim_unit({**payload_on, "result": None})
+    assert seen and seen[0].rocking_landing
+    with pytest.raises(ValueError, match="rocking_landing"):
+        load_study(_write(tmp_path, text + 'rocking_landing = "yes"\n'))
+
+
 def test_also_every_joint_walks_each_optimum_again_with_the_actuator_everywhere(
     tiny: tuple[Path, Path], tmp_path: Path
 ) -> None:

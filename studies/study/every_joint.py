@@ -55,6 +55,7 @@ def every_joint_walk(payload: dict, reference: Any) -> dict:
                 actuator, payload.get("joints"), payload.get("parameters"), payload.get("modes")
             ),
             sizing=every_joint_sizing(actuator, payload.get("sizing", "table")),
+            rocking_landing=payload.get("rocking_landing", False),
         )
         walk = run_cosim(reference, settings)
         summary, _, _ = summarise(walk)

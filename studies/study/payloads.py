@@ -112,6 +112,8 @@ def cosim_payload(spec: StudySpec, unit: Unit, best: UnitRecord) -> tuple[dict, 
         payload["sizing"] = spec.cosim.sizing
     if spec.cosim.also_every_joint:  # likewise: a second walk with the actuator at every joint (every_joint)
         payload["also_every_joint"] = True
+    if spec.cosim.rocking_landing:  # likewise: a foot landing on one end rocks flat (CoSimSettings.rocking_landing)
+        payload["rocking_landing"] = True
     payload["build"] = build_digest([spec.cosim.actuator, *dict(spec.cosim.joints or ()).values()])
     key = UnitKey(spec.name, unit.case, unit.speed, COSIM_START, settings_hash(payload))
     return payload, key

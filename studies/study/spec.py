@@ -47,6 +47,7 @@ objective, the starts and seed, an optional co-simulation and the reference case
     h = 1e-3                 # communication step (s)
     sizing = "gait"          # optional: IEHAs sized from each optimum ("gait", the default with an IEHA) or "table"
     also_every_joint = true  # optional: walk each optimum again with `actuator` at all six joints (needs `joints`)
+    rocking_landing = true   # optional: a swing foot landing on its toe or heel is held there and rocks flat (off)
 
     [cosim.joints.knee]      # optional, per joint kind: its FMU (a name or path), parameters and mode mapping
     fmu = "drives/Knee.fmu"  # optional: another actuator for this joint kind

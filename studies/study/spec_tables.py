@@ -49,7 +49,7 @@ STUDY_KEYS = {
     "title",
 }
 SPEED_KEYS = {"values", "start", "stop", "step"}
-COSIM_KEYS = {"actuator", "steps", "h", "joints", "parameters", "sizing", "also_every_joint"}
+COSIM_KEYS = {"actuator", "steps", "h", "joints", "parameters", "sizing", "also_every_joint", "rocking_landing"}
 K_SWEEP_KEYS = {"case", "speeds", "joints", "modes", "stiffnesses"}
 REDUCED_KEYS = {"speeds", "steps", "n_grid", "grid_refinements"}
 TOP_KEYS = {"study", "speeds", "optimizer", "cases", "cosim", "k_sweep", "report", "reduced"}
@@ -234,6 +234,7 @@ def cosim(loc: Locator, table: dict | None) -> CosimSpec | None:
         tuple(sorted(modes.items())),
         sizing=_sizing(loc, t, table, "ieha" in {actuator, *choices.values()}),
         also_every_joint=_also_every_joint(loc, t, table, actuator, choices),
+        rocking_landing=get(loc, t, table, "rocking_landing", bool, default=False),
     )
     _check_fmus(loc, spec, joints)
     return spec

@@ -93,6 +93,8 @@ class CosimSpec:
         also_every_joint: walk each optimum a second time with :attr:`actuator` at all six joints (the ``joints``
             choices dropped), so that a study whose walks keep some joints on another actuator still shows what
             its actuator does everywhere (:mod:`studies.study.every_joint`).
+        rocking_landing: every walk holds a swing foot that lands on its toe or heel and lets it rock flat
+            (``CoSimSettings.rocking_landing``); off by default, as in the co-simulation.
     """
 
     actuator: str
@@ -103,6 +105,7 @@ class CosimSpec:
     modes: JointModes = ()
     sizing: str = "table"
     also_every_joint: bool = False
+    rocking_landing: bool = False
 
     @property
     def label(self) -> str:

@@ -212,6 +212,7 @@ def run_cosim_unit(payload: dict) -> Outcome:
                 joint_modes=payload.get("modes"),
             ),
             sizing=payload.get("sizing", "table"),
+            rocking_landing=payload.get("rocking_landing", False),
         )
         walk = run_cosim(reference, settings)
         from cosim.diagnosis import IDEAL_WALK
