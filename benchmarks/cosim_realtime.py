@@ -45,8 +45,10 @@ def main() -> None:
     print(f"{'actuator':<22} {'checked':<10} {'sim s':>7} {'wall s':>7} {'RTF':>7} {'µs/step':>8} {'loop µs/step':>13}")
 
     rows = {}
-    for name, sizing in (("ideal", "table"), ("electric", "table"), ("ieha", "table"), ("ieha sized", "gait")):
+    cases = (("ideal", "table"), ("electric", "table"), ("ieha", "table"), ("ieha sized", "gait"))
+    for name, sizing in (*cases, ("ieha sized, FMI probes", "gait")):
         actuator = ActuatorSpec(name.split()[0])
+        _fmi_probes(name.endswith("FMI probes"))
         best = None
         checked = run_cosim(ref, CoSimSettings(n_steps=args.steps, actuator=actuator, sizing=sizing)).status
         marks: list[tuple[float, float]] = []  # (wall, simulated) time at each progress callback
@@ -77,11 +79,26 @@ def main() -> None:
 
     _plant_alone(ref, args.repeat, args.steps)
     ideal = rows["ideal"][4]
-    for name in ("electric", "ieha", "ieha sized"):
+    for name in ("electric", "ieha", "ieha sized", "ieha sized, FMI probes"):
         print(
             f"FMU coupling cost per step, {name}: {rows[name][4] / ideal:.2f}× the ideal actuator "
             f"(walk loop alone: {rows[name][5] / rows['ideal'][5]:.2f}×)"
         )
+
+
+def _fmi_probes(on: bool) -> None:
+    """Whether the interface damper takes its probe steps through fmi2SetFMUstate even where the FMU computes them
+    itself (cosim.actuators.RATE_SENSITIVITY): the row that measures what the FMU's own probe saves."""
+    from cosim import fmu_stepping
+
+    init = getattr(fmu_stepping.FmuBank, "_own_init", fmu_stepping.FmuBank.__init__)
+    fmu_stepping.FmuBank._own_init = init  # type: ignore[attr-defined]
+
+    def without_own_probe(self: Any, *args: Any, **kwargs: Any) -> None:
+        init(self, *args, **kwargs)
+        self.own_probe = [False] * len(self.own_probe)
+
+    fmu_stepping.FmuBank.__init__ = without_own_probe if on else init  # type: ignore[method-assign]
 
 
 def _plant_alone(ref: Any, repeat: int, steps: int) -> None:

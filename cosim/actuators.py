@@ -103,6 +103,10 @@ OPTIONAL_OUTPUTS: tuple[str, ...] = ("E_unmet", "torque_mean", "limited", "J_ref
 #: impulse over the step divided by the step (fmus/README.md "Interface"). The look-ahead coupling applies it over
 #: the step where the FMU has it (cosim.fmu_stepping, CoSimSettings.step_mean_torque).
 STEP_MEAN_TORQUE = "torque_mean"
+#: An optional input and output pair (fmus/README.md "Interface"): given a rate perturbation δ > 0
+#: (``sensitivity_delta``), the FMU's step also reports −∂torque_mean/∂ω over it by central difference
+#: (``torque_mean_rate_sensitivity``), the interface damper's probe without its FMI calls (cosim.interface_damping).
+RATE_SENSITIVITY = ("sensitivity_delta", "torque_mean_rate_sensitivity")
 COMMON_INPUTS: tuple[str, ...] = ("torque_ref", "omega", "theta")
 
 
@@ -430,6 +434,15 @@ class FMUActuator:
         self.output_names: tuple[str, ...] = (*self.real_output_names, *self.int_output_names)
         #: the FMU has the optional STEP_MEAN_TORQUE output
         self.has_step_mean = STEP_MEAN_TORQUE in self.output_names
+        #: the FMU has the optional RATE_SENSITIVITY pair (and the step mean it differences)
+        delta_in = variables.get(RATE_SENSITIVITY[0])
+        self.has_rate_sensitivity = (
+            self.has_step_mean
+            and delta_in is not None
+            and delta_in.causality == "input"
+            and delta_in.type == "Real"
+            and RATE_SENSITIVITY[1] in self.real_output_names
+        )
         self._torque_at = 0  # the output torque() returns: 0 (torque) or the step mean's (use_step_mean)
         try:
             self._initialise(variables, parameters, start_time)
@@ -494,11 +507,16 @@ class FMUActuator:
 
     def _bind(self, variables: dict, md: object) -> None:
         """The preallocated ctypes buffers of the inputs and outputs, the FMU-state slots and the raw FMI calls."""
-        vr_in = [variables[n].valueReference for n in COMMON_INPUTS]
+        inputs = (*COMMON_INPUTS, RATE_SENSITIVITY[0]) if self.has_rate_sensitivity else COMMON_INPUTS
+        vr_in = [variables[n].valueReference for n in inputs]
         vr_out = [variables[n].valueReference for n in self.real_output_names]
         vr_int = [variables[n].valueReference for n in self.int_output_names]
-        self._vr_in = (ctypes.c_uint * 3)(*vr_in)
-        self._in = (ctypes.c_double * 3)()
+        self._n_in = len(vr_in)
+        self._vr_in = (ctypes.c_uint * self._n_in)(*vr_in)
+        self._in = (ctypes.c_double * self._n_in)()
+        self._rate_sensitivity_at = (
+            self.real_output_names.index(RATE_SENSITIVITY[1]) if self.has_rate_sensitivity else -1
+        )
         self._n_real = len(vr_out)
         self._vr_out = (ctypes.c_uint * len(vr_out))(*vr_out)
         self._out = (ctypes.c_double * len(vr_out))()
@@ -535,10 +553,14 @@ class FMUActuator:
         if len(self.messages) < MAX_MESSAGES:
             self.messages.append((self.t_now, name, (message or b"").decode(errors="replace")))
 
-    def set_inputs(self, torque_ref: float, omega: float, theta: float, mode: int) -> None:
+    def set_inputs(self, torque_ref: float, omega: float, theta: float, mode: int, delta: float = 0.0) -> None:
+        """The inputs of the coming step; ``delta`` > 0 asks an FMU with :attr:`has_rate_sensitivity` for
+        :meth:`rate_sensitivity` over it (0: not computed; ignored by the others)."""
         logged = len(self.messages)
         self._in[0], self._in[1], self._in[2] = torque_ref, omega, theta
-        status = self._set_real(self._c, self._vr_in, 3, self._in)
+        if self._n_in == 4:
+            self._in[3] = delta
+        status = self._set_real(self._c, self._vr_in, self._n_in, self._in)
         if status:
             self._check(status, "fmi2SetReal(torque_ref, omega, theta)", logged)
         if mode != self._mode:
@@ -614,6 +636,10 @@ class FMUActuator:
     def torque(self) -> float:
         """The torque that acts on the joint over the last step (:meth:`use_step_mean`)."""
         return self._out[self._torque_at]
+
+    def rate_sensitivity(self) -> float:
+        """−∂torque_mean/∂ω over the last step, computed by the FMU where it was asked (``set_inputs(delta=…)``)."""
+        return self._out[self._rate_sensitivity_at]
 
     def outputs(self) -> np.ndarray:
         """Every output (:attr:`output_names`) after the last step (the Integer ones read here: the probes and redone

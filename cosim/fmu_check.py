@@ -27,6 +27,7 @@ from .actuators import (
     COMMON_INPUTS,
     FMU_BUILD,
     OPTIONAL_OUTPUTS,
+    RATE_SENSITIVITY,
     REQUIRED_OUTPUTS,
     STEP_MEAN_TORQUE,
     ActuatorError,
@@ -88,6 +89,7 @@ OPTIONAL_UNITS: dict[str, tuple[str, ...]] = {
     STEP_MEAN_TORQUE: _TORQUE_UNITS,
     "limited": (),
     "J_reflected": ("kg.m2", "kg·m²", "kg.m^2", "kg*m^2"),
+    RATE_SENSITIVITY[1]: ("N.m.s/rad", "N·m·s/rad"),
 }
 
 
@@ -164,6 +166,15 @@ def _optional(variables: dict) -> list[Finding]:
             found.append(Finding(f"optional {name}", Verdict.FAIL, f"unit {unit!r}, must be {units[0]!r}"))
         else:
             found.append(Finding(f"optional {name}", Verdict.PASS, f"present ({var.type} {var.causality})"))
+    delta, rate = (variables.get(n) for n in RATE_SENSITIVITY)
+    if (rate is not None) != (delta is not None and delta.causality == "input" and delta.type == "Real"):
+        found.append(
+            Finding(
+                "rate sensitivity",
+                Verdict.FAIL,
+                f"{RATE_SENSITIVITY[1]} needs the Real input {RATE_SENSITIVITY[0]}, and the input the output",
+            )
+        )
     losses = [n for n, v in variables.items() if n.startswith("E_loss_") and v.causality == "output"]
     bad = [n for n in losses if variables[n].type != "Real" or _unit(variables[n]) not in ("", "J")]
     if bad:
@@ -178,6 +189,7 @@ _ABSENT = {
     STEP_MEAN_TORQUE: "the look-ahead applies the torque at the step's end, first order in h",
     "limited": "no limit flag in the time series",
     "J_reflected": "no reflected inertia reported",
+    RATE_SENSITIVITY[1]: "the interface damper takes its two probe steps through fmi2SetFMUstate",
 }
 
 

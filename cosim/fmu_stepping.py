@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .actuators import IdealActuator
-from .interface_damping import applied_damping, probe_sensitivity
+from .interface_damping import SENSITIVITY_DELTA, applied_damping, probe_sensitivity
 from .settings import CoSimSettings
 
 #: Fraction of the warm-up over which the joint rates ramp from 0 to the initial ones (FmuBank.warm_up).
@@ -74,6 +74,11 @@ class FmuBank:
         for act, mean in zip(actuators, self.step_mean, strict=True):
             if mean:
                 act.use_step_mean(True)
+        #: damped joints whose FMU computes the step-mean probe itself (cosim.actuators.RATE_SENSITIVITY)
+        self.own_probe = [
+            d and m and getattr(a, "has_rate_sensitivity", False)
+            for a, d, m in zip(actuators, self.damped, self.step_mean, strict=True)
+        ]
         self._step_mean_phys = np.array(self.step_mean, dtype=bool)
         self._any_step_mean = bool(self._step_mean_phys.any())
         self.omega_prev = [0.0] * 6  # the physical rates at the previous look-ahead step (the probes' secant)
@@ -155,7 +160,8 @@ class FmuBank:
 
     def step_ahead(self, step: StepInputs, c_limit: list[float] | None) -> np.ndarray:
         """Step every FMU over [t, t + h] with the held demand and ``step``'s joint state, its state saved first (for
-        the redo after an impact); where damped, its sensitivity is probed before (:mod:`cosim.interface_damping`).
+        the redo after an impact); where damped, its sensitivity is probed (:mod:`cosim.interface_damping`): by the
+        FMU within the step where it can (:attr:`own_probe`, the same central difference), else before it.
         Returns the damper applied at each physical joint (``c_limit``: each joint's stable-held bound, or None)."""
         t, h = step.t, self.s.h
         torque_phys = self.torque_ref_phys.tolist()
@@ -163,12 +169,17 @@ class FmuBank:
         for j, act in enumerate(self.acts):
             pending = (torque_phys[j], step.omega[j], step.theta[j], self.held_codes[j])
             self.pending[j] = pending
-            act.set_inputs(*pending)
+            secant = abs(step.omega[j] - self.omega_prev[j])  # the joint's last change of rate
+            own = self.own_probe[j]
+            act.set_inputs(*pending, max(SENSITIVITY_DELTA, secant)) if own else act.set_inputs(*pending)
             act.save_state()
-            if self.damped[j]:
-                c = probe_sensitivity(act, t, h, pending, abs(step.omega[j] - self.omega_prev[j]), self.step_mean[j])
+            if self.damped[j] and not own:
+                c = probe_sensitivity(act, t, h, pending, secant, self.step_mean[j])
                 c_phys[j] = applied_damping(c, None if c_limit is None else c_limit[j])
             act.step(t, h, step.omega[j] * h)
+            if own:
+                c = max(0.0, act.rate_sensitivity())
+                c_phys[j] = applied_damping(c, None if c_limit is None else c_limit[j])
         return c_phys
 
     def finish_ahead(self, step: StepInputs) -> None:

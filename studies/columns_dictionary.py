@@ -178,6 +178,12 @@ _ENTRIES: tuple[tuple[str, str, str, str], ...] = (
     # ---------------------------------------------------------------- timeseries.csv: per physical joint
     ("{joint}.torque", _TS, "N·m", "torque the actuator applies at the physical joint (end of step)"),
     ("{joint}.torque_mean", _TS, "N·m", "its mean over the last step (optional FMU output)"),
+    (
+        "{joint}.torque_mean_rate_sensitivity",
+        _TS,
+        "N·m·s/rad",
+        "−∂torque_mean/∂ω over the last step, the interface damper's probe (optional FMU output; 0 where not asked)",
+    ),
     ("{joint}.torque_ref", _TS, "N·m", "demand at the physical joint (sign of the physical angle)"),
     ("{joint}.theta", _TS, "rad", "physical joint angle, distal link relative to proximal"),
     ("{joint}.P_el", _TS, "W", "electrical power, mean over the last step"),

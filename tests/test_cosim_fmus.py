@@ -465,3 +465,46 @@ def _digest_of(path: Path) -> str:
 
     stat = path.stat()
     return _fmu_digest(path.resolve(), stat.st_mtime_ns, stat.st_size)
+
+
+@needs_fmus
+@pytest.mark.parametrize("actuator", ["ieha", "electric", "sea"])
+def test_the_fmus_own_rate_sensitivity_is_the_interface_dampers_probe(actuator: str) -> None:
+    """cosim.actuators.RATE_SENSITIVITY: asked with ``sensitivity_delta`` = δ, the FMU's step reports the same central
+    difference of its step-mean torque that the interface damper takes through fmi2SetFMUstate
+    (:meth:`FMUActuator.probe_torques`), bit for bit, leaves the step itself as it is without it, and reports 0 when
+    not asked. On the IEHA mid-stroke it is a derivative: δ from 1e-5 to 1e-3 rad/s changes it by < 1e-9 relative."""
+    from cosim.actuators import ROOT as PROJECT
+    from cosim.actuators import make_actuators
+
+    name = str(PROJECT / "fmus" / "build" / "SEA.fmu") if actuator == "sea" else actuator
+    acts, _, _ = make_actuators(ActuatorSpec(name))
+    try:
+        act = acts[1]
+        assert act.has_rate_sensitivity
+        act.use_step_mean(True)
+        inputs, t, h = (5.0, 0.3, 0.1, 0), 0.0, 1e-3
+        for _ in range(200):  # pressures and currents built
+            act.set_inputs(*inputs)
+            act.step(t, h, inputs[1] * h)
+            t += h
+        found = []
+        for delta in (1e-5, 1e-4, 1e-3):
+            act.set_inputs(*inputs, delta)
+            act.save_state()
+            plus, minus = act.probe_torques(t, h, inputs, (inputs[1] + delta, inputs[1] - delta))
+            act.step(t, h, inputs[1] * h)
+            own, torque = act.rate_sensitivity(), act.torque()
+            assert own == -(plus - minus) / (2.0 * delta)
+            act.restore_state()
+            act.set_inputs(*inputs)
+            act.step(t, h, inputs[1] * h)
+            assert act.rate_sensitivity() == 0.0 and act.torque() == torque
+            act.restore_state()
+            found.append(own)
+        assert max(found) - min(found) <= 1e-9 * max(abs(v) for v in found) + 1e-300
+        if actuator == "ieha":
+            assert found[0] > 0.1, "the IEHA's seal friction and hydraulic spring answer the rate"
+    finally:
+        for a in acts:
+            a.close()

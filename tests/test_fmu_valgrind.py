@@ -58,6 +58,7 @@ def test_no_leaks_or_memory_errors_under_valgrind(fmu, harness):
         str(STEPS_PER_CYCLE),
         str(nx),
         str(md.numberOfEventIndicators),
+        *(str(v.valueReference) for v in md.modelVariables if v.name == "sensitivity_delta"),  # its two copies too
     ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=VALGRIND_TIMEOUT_S)
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -2,6 +2,9 @@
 #ifndef CONFIG_IEHA_H
 #define CONFIG_IEHA_H
 
+/* The CS step also computes torque_mean_rate_sensitivity when sensitivity_delta > 0 (fmu_common.c). */
+#define MODEL_RATE_SENSITIVITY 1
+
 typedef struct {
     unsigned clamp_latch;   /* bit k set while input k is out of range (warning logged at the onset) */
     int limited_latch;      /* power limiter binding (warning logged at the onset) */

@@ -587,6 +587,28 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return fmi2OK;
 }
 
+#ifdef MODEL_RATE_SENSITIVITY
+/* The step-mean torque's sensitivity to the joint rate over the coming step, c = -d torque_mean / d omega, by central
+ * difference: the step taken from the current state on two copies of the instance with omega +- delta (delta = the
+ * input sensitivity_delta). The master's interface damper (cosim/interface_damping.py) otherwise takes these two
+ * steps itself through fmi2SetFMUstate; here they cost no FMI calls. A copy logs as the instance does, and its
+ * worst status is returned in *status. 0 where delta is not > 0. */
+static double rate_sensitivity(const ModelInstance* inst, double h, fmi2Status* status) {
+    const double delta = inst->M.sensitivity_delta;
+    *status = fmi2OK;
+    if (!(delta > 0.0) || !isfinite(delta)) return 0.0;
+    double tau[2];
+    for (int k = 0; k < 2; ++k) {
+        ModelInstance probe = *inst; /* plain data (ModelData, ModelState): the copy shares nothing it writes */
+        probe.M.omega = inst->M.omega + (k ? -delta : delta);
+        const fmi2Status s = model_do_step(&probe, h);
+        if (s > *status) *status = s;
+        tau[k] = probe.M.torque_mean;
+    }
+    return -(tau[0] - tau[1]) / (2.0 * delta);
+}
+#endif
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentCommunicationPoint) {
     CHECK_INSTANCE(c);
@@ -603,7 +625,15 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                   currentCommunicationPoint, inst->time);
         return fmi2Error;
     }
+#ifdef MODEL_RATE_SENSITIVITY
+    fmi2Status probed;
+    const double rate_sens = rate_sensitivity(inst, communicationStepSize, &probed);
     fmi2Status s = model_do_step(inst, communicationStepSize);
+    M(torque_mean_rate_sensitivity) = rate_sens;
+    if (probed > s) s = probed;
+#else
+    fmi2Status s = model_do_step(inst, communicationStepSize);
+#endif
     inst->time = currentCommunicationPoint + communicationStepSize;
     inst->step_status = s;
     if (s > fmi2Warning) inst->phase = PHASE_ERROR;

@@ -1,10 +1,12 @@
 /* Leak-check driver for an FMI 2.0 binary, run under valgrind by tests/test_fmu_valgrind.py (no Python).
  *
  *   leakcheck <binary.so> <guid> <cycles> <steps per cycle> <number of states> <number of event indicators>
+ *             [<value reference of sensitivity_delta>]
  *
  * Each Co-Simulation cycle instantiates, initialises, steps with changing inputs (value references 0 and 1:
  * torque_ref and omega in both hydroid FMUs; 3: mode), reads the Real outputs 4..11, saves, serialises and restores
- * the FMU state, resets, terminates and frees. A few Model Exchange cycles exercise the ME entry points.
+ * the FMU state, resets, terminates and frees; given the value reference of sensitivity_delta, every other step asks
+ * for the rate sensitivity (its two copies of the instance). A few Model Exchange cycles exercise the ME entry points.
  * Exit status 0 when every call returned fmi2OK or fmi2Warning. */
 #include <dlfcn.h>
 #include <stdarg.h>
@@ -36,8 +38,8 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
     } while (0)
 
 int main(int argc, char** argv) {
-    if (argc != 7) {
-        fprintf(stderr, "usage: %s <binary.so> <guid> <cycles> <steps> <nx> <nz>\n", argv[0]);
+    if (argc != 7 && argc != 8) {
+        fprintf(stderr, "usage: %s <binary.so> <guid> <cycles> <steps> <nx> <nz> [<delta vr>]\n", argv[0]);
         return 2;
     }
     void* lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
@@ -76,6 +78,8 @@ int main(int argc, char** argv) {
 
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     const fmi2ValueReference in_vr[2] = {0, 1}, mode_vr[1] = {3};
+    const int has_delta = argc == 8;
+    const fmi2ValueReference delta_vr[1] = {has_delta ? (fmi2ValueReference)atoi(argv[7]) : 0};
     fmi2ValueReference all_vr[64];
     for (int k = 0; k < 64; ++k) all_vr[k] = (fmi2ValueReference)(k + 4); /* 4..: Real outputs */
     double values[64];
@@ -93,6 +97,10 @@ int main(int argc, char** argv) {
             const fmi2Integer mode[1] = {(k + c) % 4 == 0};
             OK(fmi2SetReal(inst, in_vr, 2, u));
             OK(fmi2SetInteger(inst, mode_vr, 1, mode));
+            if (has_delta) {
+                const double delta[1] = {k % 2 ? 1e-4 : 0.0};
+                OK(fmi2SetReal(inst, delta_vr, 1, delta));
+            }
             OK(fmi2DoStep(inst, t, 1e-3, fmi2True));
             t += 1e-3;
             ++total_steps;
