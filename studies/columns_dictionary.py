@@ -118,6 +118,7 @@ _ENTRIES: tuple[tuple[str, str, str, str], ...] = (
     ("cosim_E_impact_J", _TABLE, "J", "kinetic energy lost in the impacts"),
     ("cosim_E_spring_switch_J", _TABLE, "J", "spring energy gained at the leg exchanges"),
     ("cosim_E_friction_J", _TABLE, "J", "lost by a rear toe or heel sliding"),
+    ("cosim_off_flat_touchdowns", _TABLE, "–", "swing-foot touchdowns on the toe or heel, held there to rock flat"),
     ("cosim_criterion", _TABLE, "–", "the criterion the walk is compared with"),
     ("cosim_criterion_value", _TABLE, "J/m", "its value"),
     ("cosim_vs_criterion_pct", _TABLE, "%", "100 (E/m − criterion) / criterion"),

@@ -197,3 +197,17 @@ def test_also_every_joint_walks_each_optimum_again_with_the_actuator_everywhere(
     ):
         with pytest.raises(ValueError, match=said):
             load_study(_write(tmp_path, bad))
+
+
+def test_the_report_counts_the_walks_that_rocked_an_off_flat_touchdown_flat() -> None:
+    """``cosim_off_flat_touchdowns`` (``[cosim] rocking_landing``): the report says in how many walks a swing foot
+    touched down off flat and rocked, how many of those completed, and the most in one walk; none, nothing."""
+    import pandas as pd
+
+    from studies.study.cosim_section import rocking_lines
+
+    statuses = ["completed", "completed", "zmp", "fall"]
+    table = pd.DataFrame({"cosim_off_flat_touchdowns": [0, 3, 1, float("nan")], "cosim_status": statuses})
+    (line,) = [x for x in rocking_lines(table) if x]
+    assert "in 2 walks, 1 of them completed" in line and "up to 3 such touchdowns" in line
+    assert rocking_lines(table.assign(cosim_off_flat_touchdowns=0)) == []

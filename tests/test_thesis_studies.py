@@ -54,8 +54,9 @@ def _expected_columns(spec: StudySpec) -> list[str]:
     return [*TABLE_COLUMNS, *COSIM_COLUMNS, *(EVERY_JOINT_COLUMNS if spec.cosim.also_every_joint else ())]
 
 
-#: Table columns added since some committed reports were published (the walks' periodic E/m).
-LATER_COLUMNS = ("cosim_periodic_energy_per_metre",)
+#: Table columns added since some committed reports were published (the walks' periodic E/m, their off-flat
+#: touchdowns).
+LATER_COLUMNS = ("cosim_periodic_energy_per_metre", "cosim_off_flat_touchdowns")
 
 
 def _check_table(spec: StudySpec, table: pd.DataFrame, report: str, published: bool = False) -> None:

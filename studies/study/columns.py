@@ -88,14 +88,15 @@ COUNT_COLUMNS = (
 #: state once the start has settled, e.g. once an IEHA accumulator has filled, :func:`cosim.energy.step_table`),
 #: cosim_periodic_energy_per_metre (J/m: the periodic gait's, measured over the last two steps after a settling walk;
 #: NaN unless the stored energy returned over them, :func:`cosim.energy.periodic_cycle`), cosim_cost_of_transport,
-#: cosim_tracking_error_max_rad, cosim_balance_residual (whole robot, relative),
-#: cosim_E_impact_J (kinetic energy lost in the impacts), cosim_E_spring_switch_J (spring energy gained at the leg
-#: exchanges, :func:`cosim.energy.robot_balance`), cosim_E_friction_J (lost by a rear toe that slid on the ground,
-#: ``CoSimSettings.rear_toe_sliding``; 0 without a slide), cosim_criterion (the criterion the walk is compared with: the
-#: ``comparison`` of the case's objective, :class:`studies.gait.criteria.Criterion`), cosim_criterion_value (its value,
-#: J/m) and cosim_vs_criterion_pct = 100 (E/m co-simulated − criterion) / criterion. A walk that stopped also has
-#: (:mod:`cosim.diagnosis`) the largest torque error of an FMU joint in the 20 ms before the stop:
-#: cosim_shortfall_joint, cosim_shortfall_demand_Nm, cosim_shortfall_delivered_Nm, cosim_shortfall_t_s and
+#: cosim_tracking_error_max_rad, cosim_balance_residual (whole robot, relative), cosim_E_impact_J (kinetic energy lost
+#: in the impacts), cosim_E_spring_switch_J (spring energy gained at the leg exchanges,
+#: :func:`cosim.energy.robot_balance`), cosim_E_friction_J (lost by a rear toe that slid on the ground,
+#: ``CoSimSettings.rear_toe_sliding``; 0 without a slide), cosim_off_flat_touchdowns (swing-foot touchdowns on the toe
+#: or heel held there to rock flat, ``[cosim] rocking_landing``; 0 without), cosim_criterion (the criterion the walk is
+#: compared with: the ``comparison`` of the case's objective, :class:`studies.gait.criteria.Criterion`),
+#: cosim_criterion_value (its value, J/m) and cosim_vs_criterion_pct = 100 (E/m co-simulated − criterion) / criterion. A
+#: walk that stopped also has (:mod:`cosim.diagnosis`) the largest torque error of an FMU joint in the 20 ms before the
+#: stop: cosim_shortfall_joint, cosim_shortfall_demand_Nm, cosim_shortfall_delivered_Nm, cosim_shortfall_t_s and
 #: cosim_shortfall_unmet_J (motoring work asked for and not delivered in that window); and cosim_ideal_status,
 #: cosim_ideal_reason: the same walk with the ideal actuator at every joint (completed: the stop is the actuators').
 COSIM_COLUMNS: tuple[str, ...] = (
@@ -117,6 +118,7 @@ COSIM_COLUMNS: tuple[str, ...] = (
     "cosim_E_impact_J",
     "cosim_E_spring_switch_J",
     "cosim_E_friction_J",
+    "cosim_off_flat_touchdowns",
     "cosim_criterion",
     "cosim_criterion_value",
     "cosim_vs_criterion_pct",

@@ -82,6 +82,7 @@ def cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord])
             f"loss (column `cosim_E_friction_J`) is at most {fmt(slid['cosim_E_friction_J'].max())} J, against "
             f"{fmt(slid['cosim_E_el_J'].min())} J and more of electrical energy in those walks.",
         ]
+    lines += rocking_lines(table)
     lines += _stopped_lines(spec, table)
     if spec.cosim.also_every_joint:
         sized = every_joint_sizing(spec.cosim.actuator, spec.cosim.sizing) == "gait"
@@ -97,6 +98,23 @@ def cosim_section(spec: StudySpec, table: pd.DataFrame, walks: list[UnitRecord])
         for r in far.itertuples(index=False):
             lines.append(f"- {r.case} at {r.speed:g} m/s: {_disagreement(r, by_key.get((r.case, r.speed)))}")
     return lines
+
+
+def rocking_lines(table: pd.DataFrame) -> list[str]:
+    """The walks whose swing foot touched down off flat and rocked onto its sole (``[cosim] rocking_landing``): how
+    many, how many of them completed, and the most such touchdowns in one walk; nothing where there were none."""
+    counts = table["cosim_off_flat_touchdowns"] if "cosim_off_flat_touchdowns" in table else pd.Series(dtype=float)
+    rocked = table[counts.fillna(0) > 0]
+    if not len(rocked):
+        return []
+    done = int((rocked["cosim_status"] == WalkStatus.COMPLETED).sum())
+    return [
+        "",
+        f"A swing foot touched down off flat, on its toe or heel, in {len(rocked)} walks, {done} of them completed "
+        "(`[cosim] rocking_landing`): held on that end, it rocked onto its sole, the other end's touchdown being the "
+        f"landing; up to {fmt_count(rocked['cosim_off_flat_touchdowns'].max())} such touchdowns in one walk (column "
+        "`cosim_off_flat_touchdowns`).",
+    ]
 
 
 def _coupling_lines(walks: list[UnitRecord]) -> list[str]:

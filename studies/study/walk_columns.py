@@ -64,6 +64,7 @@ def walk_columns(walk: UnitRecord | None, summary: dict | None, objective: str, 
         cosim_E_impact_J=float(robot.get("E_impact_loss", math.nan) or math.nan),
         cosim_E_spring_switch_J=float(robot.get("E_spring_switch", 0.0) or 0.0),
         cosim_E_friction_J=-float(robot.get("W_friction", 0.0) or 0.0),
+        cosim_off_flat_touchdowns=summary.get("off_flat_touchdowns", 0),
     )
     if shortfall := summary.get("torque_shortfall"):
         out.update(
