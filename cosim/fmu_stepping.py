@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .actuators import IdealActuator
-from .interface_damping import SENSITIVITY_DELTA, applied_damping, probe_sensitivity
+from .interface_damping import applied_damping, probe_delta, probe_sensitivity
 from .settings import CoSimSettings
 
 #: Fraction of the warm-up over which the joint rates ramp from 0 to the initial ones (FmuBank.warm_up).
@@ -171,14 +171,18 @@ class FmuBank:
             self.pending[j] = pending
             secant = abs(step.omega[j] - self.omega_prev[j])  # the joint's last change of rate
             own = self.own_probe[j]
-            act.set_inputs(*pending, max(SENSITIVITY_DELTA, secant)) if own else act.set_inputs(*pending)
+            if own:  # the FMU probes within its step
+                act.set_inputs(*pending, probe_delta(secant))
+            else:
+                act.set_inputs(*pending)
             act.save_state()
+            c = 0.0
             if self.damped[j] and not own:
                 c = probe_sensitivity(act, t, h, pending, secant, self.step_mean[j])
-                c_phys[j] = applied_damping(c, None if c_limit is None else c_limit[j])
             act.step(t, h, step.omega[j] * h)
             if own:
-                c = max(0.0, act.rate_sensitivity())
+                c = max(0.0, act.rate_sensitivity())  # as probe_sensitivity: a negative one is not applied
+            if self.damped[j]:
                 c_phys[j] = applied_damping(c, None if c_limit is None else c_limit[j])
         return c_phys
 

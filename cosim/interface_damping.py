@@ -23,6 +23,12 @@ from __future__ import annotations
 SENSITIVITY_DELTA = 1e-5
 
 
+def probe_delta(secant: float) -> float:
+    """The probes' rate perturbation δ (rad/s): the joint's last change of rate ``secant`` (a secant across the
+    friction's kink), at least :data:`SENSITIVITY_DELTA`."""
+    return max(SENSITIVITY_DELTA, secant)
+
+
 def probe_sensitivity(act: object, t: float, h: float, inputs: tuple, delta: float = 0.0, mean: bool = False) -> float:
     """c = −∂τ/∂ω of one FMU over the coming step [t, t + h], by central difference on copies of its state: of its
     end-of-step torque τ(t + h), or with ``mean`` of its step-mean torque (CoSimSettings.step_mean_torque).
@@ -39,7 +45,7 @@ def probe_sensitivity(act: object, t: float, h: float, inputs: tuple, delta: flo
     applied: returns max(c, 0). The FMU is left at the saved state with ``inputs`` set: an FMU state holds its
     input values (FMI 2.0, §2.1.8), so the restore sets them back."""
     torque_ref, omega, theta, code = inputs
-    delta = max(SENSITIVITY_DELTA, delta)
+    delta = probe_delta(delta)
     probe = getattr(act, "probe_torques", None)
     if mean and probe is not None:  # the two steps in one call, reading the torque alone
         tau_plus, tau_minus = probe(t, h, inputs, (omega + delta, omega - delta))
@@ -67,4 +73,4 @@ def applied_damping(c: float, limit: float | None) -> float:
     return 0.0 if limit is not None and c <= limit else c
 
 
-__all__ = ["SENSITIVITY_DELTA", "applied_damping", "probe_sensitivity"]
+__all__ = ["SENSITIVITY_DELTA", "applied_damping", "probe_delta", "probe_sensitivity"]

@@ -91,10 +91,9 @@ class CoSimSettings:
         rocking_landing: flat-foot gaits: a swing foot that touches down on its toe or heel, more than
             ``flat_landing_tolerance`` off flat, is held on that end and rocks onto its sole, whose other end's
             touchdown is the landing (``WalkSettings.rocking_landing``); it holds that end with the rear-point
-            models, so it is off unless both rear contacts are on. Off by default: a heel that scuffs mid-swing
-            and slides leaves a coupling residual that does not shrink with h (0.21 J of 5 J at h = 0.5 and
-            0.25 ms), so the plant's sliding landing end and the FMUs do not yet agree on the work; False: such a
-            touchdown is a fall.
+            models, so it is off unless both rear contacts are on. Off by default (the thesis study files turn it
+            on): with Table 3.2's IEHAs a heel that scuffs mid-swing and slides leaves a coupling residual that
+            does not shrink with h (0.21 J of 5 J at h = 0.5 and 0.25 ms). False: such a touchdown is a fall.
         zmp_guard_delivered: with the ZMP guard and the look-ahead coupling, the guard also checks the torques the
             actuators deliver over the step (:mod:`cosim.guard_hook`): a lagging drive delivers only part of a
             demand's jump at a leg exchange. False: the guard acts on the demands only.

@@ -60,6 +60,12 @@ class _RearContacts(_ContactChecks, _Levelling):
             return self.take_up(rec, *rocked)
         return ("single", rec.q[-1], rec.dq[-1])
 
+    @staticmethod
+    def landing_label(point: str) -> str:
+        """The events table's name of a landing foot's impact on ``point`` (``"toe2"``, ``"heel2"``):
+        ``landing_toe``, ``landing_heel``."""
+        return f"landing_{point[:-1]}"
+
     def rear_kind(self, point: str) -> str:
         """The impact kind that holds ``point`` of foot 2 (``"toe2"``, ``"heel2"``) beside foot 1: knee-locked under
         the lock."""
@@ -120,7 +126,7 @@ class _RearContacts(_ContactChecks, _Levelling):
         if height > CONTACT_TOLERANCE:
             return ("single", rec.q[-1], rec.dq[-1])
         released, self.released = self.released, None
-        label = f"landing_{point[:-1]}" if self.rocking is not None else None  # the landing foot, touching again
+        label = self.landing_label(point) if self.rocking is not None else None  # the landing foot, touching again
         if self.s.rear_toe_sliding and released is not None and released[1] == point and abs(released[0] - t) <= 1e-12:
             return self.hold(t, point, qg, dqg, slide=math.copysign(self.p.mu, released[2]), level=level, label=label)
         return self.hold(t, point, qg, dqg, level=level, label=label)
@@ -138,8 +144,8 @@ class _RearContacts(_ContactChecks, _Levelling):
         """Take up the rear-toe (rear-heel) contact: its impact, checked ((4.21)–(4.22)), then single support with
         ``point`` held; ``slide`` = c: it starts sliding from rest after its no-slip impact (:meth:`take_up`);
         ``label``: a swing foot's landing end (its impact's name in the events table and the checks; the kind
-        otherwise). A landing foot's end (``label``, or any point while :attr:`rocking`) also slides where sticking
-        would pull (:meth:`sliding_coefficient`).
+        otherwise). While :attr:`rocking` (a landing foot's end), it also slides where sticking would pull
+        (:meth:`sliding_coefficient`).
 
         With ``rear_toe_sliding``, a point whose no-slip impulse would leave the friction cone slides through the
         impact instead (:mod:`multibody.impacts`, "Sliding rear toe": the impulse on the cone's edge, c = ±μ with
@@ -152,7 +158,7 @@ class _RearContacts(_ContactChecks, _Levelling):
         hit = self.impact(kind, qg, dqg)
         c = None
         if slide is None:  # a landing end may slide where sticking would pull; a rear contact's pull is a violation
-            landing = label is not None or self.rocking is not None
+            landing = self.rocking is not None
             slip = float(self.models["floating"].point_velocities(qg, dqg, (point,))[point][0]) if landing else 0.0
             c = self.sliding_coefficient(hit.impulse, hit.labels, point, slip)
         if c is not None:

@@ -97,7 +97,7 @@ class _Touchdowns(_RearContacts):
         ``landing_heel``), and the step goes on until the foot's other end lands, the flat landing."""
         self.rocking = point
         self.rear_toe_contacts = 1
-        return self.hold(t, point, qg, dqg, label=f"landing_{point[:-1]}")
+        return self.hold(t, point, qg, dqg, label=self.landing_label(point))
 
     def _landing_impact(self, t: float, qg: np.ndarray, dqg: np.ndarray) -> tuple[str, _ImpactOutcome]:
         """The flat landing's impact kind and outcome: knee-locked under the knee lock, except where the landing knee
